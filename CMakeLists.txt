@@ -1,0 +1,60 @@
+cmake_minimum_required(VERSION 3.18)
+project(gfm VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(GFM_WERROR "Treat warnings as errors" OFF)
+option(GFM_SANITIZE "Build with address and undefined-behaviour sanitizers" OFF)
+option(GFM_NATIVE "Optimize for the building machine (-march=native)" ON)
+option(GFM_BUILD_TESTS "Build the test suite" ON)
+
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(spectra REQUIRED)
+find_package(CGAL REQUIRED)
+find_package(OpenMesh REQUIRED CONFIG)
+find_package(CLI11 REQUIRED)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(OpenMP REQUIRED)
+
+set(GFM_WARNINGS -Wall -Wextra -Wpedantic -Wshadow)
+if(GFM_WERROR)
+  list(APPEND GFM_WARNINGS -Werror)
+endif()
+
+add_library(gfm_flags INTERFACE)
+target_compile_options(gfm_flags INTERFACE ${GFM_WARNINGS})
+if(GFM_NATIVE)
+  target_compile_options(gfm_flags INTERFACE -march=native)
+endif()
+if(GFM_SANITIZE)
+  target_compile_options(gfm_flags INTERFACE -fsanitize=address,undefined -fno-omit-frame-pointer)
+  target_link_options(gfm_flags INTERFACE -fsanitize=address,undefined)
+endif()
+
+set(GFM_APPS gfm-match)
+file(GLOB GFM_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/*.cpp)
+add_library(gfm STATIC ${GFM_SOURCES})
+target_include_directories(gfm PUBLIC ${PROJECT_SOURCE_DIR}/include)
+# Eigen's own OpenMP GEMM spins on a busy machine; the toolkit parallelizes its loops itself.
+target_compile_definitions(gfm PUBLIC EIGEN_DONT_PARALLELIZE)
+target_link_libraries(gfm
+  PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX gfm_flags
+  PRIVATE Spectra::Spectra CGAL::CGAL OpenMeshCore nlohmann_json::nlohmann_json)
+# CGAL and OpenMesh headers are noisy under -Wshadow/-Wpedantic; they are system headers here.
+target_compile_definitions(gfm PRIVATE CGAL_DISABLE_ROUNDING_MATH_CHECK=ON _USE_MATH_DEFINES)
+
+foreach(app ${GFM_APPS})
+  string(REPLACE "-" "_" src ${app})
+  add_executable(${app} apps/${src}.cpp)
+  target_link_libraries(${app} PRIVATE gfm CLI11::CLI11 nlohmann_json::nlohmann_json)
+endforeach()
+
+if(GFM_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

@@ -1,0 +1,91 @@
+// Helpers shared by the command-line tools: error reporting at main, progress on stderr,
+// options that every tool takes.
+#pragma once
+
+#include <CLI/CLI.hpp>
+#include <omp.h>
+
+#include <chrono>
+#include <cstdio>
+#include <exception>
+#include <functional>
+#include <iostream>
+#include <string>
+
+#include "gfm/error.h"
+#include "gfm/mesh.h"
+#include "gfm/shape.h"
+
+namespace gfm::app {
+
+// Runs body(); turns every exception into one line on stderr and a non-zero exit code
+// (2 for bad input, 3 for numerical failure, 4 for anything else).
+inline int run_main(const char* tool, const std::function<int()>& body) {
+  try {
+    return body();
+  } catch (const InputError& e) {
+    std::fprintf(stderr, "%s: error: %s\n", tool, e.what());
+    return 2;
+  } catch (const NumericalError& e) {
+    std::fprintf(stderr, "%s: error: %s\n", tool, e.what());
+    return 3;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "%s: error: %s\n", tool, e.what());
+    return 4;
+  }
+}
+
+// Progress lines on stderr, silenced by --quiet.
+struct Log {
+  const char* tool = "gfm";
+  bool quiet = false;
+  std::chrono::steady_clock::time_point start = std::chrono::steady_clock::now();
+  template <typename... Args>
+  void operator()(const char* fmt, Args... args) const {
+    if (quiet) return;
+    const double t = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    std::fprintf(stderr, "[%s %7.2fs] ", tool, t);
+    if constexpr (sizeof...(Args) == 0)
+      std::fputs(fmt, stderr);
+    else
+      std::fprintf(stderr, fmt, args...);
+    std::fputc('\n', stderr);
+  }
+};
+
+// Options for reading meshes and computing bases, bound into a ShapeOptions.
+struct ShapeCli {
+  std::string mass = "lumped";
+  std::string cache_dir = default_cache_dir();
+  bool no_cache = false;
+  void add(CLI::App& app, ShapeOptions& o) {
+    app.add_option("--k-store", o.k, "Eigenpairs computed and stored per shape (ZoomOut needs up to k1)")
+        ->capture_default_str()
+        ->check(CLI::Range(2, 5000));
+    app.add_option("--mass", mass, "Mass matrix: lumped or voronoi")
+        ->capture_default_str()
+        ->check(CLI::IsMember({"lumped", "voronoi"}));
+    app.add_option("--cache-dir", cache_dir, "Folder for cached Laplacian bases ($GFM_CACHE_DIR)")->capture_default_str();
+    app.add_flag("--no-cache", no_cache, "Do not read or write cached bases");
+    app.add_flag("--triangulate,!--no-triangulate", o.policy.triangulate,
+                 "Fan-triangulate polygons (--no-triangulate refuses them)")
+        ->capture_default_str();
+    app.add_flag("--allow-components", o.policy.allow_components, "Accept meshes with several connected components");
+    app.add_flag("--allow-non-manifold", o.policy.allow_non_manifold, "Accept non-manifold edges");
+    app.add_flag("--allow-unreferenced", o.policy.allow_unreferenced, "Accept vertices used by no face");
+    app.add_flag("--allow-degenerate", o.policy.allow_degenerate, "Accept zero-area triangles");
+  }
+  void finish(ShapeOptions& o) const {
+    o.mass = mass_type_from_string(mass);
+    o.cache_dir = no_cache ? std::string() : cache_dir;
+  }
+};
+
+inline void add_threads_option(CLI::App& app, int& threads) {
+  app.add_option("--threads", threads, "Worker threads (0 = all cores)")->capture_default_str()->check(CLI::Range(0, 1024));
+}
+inline void apply_threads(int threads) {
+  if (threads > 0) omp_set_num_threads(threads);
+}
+
+}  // namespace gfm::app

@@ -1,0 +1,104 @@
+// gfm-match SOURCE TARGET OUTPUT: dense correspondence between two meshes.
+// OUTPUT gets, for each source vertex (line i = vertex i), the 0-based index of its match
+// on the target.
+#include <filesystem>
+
+#include "app_common.h"
+#include "gfm/correspondence.h"
+#include "gfm/pipeline.h"
+
+using namespace gfm;
+
+int main(int argc, char** argv) {
+  return app::run_main("gfm-match", [&]() -> int {
+    CLI::App cli{
+        "Dense correspondence between two triangle meshes (automatic pipeline: descriptors -> regularized "
+        "functional map -> ZoomOut).\nOUTPUT gets one line per source vertex: the 0-based index of the matching "
+        "target vertex."};
+    cli.get_formatter()->column_width(36);
+    std::string source, target, output, fmap_out, colors_prefix, zoom = "30:100:1";
+    bool no_zoomout = false;
+    int threads = 0;
+    ShapeOptions shape_opt;
+    MatchOptions match;
+    app::ShapeCli shape_cli;
+    app::Log log{"gfm-match"};
+    cli.add_option("SOURCE", source, "Source mesh (.off, .obj, .ply, .stl)")->required()->check(CLI::ExistingFile);
+    cli.add_option("TARGET", target, "Target mesh")->required()->check(CLI::ExistingFile);
+    cli.add_option("OUTPUT", output, "Point map to write (one target index per source vertex)")->required();
+    cli.add_option("--k", match.k, "Size of the descriptor functional map")->capture_default_str()->check(CLI::Range(2, 1000));
+    cli.add_option("--descriptors", match.descriptors, "Descriptors: wks, hks or wks+hks")
+        ->capture_default_str()
+        ->check(CLI::IsMember({"wks", "hks", "wks+hks"}));
+    cli.add_option("--num-descriptors", match.num_descriptors, "Descriptors of each kind")
+        ->capture_default_str()
+        ->check(CLI::Range(1, 10000));
+    cli.add_option("--descriptor-eigs", match.descriptor_eigs, "Eigenpairs the descriptors use (0 = all stored)")
+        ->capture_default_str()
+        ->check(CLI::Range(0, 5000));
+    cli.add_option("--lambda", match.lambda, "Weight of the Laplacian-commutativity term")
+        ->capture_default_str()
+        ->check(CLI::NonNegativeNumber);
+    cli.add_option("--zoomout", zoom, "ZoomOut schedule k0:k1:step")->capture_default_str();
+    cli.add_flag("--no-zoomout", no_zoomout, "Skip ZoomOut (point map from the descriptor map)");
+    cli.add_option("--fmap", fmap_out, "Also write the final functional map C21 (target -> source coefficients) as text");
+    cli.add_option("--colors", colors_prefix,
+                   "Also write PREFIX.source.ply and PREFIX.target.ply: the target coloured by position, the source "
+                   "by the colour of its match");
+    shape_cli.add(cli, shape_opt);
+    app::add_threads_option(cli, threads);
+    cli.add_flag("--quiet,-q", log.quiet, "No progress on stderr");
+    try {
+      cli.parse(argc, argv);
+    } catch (const CLI::ParseError& e) {
+      return cli.exit(e);
+    }
+    app::apply_threads(threads);
+    shape_cli.finish(shape_opt);
+    match.zoomout = !no_zoomout;
+    if (match.zoomout) {
+      match.schedule = parse_zoomout_schedule(zoom);
+      shape_opt.k = std::max(shape_opt.k, match.schedule.k1);
+    }
+    shape_opt.k = std::max(shape_opt.k, match.k);
+
+    log("reading %s", source.c_str());
+    const Shape s1 = load_shape(source, shape_opt);
+    log("source: %d vertices, basis of %d %s", s1.num_vertices(), s1.basis.size(), s1.basis_from_cache ? "(cached)" : "computed");
+    log("reading %s", target.c_str());
+    const Shape s2 = load_shape(target, shape_opt);
+    log("target: %d vertices, basis of %d %s", s2.num_vertices(), s2.basis.size(), s2.basis_from_cache ? "(cached)" : "computed");
+    int last_pct = -1;
+    const MatchResult r = match_shapes(s1, s2, match, [&](const std::string& stage, int done, int total) {
+      if (stage != "zoomout") {
+        log("%s", stage.c_str());
+        return;
+      }
+      const int pct = total > 0 ? 100 * done / total : 100;
+      if (pct / 25 != last_pct / 25 || done == total) {
+        log("zoomout %s: %d/%d", match.schedule.to_string().c_str(), done, total);
+        last_pct = pct;
+      }
+    });
+    log("descriptors %.2fs, functional map %.3fs, refinement %.2fs", r.seconds_descriptors, r.seconds_fmap,
+        r.seconds_zoomout);
+    write_map(output, r.T12);
+    log("wrote %s (%d lines)", output.c_str(), static_cast<int>(r.T12.size()));
+    if (!fmap_out.empty()) {
+      write_matrix(fmap_out, r.C21);
+      log("wrote %s (%dx%d)", fmap_out.c_str(), static_cast<int>(r.C21.rows()), static_cast<int>(r.C21.cols()));
+    }
+    if (!colors_prefix.empty()) {
+      const Mesh m2 = read_mesh(target, shape_opt.policy), m1 = read_mesh(source, shape_opt.policy);
+      const Eigen::RowVector3d lo = s2.mesh.V.colwise().minCoeff(), hi = s2.mesh.V.colwise().maxCoeff();
+      Eigen::MatrixXd col2(s2.num_vertices(), 3), col1(s1.num_vertices(), 3);
+      for (int i = 0; i < col2.rows(); ++i)
+        col2.row(i) = (s2.mesh.V.row(i) - lo).cwiseQuotient(hi - lo);
+      for (int i = 0; i < col1.rows(); ++i) col1.row(i) = col2.row(r.T12(i));
+      write_mesh(colors_prefix + ".source.ply", m1, col1);
+      write_mesh(colors_prefix + ".target.ply", m2, col2);
+      log("wrote %s.source.ply and %s.target.ply", colors_prefix.c_str(), colors_prefix.c_str());
+    }
+    return 0;
+  });
+}

@@ -1,0 +1,24 @@
+// Small file helpers shared by the library and the apps.
+#pragma once
+
+#include <functional>
+#include <string>
+
+namespace gfm {
+
+// Writes a file atomically: `write` receives a temporary path in the same folder (with
+// the same extension, so that format-by-extension writers work), and the temporary file
+// is renamed onto `path` only if `write` returns normally. On an exception the temporary
+// file is removed and `path` is left as it was.
+void atomic_write(const std::string& path, const std::function<void(const std::string&)>& write);
+
+// Same, for text or bytes already in memory.
+void atomic_write_string(const std::string& path, const std::string& contents);
+
+// Lower-case extension with the dot (".off"), or "" when there is none.
+std::string file_extension(const std::string& path);
+
+// Whole file as bytes; throws InputError naming the file when it cannot be read.
+std::string read_file_bytes(const std::string& path);
+
+}  // namespace gfm

@@ -1,0 +1,80 @@
+// The regularized functional-map solve (method.md, the paper's eq. 4-5) and its adjoint.
+//
+//   minimise_C  ||C A - B||_F^2 + lambda * sum_ij C_ij^2 (mu1_j - mu2_i)^2
+//
+// A (k1 by d): source descriptor coefficients, A = Phi1^T M1 F1.
+// B (k2 by d): target descriptor coefficients, B = Phi2^T M2 F2.
+// mu1 (k1), mu2 (k2): source and target eigenvalues. C (k2 by k1) carries source
+// coefficients to target coefficients: C A ~ B. lambda = 0 gives the plain least-squares
+// layer (FMNet's "old" layer, C = B A^+).
+//
+// Row i of C solves the k1 by k1 system (A A^T + lambda diag_j((mu1_j - mu2_i)^2)) c_i = A b_i
+// (b_i = row i of B); each system is factorized once (LDL^T) and kept for the backward pass.
+#pragma once
+
+#include <Eigen/Cholesky>
+#include <Eigen/Core>
+#include <stdexcept>
+#include <vector>
+
+namespace gfm {
+
+template <typename Scalar>
+struct RegularizedFmap {
+  using Mat = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>;
+  using Vec = Eigen::Matrix<Scalar, Eigen::Dynamic, 1>;
+
+  Scalar lambda = Scalar(1e-3);
+
+  // Cache of the last forward call (what backward needs).
+  Mat A, B, C;
+  std::vector<Eigen::LDLT<Mat>> systems;  // one factorization per row of C
+  int ridged_rows = 0;                    // rows whose system needed the ridge fallback
+
+  // C = argmin of the objective above.
+  const Mat& forward(const Mat& A_in, const Mat& B_in, const Vec& mu1, const Vec& mu2) {
+    if (A_in.cols() != B_in.cols()) throw std::invalid_argument("RegularizedFmap: A and B need the same number of columns");
+    if (mu1.size() != A_in.rows() || mu2.size() != B_in.rows())
+      throw std::invalid_argument("RegularizedFmap: eigenvalue counts must match the rows of A and B");
+    A = A_in;
+    B = B_in;
+    const Eigen::Index k1 = A.rows(), k2 = B.rows();
+    const Mat G = A * A.transpose();
+    const Mat AB = A * B.transpose();  // column i = A b_i
+    // Ridge fallback for singular systems, relative to the scale of A A^T.
+    const Scalar ridge = std::max(G.trace() / Scalar(k1), Scalar(1)) * Scalar(1e-9);
+    C.resize(k2, k1);
+    systems.assign(static_cast<size_t>(k2), Eigen::LDLT<Mat>());
+    ridged_rows = 0;
+    for (Eigen::Index i = 0; i < k2; ++i) {
+      Mat Mi = G;
+      for (Eigen::Index j = 0; j < k1; ++j) Mi(j, j) += lambda * (mu1(j) - mu2(i)) * (mu1(j) - mu2(i));
+      auto& ldlt = systems[static_cast<size_t>(i)];
+      ldlt.compute(Mi);
+      if (ldlt.info() != Eigen::Success || !ldlt.isPositive() ||
+          ldlt.vectorD().minCoeff() <= ldlt.vectorD().maxCoeff() * Scalar(1e-12)) {
+        Mi.diagonal().array() += ridge;
+        ldlt.compute(Mi);
+        ++ridged_rows;
+      }
+      C.row(i) = ldlt.solve(AB.col(i)).transpose();
+    }
+    return C;
+  }
+
+  // Given dC = dL/dC (k2 by k1), accumulates dA += dL/dA and dB += dL/dB.
+  void backward(const Mat& dC, Mat& dA, Mat& dB) const {
+    const Eigen::Index k1 = A.rows(), k2 = B.rows();
+    if (dC.rows() != k2 || dC.cols() != k1) throw std::invalid_argument("RegularizedFmap::backward: dC has the wrong shape");
+    if (dA.size() == 0) dA = Mat::Zero(A.rows(), A.cols());
+    if (dB.size() == 0) dB = Mat::Zero(B.rows(), B.cols());
+    Mat U(k1, k2);  // column i = u_i = M_i^-1 g_i
+    for (Eigen::Index i = 0; i < k2; ++i) U.col(i) = systems[static_cast<size_t>(i)].solve(dC.row(i).transpose());
+    // dA += sum_i u_i b_i^T - (u_i c_i^T + c_i u_i^T) A;  dB row i += (A^T u_i)^T
+    const Mat S = U * C;  // sum_i u_i c_i^T  (k1 by k1)
+    dA += U * B - (S + S.transpose()) * A;
+    dB += U.transpose() * A;
+  }
+};
+
+}  // namespace gfm

@@ -1,0 +1,45 @@
+// The automatic (learning-free) matching pipeline:
+//   WKS/HKS descriptors -> regularized functional map -> ZoomOut -> point map.
+#pragma once
+
+#include <Eigen/Core>
+#include <functional>
+#include <string>
+
+#include "gfm/shape.h"
+#include "gfm/zoomout.h"
+
+namespace gfm {
+
+struct MatchOptions {
+  int k = 30;                       // size of the descriptor functional map
+  std::string descriptors = "wks";  // "wks", "hks" or "wks+hks"
+  int num_descriptors = 100;        // descriptors of each kind
+  int descriptor_eigs = 0;          // eigenpairs used by the descriptors (0 = all stored)
+  double lambda = 1e-3;             // Laplacian-commutativity weight of the regularized solve
+  bool zoomout = true;
+  ZoomOutSchedule schedule;         // default 30:100:1
+};
+
+struct MatchResult {
+  Eigen::VectorXi T12;       // for each source vertex, its target vertex (0-based)
+  Eigen::MatrixXd C21_init;  // k by k descriptor map, target coefficients -> source coefficients
+  Eigen::MatrixXd C21;       // final map (k1 by k1 after ZoomOut, else C21_init)
+  double seconds_descriptors = 0, seconds_fmap = 0, seconds_zoomout = 0;
+};
+
+using ProgressFn = std::function<void(const std::string& stage, int done, int total)>;
+
+// Matches source S1 to target S2. The functional maps are C21 (pull-back by T12:
+// functions on the target to functions on the source), the direction whose induced point
+// map is T12 (see pointmap.h).
+MatchResult match_shapes(const Shape& source, const Shape& target, const MatchOptions& options,
+                         const ProgressFn& progress = nullptr);
+
+// Descriptors of a shape as the pipeline computes them (#V by d, columns of unit M-norm).
+Eigen::MatrixXd pipeline_descriptors(const Shape& shape, const MatchOptions& options);
+
+// Throws InputError when the options are inconsistent with each other or with the shapes' bases.
+void validate_match_options(const MatchOptions& options, int basis_size);
+
+}  // namespace gfm

@@ -1,0 +1,92 @@
+#include "gfm/pointmap.h"
+
+#include <Eigen/QR>
+#include <algorithm>
+#include <limits>
+#include <stdexcept>
+#include <string>
+
+namespace gfm {
+
+Eigen::VectorXi nearest_neighbors(const Eigen::MatrixXd& points, const Eigen::MatrixXd& queries,
+                                  Eigen::VectorXd* sq_dist) {
+  if (points.cols() != queries.cols())
+    throw std::invalid_argument("nearest_neighbors: points have " + std::to_string(points.cols()) +
+                                " columns, queries " + std::to_string(queries.cols()));
+  if (points.rows() == 0) throw std::invalid_argument("nearest_neighbors: no points");
+  const Eigen::Index n = points.rows(), m = queries.rows();
+  const Eigen::VectorXd pn = points.rowwise().squaredNorm();
+  const Eigen::VectorXd qn = queries.rowwise().squaredNorm();
+  Eigen::VectorXi idx(m);
+  Eigen::VectorXd best(m);
+  constexpr Eigen::Index kBlock = 128;  // queries per block: the n by kBlock block of scores stays in cache
+  const Eigen::Index nblocks = (m + kBlock - 1) / kBlock;
+#pragma omp parallel for schedule(dynamic)
+  for (Eigen::Index b = 0; b < nblocks; ++b) {
+    const Eigen::Index q0 = b * kBlock, nq = std::min(kBlock, m - q0);
+    // S(j, q) = |p_j|^2 - 2 p_j . x_q  (the squared distance minus |x_q|^2)
+    Eigen::MatrixXd S(n, nq);
+    S.noalias() = points * queries.middleRows(q0, nq).transpose();
+    for (Eigen::Index q = 0; q < nq; ++q) {
+      const double* s = S.col(q).data();
+      double bv = std::numeric_limits<double>::infinity();
+      Eigen::Index bj = 0;
+      for (Eigen::Index j = 0; j < n; ++j) {
+        const double v = pn(j) - 2.0 * s[j];
+        if (v < bv) {
+          bv = v;
+          bj = j;
+        }
+      }
+      idx(q0 + q) = static_cast<int>(bj);
+      best(q0 + q) = std::max(0.0, bv + qn(q0 + q));
+    }
+  }
+  if (sq_dist) *sq_dist = best;
+  return idx;
+}
+
+Eigen::VectorXi pointmap_from_fmap(const Eigen::MatrixXd& C_ab, const Eigen::MatrixXd& Phi_a,
+                                   const Eigen::MatrixXd& Phi_b) {
+  const Eigen::Index kb = C_ab.rows(), ka = C_ab.cols();
+  if (Phi_a.cols() < ka || Phi_b.cols() < kb)
+    throw std::invalid_argument("pointmap_from_fmap: the bases have fewer columns than the functional map");
+  const Eigen::MatrixXd emb_a = Phi_a.leftCols(ka) * C_ab.transpose();  // #V_a by kb
+  return nearest_neighbors(emb_a, Phi_b.leftCols(kb));
+}
+
+Eigen::MatrixXd fmap_from_pointmap(const Eigen::VectorXi& T_ba, const Eigen::MatrixXd& Phi_a,
+                                   const Eigen::MatrixXd& Phi_b, const Eigen::VectorXd& mass_b, int ka, int kb) {
+  if (T_ba.size() != Phi_b.rows() || mass_b.size() != Phi_b.rows())
+    throw std::invalid_argument("fmap_from_pointmap: the point map needs one entry per vertex of b");
+  if (Phi_a.cols() < ka || Phi_b.cols() < kb) throw std::invalid_argument("fmap_from_pointmap: k exceeds the basis size");
+  Eigen::MatrixXd pulled(Phi_b.rows(), ka);  // Pi_ba Phi_a[:, :ka]
+  for (Eigen::Index y = 0; y < Phi_b.rows(); ++y) {
+    const int x = T_ba(y);
+    if (x < 0 || x >= Phi_a.rows()) throw std::invalid_argument("fmap_from_pointmap: point map index out of range");
+    pulled.row(y) = Phi_a.row(x).head(ka);
+  }
+  // Materialize M_b Phi_b first: a diagonal factor inside a matrix product is otherwise
+  // re-evaluated while packing, which is several times slower than the product itself.
+  const Eigen::MatrixXd MPhi_b = mass_b.asDiagonal() * Phi_b.leftCols(kb);
+  return MPhi_b.transpose() * pulled;
+}
+
+Eigen::MatrixXd fmap_from_correspondences(const Eigen::VectorXi& idx_a, const Eigen::VectorXi& idx_b,
+                                          const Eigen::MatrixXd& Phi_a, const Eigen::MatrixXd& Phi_b, int ka, int kb) {
+  if (idx_a.size() != idx_b.size() || idx_a.size() == 0)
+    throw std::invalid_argument("fmap_from_correspondences: index lists must be non-empty and of equal length");
+  const Eigen::Index L = idx_a.size();
+  Eigen::MatrixXd Pa(L, ka), Pb(L, kb);
+  for (Eigen::Index l = 0; l < L; ++l) {
+    if (idx_a(l) < 0 || idx_a(l) >= Phi_a.rows() || idx_b(l) < 0 || idx_b(l) >= Phi_b.rows())
+      throw std::invalid_argument("fmap_from_correspondences: index out of range");
+    Pa.row(l) = Phi_a.row(idx_a(l)).head(ka);
+    Pb.row(l) = Phi_b.row(idx_b(l)).head(kb);
+  }
+  // Pb C^T = Pa in the least-squares sense.
+  const Eigen::MatrixXd Ct = Pb.colPivHouseholderQr().solve(Pa);
+  return Ct.transpose();
+}
+
+}  // namespace gfm
