@@ -95,6 +95,35 @@ void check_off_header(const std::string& path, const std::string& bytes) {
                      std::to_string(bytes.size()) + " bytes can hold (truncated file?)");
 }
 
+// Text formats: a NaN or Inf coordinate makes OpenMesh's parsers lose their place (the
+// error then surfaces as a misleading bad face index), so look for one first.
+void check_nonfinite_tokens(const std::string& path, const std::string& bytes, const std::string& ext) {
+  if (ext == ".ply" && bytes.find("format ascii") == std::string::npos) return;
+  if (ext == ".stl" && bytes.compare(0, 5, "solid") != 0) return;
+  std::istringstream in(bytes);
+  std::string line;
+  int lineno = 0;
+  bool body = (ext != ".ply");
+  while (std::getline(in, line)) {
+    ++lineno;
+    if (!body) {
+      body = line.rfind("end_header", 0) == 0;
+      continue;
+    }
+    if (ext == ".obj" && line.rfind("v ", 0) != 0) continue;
+    std::istringstream ls(line);
+    std::string tok;
+    while (ls >> tok) {
+      if (tok[0] == '#') break;
+      std::string t = tok;
+      if (t[0] == '+' || t[0] == '-') t = t.substr(1);
+      for (auto& ch : t) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
+      if (t == "nan" || t == "inf" || t == "infinity" || t.rfind("nan(", 0) == 0)
+        throw InputError(path + ":" + std::to_string(lineno) + ": non-finite coordinate '" + tok + "' (NaN or Inf)");
+    }
+  }
+}
+
 }  // namespace
 
 Mesh read_mesh(const std::string& path, const MeshCheckPolicy& policy, MeshReport* report_out) {
@@ -105,6 +134,7 @@ Mesh read_mesh(const std::string& path, const MeshCheckPolicy& policy, MeshRepor
   const std::string bytes = read_file_bytes(path);
   if (bytes.find_first_not_of(" \t\r\n") == std::string::npos) throw InputError(path + ": empty file");
   if (ext == ".off") check_off_header(path, bytes);
+  check_nonfinite_tokens(path, bytes, ext);
 
   PolyMesh om;
   SoupImporter importer(om);

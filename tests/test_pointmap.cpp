@@ -1,0 +1,99 @@
+#include "gfm/pointmap.h"
+
+#include <gtest/gtest.h>
+
+#include "gfm/error.h"
+#include "gfm/shape.h"
+#include "gfm/zoomout.h"
+#include "test_util.h"
+
+using namespace gfm;
+
+namespace {
+
+// Shape a and shape b = a with its vertices renumbered: b's vertex y is a's vertex perm(y).
+struct PermutedPair {
+  Shape a, b;
+  Eigen::VectorXi perm;  // the true T_ba
+};
+
+PermutedPair permuted_pair(int levels, int k) {
+  PermutedPair p;
+  const Mesh m = test::bumpy_sphere(levels);
+  p.perm = test::random_permutation(m.num_vertices(), 11);
+  p.a = make_shape(m, ShapeOptions{k});
+  p.b = make_shape(permute_vertices(m, p.perm), ShapeOptions{k});
+  return p;
+}
+
+double accuracy(const Eigen::VectorXi& T, const Eigen::VectorXi& truth) {
+  return (T.array() == truth.array()).cast<double>().mean();
+}
+
+}  // namespace
+
+TEST(PointMap, FmapOfTrueMapIsSignedIdentityAndBack) {
+  const PermutedPair p = permuted_pair(3, 30);
+  const Eigen::MatrixXd C = fmap_from_pointmap(p.perm, p.a.basis.evecs, p.b.basis.evecs, p.b.mass, 30, 30);
+  // No repeated eigenvalues: C is diagonal with entries +-1.
+  EXPECT_LT((C.cwiseAbs() - Eigen::MatrixXd::Identity(30, 30)).cwiseAbs().maxCoeff(), 1e-6);
+  EXPECT_EQ(pointmap_from_fmap(C, p.a.basis.evecs, p.b.basis.evecs), p.perm);
+  // Least squares over all correspondences gives the same map.
+  Eigen::VectorXi ids(p.perm.size());
+  for (int i = 0; i < ids.size(); ++i) ids(i) = i;
+  const Eigen::MatrixXd C2 = fmap_from_correspondences(p.perm, ids, p.a.basis.evecs, p.b.basis.evecs, 30, 30);
+  EXPECT_LT((C2 - C).cwiseAbs().maxCoeff(), 1e-6);
+  // ... and over a subset, too (the true map is exact on any subset of enough rows).
+  const Eigen::VectorXi sub_a = p.perm.head(200), sub_b = ids.head(200);
+  const Eigen::MatrixXd C3 = fmap_from_correspondences(sub_a, sub_b, p.a.basis.evecs, p.b.basis.evecs, 30, 30);
+  EXPECT_LT((C3 - C).cwiseAbs().maxCoeff(), 1e-6);
+}
+
+TEST(PointMap, RectangularMapsHaveTheRightShape) {
+  const PermutedPair p = permuted_pair(2, 20);
+  const Eigen::MatrixXd C = fmap_from_pointmap(p.perm, p.a.basis.evecs, p.b.basis.evecs, p.b.mass, 12, 8);
+  EXPECT_EQ(C.rows(), 8);
+  EXPECT_EQ(C.cols(), 12);
+  EXPECT_EQ(pointmap_from_fmap(C, p.a.basis.evecs, p.b.basis.evecs).size(), p.b.num_vertices());
+}
+
+TEST(PointMap, RejectsBadInput) {
+  const PermutedPair p = permuted_pair(1, 10);
+  Eigen::VectorXi bad = p.perm;
+  bad(0) = 100000;
+  EXPECT_THROW(fmap_from_pointmap(bad, p.a.basis.evecs, p.b.basis.evecs, p.b.mass, 5, 5), std::invalid_argument);
+  EXPECT_THROW(fmap_from_pointmap(p.perm, p.a.basis.evecs, p.b.basis.evecs, p.b.mass, 50, 5), std::invalid_argument);
+  EXPECT_THROW(pointmap_from_fmap(Eigen::MatrixXd::Identity(40, 40), p.a.basis.evecs, p.b.basis.evecs),
+               std::invalid_argument);
+}
+
+TEST(ZoomOut, ParsesSchedules) {
+  const ZoomOutSchedule s = parse_zoomout_schedule("20:80:5");
+  EXPECT_EQ(s.k0, 20);
+  EXPECT_EQ(s.k1, 80);
+  EXPECT_EQ(s.step, 5);
+  EXPECT_EQ(s.iterations(), 12);
+  EXPECT_EQ(parse_zoomout_schedule("30:100").step, 1);
+  EXPECT_EQ(parse_zoomout_schedule("30:100").iterations(), 70);
+  EXPECT_EQ(parse_zoomout_schedule("30:31:7").iterations(), 1);
+  for (const char* bad : {"", "30", "a:b", "30:20", "0:10", "10:20:0", "1:2:3:4", "10:2x"})
+    EXPECT_THROW(parse_zoomout_schedule(bad), InputError) << bad;
+}
+
+TEST(ZoomOut, RecoversThePermutationFromACoarseNoisyMap) {
+  const PermutedPair p = permuted_pair(3, 60);
+  // The true map at k = 8, perturbed: the point map it induces is poor.
+  Eigen::MatrixXd C0 = fmap_from_pointmap(p.perm, p.a.basis.evecs, p.b.basis.evecs, p.b.mass, 8, 8);
+  std::mt19937 rng(2);
+  std::normal_distribution<double> g(0.0, 0.15);
+  C0 += Eigen::MatrixXd::NullaryExpr(8, 8, [&] { return g(rng); });
+  const double before = accuracy(pointmap_from_fmap(C0, p.a.basis.evecs, p.b.basis.evecs), p.perm);
+  int calls = 0;
+  const ZoomOutResult r =
+      zoomout(C0, p.a.basis.evecs, p.b.basis.evecs, p.b.mass, parse_zoomout_schedule("8:60:1"), [&](int, int) { ++calls; });
+  EXPECT_EQ(r.C.rows(), 60);
+  EXPECT_EQ(calls, 53);
+  const double after = accuracy(r.T, p.perm);
+  EXPECT_LT(before, 0.5);
+  EXPECT_GT(after, 0.99) << "before " << before;
+}

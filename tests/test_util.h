@@ -1,0 +1,76 @@
+// Helpers shared by the tests: temporary folders, small files, the optional dataset path.
+#pragma once
+
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <algorithm>
+#include <cmath>
+#include <random>
+#include <string>
+
+namespace gfm::test {
+
+// A fresh folder under the system temp dir, removed at destruction.
+struct TempDir {
+  std::filesystem::path path;
+  TempDir() {
+    std::random_device rd;
+    path = std::filesystem::temp_directory_path() / ("gfm-test-" + std::to_string(rd()) + std::to_string(rd()));
+    std::filesystem::create_directories(path);
+  }
+  ~TempDir() {
+    std::error_code ec;
+    std::filesystem::remove_all(path, ec);
+  }
+  std::string file(const std::string& name) const { return (path / name).string(); }
+  std::string write(const std::string& name, const std::string& contents) const {
+    std::ofstream(file(name), std::ios::binary) << contents;
+    return file(name);
+  }
+};
+
+// FAUST_r root: $GFM_FAUST_R, else ../shared/data/FAUST_r beside the repository; "" if absent.
+inline std::string faust_r_root() {
+  std::string root;
+  if (const char* e = std::getenv("GFM_FAUST_R"); e && *e) root = e;
+  else root = std::string(GFM_SHARED_DATA) + "/FAUST_r";
+  return std::filesystem::exists(root + "/off") ? root : std::string();
+}
+
+#define GFM_REQUIRE_FAUST_R(root)                                                        \
+  const std::string root = ::gfm::test::faust_r_root();                                  \
+  if (root.empty()) GTEST_SKIP() << "FAUST_r not found (set GFM_FAUST_R to its folder)"
+
+}  // namespace gfm::test
+
+#include "gfm/primitives.h"
+
+namespace gfm::test {
+
+// An icosphere pushed in and out by a smooth function with no symmetry, so that the
+// Laplacian spectrum has no repeated eigenvalues and intrinsic matching has one answer.
+inline Mesh bumpy_sphere(int levels) {
+  Mesh m = icosphere(levels);
+  for (int i = 0; i < m.num_vertices(); ++i) {
+    const Eigen::Vector3d p = m.V.row(i);
+    const double r = 1.0 + 0.25 * std::sin(2.0 * p.x() + 0.5) * std::cos(1.5 * p.y()) + 0.2 * p.z() * p.z() * p.x() +
+                     0.15 * std::exp(-4.0 * (p - Eigen::Vector3d(0.3, 0.8, 0.5)).squaredNorm());
+    m.V.row(i) = (p * r).transpose();
+    m.V(i, 0) *= 1.4;  // elongate: break near-degeneracies further
+  }
+  return m;
+}
+
+// A random permutation of 0..n-1 from a fixed seed.
+inline Eigen::VectorXi random_permutation(int n, unsigned seed) {
+  Eigen::VectorXi p(n);
+  for (int i = 0; i < n; ++i) p(i) = i;
+  std::mt19937 rng(seed);
+  std::shuffle(p.data(), p.data() + n, rng);
+  return p;
+}
+
+}  // namespace gfm::test
