@@ -12,6 +12,7 @@ option(GFM_WERROR "Treat warnings as errors" OFF)
 option(GFM_SANITIZE "Build with address and undefined-behaviour sanitizers" OFF)
 option(GFM_NATIVE "Optimize for the building machine (-march=native)" ON)
 option(GFM_BUILD_TESTS "Build the test suite" ON)
+option(GFM_BUILD_BENCH "Build the benchmarks (bench/)" OFF)
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(spectra REQUIRED)
@@ -36,7 +37,7 @@ if(GFM_SANITIZE)
   target_link_options(gfm_flags INTERFACE -fsanitize=address,undefined)
 endif()
 
-set(GFM_APPS gfm-match)
+set(GFM_APPS gfm-match gfm-eval gfm-synth)
 file(GLOB GFM_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/*.cpp)
 add_library(gfm STATIC ${GFM_SOURCES})
 target_include_directories(gfm PUBLIC ${PROJECT_SOURCE_DIR}/include)
@@ -46,7 +47,7 @@ target_link_libraries(gfm
   PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX gfm_flags
   PRIVATE Spectra::Spectra CGAL::CGAL OpenMeshCore nlohmann_json::nlohmann_json)
 # CGAL and OpenMesh headers are noisy under -Wshadow/-Wpedantic; they are system headers here.
-target_compile_definitions(gfm PRIVATE CGAL_DISABLE_ROUNDING_MATH_CHECK=ON _USE_MATH_DEFINES)
+target_compile_definitions(gfm PRIVATE CGAL_DISABLE_ROUNDING_MATH_CHECK=ON _USE_MATH_DEFINES CGAL_EIGEN3_ENABLED)
 
 foreach(app ${GFM_APPS})
   string(REPLACE "-" "_" src ${app})
@@ -57,4 +58,8 @@ endforeach()
 if(GFM_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
+endif()
+
+if(GFM_BUILD_BENCH)
+  add_subdirectory(bench)
 endif()

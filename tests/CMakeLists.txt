@@ -7,5 +7,8 @@ target_link_libraries(gfm_tests PRIVATE gfm GTest::gtest_main)
 target_compile_definitions(gfm_tests PRIVATE
   GFM_SHARED_DATA="${PROJECT_SOURCE_DIR}/../shared/data"
   GFM_APP_DIR="$<TARGET_FILE_DIR:gfm-match>")
-gtest_discover_tests(gfm_tests PROPERTIES LABELS fast DISCOVERY_TIMEOUT 60)
-add_dependencies(gfm_tests gfm-match)
+# Tests named Slow* (long runs, real datasets) get the label "slow"; the rest "fast" (the default suite).
+gtest_discover_tests(gfm_tests TEST_FILTER "-Slow*" PROPERTIES LABELS fast DISCOVERY_TIMEOUT 60)
+gtest_discover_tests(gfm_tests TEST_FILTER "Slow*" PROPERTIES LABELS slow DISCOVERY_TIMEOUT 60)
+# The app tests run the executables: build them before the tests.
+add_dependencies(gfm_tests gfm-match gfm-eval gfm-synth)
