@@ -49,6 +49,10 @@ target_link_libraries(gfm
 # CGAL and OpenMesh headers are noisy under -Wshadow/-Wpedantic; they are system headers here.
 target_compile_definitions(gfm PRIVATE CGAL_DISABLE_ROUNDING_MATH_CHECK=ON _USE_MATH_DEFINES CGAL_EIGEN3_ENABLED)
 
+# GCC 12 reports a false -Wmaybe-uninitialized inside std::vector code that OpenMesh's
+# importer instantiates; it is silenced for that file only.
+set_source_files_properties(src/mesh.cpp PROPERTIES COMPILE_OPTIONS -Wno-maybe-uninitialized)
+
 foreach(app ${GFM_APPS})
   string(REPLACE "-" "_" src ${app})
   add_executable(${app} apps/${src}.cpp)

@@ -35,7 +35,7 @@ TEST(Pipeline, MatchesAPermutedDeformedCopy) {
     t.V(i, 0) = std::cos(a) * x - std::sin(a) * z + 3.0;
     t.V(i, 2) = std::sin(a) * x + std::cos(a) * z;
   }
-  const Shape s1 = make_shape(m, ShapeOptions{60}), s2 = make_shape(t, ShapeOptions{60});
+  const Shape s1 = make_shape(m, test::with_k(60)), s2 = make_shape(t, test::with_k(60));
   Eigen::VectorXi truth(m.num_vertices());  // T12: source vertex x -> target vertex
   for (int y = 0; y < perm.size(); ++y) truth(perm(y)) = y;
   MatchOptions o;
@@ -53,7 +53,7 @@ TEST(Pipeline, MatchesAPermutedDeformedCopy) {
 }
 
 TEST(Pipeline, RejectsInconsistentOptions) {
-  const Shape s = make_shape(test::bumpy_sphere(2), ShapeOptions{40});
+  const Shape s = make_shape(test::bumpy_sphere(2), test::with_k(40));
   MatchOptions o;
   o.schedule = parse_zoomout_schedule("30:100:1");
   EXPECT_THROW(match_shapes(s, s, o), InputError);  // k1 above the stored 40

@@ -21,8 +21,8 @@ PermutedPair permuted_pair(int levels, int k) {
   PermutedPair p;
   const Mesh m = test::bumpy_sphere(levels);
   p.perm = test::random_permutation(m.num_vertices(), 11);
-  p.a = make_shape(m, ShapeOptions{k});
-  p.b = make_shape(permute_vertices(m, p.perm), ShapeOptions{k});
+  p.a = make_shape(m, test::with_k(k));
+  p.b = make_shape(permute_vertices(m, p.perm), test::with_k(k));
   return p;
 }
 

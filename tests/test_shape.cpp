@@ -17,7 +17,7 @@ using gfm::test::TempDir;
 TEST(Shape, NormalizesAndDecomposes) {
   Mesh m = test::bumpy_sphere(2);
   m.V *= 3.0;
-  const Shape s = make_shape(m, ShapeOptions{20});
+  const Shape s = make_shape(m, test::with_k(20));
   EXPECT_NEAR(s.mass.sum(), 1.0, 1e-12);
   EXPECT_NEAR(s.original_area * s.scale * s.scale, 1.0, 1e-12);
   EXPECT_EQ(s.basis.size(), 20);
@@ -72,14 +72,14 @@ TEST(Shape, CorruptCacheFileIsRecomputed) {
 }
 
 TEST(Shape, TooManyEigenpairsIsAnInputError) {
-  EXPECT_THROW(make_shape(icosphere(0), ShapeOptions{20}), InputError);
+  EXPECT_THROW(make_shape(icosphere(0), test::with_k(20)), InputError);
 }
 
 TEST(Shape, LoadShapeFromFile) {
   TempDir dir;
   const std::string p = dir.file("blob.ply");
   write_mesh(p, test::bumpy_sphere(2));
-  const Shape s = load_shape(p, ShapeOptions{10});
+  const Shape s = load_shape(p, test::with_k(10));
   EXPECT_EQ(s.name, "blob");
   EXPECT_EQ(s.path, p);
 }
@@ -88,7 +88,7 @@ TEST(Descriptors, HksAndWksConstantOnSphere) {
   // With whole eigenspaces of the sphere, sum_j phi_j(x)^2 over an eigenspace is constant
   // (addition theorem), so both signatures are constant up to discretization.
   const Mesh m = icosphere(4);
-  const Shape s = make_shape(m, ShapeOptions{16});  // 1 + 3 + 5 + 7
+  const Shape s = make_shape(m, test::with_k(16));  // 1 + 3 + 5 + 7
   for (const Eigen::MatrixXd& F : {heat_kernel_signature(s.basis, 8), wave_kernel_signature(s.basis, 8)}) {
     for (int c = 0; c < F.cols(); ++c) {
       const double mean = F.col(c).mean();
@@ -104,7 +104,7 @@ TEST(Descriptors, InvariantUnderRigidMotionAndScale) {
   Mesh moved = m;
   Eigen::Matrix3d R = Eigen::AngleAxisd(0.7, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
   moved.V = (m.V * R.transpose() * 2.5).rowwise() + Eigen::RowVector3d(4, -1, 2);
-  const Shape a = make_shape(m, ShapeOptions{30}), b = make_shape(moved, ShapeOptions{30});
+  const Shape a = make_shape(m, test::with_k(30)), b = make_shape(moved, test::with_k(30));
   const Eigen::MatrixXd wa = wave_kernel_signature(a.basis, 20), wb = wave_kernel_signature(b.basis, 20);
   const Eigen::MatrixXd ha = heat_kernel_signature(a.basis, 20), hb = heat_kernel_signature(b.basis, 20);
   EXPECT_LT((wa - wb).cwiseAbs().maxCoeff() / wa.cwiseAbs().maxCoeff(), 1e-6);
@@ -112,7 +112,7 @@ TEST(Descriptors, InvariantUnderRigidMotionAndScale) {
 }
 
 TEST(Descriptors, NormalizedColumnsHaveUnitMassNorm) {
-  const Shape s = make_shape(test::bumpy_sphere(2), ShapeOptions{20});
+  const Shape s = make_shape(test::bumpy_sphere(2), test::with_k(20));
   Eigen::MatrixXd F = wave_kernel_signature(s.basis, 10);
   normalize_descriptor_columns(F, s.mass);
   for (int c = 0; c < F.cols(); ++c) EXPECT_NEAR(F.col(c).cwiseProduct(s.mass).dot(F.col(c)), 1.0, 1e-12);

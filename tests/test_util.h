@@ -74,3 +74,14 @@ inline Eigen::VectorXi random_permutation(int n, unsigned seed) {
 }
 
 }  // namespace gfm::test
+
+#include "gfm/shape.h"
+
+namespace gfm::test {
+// Default shape options with k eigenpairs.
+inline ShapeOptions with_k(int k) {
+  ShapeOptions o;
+  o.k = k;
+  return o;
+}
+}  // namespace gfm::test
