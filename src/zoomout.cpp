@@ -1,7 +1,10 @@
 #include "gfm/zoomout.h"
 
+#include <omp.h>
+
 #include <sstream>
 #include <stdexcept>
+#include <vector>
 
 #include "gfm/error.h"
 #include "gfm/pointmap.h"
@@ -37,6 +40,41 @@ ZoomOutSchedule parse_zoomout_schedule(const std::string& text) {
   return s;
 }
 
+namespace {
+
+// out = A * B with the rows of A split over the threads (A tall and thin, B small).
+void parallel_rows_product(const Eigen::Ref<const Eigen::MatrixXd>& A, const Eigen::MatrixXd& B, Eigen::MatrixXd& out) {
+  out.resize(A.rows(), B.cols());
+#pragma omp parallel
+  {
+    const Eigen::Index nt = omp_get_num_threads(), t = omp_get_thread_num();
+    const Eigen::Index r0 = A.rows() * t / nt, r1 = A.rows() * (t + 1) / nt;
+    out.middleRows(r0, r1 - r0).noalias() = A.middleRows(r0, r1 - r0) * B;
+  }
+}
+
+// C_ab (k by k) = (M_b Phi_b)[:, :k]^T Phi_a[T_ba, :k], with MPhi_bT = (M_b Phi_b)^T
+// precomputed (k1 by #V_b) and the sum over the vertices of b split over the threads.
+Eigen::MatrixXd fmap_from_pointmap_k(const Eigen::VectorXi& T_ba, const Eigen::MatrixXd& Phi_a,
+                                     const Eigen::MatrixXd& MPhi_bT, int k) {
+  const Eigen::Index nb = MPhi_bT.cols();
+  std::vector<Eigen::MatrixXd> partial(static_cast<size_t>(omp_get_max_threads()));
+#pragma omp parallel
+  {
+    const Eigen::Index nt = omp_get_num_threads(), t = omp_get_thread_num();
+    const Eigen::Index y0 = nb * t / nt, y1 = nb * (t + 1) / nt;
+    Eigen::MatrixXd G(y1 - y0, k);  // Pi_ba Phi_a[:, :k], rows y0..y1
+    for (Eigen::Index y = y0; y < y1; ++y) G.row(y - y0) = Phi_a.row(T_ba(y)).head(k);
+    partial[static_cast<size_t>(t)].noalias() = MPhi_bT.block(0, y0, k, y1 - y0) * G;
+  }
+  Eigen::MatrixXd C = Eigen::MatrixXd::Zero(k, k);
+  for (const auto& p : partial)
+    if (p.size() != 0) C += p;
+  return C;
+}
+
+}  // namespace
+
 ZoomOutResult zoomout(const Eigen::MatrixXd& C_ab, const Eigen::MatrixXd& Phi_a, const Eigen::MatrixXd& Phi_b,
                       const Eigen::VectorXd& mass_b, const ZoomOutSchedule& schedule,
                       const std::function<void(int, int)>& progress) {
@@ -46,17 +84,27 @@ ZoomOutResult zoomout(const Eigen::MatrixXd& C_ab, const Eigen::MatrixXd& Phi_a,
   if (Phi_a.cols() < k1 || Phi_b.cols() < k1)
     throw std::invalid_argument("zoomout: k1 = " + std::to_string(k1) + " exceeds the basis size (" +
                                 std::to_string(std::min(Phi_a.cols(), Phi_b.cols())) + ")");
+  if (mass_b.size() != Phi_b.rows()) throw std::invalid_argument("zoomout: mass_b needs one entry per vertex of b");
+  // The same steps as pointmap_from_fmap / fmap_from_pointmap, with the loop-invariant
+  // (M_b Phi_b)^T computed once and the products split over the threads.
+  const Eigen::MatrixXd MPhi_bT = (mass_b.asDiagonal() * Phi_b.leftCols(k1)).transpose();
+  Eigen::MatrixXd emb_a;
+  auto induced_map = [&](const Eigen::MatrixXd& C) {
+    const Eigen::Index k = C.rows();
+    parallel_rows_product(Phi_a.leftCols(k), C.transpose(), emb_a);
+    return nearest_neighbors(emb_a, Phi_b.leftCols(k));
+  };
   ZoomOutResult r;
   r.C = C_ab.topLeftCorner(k0, k0);
   int k = k0;
   const int total = schedule.iterations();
   for (int it = 0; k < k1; ++it) {
     if (progress) progress(it, total);
-    r.T = pointmap_from_fmap(r.C, Phi_a, Phi_b);
+    r.T = induced_map(r.C);
     k = std::min(k + schedule.step, k1);
-    r.C = fmap_from_pointmap(r.T, Phi_a, Phi_b, mass_b, k, k);
+    r.C = fmap_from_pointmap_k(r.T, Phi_a, MPhi_bT, k);
   }
-  r.T = pointmap_from_fmap(r.C, Phi_a, Phi_b);
+  r.T = induced_map(r.C);
   if (progress) progress(total, total);
   return r;
 }

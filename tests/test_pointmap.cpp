@@ -97,3 +97,21 @@ TEST(ZoomOut, RecoversThePermutationFromACoarseNoisyMap) {
   EXPECT_LT(before, 0.5);
   EXPECT_GT(after, 0.99) << "before " << before;
 }
+
+TEST(ZoomOut, EqualsTheReferenceComposition) {
+  // zoomout() computes its products in its own way; it must give the same maps as the
+  // plain alternation of pointmap_from_fmap and fmap_from_pointmap.
+  const PermutedPair p = permuted_pair(2, 30);
+  Eigen::MatrixXd C = fmap_from_pointmap(p.perm, p.a.basis.evecs, p.b.basis.evecs, p.b.mass, 6, 6);
+  C += 0.2 * Eigen::MatrixXd::Ones(6, 6);
+  const ZoomOutResult r = zoomout(C, p.a.basis.evecs, p.b.basis.evecs, p.b.mass, parse_zoomout_schedule("6:30:3"));
+  Eigen::VectorXi T;
+  for (int k = 6;;) {
+    T = pointmap_from_fmap(C, p.a.basis.evecs, p.b.basis.evecs);
+    if (k == 30) break;
+    k = std::min(k + 3, 30);
+    C = fmap_from_pointmap(T, p.a.basis.evecs, p.b.basis.evecs, p.b.mass, k, k);
+  }
+  EXPECT_EQ(r.T, T);
+  EXPECT_LT((r.C - C).cwiseAbs().maxCoeff(), 1e-10);
+}
