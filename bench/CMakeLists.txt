@@ -1,0 +1,21 @@
+# Benchmarks (built only with -DGFM_BUILD_BENCH=ON).
+add_executable(bench_nn bench_nn.cpp)
+target_link_libraries(bench_nn PRIVATE gfm)
+
+# Optional comparison against FLANN's exact single kd-tree (header-only use; needs lz4 headers).
+find_path(GFM_FLANN_INCLUDE flann/flann.hpp)
+find_path(GFM_LZ4_INCLUDE lz4.h)
+if(GFM_FLANN_INCLUDE AND GFM_LZ4_INCLUDE)
+  target_include_directories(bench_nn SYSTEM PRIVATE ${GFM_FLANN_INCLUDE} ${GFM_LZ4_INCLUDE})
+  target_compile_definitions(bench_nn PRIVATE GFM_BENCH_FLANN)
+  find_library(GFM_LZ4_LIB lz4)
+  if(GFM_LZ4_LIB)
+    target_link_libraries(bench_nn PRIVATE ${GFM_LZ4_LIB})
+  endif()
+endif()
+
+# Geometry-core benchmarks against the Python peers (bench/run_geometry_bench.sh).
+add_executable(bench_eigs bench_eigs.cpp)
+target_link_libraries(bench_eigs PRIVATE gfm Spectra::Spectra)
+add_executable(bench_zoomout bench_zoomout.cpp)
+target_link_libraries(bench_zoomout PRIVATE gfm)

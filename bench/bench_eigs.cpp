@@ -1,0 +1,249 @@
+// Benchmark of gfm's Laplacian eigen-solve, with the matrices exported so that the Python
+// peer (bench/bench_peers.py: pyFM's scipy eigsh call) solves the very same problem.
+//
+//   bench_eigs MESH [--k 30,100,200] [--reps R] [--out DIR] [--export]
+//              [--subdivide N --write-mesh PATH] [--ncv N] [--shift S] [--breakdown]
+//
+// MESH is read, normalized to unit area (method.md), then W = cotangent_stiffness and
+// M = mass_diagonal (lumped). For each k, laplacian_eigs(W, M, k) is timed R times; one JSON
+// line per run goes to stdout ({"bench":"eigs","impl":"gfm",...}).
+//   --out DIR      write DIR/evals_gfm_k<k>.txt (one eigenvalue per line, full precision)
+//   --export       also write DIR/W.mtx (Matrix Market, symmetric, %.17g) and DIR/mass.txt
+//   --subdivide N  midpoint-subdivide the mesh N times before anything else (each triangle
+//                  into 4; ~4^N times the faces); --write-mesh writes the result (OFF)
+//   --ncv, --shift passed to EigsOptions (0 / -0.01 = the library defaults)
+//   --breakdown    also run an instrumented copy of the solve (same operator, same Spectra
+//                  call as src/eigs.cpp's first attempt) and report where the time goes:
+//                  factorization of W - sigma M, the triangular solves, and the Lanczos rest.
+#include <Eigen/SparseCholesky>
+#include <Spectra/SymEigsSolver.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <map>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "gfm/eigs.h"
+#include "gfm/fileio.h"
+#include "gfm/laplacian.h"
+#include "gfm/mesh.h"
+
+namespace {
+
+double now() {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+std::vector<int> parse_int_list(const std::string& text) {
+  std::vector<int> out;
+  std::istringstream in(text);
+  std::string part;
+  while (std::getline(in, part, ',')) out.push_back(std::stoi(part));
+  if (out.empty()) throw std::invalid_argument("empty list: '" + text + "'");
+  return out;
+}
+
+// Midpoint subdivision: one new vertex per edge, each triangle into four (orientation kept).
+gfm::Mesh subdivide(const gfm::Mesh& m) {
+  std::map<std::pair<int, int>, int> mid;
+  std::vector<Eigen::RowVector3d> V;
+  V.reserve(m.V.rows() * 4);
+  for (int i = 0; i < m.V.rows(); ++i) V.push_back(m.V.row(i));
+  auto midpoint = [&](int a, int b) {
+    const std::pair<int, int> key{std::min(a, b), std::max(a, b)};
+    auto it = mid.find(key);
+    if (it != mid.end()) return it->second;
+    const int id = static_cast<int>(V.size());
+    V.push_back(0.5 * (m.V.row(a) + m.V.row(b)));
+    mid.emplace(key, id);
+    return id;
+  };
+  gfm::Mesh out;
+  out.F.resize(4 * m.F.rows(), 3);
+  for (int f = 0; f < m.F.rows(); ++f) {
+    const int a = m.F(f, 0), b = m.F(f, 1), c = m.F(f, 2);
+    const int ab = midpoint(a, b), bc = midpoint(b, c), ca = midpoint(c, a);
+    out.F.row(4 * f + 0) << a, ab, ca;
+    out.F.row(4 * f + 1) << ab, b, bc;
+    out.F.row(4 * f + 2) << ca, bc, c;
+    out.F.row(4 * f + 3) << ab, bc, ca;
+  }
+  out.V.resize(static_cast<Eigen::Index>(V.size()), 3);
+  for (size_t i = 0; i < V.size(); ++i) out.V.row(static_cast<Eigen::Index>(i)) = V[i];
+  return out;
+}
+
+void write_market(const std::string& path, const Eigen::SparseMatrix<double>& W) {
+  gfm::atomic_write(path, [&](const std::string& tmp) {
+    std::FILE* f = std::fopen(tmp.c_str(), "w");
+    if (!f) throw std::runtime_error("cannot write " + tmp);
+    long nnz_lower = 0;
+    for (int j = 0; j < W.outerSize(); ++j)
+      for (Eigen::SparseMatrix<double>::InnerIterator it(W, j); it; ++it)
+        if (it.row() >= j) ++nnz_lower;
+    std::fprintf(f, "%%%%MatrixMarket matrix coordinate real symmetric\n%ld %ld %ld\n",
+                 static_cast<long>(W.rows()), static_cast<long>(W.cols()), nnz_lower);
+    for (int j = 0; j < W.outerSize(); ++j)
+      for (Eigen::SparseMatrix<double>::InnerIterator it(W, j); it; ++it)
+        if (it.row() >= j) std::fprintf(f, "%ld %d %.17g\n", static_cast<long>(it.row()) + 1, j + 1, it.value());
+    if (std::fclose(f) != 0) throw std::runtime_error("cannot write " + tmp);
+  });
+}
+
+void write_vector(const std::string& path, const Eigen::VectorXd& v) {
+  std::string s;
+  char buf[32];
+  for (Eigen::Index i = 0; i < v.size(); ++i) {
+    std::snprintf(buf, sizeof buf, "%.17g\n", v(i));
+    s += buf;
+  }
+  gfm::atomic_write_string(path, s);
+}
+
+// The operator of src/eigs.cpp, with counters.
+class TimedShiftInvertOp {
+ public:
+  using Scalar = double;
+  TimedShiftInvertOp(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd& mass, double sigma)
+      : sqrt_mass_(mass.cwiseSqrt()), tmp_(mass.size()) {
+    const double t0 = now();
+    Eigen::SparseMatrix<double> K = W;
+    for (int i = 0; i < K.rows(); ++i) K.coeffRef(i, i) -= sigma * mass(i);
+    llt_.analyzePattern(K);
+    analyze_seconds = now() - t0;
+    llt_.factorize(K);
+    factor_seconds = now() - t0;  // includes the analysis (ordering + symbolic)
+    if (llt_.info() != Eigen::Success) throw std::runtime_error("factorization failed");
+    factor_nnz = llt_.matrixL().nestedExpression().nonZeros();
+  }
+  Eigen::Index rows() const { return sqrt_mass_.size(); }
+  Eigen::Index cols() const { return sqrt_mass_.size(); }
+  void perform_op(const double* x_in, double* y_out) const {
+    const double t0 = now();
+    Eigen::Map<const Eigen::VectorXd> x(x_in, rows());
+    Eigen::Map<Eigen::VectorXd> y(y_out, rows());
+    tmp_ = sqrt_mass_.cwiseProduct(x);
+    tmp_ = llt_.solve(tmp_);
+    y = sqrt_mass_.cwiseProduct(tmp_);
+    solve_seconds += now() - t0;
+    ++solves;
+  }
+  double analyze_seconds = 0, factor_seconds = 0;
+  long factor_nnz = 0;
+  mutable double solve_seconds = 0;
+  mutable long solves = 0;
+
+ private:
+  Eigen::VectorXd sqrt_mass_;
+  mutable Eigen::VectorXd tmp_;
+  Eigen::SimplicialLLT<Eigen::SparseMatrix<double>> llt_;
+};
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  try {
+    std::string mesh_path, out_dir, write_mesh_path;
+    std::vector<int> ks{30, 100, 200};
+    int reps = 1, subdivisions = 0;
+    bool do_export = false, breakdown = false;
+    gfm::EigsOptions eopt;
+    for (int i = 1; i < argc; ++i) {
+      const std::string a = argv[i];
+      auto next = [&]() -> std::string {
+        if (i + 1 >= argc) throw std::invalid_argument(a + " needs a value");
+        return argv[++i];
+      };
+      if (a == "--k") ks = parse_int_list(next());
+      else if (a == "--reps") reps = std::max(0, std::stoi(next()));  // 0: --breakdown only
+      else if (a == "--out") out_dir = next();
+      else if (a == "--export") do_export = true;
+      else if (a == "--subdivide") subdivisions = std::stoi(next());
+      else if (a == "--write-mesh") write_mesh_path = next();
+      else if (a == "--ncv") eopt.ncv = std::stoi(next());
+      else if (a == "--shift") eopt.shift = std::stod(next());
+      else if (a == "--breakdown") breakdown = true;
+      else if (!a.empty() && a[0] == '-') throw std::invalid_argument("unknown option " + a);
+      else mesh_path = a;
+    }
+    if (mesh_path.empty()) throw std::invalid_argument("usage: bench_eigs MESH [--k 30,100,200] [--reps R] [--out DIR] ...");
+
+    gfm::MeshCheckPolicy policy;
+    gfm::Mesh mesh = gfm::read_mesh(mesh_path, policy);
+    for (int s = 0; s < subdivisions; ++s) mesh = subdivide(mesh);
+    if (!write_mesh_path.empty()) {
+      gfm::write_mesh(write_mesh_path, mesh);
+      std::fprintf(stderr, "bench_eigs: wrote %s (%d vertices, %d faces)\n", write_mesh_path.c_str(),
+                   mesh.num_vertices(), mesh.num_faces());
+    }
+    const std::string name = std::filesystem::path(write_mesh_path.empty() ? mesh_path : write_mesh_path).stem();
+
+    double t0 = now();
+    const gfm::Mesh unit = gfm::normalize_unit_area(mesh);
+    const Eigen::SparseMatrix<double> W = gfm::cotangent_stiffness(unit);
+    const Eigen::VectorXd mass = gfm::mass_diagonal(unit);
+    const double assembly = now() - t0;
+    const int n = unit.num_vertices();
+
+    if (!out_dir.empty()) {
+      std::filesystem::create_directories(out_dir);
+      if (do_export) {
+        write_market(out_dir + "/W.mtx", W);
+        write_vector(out_dir + "/mass.txt", mass);
+      }
+    }
+    for (int k : ks) {
+      gfm::Basis b;
+      for (int r = 0; r < reps; ++r) {
+        t0 = now();
+        b = gfm::laplacian_eigs(W, mass, k, eopt);
+        const double secs = now() - t0;
+        std::printf(
+            "{\"bench\":\"eigs\",\"impl\":\"gfm\",\"mesh\":\"%s\",\"n\":%d,\"k\":%d,\"ncv\":%d,\"shift\":%g,"
+            "\"seconds\":%.6f,\"assembly_seconds\":%.6f,\"lambda_max\":%.10g}\n",
+            name.c_str(), n, k, eopt.ncv, eopt.shift, secs, assembly, b.evals(k - 1));
+        std::fflush(stdout);
+        if (!out_dir.empty() && r == 0) write_vector(out_dir + "/evals_gfm_k" + std::to_string(k) + ".txt", b.evals);
+      }
+      if (breakdown) {
+        const int ncv = std::min(n, eopt.ncv > 0 ? eopt.ncv : std::max(2 * k + 1, k + 30));
+        t0 = now();
+        TimedShiftInvertOp op(W, mass, eopt.shift);
+        Spectra::SymEigsSolver<TimedShiftInvertOp> solver(op, k, ncv);
+        solver.init();
+        const double t1 = now();
+        solver.compute(Spectra::SortRule::LargestAlge, eopt.max_restarts, eopt.tol, Spectra::SortRule::SmallestAlge);
+        const double total = now() - t0, lanczos = now() - t1;
+        const double t2 = now();
+        if (reps == 0) {  // the checks need a basis: take the instrumented solver's
+          const Eigen::VectorXd nu = solver.eigenvalues();
+          const Eigen::MatrixXd Y = solver.eigenvectors();
+          b.evals = (eopt.shift + nu.reverse().array().inverse()).matrix();
+          b.evecs = mass.cwiseSqrt().cwiseInverse().asDiagonal() * Y.rowwise().reverse();
+        }
+        const double ortho = gfm::orthonormality_error(b, mass), resid = gfm::residual_error(b, W, mass);
+        const double checks = now() - t2;
+        std::printf(
+            "{\"bench\":\"eigs_breakdown\",\"impl\":\"gfm\",\"mesh\":\"%s\",\"n\":%d,\"k\":%d,\"ncv\":%d,"
+            "\"shift\":%g,\"seconds\":%.6f,\"analyze_seconds\":%.6f,\"factor_seconds\":%.6f,\"factor_nnz\":%ld,"
+            "\"solves\":%ld,\"solve_seconds\":%.6f,\"lanczos_other_seconds\":%.6f,\"restarts\":%ld,"
+            "\"converged\":%d,\"checks_seconds\":%.6f,\"ortho_error\":%.3g,\"residual\":%.3g}\n",
+            name.c_str(), n, k, ncv, eopt.shift, total, op.analyze_seconds, op.factor_seconds, op.factor_nnz,
+            op.solves, op.solve_seconds, lanczos - op.solve_seconds, static_cast<long>(solver.num_iterations()),
+            solver.info() == Spectra::CompInfo::Successful ? 1 : 0, checks, ortho, resid);
+        std::fflush(stdout);
+      }
+    }
+    return 0;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "bench_eigs: %s\n", e.what());
+    return 1;
+  }
+}
