@@ -10,6 +10,7 @@
 #include <OpenMesh/Core/System/omstream.hh>
 
 #include <algorithm>
+#include <cerrno>
 #include <array>
 #include <cmath>
 #include <filesystem>
@@ -60,9 +61,11 @@ void silence_openmesh() {
   }
 }
 
-// OFF headers declare counts; refuse counts that the file cannot possibly hold, before
-// any reader loops over them.
-void check_off_header(const std::string& path, const std::string& bytes) {
+// ASCII OFF is checked before OpenMesh sees it: header counts that the file cannot hold,
+// and face lines with impossible corner counts, make OpenMesh's reader allocate without
+// bound. The vertex coordinates are also read here in double precision (OpenMesh's
+// readers parse them as float); returns them, or an empty matrix for binary OFF.
+Eigen::MatrixXd scan_ascii_off(const std::string& path, const std::string& bytes) {
   std::istringstream in(bytes);
   std::string tok;
   auto next = [&](std::string& t) {
@@ -79,20 +82,57 @@ void check_off_header(const std::string& path, const std::string& bytes) {
   if (!next(tok)) throw InputError(path + ": empty file");
   if (tok.find("OFF") == std::string::npos)
     throw InputError(path + ": not an OFF file (first word is '" + tok.substr(0, 20) + "', expected OFF)");
-  if (tok.find('B') != std::string::npos || bytes.find("BINARY") != std::string::npos) return;
-  std::string a, b;
-  if (!next(a) || !next(b)) throw InputError(path + ": OFF header has no vertex and face counts");
-  char* end = nullptr;
-  const long long nv = std::strtoll(a.c_str(), &end, 10);
-  if (*end != '\0' || nv < 0) throw InputError(path + ": OFF header: bad vertex count '" + a + "'");
-  const long long nf = std::strtoll(b.c_str(), &end, 10);
-  if (*end != '\0' || nf < 0) throw InputError(path + ": OFF header: bad face count '" + b + "'");
+  if (tok.find('B') != std::string::npos || bytes.find("BINARY") != std::string::npos) return {};
+  const bool extra_dim = tok.find('4') != std::string::npos || tok.find("nOFF") != std::string::npos;
+  if (extra_dim) return {};  // 4D or n-dimensional OFF: left to OpenMesh
+  auto count = [&](const char* what) {
+    std::string t;
+    if (!next(t)) throw InputError(path + ": OFF header has no " + what + " count");
+    char* end = nullptr;
+    errno = 0;
+    const long long v = std::strtoll(t.c_str(), &end, 10);
+    if (*end != '\0' || v < 0 || errno == ERANGE)
+      throw InputError(path + ": OFF header: bad " + what + " count '" + t.substr(0, 30) + "'");
+    return v;
+  };
+  const long long nv = count("vertex"), nf = count("face");
+  count("edge");
   if (nv == 0) throw InputError(path + ": mesh has no vertices");
   // Each vertex needs at least 6 characters ("0 0 0\n"), each face at least 8.
-  if (nv * 6 + nf * 8 > static_cast<long long>(bytes.size()) + 16)
+  const long long size = static_cast<long long>(bytes.size()) + 16;
+  if (nv > size / 6 || nf > size / 8 || nv * 6 + nf * 8 > size)
     throw InputError(path + ": OFF header declares " + std::to_string(nv) + " vertices and " +
-                     std::to_string(nf) + " faces, more than the file's " +
-                     std::to_string(bytes.size()) + " bytes can hold (truncated file?)");
+                     std::to_string(nf) + " faces, more than the file's " + std::to_string(bytes.size()) +
+                     " bytes can hold (truncated file?)");
+  std::string line;
+  std::getline(in, line);  // rest of the header line
+  Eigen::MatrixXd V(nv, 3);
+  long long v = 0, f = 0;
+  while ((v < nv || f < nf) && std::getline(in, line)) {
+    const size_t a = line.find_first_not_of(" \t\r");
+    if (a == std::string::npos || line[a] == '#') continue;
+    std::istringstream ls(line);
+    if (v < nv) {
+      for (int c = 0; c < 3; ++c) {
+        std::string t;
+        if (!(ls >> t)) throw InputError(path + ": vertex " + std::to_string(v) + " has fewer than 3 coordinates");
+        char* end = nullptr;
+        V(v, c) = std::strtod(t.c_str(), &end);
+        if (*end != '\0') throw InputError(path + ": vertex " + std::to_string(v) + ": '" + t.substr(0, 30) + "' is not a number");
+      }
+      ++v;
+      continue;
+    }
+    long long corners = -1;
+    if (!(ls >> corners) || corners < 1 || corners > nv)
+      throw InputError(path + ": face " + std::to_string(f) + " declares " +
+                       (corners < 0 ? std::string("no valid") : std::to_string(corners)) + " corners (the mesh has " +
+                       std::to_string(nv) + " vertices)");
+    ++f;
+  }
+  if (v < nv) throw InputError(path + ": truncated: the header declares " + std::to_string(nv) + " vertices, the file holds " + std::to_string(v));
+  if (f < nf) throw InputError(path + ": truncated: the header declares " + std::to_string(nf) + " faces, the file holds " + std::to_string(f));
+  return V;
 }
 
 // Text formats: a NaN or Inf coordinate makes OpenMesh's parsers lose their place (the
@@ -133,8 +173,8 @@ Mesh read_mesh(const std::string& path, const MeshCheckPolicy& policy, MeshRepor
     throw InputError(path + ": unsupported mesh format '" + ext + "' (expected .off, .obj, .ply or .stl)");
   const std::string bytes = read_file_bytes(path);
   if (bytes.find_first_not_of(" \t\r\n") == std::string::npos) throw InputError(path + ": empty file");
-  if (ext == ".off") check_off_header(path, bytes);
   check_nonfinite_tokens(path, bytes, ext);
+  const Eigen::MatrixXd off_coords = ext == ".off" ? scan_ascii_off(path, bytes) : Eigen::MatrixXd();
 
   PolyMesh om;
   SoupImporter importer(om);
@@ -156,6 +196,8 @@ Mesh read_mesh(const std::string& path, const MeshCheckPolicy& policy, MeshRepor
       mesh.V(i, c) = p[c];
     }
   }
+
+  if (off_coords.rows() == nv) mesh.V = off_coords;  // full double precision
 
   MeshReport report;
   std::vector<std::array<int, 3>> tris;

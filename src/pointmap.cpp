@@ -425,9 +425,9 @@ Eigen::MatrixXd fmap_from_correspondences(const Eigen::VectorXi& idx_a, const Ei
     Pa.row(l) = Phi_a.row(idx_a(l)).head(ka);
     Pb.row(l) = Phi_b.row(idx_b(l)).head(kb);
   }
-  // Pb C^T = Pa in the least-squares sense.
-  const Eigen::MatrixXd Ct = Pb.colPivHouseholderQr().solve(Pa);
-  return Ct.transpose();
+  // Pb C = Pa in the least-squares sense (the pull-back relation Pi_ba Phi_a = Phi_b C_ab
+  // restricted to the corresponding rows): C = Pb^+ Pa, kb by ka.
+  return Pb.colPivHouseholderQr().solve(Pa);
 }
 
 }  // namespace gfm

@@ -88,9 +88,23 @@ TEST(Mesh, MissingEmptyAndUnparsableFiles) {
   expect_error(dir.write("junk.off", "hello world\n"), {"not an OFF file"});
   expect_error(dir.write("trunc.off", "OFF\n4 4 0\n0 0 0\n1 0 0\n"), {});
   expect_error(dir.write("huge.off", "OFF\n1000000000 1 0\n0 0 0\n"), {"more than the file"});
+  expect_error(dir.write("overflow.off", "OFF\n9223372036854775807 1 0\n0 0 0\n"), {"more than the file"});
+  expect_error(dir.write("erange.off", "OFF\n99999999999999999999999 1 0\n0 0 0\n"), {"bad vertex count"});
+  expect_error(dir.write("overflow2.off", "OFF\n1537228672809129301 1 0\n0 0 0\n"), {"more than the file"});
+  expect_error(dir.write("corners.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3000000000 0 1 2\n"), {"face 0", "corners"});
+  expect_error(dir.write("badcoord.off", "OFF\n3 1 0\n0 0 0\n1 x 0\n0 1 0\n3 0 1 2\n"), {"vertex 1", "not a number"});
   expect_error(dir.write("x.xyz", "1 2 3\n"), {"unsupported mesh format"});
   expect_error(dir.write("nofaces.off", "OFF\n3 0 0\n0 0 0\n1 0 0\n0 1 0\n"), {"no faces"});
   expect_error(dir.write("garbage.ply", "ply\nformat ascii 1.0\nelement vertex 3\nend_header\nfoo bar\n"), {});
+}
+
+TEST(Mesh, OffCoordinatesKeepDoublePrecision) {
+  TempDir dir;
+  const Mesh m = read_mesh(
+      dir.write("p.off", "OFF\n3 1 0\n0.1234567890123456 0 0\n1 0 0\n0 1 0.9876543210987654\n3 0 1 2\n"));
+  EXPECT_EQ(m.V(0, 0), 0.1234567890123456);
+  EXPECT_EQ(m.V(2, 2), 0.9876543210987654);
+  // write_mesh keeps 10 significant digits; OBJ, PLY and STL are read in single precision.
 }
 
 TEST(Mesh, NonTriangleFacesTriangulatedOrRefused) {

@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <Eigen/QR>
+
 #include "gfm/error.h"
 #include "gfm/shape.h"
 #include "gfm/zoomout.h"
@@ -55,6 +57,33 @@ TEST(PointMap, RectangularMapsHaveTheRightShape) {
   EXPECT_EQ(C.rows(), 8);
   EXPECT_EQ(C.cols(), 12);
   EXPECT_EQ(pointmap_from_fmap(C, p.a.basis.evecs, p.b.basis.evecs).size(), p.b.num_vertices());
+}
+
+TEST(PointMap, CorrespondencesAgreeWithPointMapOnANonTrivialRectangularMap) {
+  // Two different shapes: C is far from diagonal and ka != kb, so a transposed or
+  // mis-shaped result cannot pass.
+  const Shape a = make_shape(test::bumpy_sphere(2), test::with_k(20));
+  const Shape b = make_shape(icosphere(2), test::with_k(20));
+  Eigen::VectorXi T_ba(b.num_vertices()), ids(b.num_vertices());
+  for (int y = 0; y < b.num_vertices(); ++y) {
+    T_ba(y) = (y * 7) % a.num_vertices();
+    ids(y) = y;
+  }
+  const Eigen::MatrixXd C1 = fmap_from_pointmap(T_ba, a.basis.evecs, b.basis.evecs, b.mass, 12, 8);
+  // With all vertices, least squares in the Euclidean sense and projection in the M inner
+  // product differ only by the non-uniformity of M; compare against the M-weighted solve.
+  const Eigen::VectorXd w = b.mass.cwiseSqrt();
+  Eigen::MatrixXd Pa(b.num_vertices(), 12), Pb(b.num_vertices(), 8);
+  for (int y = 0; y < b.num_vertices(); ++y) {
+    Pa.row(y) = a.basis.evecs.row(T_ba(y)).head(12);
+    Pb.row(y) = b.basis.evecs.row(y).head(8);
+  }
+  const Eigen::MatrixXd C_weighted = (w.asDiagonal() * Pb).colPivHouseholderQr().solve(w.asDiagonal() * Pa);
+  EXPECT_LT((C_weighted - C1).cwiseAbs().maxCoeff(), 1e-8);  // Phi_b is M-orthonormal: the same map
+  const Eigen::MatrixXd C2 = fmap_from_correspondences(T_ba, ids, a.basis.evecs, b.basis.evecs, 12, 8);
+  ASSERT_EQ(C2.rows(), 8);
+  ASSERT_EQ(C2.cols(), 12);
+  EXPECT_LT((C2 - C1).norm() / C1.norm(), 0.1);  // Euclidean vs M-weighted least squares: close
 }
 
 TEST(PointMap, RejectsBadInput) {
