@@ -8,6 +8,7 @@
 #include <chrono>
 #include <cstdio>
 #include <exception>
+#include <filesystem>
 #include <functional>
 #include <iostream>
 #include <string>
@@ -72,14 +73,24 @@ struct ShapeCli {
         ->capture_default_str();
     app.add_flag("--allow-components", o.policy.allow_components, "Accept meshes with several connected components");
     app.add_flag("--allow-non-manifold", o.policy.allow_non_manifold, "Accept non-manifold edges");
-    app.add_flag("--allow-unreferenced", o.policy.allow_unreferenced, "Accept vertices used by no face");
-    app.add_flag("--allow-degenerate", o.policy.allow_degenerate, "Accept zero-area triangles");
+    // Zero-area triangles and unreferenced vertices stay errors here: the first have no
+    // cotangent weights, the second no mass, so no Laplacian basis exists for them.
   }
   void finish(ShapeOptions& o) const {
     o.mass = mass_type_from_string(mass);
     o.cache_dir = no_cache ? std::string() : cache_dir;
   }
 };
+
+// Throws InputError if the folder that would hold `path` does not exist (checked before
+// any long computation, so that a typo does not cost the whole run).
+inline void require_output_folder(const std::string& path, const char* what) {
+  if (path.empty()) return;
+  const std::filesystem::path p(path);
+  const std::filesystem::path dir = p.has_parent_path() ? p.parent_path() : std::filesystem::path(".");
+  if (!std::filesystem::is_directory(dir))
+    throw InputError(path + ": cannot write the " + what + ": folder '" + dir.string() + "' does not exist");
+}
 
 inline void add_threads_option(CLI::App& app, int& threads) {
   app.add_option("--threads", threads, "Worker threads (0 = all cores)")->capture_default_str()->check(CLI::Range(0, 1024));

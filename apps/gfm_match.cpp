@@ -33,9 +33,9 @@ int main(int argc, char** argv) {
     cli.add_option("--num-descriptors", match.num_descriptors, "Descriptors of each kind")
         ->capture_default_str()
         ->check(CLI::Range(1, 10000));
-    cli.add_option("--descriptor-eigs", match.descriptor_eigs, "Eigenpairs the descriptors use (0 = all stored)")
+    cli.add_option("--descriptor-eigs", match.descriptor_eigs, "Eigenpairs the descriptors use (at most the stored ones)")
         ->capture_default_str()
-        ->check(CLI::Range(0, 5000));
+        ->check(CLI::Range(2, 5000));
     cli.add_option("--lambda", match.lambda, "Weight of the Laplacian-commutativity term")
         ->capture_default_str()
         ->check(CLI::NonNegativeNumber);
@@ -54,6 +54,9 @@ int main(int argc, char** argv) {
       return cli.exit(e);
     }
     app::apply_threads(threads);
+    app::require_output_folder(output, "point map");
+    app::require_output_folder(fmap_out, "functional map");
+    app::require_output_folder(colors_prefix + ".source.ply", "coloured meshes");
     shape_cli.finish(shape_opt);
     match.zoomout = !no_zoomout;
     if (match.zoomout) {
@@ -82,8 +85,6 @@ int main(int argc, char** argv) {
     });
     log("descriptors %.2fs, functional map %.3fs, refinement %.2fs", r.seconds_descriptors, r.seconds_fmap,
         r.seconds_zoomout);
-    write_map(output, r.T12);
-    log("wrote %s (%d lines)", output.c_str(), static_cast<int>(r.T12.size()));
     if (!fmap_out.empty()) {
       write_matrix(fmap_out, r.C21);
       log("wrote %s (%dx%d)", fmap_out.c_str(), static_cast<int>(r.C21.rows()), static_cast<int>(r.C21.cols()));
@@ -92,13 +93,15 @@ int main(int argc, char** argv) {
       const Mesh m2 = read_mesh(target, shape_opt.policy), m1 = read_mesh(source, shape_opt.policy);
       const Eigen::RowVector3d lo = s2.mesh.V.colwise().minCoeff(), hi = s2.mesh.V.colwise().maxCoeff();
       Eigen::MatrixXd col2(s2.num_vertices(), 3), col1(s1.num_vertices(), 3);
-      for (int i = 0; i < col2.rows(); ++i)
-        col2.row(i) = (s2.mesh.V.row(i) - lo).cwiseQuotient(hi - lo);
+      const Eigen::RowVector3d range = (hi - lo).cwiseMax(1e-12);  // a flat target has a zero extent
+      for (int i = 0; i < col2.rows(); ++i) col2.row(i) = (s2.mesh.V.row(i) - lo).cwiseQuotient(range);
       for (int i = 0; i < col1.rows(); ++i) col1.row(i) = col2.row(r.T12(i));
       write_mesh(colors_prefix + ".source.ply", m1, col1);
       write_mesh(colors_prefix + ".target.ply", m2, col2);
       log("wrote %s.source.ply and %s.target.ply", colors_prefix.c_str(), colors_prefix.c_str());
     }
+    write_map(output, r.T12);
+    log("wrote %s (%d lines)", output.c_str(), static_cast<int>(r.T12.size()));
     return 0;
   });
 }

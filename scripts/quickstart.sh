@@ -28,6 +28,6 @@ echo
 echo "== automatic pipeline on the synthetic test pairs (mean geodesic error x100) =="
 for variant in plain zoomout; do
   echo "-- $variant"
-  ./build/gfm-eval dataset --root "$DATA" --maps "$MAPS/$variant" --split test \
-    --json "$MAPS/$variant.json" --svg "$MAPS/$variant.svg" --label "$variant" 2>/dev/null | tail -n 1
+  ./build/gfm-eval dataset --root "$DATA" --maps "$MAPS/$variant" --split test -q \
+    --json "$MAPS/$variant.json" --svg "$MAPS/$variant.svg" --label "$variant" | tail -n 1
 done

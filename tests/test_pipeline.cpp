@@ -88,6 +88,12 @@ TEST(MatchApp, WritesMapFmapAndColours) {
   const std::string err = read_file_bytes(dir.file("err.txt"));
   EXPECT_NE(err.find("bad.off"), std::string::npos) << err;
   EXPECT_NE(err.find("out of range"), std::string::npos) << err;
+  // An output folder that does not exist is refused before any work, and nothing is written.
+  const std::string nodir = app + " " + dir.file("a.off") + " " + dir.file("b.ply") + " " + dir.file("out2.map") +
+                            " --fmap " + dir.file("missing/c.txt") + " -q 2> " + dir.file("err2.txt");
+  EXPECT_NE(std::system(nodir.c_str()), 0);
+  EXPECT_FALSE(std::filesystem::exists(dir.file("out2.map")));
+  EXPECT_NE(read_file_bytes(dir.file("err2.txt")).find("does not exist"), std::string::npos);
   // --help shows the defaults.
   const std::string help = app + " --help > " + dir.file("help.txt");
   ASSERT_EQ(std::system(help.c_str()), 0);

@@ -15,7 +15,9 @@ struct MatchOptions {
   int k = 30;                       // size of the descriptor functional map
   std::string descriptors = "wks";  // "wks", "hks" or "wks+hks"
   int num_descriptors = 100;        // descriptors of each kind
-  int descriptor_eigs = 0;          // eigenpairs used by the descriptors (0 = all stored)
+  int descriptor_eigs = 100;        // eigenpairs the descriptors use (fixed, so that the ZoomOut
+                                    // schedule, which sets how many are stored, does not change them;
+                                    // fewer if fewer are stored)
   double lambda = 1e-3;             // Laplacian-commutativity weight of the regularized solve
   bool zoomout = true;
   ZoomOutSchedule schedule;         // default 30:100:1
