@@ -63,7 +63,7 @@ double residual_error(const Basis& basis, const Eigen::SparseMatrix<double>& W, 
 }
 
 Basis laplacian_eigs(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd& mass, int k,
-                     const EigsOptions& options) {
+                     const EigsOptions& options, EigsInfo* info) {
   const int n = static_cast<int>(W.rows());
   if (W.rows() != W.cols() || mass.size() != n)
     throw std::invalid_argument("laplacian_eigs: W must be square and mass of the same size");
@@ -85,8 +85,10 @@ Basis laplacian_eigs(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd
       {options.shift * 10, std::min(n, std::max(4 * k, ncv0 + 80)), options.max_restarts * 10},
   };
   std::ostringstream log;
+  int made = 0;
   for (const Attempt& at : attempts) {
     if (at.ncv <= k) continue;
+    ++made;
     ShiftInvertOp op(W, mass, at.shift);
     if (!op.ok()) {
       log << " [shift " << at.shift << ": factorization of W - sigma M failed]";
@@ -123,6 +125,10 @@ Basis laplacian_eigs(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd
       log << " [shift " << at.shift << ", ncv " << at.ncv << ": checks failed, orthonormality error " << ortho
           << ", residual " << resid << "]";
       continue;
+    }
+    if (info) {
+      info->attempts = made;
+      info->log = log.str();
     }
     return basis;
   }

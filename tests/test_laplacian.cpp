@@ -156,3 +156,33 @@ TEST(Eigs, RejectsBadArguments) {
   mass(3) = 0;
   EXPECT_THROW(laplacian_eigs(W, mass, 5), NumericalError);
 }
+
+TEST(Eigs, RetriesWhenAnAttemptDoesNotConverge) {
+  const Mesh m = icosphere(3);
+  const Eigen::SparseMatrix<double> W = cotangent_stiffness(m);
+  const Eigen::VectorXd mass = mass_diagonal(m);
+  EigsOptions o;
+  o.ncv = 18;           // barely above k: one restart cannot converge
+  o.max_restarts = 1;
+  EigsInfo info;
+  const Basis b = laplacian_eigs(W, mass, 16, o, &info);
+  EXPECT_GT(info.attempts, 1) << info.log;
+  EXPECT_NE(info.log.find("not converged"), std::string::npos);
+  const Basis ref = laplacian_eigs(W, mass, 16);
+  EXPECT_LT((b.evals - ref.evals).cwiseAbs().maxCoeff(), 1e-8);
+}
+
+TEST(Eigs, ClearErrorWhenEveryAttemptFails) {
+  const Mesh m = icosphere(3);
+  EigsOptions o;
+  o.max_restarts = 0;  // no Lanczos restart allowed in any attempt
+  o.ncv = 17;
+  try {
+    laplacian_eigs(cotangent_stiffness(m), mass_diagonal(m), 16, o);
+    FAIL() << "no error";
+  } catch (const NumericalError& e) {
+    const std::string msg = e.what();
+    EXPECT_NE(msg.find("k = 16"), std::string::npos) << msg;
+    EXPECT_NE(msg.find("not converged"), std::string::npos) << msg;
+  }
+}

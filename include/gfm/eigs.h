@@ -29,8 +29,12 @@ struct EigsOptions {
 // different shift when an attempt does not converge or fails its checks
 // (M-orthonormality and residual); throws NumericalError when every attempt fails.
 // Eigenvector signs: the entry of largest magnitude is made positive.
+struct EigsInfo {
+  int attempts = 0;  // attempts made (1 when the first one succeeded)
+  std::string log;   // why earlier attempts failed
+};
 Basis laplacian_eigs(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd& mass, int k,
-                     const EigsOptions& options = {});
+                     const EigsOptions& options = {}, EigsInfo* info = nullptr);
 
 // max |Phi^T M Phi - I| and max_j ||W phi_j - lambda_j M phi_j||_M^-1 / max(1, lambda_j):
 // the checks laplacian_eigs applies.
