@@ -426,19 +426,7 @@ Evaluation evaluate_dataset(const DatasetEvalOptions& options, const EvalProgres
       p.mean_sym = r[j].mean_sym;
     }
     const GeodesicOracleStats& s = oracle.stats();
-    ev.oracle.pairs += s.pairs;
-    ev.oracle.trivial += s.trivial;
-    ev.oracle.from_rows += s.from_rows;
-    ev.oracle.from_local_cache += s.from_local_cache;
-    ev.oracle.local_pairs += s.local_pairs;
-    ev.oracle.local_groups += s.local_groups;
-    ev.oracle.local_faces += s.local_faces;
-    ev.oracle.rows_computed += s.rows_computed;
-    ev.oracle.rows_loaded += s.rows_loaded;
-    ev.oracle.heat_rows += s.heat_rows;
-    ev.oracle.seconds += s.seconds;
-    ev.oracle.seconds_local += s.seconds_local;
-    ev.oracle.seconds_rows += s.seconds_rows;
+    ev.oracle += s;
     done += static_cast<int>(idx.size());
     if (progress)
       progress(done, static_cast<int>(ev.pairs.size()),

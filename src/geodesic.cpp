@@ -126,13 +126,14 @@ bool get(const std::string& s, std::size_t& pos, T& x) {
   return true;
 }
 
+// A cache file's bytes; false when it cannot be read (a missing entry is not an error).
 bool read_bytes(const fs::path& p, std::string& out) {
-  std::ifstream in(p, std::ios::binary);
-  if (!in) return false;
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  out = ss.str();
-  return true;
+  try {
+    out = read_file_bytes(p.string());
+    return true;
+  } catch (const InputError&) {
+    return false;
+  }
 }
 
 }  // namespace

@@ -137,6 +137,22 @@ struct GeodesicOracleStats {
   double seconds_local = 0;   // of which: Dijkstra bounds + local submeshes
   double seconds_rows = 0;    // of which: full rows
   long computed() const { return local_groups + rows_computed + heat_rows; }
+  GeodesicOracleStats& operator+=(const GeodesicOracleStats& o) {
+    pairs += o.pairs;
+    trivial += o.trivial;
+    from_rows += o.from_rows;
+    from_local_cache += o.from_local_cache;
+    local_pairs += o.local_pairs;
+    local_groups += o.local_groups;
+    local_faces += o.local_faces;
+    rows_computed += o.rows_computed;
+    rows_loaded += o.rows_loaded;
+    heat_rows += o.heat_rows;
+    seconds += o.seconds;
+    seconds_local += o.seconds_local;
+    seconds_rows += o.seconds_rows;
+    return *this;
+  }
 };
 
 class GeodesicOracle {
