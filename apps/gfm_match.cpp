@@ -16,7 +16,7 @@ int main(int argc, char** argv) {
         "functional map -> ZoomOut).\nOUTPUT gets one line per source vertex: the 0-based index of the matching "
         "target vertex."};
     cli.get_formatter()->column_width(36);
-    std::string source, target, output, fmap_out, colors_prefix, zoom = "30:100:1";
+    std::string source, target, output, fmap_out, colors_prefix, zoom = "20:80:1";
     bool no_zoomout = false;
     int threads = 0;
     ShapeOptions shape_opt;

@@ -98,6 +98,6 @@ TEST(MatchApp, WritesMapFmapAndColours) {
   const std::string help = app + " --help > " + dir.file("help.txt");
   ASSERT_EQ(std::system(help.c_str()), 0);
   const std::string h = read_file_bytes(dir.file("help.txt"));
-  EXPECT_NE(h.find("30:100:1"), std::string::npos);
+  EXPECT_NE(h.find("20:80:1"), std::string::npos);
   EXPECT_NE(h.find("0.001"), std::string::npos);
 }

@@ -20,7 +20,7 @@ struct MatchOptions {
                                     // fewer if fewer are stored)
   double lambda = 1e-3;             // Laplacian-commutativity weight of the regularized solve
   bool zoomout = true;
-  ZoomOutSchedule schedule;         // default 30:100:1
+  ZoomOutSchedule schedule{20, 80, 1};  // the measured best accuracy per second (bench/zoomout_schedule.sh)
 };
 
 struct MatchResult {
