@@ -5,6 +5,7 @@
 // reported as mean x100, plus the symmetry-tolerant variant when .sym.vts is available.
 #include <cmath>
 #include <filesystem>
+#include <memory>
 
 #include "app_common.h"
 #include "gfm/correspondence.h"
@@ -172,7 +173,13 @@ int main(int argc, char** argv) {
           throw InputError(source_sym + ": has " + std::to_string(sym1.size()) + " lines but " + source_vts + " has " +
                            std::to_string(vts1.size()));
       }
-      GeodesicOracle oracle(m2, gopt);
+      std::unique_ptr<GeodesicOracle> oracle_ptr;
+      try {
+        oracle_ptr = std::make_unique<GeodesicOracle>(m2, gopt);
+      } catch (const InputError& e) {
+        throw InputError(target + ": " + e.what());
+      }
+      GeodesicOracle& oracle = *oracle_ptr;
       log("%s geodesics for %d lines%s", geodesic.c_str(), static_cast<int>(vts1.size()), sym1.size() ? " (+ symmetric)" : "");
       const PairErrors r = evaluate_map(T12, vts1, vts2, oracle, sym1);
       const GeodesicOracleStats& s = oracle.stats();

@@ -1,5 +1,7 @@
 #include "gfm/evaluate.h"
 
+#include <memory>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -415,7 +417,13 @@ Evaluation evaluate_dataset(const DatasetEvalOptions& options, const EvalProgres
       }
       batch[j] = {&maps[j], &vts1[j], &vts2, sym1[j].size() ? &sym1[j] : nullptr};
     }
-    GeodesicOracle oracle(m2, options.geodesic);
+    std::unique_ptr<GeodesicOracle> oracle_ptr;
+    try {
+      oracle_ptr = std::make_unique<GeodesicOracle>(m2, options.geodesic);
+    } catch (const InputError& e) {
+      throw InputError(ds.mesh_path(target) + ": " + e.what());
+    }
+    GeodesicOracle& oracle = *oracle_ptr;
     const std::vector<PairErrors> r = evaluate_maps(batch, oracle);
     for (std::size_t j = 0; j < idx.size(); ++j) {
       EvaluatedPair& p = ev.pairs[idx[j]];
