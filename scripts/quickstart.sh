@@ -5,7 +5,7 @@
 # the maps against the ground truth (gfm-eval), with and without ZoomOut.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bash scripts/build.sh
+GFM_TARGETS="gfm-synth gfm-match gfm-eval" bash scripts/build.sh
 DATA=data/generated/synth
 MAPS=data/generated/maps
 export GFM_CACHE_DIR="${GFM_CACHE_DIR:-data/generated/cache}"
