@@ -109,9 +109,10 @@ std::vector<SynthShape> make_synth_family(const SynthOptions& o) {
     const double edge = o.edge_length * scale(rng);
     Mesh deformed = base;
     deformed.V = deform(base.V, bend, twist);
-    // A random rigid motion: the pipeline must not depend on pose.
-    const Eigen::Matrix3d R =
-        Eigen::AngleAxisd(3.14159 * u(rng), Eigen::Vector3d(u(rng), u(rng), u(rng)).normalized()).toRotationMatrix();
+    // A random rigid motion: the pipeline must not depend on pose. The draws are sequenced
+    // explicitly (the order of evaluation of function arguments is unspecified).
+    const double az = u(rng), ay = u(rng), ax = u(rng), angle = 3.14159 * u(rng);
+    const Eigen::Matrix3d R = Eigen::AngleAxisd(angle, Eigen::Vector3d(ax, ay, az).normalized()).toRotationMatrix();
     deformed.V = deformed.V * R.transpose();
     SynthShape& sh = out[s];
     char name[32];
