@@ -29,6 +29,7 @@
 #include "gfm/error.h"
 #include "gfm/fileio.h"
 #include "gfm/shape.h"
+#include "union_find.h"
 
 namespace gfm {
 namespace {
@@ -470,20 +471,7 @@ bool GeodesicOracle::Impl::local_group(int a, const std::vector<int>& bs, const 
   const int m = static_cast<int>(faces.size());
   if (s.face_local.size() != static_cast<std::size_t>(nf)) s.face_local.assign(static_cast<std::size_t>(nf), -1);
   for (int k = 0; k < m; ++k) s.face_local[static_cast<std::size_t>(faces[static_cast<std::size_t>(k)])] = k;
-  std::vector<int> parent(static_cast<std::size_t>(3 * m));
-  std::iota(parent.begin(), parent.end(), 0);
-  auto find = [&](int x) {
-    while (parent[static_cast<std::size_t>(x)] != x) {
-      parent[static_cast<std::size_t>(x)] = parent[static_cast<std::size_t>(parent[static_cast<std::size_t>(x)])];
-      x = parent[static_cast<std::size_t>(x)];
-    }
-    return x;
-  };
-  auto unite = [&](int x, int y) {
-    x = find(x);
-    y = find(y);
-    if (x != y) parent[static_cast<std::size_t>(std::max(x, y))] = std::min(x, y);
-  };
+  UnionFind corners(3 * m);
   for (int k = 0; k < m; ++k) {
     const int f = faces[static_cast<std::size_t>(k)];
     for (int j = 0; j < 3; ++j) {
@@ -493,8 +481,8 @@ bool GeodesicOracle::Impl::local_group(int a, const std::vector<int>& bs, const 
       const int kg = s.face_local[static_cast<std::size_t>(g)];
       if (kg < 0) continue;
       // Edge (F(f,j) -> F(f,j+1)) is (F(g,jg) -> F(g,jg+1)) reversed.
-      unite(3 * k + j, 3 * kg + (jg + 1) % 3);
-      unite(3 * k + (j + 1) % 3, 3 * kg + jg);
+      corners.unite(3 * k + j, 3 * kg + (jg + 1) % 3);
+      corners.unite(3 * k + (j + 1) % 3, 3 * kg + jg);
     }
   }
   for (int f : faces) s.face_local[static_cast<std::size_t>(f)] = -1;
@@ -504,36 +492,26 @@ bool GeodesicOracle::Impl::local_group(int a, const std::vector<int>& bs, const 
   std::vector<int> corner_vertex(static_cast<std::size_t>(3 * m));
   std::vector<int> orig;  // new vertex -> original vertex
   for (int c = 0; c < 3 * m; ++c) {
-    const int r = find(c);
+    const int r = corners.find(c);
     auto [it, inserted] = root_to_vertex.emplace(r, static_cast<int>(orig.size()));
     if (inserted) orig.push_back(mesh.F(faces[static_cast<std::size_t>(c / 3)], c % 3));
     corner_vertex[static_cast<std::size_t>(c)] = it->second;
   }
   const int nv = static_cast<int>(orig.size());
-  std::vector<int> vparent(static_cast<std::size_t>(nv));
-  std::iota(vparent.begin(), vparent.end(), 0);
-  auto vfind = [&](int x) {
-    while (vparent[static_cast<std::size_t>(x)] != x) {
-      vparent[static_cast<std::size_t>(x)] = vparent[static_cast<std::size_t>(vparent[static_cast<std::size_t>(x)])];
-      x = vparent[static_cast<std::size_t>(x)];
-    }
-    return x;
-  };
+  UnionFind vsets(nv);
   for (int k = 0; k < m; ++k)
-    for (int j = 1; j < 3; ++j) {
-      const int x = vfind(corner_vertex[static_cast<std::size_t>(3 * k)]), y = vfind(corner_vertex[static_cast<std::size_t>(3 * k + j)]);
-      if (x != y) vparent[static_cast<std::size_t>(std::max(x, y))] = std::min(x, y);
-    }
+    for (int j = 1; j < 3; ++j)
+      vsets.unite(corner_vertex[static_cast<std::size_t>(3 * k)], corner_vertex[static_cast<std::size_t>(3 * k + j)]);
   // a's whole one-ring is in the submesh, so a is a single new vertex.
   int a_new = -1;
   for (int v = 0; v < nv && a_new < 0; ++v)
     if (orig[static_cast<std::size_t>(v)] == a) a_new = v;
   if (a_new < 0) return false;
-  const int comp = vfind(a_new);
+  const int comp = vsets.find(a_new);
   std::vector<int> compact(static_cast<std::size_t>(nv), -1);
   std::vector<int> kept_orig;
   for (int v = 0; v < nv; ++v)
-    if (vfind(v) == comp) {
+    if (vsets.find(v) == comp) {
       compact[static_cast<std::size_t>(v)] = static_cast<int>(kept_orig.size());
       kept_orig.push_back(orig[static_cast<std::size_t>(v)]);
     }

@@ -21,6 +21,7 @@
 
 #include "gfm/error.h"
 #include "gfm/fileio.h"
+#include "union_find.h"
 
 namespace gfm {
 
@@ -319,20 +320,12 @@ MeshReport check_mesh(const Mesh& mesh, const MeshCheckPolicy& policy, const std
   }
 
   // Connected components through shared vertices of triangles (union-find).
-  std::vector<int> parent(nv);
-  std::iota(parent.begin(), parent.end(), 0);
-  auto find = [&](int x) {
-    while (parent[x] != x) x = parent[x] = parent[parent[x]];
-    return x;
-  };
+  UnionFind sets(nv);
   for (int f = 0; f < nf; ++f)
-    for (int c = 1; c < 3; ++c) {
-      const int a = find(mesh.F(f, 0)), b = find(mesh.F(f, c));
-      if (a != b) parent[a] = b;
-    }
+    for (int c = 1; c < 3; ++c) sets.unite(mesh.F(f, 0), mesh.F(f, c));
   int components = 0;
   for (int i = 0; i < nv; ++i)
-    if (used[i] && find(i) == i) ++components;
+    if (used[i] && sets.find(i) == i) ++components;
   report.components = components;
   if (components > 1) {
     const std::string msg = name + ": mesh has " + std::to_string(components) +
