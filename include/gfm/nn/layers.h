@@ -1,0 +1,208 @@
+// Elementary layers of the feature extractor, each with its backward pass beside it.
+//
+// Conventions shared by every layer in gfm::nn (see also params.h):
+//  - Features are row-major N by C matrices (Matrix<Scalar>): N points, C channels.
+//  - forward(out, in..., params) writes out. A layer caches what its backward needs; where
+//    that is an input it keeps a pointer, so the input must stay alive and unchanged until
+//    backward has run (the blocks that own the activations guarantee it).
+//  - backward(d_in..., d_out, params, grads) ACCUMULATES: parameter gradients are added to
+//    grads (zeroed by the caller once per step), input gradients are added to *d_in. A null
+//    d_in skips that input; an empty one is sized and zero-filled first.
+//  - Templated on the scalar: float for training, double for the gradient checks.
+#pragma once
+
+#include <Eigen/Core>
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+#include <string>
+
+#include "gfm/nn/params.h"
+
+namespace gfm::nn {
+
+// Makes an empty gradient buffer rows by cols of zeros; checks the shape of a given one.
+template <typename Scalar>
+void prepare_grad(Matrix<Scalar>& d, Eigen::Index rows, Eigen::Index cols, const char* who) {
+  if (d.size() == 0) {
+    d = Matrix<Scalar>::Zero(rows, cols);
+  } else if (d.rows() != rows || d.cols() != cols) {
+    throw std::invalid_argument(std::string(who) + ": input gradient has the wrong shape");
+  }
+}
+
+// y = x W  (x: N by cin, W: cin by cout, no bias; a batch norm follows it in every block).
+template <typename Scalar>
+struct Linear {
+  ParamRef W;
+  const Matrix<Scalar>* x = nullptr;
+
+  void declare(ParamLayout& layout, const std::string& name, Eigen::Index cin, Eigen::Index cout) {
+    W = layout.add(name + "/W", cin, cout, Init::KaimingUniform, cin);
+  }
+  Eigen::Index in_channels() const { return W.rows; }
+  Eigen::Index out_channels() const { return W.cols; }
+
+  void forward(Matrix<Scalar>& y, const Matrix<Scalar>& x_in, const Scalar* params) {
+    if (x_in.cols() != W.rows) throw std::invalid_argument("Linear: input has the wrong number of channels");
+    x = &x_in;
+    y.noalias() = x_in * view(params, W);
+  }
+  // dW += x^T dy;  dx += dy W^T.
+  void backward(Matrix<Scalar>* dx, const Matrix<Scalar>& dy, const Scalar* params, Scalar* grads) const {
+    view(grads, W).noalias() += x->transpose() * dy;
+    if (dx) {
+      prepare_grad(*dx, x->rows(), x->cols(), "Linear");
+      dx->noalias() += dy * view(params, W).transpose();
+    }
+  }
+};
+
+// Batch normalization over the N points of one forward call, per channel:
+//   y = gamma * (x - mean) / sqrt(var + eps) + beta, with the biased batch variance.
+// gfm always uses the statistics of the current call (the authors' code did so at test
+// time too); at inference each shape is its own call, so a shape's features do not depend
+// on which other shapes are processed with it.
+template <typename Scalar>
+struct BatchNorm {
+  ParamRef gamma, beta;  // 1 by C each
+  Scalar eps = Scalar(1e-5);
+  Matrix<Scalar> xhat;            // cached normalized input
+  Vector<Scalar> inv_std;         // cached 1 / sqrt(var + eps)
+
+  void declare(ParamLayout& layout, const std::string& name, Eigen::Index channels) {
+    gamma = layout.add(name + "/gamma", 1, channels, Init::One);
+    beta = layout.add(name + "/beta", 1, channels, Init::Zero);
+  }
+
+  void forward(Matrix<Scalar>& y, const Matrix<Scalar>& x, const Scalar* params) {
+    const Eigen::Index n = x.rows(), c = x.cols();
+    if (c != gamma.cols) throw std::invalid_argument("BatchNorm: input has the wrong number of channels");
+    if (n < 1) throw std::invalid_argument("BatchNorm: no points");
+    const Eigen::Matrix<Scalar, 1, Eigen::Dynamic> mean = x.colwise().mean();
+    xhat = x.rowwise() - mean;
+    const Eigen::Matrix<Scalar, 1, Eigen::Dynamic> var = xhat.colwise().squaredNorm() / Scalar(n);
+    inv_std = (var.array() + eps).rsqrt().transpose();
+    xhat.array().rowwise() *= inv_std.transpose().array();
+    const auto g = view(params, gamma);
+    const auto b = view(params, beta);
+    y.resize(n, c);
+    y.array() = (xhat.array().rowwise() * g.array().row(0)).rowwise() + b.array().row(0);
+  }
+  // dgamma += sum_n dy * xhat;  dbeta += sum_n dy;
+  // dx += gamma * inv_std * (dy - mean_n(dy) - xhat * mean_n(dy * xhat)).
+  void backward(Matrix<Scalar>* dx, const Matrix<Scalar>& dy, const Scalar* params, Scalar* grads) const {
+    const Eigen::Index n = xhat.rows(), c = xhat.cols();
+    const Eigen::Matrix<Scalar, 1, Eigen::Dynamic> sum_dy = dy.colwise().sum();
+    const Eigen::Matrix<Scalar, 1, Eigen::Dynamic> sum_dy_xhat = (dy.array() * xhat.array()).colwise().sum();
+    view(grads, gamma) += sum_dy_xhat;
+    view(grads, beta) += sum_dy;
+    if (!dx) return;
+    prepare_grad(*dx, n, c, "BatchNorm");
+    const auto g = view(params, gamma);
+    const Eigen::Array<Scalar, 1, Eigen::Dynamic> scale = g.array().row(0) * inv_std.transpose().array();
+    const Eigen::Array<Scalar, 1, Eigen::Dynamic> m_dy = sum_dy.array() / Scalar(n);
+    const Eigen::Array<Scalar, 1, Eigen::Dynamic> m_dyx = sum_dy_xhat.array() / Scalar(n);
+    dx->array() +=
+        ((dy.array().rowwise() - m_dy) - xhat.array().rowwise() * m_dyx).rowwise() * scale;
+  }
+};
+
+// y = x for x > 0, slope * x otherwise (slope 0.1 in KPConv's blocks).
+template <typename Scalar>
+struct LeakyReLU {
+  Scalar slope = Scalar(0.1);
+  const Matrix<Scalar>* x = nullptr;
+
+  void forward(Matrix<Scalar>& y, const Matrix<Scalar>& x_in) {
+    x = &x_in;
+    y = x_in.array().max(x_in.array() * slope);  // valid because 0 < slope < 1
+  }
+  void backward(Matrix<Scalar>* dx, const Matrix<Scalar>& dy) const {
+    if (!dx) return;
+    prepare_grad(*dx, x->rows(), x->cols(), "LeakyReLU");
+    dx->array() += (x->array() > Scalar(0)).select(dy.array(), dy.array() * slope);
+  }
+};
+
+// Max over neighbours: y_i[c] = max_j x_{nbr(i,j)}[c] over the real neighbours of row i
+// (shadow entries, index >= N, are skipped; a row with none gives 0). Used by the strided
+// blocks' shortcut (level l features pooled onto level l+1 points).
+template <typename Scalar>
+struct MaxPool {
+  IndexMatrix argmax;  // cached: for each output entry, the input row it came from (-1: none)
+  Eigen::Index input_rows = 0;
+
+  void forward(Matrix<Scalar>& y, const Matrix<Scalar>& x, const IndexMatrix& nbr) {
+    const Eigen::Index nq = nbr.rows(), c = x.cols(), n = x.rows();
+    input_rows = n;
+    y.setZero(nq, c);
+    argmax.setConstant(nq, c, -1);
+#pragma omp parallel for schedule(static)
+    for (Eigen::Index i = 0; i < nq; ++i) {
+      for (Eigen::Index j = 0; j < nbr.cols(); ++j) {
+        const int s = nbr(i, j);
+        if (s < 0 || s >= n) continue;
+        for (Eigen::Index ch = 0; ch < c; ++ch) {
+          if (argmax(i, ch) < 0 || x(s, ch) > y(i, ch)) {
+            y(i, ch) = x(s, ch);
+            argmax(i, ch) = s;
+          }
+        }
+      }
+    }
+  }
+  void backward(Matrix<Scalar>* dx, const Matrix<Scalar>& dy) const {
+    if (!dx) return;
+    prepare_grad(*dx, input_rows, dy.cols(), "MaxPool");
+    // Scatter: serial over rows (several outputs may pick the same input row).
+    for (Eigen::Index i = 0; i < argmax.rows(); ++i)
+      for (Eigen::Index ch = 0; ch < argmax.cols(); ++ch)
+        if (argmax(i, ch) >= 0) (*dx)(argmax(i, ch), ch) += dy(i, ch);
+  }
+};
+
+// Nearest upsampling: y_i = x_{up(i)} (up: for each fine point, its nearest coarse point).
+template <typename Scalar>
+struct NearestUpsample {
+  const Eigen::VectorXi* up = nullptr;
+  Eigen::Index input_rows = 0;
+
+  void forward(Matrix<Scalar>& y, const Matrix<Scalar>& x, const Eigen::VectorXi& up_in) {
+    up = &up_in;
+    input_rows = x.rows();
+    y.resize(up_in.size(), x.cols());
+    for (Eigen::Index i = 0; i < up_in.size(); ++i) {
+      if (up_in(i) < 0 || up_in(i) >= x.rows()) throw std::invalid_argument("NearestUpsample: index out of range");
+      y.row(i) = x.row(up_in(i));
+    }
+  }
+  void backward(Matrix<Scalar>* dx, const Matrix<Scalar>& dy) const {
+    if (!dx) return;
+    prepare_grad(*dx, input_rows, dy.cols(), "NearestUpsample");
+    for (Eigen::Index i = 0; i < up->size(); ++i) dx->row((*up)(i)) += dy.row(i);
+  }
+};
+
+// [a | b] side by side (same rows); backward splits the gradient.
+template <typename Scalar>
+void concat_forward(Matrix<Scalar>& y, const Matrix<Scalar>& a, const Matrix<Scalar>& b) {
+  if (a.rows() != b.rows()) throw std::invalid_argument("concat: inputs have different numbers of rows");
+  y.resize(a.rows(), a.cols() + b.cols());
+  y.leftCols(a.cols()) = a;
+  y.rightCols(b.cols()) = b;
+}
+template <typename Scalar>
+void concat_backward(Matrix<Scalar>* da, Matrix<Scalar>* db, const Matrix<Scalar>& dy, Eigen::Index a_cols) {
+  if (da) {
+    prepare_grad(*da, dy.rows(), a_cols, "concat");
+    *da += dy.leftCols(a_cols);
+  }
+  if (db) {
+    prepare_grad(*db, dy.rows(), dy.cols() - a_cols, "concat");
+    *db += dy.rightCols(dy.cols() - a_cols);
+  }
+}
+
+}  // namespace gfm::nn

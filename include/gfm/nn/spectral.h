@@ -1,0 +1,91 @@
+// From point features to a functional map and the spectral loss (method.md), with adjoints.
+//
+//   A  = (M1 Phi1)_sub^T F1            (k1 by d)   projection of the source features
+//   B  = (M2 Phi2)_sub^T F2            (k2 by d)   and of the target features
+//   C  = RegularizedFmap(A, B, mu1, mu2)  (k2 by k1)  the paper's layer (lambda = 0: the old one)
+//   l  = ||C - C_gt||_F^2                         the spectral loss
+//
+// F1, F2 are the network's features on the level-0 (subsampled) points of each shape, and
+// (M Phi)_sub the rows of M Phi summed over each subsampling cell (subsample.h), so that
+// A equals Phi^T M f for features constant on each cell.
+#pragma once
+
+#include <Eigen/Core>
+#include <stdexcept>
+
+#include "gfm/fmap.h"
+#include "gfm/nn/layers.h"
+#include "gfm/nn/params.h"
+
+namespace gfm::nn {
+
+template <typename Scalar>
+using ColMatrix = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic>;
+
+// A = P^T F for the rows [begin, begin + P.rows()) of F (a shape inside a stacked batch).
+// P: n by k projection rows (M Phi)_sub. Its backward dF[rows] += P dA is the adjoint.
+template <typename Scalar>
+struct SpectralProjection {
+  ColMatrix<Scalar> P;  // the projection rows in Scalar (cached)
+  Eigen::Index begin = 0;
+
+  void forward(ColMatrix<Scalar>& A, const Matrix<Scalar>& F, Eigen::Index row_begin, const Eigen::MatrixXd& P_in) {
+    if (row_begin < 0 || row_begin + P_in.rows() > F.rows())
+      throw std::invalid_argument("SpectralProjection: the shape's rows run past the feature matrix");
+    P = P_in.cast<Scalar>();
+    begin = row_begin;
+    A.noalias() = P.transpose() * F.middleRows(row_begin, P.rows());
+  }
+  void backward(Matrix<Scalar>* dF, const ColMatrix<Scalar>& dA) const {
+    if (!dF) return;
+    if (dF->size() == 0) throw std::invalid_argument("SpectralProjection::backward: size dF to the stacked features first");
+    dF->middleRows(begin, P.rows()).noalias() += P * dA;
+  }
+};
+
+// l = ||C - C_gt||_F^2; dC (if given) receives scale * dl/dC = scale * 2 (C - C_gt).
+template <typename Scalar>
+Scalar spectral_loss(const ColMatrix<Scalar>& C, const ColMatrix<Scalar>& C_gt, ColMatrix<Scalar>* dC = nullptr,
+                     Scalar scale = Scalar(1)) {
+  if (C.rows() != C_gt.rows() || C.cols() != C_gt.cols())
+    throw std::invalid_argument("spectral_loss: C and C_gt have different shapes");
+  const ColMatrix<Scalar> diff = C - C_gt;
+  if (dC) *dC = (Scalar(2) * scale) * diff;
+  return diff.squaredNorm();
+}
+
+// One training pair: features of both shapes -> projections -> fmap layer -> loss.
+// The shapes' rows sit in one stacked feature matrix (a batch through the network at once).
+struct PairSpectra {
+  Eigen::Index source_begin = 0, target_begin = 0;  // first rows in the stacked features
+  const Eigen::MatrixXd* source_proj = nullptr;     // (M1 Phi1)_sub, n1 by k1
+  const Eigen::MatrixXd* target_proj = nullptr;     // (M2 Phi2)_sub, n2 by k2
+  const Eigen::VectorXd* source_evals = nullptr;    // mu1 (k1)
+  const Eigen::VectorXd* target_evals = nullptr;    // mu2 (k2)
+  const Eigen::MatrixXd* C_gt = nullptr;            // k2 by k1, or null (no loss: inference)
+};
+
+template <typename Scalar>
+struct FmapHead {
+  SpectralProjection<Scalar> proj1, proj2;
+  RegularizedFmap<Scalar> fmap;
+  ColMatrix<Scalar> A, B;
+
+  explicit FmapHead(Scalar lambda = Scalar(1e-3)) { fmap.lambda = lambda; }
+
+  // Returns C (k2 by k1).
+  const ColMatrix<Scalar>& forward(const Matrix<Scalar>& F, const PairSpectra& pair) {
+    proj1.forward(A, F, pair.source_begin, *pair.source_proj);
+    proj2.forward(B, F, pair.target_begin, *pair.target_proj);
+    return fmap.forward(A, B, pair.source_evals->cast<Scalar>(), pair.target_evals->cast<Scalar>());
+  }
+  // Given dL/dC, accumulates dL/dF into the stacked dF (already sized).
+  void backward(Matrix<Scalar>* dF, const ColMatrix<Scalar>& dC) const {
+    ColMatrix<Scalar> dA, dB;
+    fmap.backward(dC, dA, dB);
+    proj1.backward(dF, dA);
+    proj2.backward(dF, dB);
+  }
+};
+
+}  // namespace gfm::nn

@@ -1,0 +1,268 @@
+// Elementary layers: central-difference gradients (double), adjoint tests for the linear
+// gathers, and hand-checkable forward values.
+#include <gtest/gtest.h>
+
+#include <vector>
+
+#include "gfm/nn/layers.h"
+#include "gradcheck.h"
+
+namespace gfm::nn {
+namespace {
+
+using Mat = Matrix<double>;
+using test::numerical_gradient;
+using test::random_matrix;
+using test::relative_error;
+
+double dot(const Mat& a, const Mat& b) { return (a.array() * b.array()).sum(); }
+
+// Checks d(sum(R .* y))/dx and /dparams of a layer with forward(y, x, params).
+template <typename ForwardFn, typename BackwardFn>
+void check_layer(Mat x, std::vector<double> params, Eigen::Index out_rows, Eigen::Index out_cols, ForwardFn fwd,
+                 BackwardFn bwd, double tol = 1e-6) {
+  const Mat R = random_matrix<Mat>(out_rows, out_cols, 99);
+  Mat y;
+  fwd(y, x, params.data());
+  ASSERT_EQ(y.rows(), out_rows);
+  ASSERT_EQ(y.cols(), out_cols);
+  Mat dx;
+  std::vector<double> grads(params.size(), 0.0);
+  bwd(&dx, R, params.data(), grads.data());
+  auto loss = [&] {
+    Mat yy;
+    fwd(yy, x, params.data());
+    return dot(R, yy);
+  };
+  const Eigen::VectorXd num_x = numerical_gradient(loss, x.data(), x.size());
+  EXPECT_LT(relative_error(num_x, Eigen::Map<const Eigen::VectorXd>(dx.data(), dx.size())), tol);
+  if (!params.empty()) {
+    const Eigen::VectorXd num_p = numerical_gradient(loss, params.data(), static_cast<Eigen::Index>(params.size()));
+    EXPECT_LT(relative_error(num_p, Eigen::Map<const Eigen::VectorXd>(grads.data(), grads.size())), tol);
+  }
+}
+
+std::vector<double> init(const ParamLayout& layout, std::uint64_t seed) {
+  std::vector<double> p(layout.size());
+  std::mt19937_64 rng(seed);
+  init_params(layout, p.data(), rng);
+  return p;
+}
+
+TEST(ParamLayout, OffsetsAreContiguousAndNamesUnique) {
+  ParamLayout layout;
+  const ParamRef a = layout.add("a", 2, 3, Init::Zero);
+  const ParamRef b = layout.add("b", 4, 1, Init::One);
+  EXPECT_EQ(a.offset, 0u);
+  EXPECT_EQ(b.offset, 6u);
+  EXPECT_EQ(layout.size(), 10u);
+  EXPECT_THROW(layout.add("a", 1, 1, Init::Zero), std::invalid_argument);
+  EXPECT_THROW(layout.add("c", 0, 1, Init::Zero), std::invalid_argument);
+}
+
+TEST(ParamLayout, InitFollowsTheSpecAndTheSeed) {
+  ParamLayout layout;
+  layout.add("w", 50, 40, Init::KaimingUniform, 50);
+  layout.add("gamma", 1, 40, Init::One);
+  layout.add("beta", 1, 40, Init::Zero);
+  const std::vector<double> p = init(layout, 7);
+  const double bound = std::sqrt(6.0 / 50.0);
+  double mean = 0, sq = 0;
+  for (int i = 0; i < 2000; ++i) {
+    ASSERT_LE(std::abs(p[i]), bound);
+    mean += p[i];
+    sq += p[i] * p[i];
+  }
+  mean /= 2000;
+  // Uniform on [-b, b]: mean 0, variance b^2 / 3.
+  EXPECT_NEAR(mean, 0.0, 0.05 * bound);
+  EXPECT_NEAR(sq / 2000, bound * bound / 3, 0.1 * bound * bound / 3);
+  for (int i = 2000; i < 2040; ++i) EXPECT_EQ(p[i], 1.0);
+  for (int i = 2040; i < 2080; ++i) EXPECT_EQ(p[i], 0.0);
+  EXPECT_EQ(init(layout, 7), p);
+  EXPECT_NE(init(layout, 8), p);
+}
+
+TEST(Linear, ForwardIsTheMatrixProduct) {
+  ParamLayout layout;
+  Linear<double> lin;
+  lin.declare(layout, "lin", 2, 3);
+  std::vector<double> p = {1, 2, 3, 4, 5, 6};  // W = [[1,2,3],[4,5,6]]
+  Mat x(1, 2);
+  x << 1, -1;
+  Mat y;
+  lin.forward(y, x, p.data());
+  EXPECT_EQ(y(0, 0), -3);
+  EXPECT_EQ(y(0, 1), -3);
+  EXPECT_EQ(y(0, 2), -3);
+}
+
+TEST(Linear, Gradients) {
+  ParamLayout layout;
+  Linear<double> lin;
+  lin.declare(layout, "lin", 5, 7);
+  check_layer(
+      random_matrix<Mat>(11, 5, 1), init(layout, 3), 11, 7,
+      [&](Mat& y, const Mat& x, const double* p) { lin.forward(y, x, p); },
+      [&](Mat* dx, const Mat& dy, const double* p, double* g) { lin.backward(dx, dy, p, g); });
+}
+
+TEST(BatchNorm, NormalizesEachChannel) {
+  ParamLayout layout;
+  BatchNorm<double> bn;
+  bn.declare(layout, "bn", 3);
+  const std::vector<double> p = init(layout, 1);  // gamma 1, beta 0
+  const Mat x = random_matrix<Mat>(40, 3, 5) * 7.0 + Mat::Constant(40, 3, 3.0);
+  Mat y;
+  bn.forward(y, x, p.data());
+  for (int c = 0; c < 3; ++c) {
+    EXPECT_NEAR(y.col(c).mean(), 0.0, 1e-12);
+    EXPECT_NEAR(y.col(c).squaredNorm() / 40, 1.0, 1e-6);  // eps = 1e-5 against variance ~16
+  }
+}
+
+TEST(BatchNorm, Gradients) {
+  ParamLayout layout;
+  BatchNorm<double> bn;
+  bn.declare(layout, "bn", 4);
+  std::vector<double> p = init(layout, 1);
+  // Non-trivial gamma and beta so their gradients and the input gradient mix.
+  for (size_t i = 0; i < p.size(); ++i) p[i] += 0.3 * std::sin(1.7 * static_cast<double>(i) + 0.2);
+  check_layer(
+      random_matrix<Mat>(9, 4, 2) * 2.0, p, 9, 4,
+      [&](Mat& y, const Mat& x, const double* pp) { bn.forward(y, x, pp); },
+      [&](Mat* dx, const Mat& dy, const double* pp, double* g) { bn.backward(dx, dy, pp, g); });
+}
+
+TEST(LeakyReLU, ValuesAndGradients) {
+  LeakyReLU<double> act;
+  Mat x(1, 3);
+  x << -2, 0.5, 3;
+  Mat y;
+  act.forward(y, x);
+  EXPECT_DOUBLE_EQ(y(0, 0), -0.2);
+  EXPECT_DOUBLE_EQ(y(0, 1), 0.5);
+  EXPECT_DOUBLE_EQ(y(0, 2), 3.0);
+  check_layer(
+      random_matrix<Mat>(8, 6, 4), {}, 8, 6, [&](Mat& yy, const Mat& xx, const double*) { act.forward(yy, xx); },
+      [&](Mat* dx, const Mat& dy, const double*, double*) { act.backward(dx, dy); });
+}
+
+TEST(MaxPool, TakesTheMaximumOverRealNeighbours) {
+  MaxPool<double> pool;
+  Mat x(3, 2);
+  x << 1, -5, 2, -7, -3, -6;
+  IndexMatrix nbr(2, 3);
+  nbr << 0, 1, 3,  // 3 is the shadow index
+      2, 3, 3;
+  Mat y;
+  pool.forward(y, x, nbr);
+  EXPECT_EQ(y(0, 0), 2);
+  EXPECT_EQ(y(0, 1), -5);  // a negative maximum: the shadow's 0 is not a candidate
+  EXPECT_EQ(y(1, 0), -3);
+  EXPECT_EQ(y(1, 1), -6);
+  IndexMatrix only_shadow(1, 2);
+  only_shadow << 3, 3;
+  pool.forward(y, x, only_shadow);
+  EXPECT_EQ(y(0, 0), 0);
+}
+
+TEST(MaxPool, Gradients) {
+  MaxPool<double> pool;
+  IndexMatrix nbr(5, 4);
+  nbr << 0, 1, 2, 9, 3, 4, 9, 9, 5, 6, 7, 8, 8, 0, 2, 4, 1, 9, 9, 9;
+  check_layer(
+      random_matrix<Mat>(9, 3, 6), {}, 5, 3,
+      [&](Mat& y, const Mat& x, const double*) { pool.forward(y, x, nbr); },
+      [&](Mat* dx, const Mat& dy, const double*, double*) { pool.backward(dx, dy); });
+}
+
+TEST(NearestUpsample, IsAGatherAndItsAdjointAScatter) {
+  NearestUpsample<double> up;
+  Eigen::VectorXi idx(6);
+  idx << 2, 0, 2, 1, 1, 2;
+  const Mat x = random_matrix<Mat>(3, 4, 8);
+  const Mat r = random_matrix<Mat>(6, 4, 9);
+  Mat y;
+  up.forward(y, x, idx);
+  for (int i = 0; i < 6; ++i) EXPECT_EQ(y.row(i), x.row(idx(i)));
+  Mat dx;
+  up.backward(&dx, r);
+  // <up(x), r> = <x, up^T(r)>
+  EXPECT_NEAR(dot(y, r), dot(x, dx), 1e-12);
+  Eigen::VectorXi bad(1);
+  bad << 3;
+  EXPECT_THROW(up.forward(y, x, bad), std::invalid_argument);
+}
+
+TEST(MaxPool, AdjointOfTheSelectedGather) {
+  // For a fixed selection (argmax), pooling is linear in x: check <P x, r> = <x, P^T r>.
+  MaxPool<double> pool;
+  IndexMatrix nbr(4, 3);
+  nbr << 0, 1, 2, 2, 3, 6, 4, 5, 6, 1, 6, 6;
+  const Mat x = random_matrix<Mat>(6, 5, 10);
+  const Mat r = random_matrix<Mat>(4, 5, 11);
+  Mat y, dx;
+  pool.forward(y, x, nbr);
+  pool.backward(&dx, r);
+  EXPECT_NEAR(dot(y, r), dot(x, dx), 1e-12);
+}
+
+TEST(Concat, SplitsTheGradient) {
+  const Mat a = random_matrix<Mat>(4, 2, 12), b = random_matrix<Mat>(4, 3, 13);
+  Mat y;
+  concat_forward(y, a, b);
+  EXPECT_EQ(y.leftCols(2), a);
+  EXPECT_EQ(y.rightCols(3), b);
+  const Mat r = random_matrix<Mat>(4, 5, 14);
+  Mat da, db;
+  concat_backward(&da, &db, r, 2);
+  EXPECT_NEAR(dot(y, r), dot(a, da) + dot(b, db), 1e-12);
+  EXPECT_THROW(concat_forward(y, a, Mat(3, 1)), std::invalid_argument);
+}
+
+TEST(Layers, BackwardAccumulatesIntoExistingGradients) {
+  ParamLayout layout;
+  Linear<double> lin;
+  lin.declare(layout, "lin", 3, 2);
+  const std::vector<double> p = init(layout, 1);
+  const Mat x = random_matrix<Mat>(4, 3, 15), r = random_matrix<Mat>(4, 2, 16);
+  Mat y;
+  lin.forward(y, x, p.data());
+  Mat dx1, dx2;
+  std::vector<double> g1(layout.size(), 0.0), g2(layout.size(), 0.0);
+  lin.backward(&dx1, r, p.data(), g1.data());
+  lin.backward(&dx2, r, p.data(), g2.data());
+  lin.backward(&dx2, r, p.data(), g2.data());
+  EXPECT_NEAR((dx2 - 2 * dx1).norm(), 0.0, 1e-12);
+  for (size_t i = 0; i < g1.size(); ++i) EXPECT_NEAR(g2[i], 2 * g1[i], 1e-12);
+  Mat wrong = Mat::Zero(1, 1);
+  EXPECT_THROW(lin.backward(&wrong, r, p.data(), g1.data()), std::invalid_argument);
+}
+
+TEST(Layers, FloatAndDoubleAgree) {
+  ParamLayout layout;
+  Linear<double> lind;
+  Linear<float> linf;
+  BatchNorm<double> bnd;
+  BatchNorm<float> bnf;
+  lind.declare(layout, "lin", 6, 5);
+  bnd.declare(layout, "bn", 5);
+  ParamLayout layout_f;
+  linf.declare(layout_f, "lin", 6, 5);
+  bnf.declare(layout_f, "bn", 5);
+  const std::vector<double> pd = init(layout, 2);
+  const std::vector<float> pf(pd.begin(), pd.end());
+  const Mat x = random_matrix<Mat>(30, 6, 17);
+  const Matrix<float> xf = x.cast<float>();
+  Mat y1, y2;
+  Matrix<float> z1, z2;
+  lind.forward(y1, x, pd.data());
+  bnd.forward(y2, y1, pd.data());
+  linf.forward(z1, xf, pf.data());
+  bnf.forward(z2, z1, pf.data());
+  EXPECT_LT((z2.cast<double>() - y2).norm() / y2.norm(), 1e-4);
+}
+
+}  // namespace
+}  // namespace gfm::nn
