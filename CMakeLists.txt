@@ -21,6 +21,11 @@ find_package(OpenMesh REQUIRED CONFIG)
 find_package(CLI11 REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(OpenMP REQUIRED)
+# FLANN is used header-only; its headers reference LZ4 (index serialisation). Its pkg-config
+# file is not used: it pulls in HDF5 and MPI.
+find_package(PkgConfig REQUIRED)
+find_path(FLANN_INCLUDE_DIR flann/flann.hpp REQUIRED)
+pkg_check_modules(LZ4 REQUIRED IMPORTED_TARGET liblz4)
 
 set(GFM_WARNINGS -Wall -Wextra -Wpedantic -Wshadow)
 if(GFM_WERROR)
@@ -45,7 +50,8 @@ target_include_directories(gfm PUBLIC ${PROJECT_SOURCE_DIR}/include)
 target_compile_definitions(gfm PUBLIC EIGEN_DONT_PARALLELIZE)
 target_link_libraries(gfm
   PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX gfm_flags
-  PRIVATE Spectra::Spectra CGAL::CGAL OpenMeshCore nlohmann_json::nlohmann_json)
+  PRIVATE Spectra::Spectra CGAL::CGAL OpenMeshCore nlohmann_json::nlohmann_json PkgConfig::LZ4)
+target_include_directories(gfm SYSTEM PRIVATE ${FLANN_INCLUDE_DIR})
 # CGAL and OpenMesh headers are noisy under -Wshadow/-Wpedantic; they are system headers here.
 target_compile_definitions(gfm PRIVATE CGAL_DISABLE_ROUNDING_MATH_CHECK=ON _USE_MATH_DEFINES CGAL_EIGEN3_ENABLED)
 
