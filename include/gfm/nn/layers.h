@@ -139,7 +139,7 @@ struct MaxPool {
     input_rows = n;
     y.setZero(nq, c);
     argmax.setConstant(nq, c, -1);
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (nq * c > 16384)
     for (Eigen::Index i = 0; i < nq; ++i) {
       for (Eigen::Index j = 0; j < nbr.cols(); ++j) {
         const int s = nbr(i, j);
