@@ -42,7 +42,7 @@ if(GFM_SANITIZE)
   target_link_options(gfm_flags INTERFACE -fsanitize=address,undefined)
 endif()
 
-set(GFM_APPS gfm-match gfm-eval gfm-synth)
+set(GFM_APPS gfm-match gfm-eval gfm-synth gfm-train)
 file(GLOB GFM_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/*.cpp)
 add_library(gfm STATIC ${GFM_SOURCES})
 target_include_directories(gfm PUBLIC ${PROJECT_SOURCE_DIR}/include)

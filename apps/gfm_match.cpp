@@ -1,10 +1,17 @@
 // gfm-match SOURCE TARGET OUTPUT: dense correspondence between two meshes.
 // OUTPUT gets, for each source vertex (line i = vertex i), the 0-based index of its match
-// on the target.
+// on the target. Without --model: the automatic pipeline; with it: the learned one.
+// Batch mode (--dataset ROOT with --split or --pairs, and --out-dir): one map per pair,
+// named SOURCE_TARGET.map, each shape read and decomposed once.
 #include <filesystem>
+#include <map>
+#include <memory>
 
 #include "app_common.h"
 #include "gfm/correspondence.h"
+#include "gfm/dataset.h"
+#include "gfm/learned.h"
+#include "gfm/nn/geomfmaps.h"
 #include "gfm/pipeline.h"
 
 using namespace gfm;
@@ -16,16 +23,24 @@ int main(int argc, char** argv) {
         "functional map -> ZoomOut).\nOUTPUT gets one line per source vertex: the 0-based index of the matching "
         "target vertex."};
     cli.get_formatter()->column_width(36);
-    std::string source, target, output, fmap_out, colors_prefix, zoom = "20:80:1";
+    std::string source, target, output, fmap_out, colors_prefix, zoom = "20:80:1", model_path;
+    std::string dataset_root, split, pairs_file, out_dir;
     bool no_zoomout = false;
     int threads = 0;
     ShapeOptions shape_opt;
     MatchOptions match;
     app::ShapeCli shape_cli;
     app::Log log{"gfm-match"};
-    cli.add_option("SOURCE", source, "Source mesh (.off, .obj, .ply, .stl)")->required()->check(CLI::ExistingFile);
-    cli.add_option("TARGET", target, "Target mesh")->required()->check(CLI::ExistingFile);
-    cli.add_option("OUTPUT", output, "Point map to write (one target index per source vertex)")->required();
+    cli.add_option("SOURCE", source, "Source mesh (.off, .obj, .ply, .stl)")->check(CLI::ExistingFile);
+    cli.add_option("TARGET", target, "Target mesh")->check(CLI::ExistingFile);
+    cli.add_option("OUTPUT", output, "Point map to write (one target index per source vertex)");
+    cli.add_option("--model", model_path, "Trained model (gfm-train's model.gfm): learned functional map instead of descriptors")
+        ->check(CLI::ExistingFile);
+    cli.add_option("--dataset", dataset_root, "Batch mode: dataset folder (FAUST_r layout)")->check(CLI::ExistingDirectory);
+    cli.add_option("--split", split, "Batch mode: all unordered pairs of this split (train, test, all)");
+    cli.add_option("--pairs", pairs_file, "Batch mode: file of 'SOURCE TARGET' shape names, one pair per line")
+        ->check(CLI::ExistingFile);
+    cli.add_option("--out-dir", out_dir, "Batch mode: folder for the maps SOURCE_TARGET.map")->check(CLI::ExistingDirectory);
     cli.add_option("--k", match.k, "Size of the descriptor functional map")->capture_default_str()->check(CLI::Range(2, 1000));
     cli.add_option("--descriptors", match.descriptors, "Descriptors: wks, hks or wks+hks")
         ->capture_default_str()
@@ -39,7 +54,9 @@ int main(int argc, char** argv) {
     cli.add_option("--lambda", match.lambda, "Weight of the Laplacian-commutativity term")
         ->capture_default_str()
         ->check(CLI::NonNegativeNumber);
-    cli.add_option("--zoomout", zoom, "ZoomOut schedule k0:k1:step")->capture_default_str();
+    auto* zoom_opt = cli.add_option("--zoomout", zoom,
+                                    "ZoomOut schedule k0:k1:step (with --model the default starts at the model's k: K:80:1)")
+                         ->capture_default_str();
     cli.add_flag("--no-zoomout", no_zoomout, "Skip ZoomOut (point map from the descriptor map)");
     cli.add_option("--fmap", fmap_out, "Also write the final functional map C21 (target -> source coefficients) as text");
     cli.add_option("--colors", colors_prefix,
@@ -54,6 +71,15 @@ int main(int argc, char** argv) {
       return cli.exit(e);
     }
     app::apply_threads(threads);
+    const bool batch = !dataset_root.empty();
+    if (batch) {
+      if (!source.empty()) throw InputError("give either SOURCE TARGET OUTPUT or --dataset (batch mode), not both");
+      if (split.empty() == pairs_file.empty()) throw InputError("batch mode needs exactly one of --split and --pairs");
+      if (out_dir.empty()) throw InputError("batch mode needs --out-dir");
+      if (!fmap_out.empty() || !colors_prefix.empty()) throw InputError("--fmap and --colors are for a single pair");
+    } else if (source.empty() || target.empty() || output.empty()) {
+      throw InputError("SOURCE, TARGET and OUTPUT are required (or --dataset for batch mode); see --help");
+    }
     app::require_output_folder(output, "point map");
     app::require_output_folder(fmap_out, "functional map");
     app::require_output_folder(colors_prefix + ".source.ply", "coloured meshes");
@@ -64,6 +90,57 @@ int main(int argc, char** argv) {
       shape_opt.k = std::max(shape_opt.k, match.schedule.k1);
     }
     shape_opt.k = std::max(shape_opt.k, match.k);
+    std::unique_ptr<LearnedModel> model;
+    if (!model_path.empty()) {
+      model = std::make_unique<LearnedModel>(model_path);
+      shape_opt.k = std::max(shape_opt.k, model->k());
+      if (match.zoomout && zoom_opt->count() == 0) {
+        match.schedule = ZoomOutSchedule{model->k(), std::max(80, model->k()), 1};
+        shape_opt.k = std::max(shape_opt.k, match.schedule.k1);
+      }
+      log("model %s: k = %d, widths %zu levels", model_path.c_str(), model->k(), model->config().network.widths.size());
+    }
+    int last_pct = -1;
+    auto progress = [&](const std::string& stage, int done, int total) {
+      if (stage != "zoomout") {
+        if (!batch) log("%s", stage.c_str());
+        return;
+      }
+      if (batch) return;
+      const int pct = total > 0 ? 100 * done / total : 100;
+      if (pct / 25 != last_pct / 25 || done == total) {
+        log("zoomout %s: %d/%d", match.schedule.to_string().c_str(), done, total);
+        last_pct = pct;
+      }
+    };
+
+    if (batch) {
+      const Dataset ds = open_dataset(dataset_root);
+      const auto pairs = split.empty() ? read_pair_list(pairs_file) : unordered_pairs(ds.split(split));
+      if (pairs.empty()) throw InputError("batch mode: no pairs to match");
+      std::map<std::string, Shape> shapes;
+      std::map<std::string, Eigen::MatrixXd> coeffs;
+      auto get = [&](const std::string& name) -> const Shape& {
+        auto it = shapes.find(name);
+        if (it == shapes.end()) {
+          it = shapes.emplace(name, load_shape(ds.mesh_path(name), shape_opt)).first;
+          if (model) coeffs[name] = model->coefficients(it->second);
+        }
+        return it->second;
+      };
+      log("batch: %zu pairs from %s", pairs.size(), dataset_root.c_str());
+      for (size_t i = 0; i < pairs.size(); ++i) {
+        const auto& [a, b] = pairs[i];
+        const Shape& s1 = get(a);
+        const Shape& s2 = get(b);
+        const MatchResult r = model ? match_shapes_with_model(s1, coeffs[a], s2, coeffs[b], *model, match, progress)
+                                    : match_shapes(s1, s2, match, progress);
+        write_map((std::filesystem::path(out_dir) / (a + "_" + b + ".map")).string(), r.T12);
+        log("%zu/%zu %s -> %s", i + 1, pairs.size(), a.c_str(), b.c_str());
+      }
+      log("wrote %zu maps to %s", pairs.size(), out_dir.c_str());
+      return 0;
+    }
 
     log("reading %s", source.c_str());
     const Shape s1 = load_shape(source, shape_opt);
@@ -71,18 +148,8 @@ int main(int argc, char** argv) {
     log("reading %s", target.c_str());
     const Shape s2 = load_shape(target, shape_opt);
     log("target: %d vertices, basis of %d %s", s2.num_vertices(), s2.basis.size(), s2.basis_from_cache ? "(cached)" : "computed");
-    int last_pct = -1;
-    const MatchResult r = match_shapes(s1, s2, match, [&](const std::string& stage, int done, int total) {
-      if (stage != "zoomout") {
-        log("%s", stage.c_str());
-        return;
-      }
-      const int pct = total > 0 ? 100 * done / total : 100;
-      if (pct / 25 != last_pct / 25 || done == total) {
-        log("zoomout %s: %d/%d", match.schedule.to_string().c_str(), done, total);
-        last_pct = pct;
-      }
-    });
+    const MatchResult r = model ? match_shapes_with_model(s1, s2, *model, match, progress)
+                                : match_shapes(s1, s2, match, progress);
     log("descriptors %.2fs, functional map %.3fs, refinement %.2fs", r.seconds_descriptors, r.seconds_fmap,
         r.seconds_zoomout);
     if (!fmap_out.empty()) {

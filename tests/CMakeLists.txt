@@ -11,4 +11,4 @@ target_compile_definitions(gfm_tests PRIVATE
 gtest_discover_tests(gfm_tests TEST_FILTER "-Slow*" PROPERTIES LABELS fast DISCOVERY_TIMEOUT 60)
 gtest_discover_tests(gfm_tests TEST_FILTER "Slow*" PROPERTIES LABELS slow DISCOVERY_TIMEOUT 60)
 # The app tests run the executables: build them before the tests.
-add_dependencies(gfm_tests gfm-match gfm-eval gfm-synth)
+add_dependencies(gfm_tests gfm-match gfm-eval gfm-synth gfm-train)

@@ -1,0 +1,169 @@
+// The blocks of KPConv's segmentation network (KPFCNN), forward and backward side by side.
+//
+//   Unary(cin, cout)        linear cin -> cout, batch norm, LeakyReLU(0.1) (the last two optional)
+//   Simple(cin, cout)       KPConv cin -> cout, batch norm, LeakyReLU
+//   ResnetB(cin, cout)      bottleneck with mid = cout / 4:
+//                             main     = Unary(cin, mid) -> KPConv(mid, mid) + BN + LeakyReLU
+//                                        -> Linear(mid, cout) + BN
+//                             shortcut = x, or Linear(cin, cout) + BN when the widths differ
+//                             out      = LeakyReLU(main + shortcut)
+//   ResnetB strided         the same, with the KPConv querying the next (coarser) level's points
+//                           in the current level's support, and the shortcut max-pooled onto
+//                           those points first.
+//
+// Each block owns its activations (they live until backward); conventions of layers.h.
+#pragma once
+
+#include <Eigen/Core>
+#include <string>
+
+#include "gfm/nn/kpconv.h"
+#include "gfm/nn/layers.h"
+#include "gfm/nn/params.h"
+
+namespace gfm::nn {
+
+// Where a KPConv looks: query points, support points and the query -> support neighbour
+// lists (padded with the shadow index = #support), plus the kernel extent of that level.
+struct ConvGeometry {
+  const Eigen::MatrixXd* queries = nullptr;
+  const Eigen::MatrixXd* support = nullptr;
+  const IndexMatrix* neighbors = nullptr;
+};
+
+template <typename Scalar>
+struct UnaryBlock {
+  Linear<Scalar> linear;
+  BatchNorm<Scalar> bn;
+  LeakyReLU<Scalar> act;
+  bool activate = true;  // false: linear + BN only (the bottleneck's second unary, shortcuts)
+  Matrix<Scalar> h, hn, out;
+
+  void declare(ParamLayout& layout, const std::string& name, Eigen::Index cin, Eigen::Index cout, bool with_act) {
+    linear.declare(layout, name + "/linear", cin, cout);
+    bn.declare(layout, name + "/bn", cout);
+    activate = with_act;
+  }
+  Eigen::Index out_channels() const { return linear.out_channels(); }
+
+  const Matrix<Scalar>& forward(const Matrix<Scalar>& x, const Scalar* params) {
+    linear.forward(h, x, params);
+    bn.forward(activate ? hn : out, h, params);
+    if (activate) act.forward(out, hn);
+    return out;
+  }
+  void backward(Matrix<Scalar>* dx, const Matrix<Scalar>& dout, const Scalar* params, Scalar* grads) const {
+    Matrix<Scalar> dh, dhn;
+    const Matrix<Scalar>* dbn = &dout;
+    if (activate) {
+      act.backward(&dhn, dout);
+      dbn = &dhn;
+    }
+    bn.backward(&dh, *dbn, params, grads);
+    linear.backward(dx, dh, params, grads);
+  }
+};
+
+template <typename Scalar>
+struct SimpleBlock {
+  KPConv<Scalar> conv;
+  BatchNorm<Scalar> bn;
+  LeakyReLU<Scalar> act;
+  Matrix<Scalar> h, hn, out;
+
+  void declare(ParamLayout& layout, const std::string& name, int K, Eigen::Index cin, Eigen::Index cout) {
+    conv.declare(layout, name + "/kpconv", K, cin, cout);
+    bn.declare(layout, name + "/bn", cout);
+  }
+  Eigen::Index out_channels() const { return bn.gamma.cols; }
+
+  const Matrix<Scalar>& forward(const Matrix<Scalar>& x, const ConvGeometry& g, const Scalar* params) {
+    conv.forward(h, *g.queries, *g.support, *g.neighbors, x, params);
+    bn.forward(hn, h, params);
+    act.forward(out, hn);
+    return out;
+  }
+  void backward(Matrix<Scalar>* dx, const Matrix<Scalar>& dout, const Scalar* params, Scalar* grads) const {
+    Matrix<Scalar> dhn, dh;
+    act.backward(&dhn, dout);
+    bn.backward(&dh, dhn, params, grads);
+    conv.backward(dx, dh, params, grads);
+  }
+};
+
+template <typename Scalar>
+struct ResnetBBlock {
+  bool strided = false;
+  bool project_shortcut = false;  // cin != cout
+  UnaryBlock<Scalar> unary1;
+  KPConv<Scalar> conv;
+  BatchNorm<Scalar> conv_bn;
+  LeakyReLU<Scalar> conv_act;
+  UnaryBlock<Scalar> unary2;    // no activation
+  MaxPool<Scalar> pool;         // strided only
+  UnaryBlock<Scalar> shortcut;  // no activation; only when project_shortcut
+  LeakyReLU<Scalar> act;
+  Matrix<Scalar> c, cn, ca, pooled, sum, out;
+  Eigen::Index in_rows = 0, in_cols = 0;
+
+  void declare(ParamLayout& layout, const std::string& name, int K, Eigen::Index cin, Eigen::Index cout,
+               bool is_strided) {
+    if (cout < 4) throw std::invalid_argument("ResnetBBlock '" + name + "': needs at least 4 output channels");
+    const Eigen::Index mid = cout / 4;
+    strided = is_strided;
+    project_shortcut = cin != cout;
+    unary1.declare(layout, name + "/unary1", cin, mid, true);
+    conv.declare(layout, name + "/kpconv", K, mid, mid);
+    conv_bn.declare(layout, name + "/kpconv_bn", mid);
+    unary2.declare(layout, name + "/unary2", mid, cout, false);
+    if (project_shortcut) shortcut.declare(layout, name + "/shortcut", cin, cout, false);
+  }
+  Eigen::Index out_channels() const { return unary2.out_channels(); }
+
+  // g: the level's own points and neighbours (not strided), or next-level queries in this
+  // level's support with the pooling neighbours (strided); the same lists drive the pool.
+  const Matrix<Scalar>& forward(const Matrix<Scalar>& x, const ConvGeometry& g, const Scalar* params) {
+    in_rows = x.rows();
+    in_cols = x.cols();
+    const Matrix<Scalar>& u1 = unary1.forward(x, params);
+    conv.forward(c, *g.queries, *g.support, *g.neighbors, u1, params);
+    conv_bn.forward(cn, c, params);
+    conv_act.forward(ca, cn);
+    const Matrix<Scalar>& main = unary2.forward(ca, params);
+    const Matrix<Scalar>* s = &x;
+    if (strided) {
+      pool.forward(pooled, x, *g.neighbors);
+      s = &pooled;
+    }
+    if (project_shortcut) s = &shortcut.forward(*s, params);
+    sum = main + *s;
+    act.forward(out, sum);
+    return out;
+  }
+  void backward(Matrix<Scalar>* dx, const Matrix<Scalar>& dout, const Scalar* params, Scalar* grads) const {
+    Matrix<Scalar> dsum, dca, dcn, dc, du1;
+    act.backward(&dsum, dout);
+    // Main branch.
+    unary2.backward(&dca, dsum, params, grads);
+    conv_act.backward(&dcn, dca);
+    conv_bn.backward(&dc, dcn, params, grads);
+    conv.backward(&du1, dc, params, grads);
+    if (dx) prepare_grad(*dx, in_rows, in_cols, "ResnetBBlock");
+    unary1.backward(dx, du1, params, grads);
+    // Shortcut branch.
+    Matrix<Scalar> ds_proj;
+    const Matrix<Scalar>* ds = &dsum;
+    if (project_shortcut) {
+      shortcut.backward(&ds_proj, dsum, params, grads);
+      ds = &ds_proj;
+    }
+    if (!dx) return;
+    if (strided) {
+      pool.backward(dx, *ds);
+    } else {
+      *dx += *ds;
+    }
+  }
+};
+
+}  // namespace gfm::nn

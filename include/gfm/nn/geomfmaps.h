@@ -1,0 +1,193 @@
+// The whole learned model of the paper: KPConv features -> projection on the bases ->
+// regularized functional-map layer -> spectral loss, with the gradient of that loss for
+// every weight (method.md). One call gives the loss of a batch of pairs, with or without
+// its gradient; another gives the functional map of a test pair.
+//
+// A shape enters as a PreparedShape: its level-0 points (the normalized mesh's vertices
+// grid-subsampled at dl), the carried basis rows Phi_sub and (M Phi)_sub for the first k
+// eigenpairs, its pyramid and its first k eigenvalues. Preparing is done once per shape.
+#pragma once
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "gfm/error.h"
+#include "gfm/nn/kpfcnn.h"
+#include "gfm/nn/model_file.h"
+#include "gfm/nn/params.h"
+#include "gfm/nn/spectral.h"
+#include "gfm/pyramid.h"
+#include "gfm/shape.h"
+#include "gfm/subsample.h"
+
+namespace gfm::nn {
+
+struct GeomFmapsConfig {
+  NetworkConfig network;   // widths (one per pyramid level), out_features, K, kernel seed, dl
+  int k = 30;              // size of the functional map (k by k)
+  double lambda = 1e-3;    // Laplacian regularization of the layer; 0 = the old (FMNet) layer
+  NeighborLimits limits;   // per-level neighbour limits (calibrated on a dataset); empty = none
+  int levels() const { return network.levels(); }
+};
+
+// JSON text of a configuration, and back. from_json throws InputError naming `where` (a
+// file, an option) and the field at fault; fields left out keep their defaults.
+std::string config_to_json(const GeomFmapsConfig& config);
+GeomFmapsConfig config_from_json(const std::string& json, const std::string& where);
+
+struct PreparedShape {
+  std::string name;
+  SubsampledShape sub;    // level-0 points (n by 3), Phi_sub and MPhi_sub (n by k)
+  Pyramid pyramid;        // levels() levels, cropped to config.limits
+  Eigen::VectorXd evals;  // the first k eigenvalues
+  int size() const { return static_cast<int>(sub.points.rows()); }
+};
+
+// From a shape (normalized mesh and its basis with at least k eigenpairs). Throws
+// InputError when the basis is too small.
+PreparedShape prepare_shape(const Shape& shape, const GeomFmapsConfig& config);
+
+// The pyramid of the shape without any crop (for calibrate_neighbor_limits).
+Pyramid uncropped_pyramid(const Shape& shape, const GeomFmapsConfig& config);
+
+// Input features of a level-0 point cloud: rows [1, x, y, z].
+template <typename Scalar>
+Matrix<Scalar> input_features(const Eigen::MatrixXd& points) {
+  Matrix<Scalar> x(points.rows(), 4);
+  x.col(0).setOnes();
+  x.rightCols(3) = points.cast<Scalar>();
+  return x;
+}
+
+template <typename Scalar>
+class GeomFmaps {
+ public:
+  // A training pair of a batch: indices into the batch's shapes, and C_gt (k by k,
+  // target by source, method.md: C_gt = Phi2[vts2]^+ Phi1[vts1]).
+  struct Pair {
+    int source = 0;
+    int target = 0;
+    const Eigen::MatrixXd* C_gt = nullptr;
+  };
+
+  explicit GeomFmaps(const GeomFmapsConfig& config) : config_(config), net_(config.network, layout_) {
+    if (config.k < 1) throw std::invalid_argument("GeomFmaps: k must be positive");
+    if (config.lambda < 0) throw std::invalid_argument("GeomFmaps: lambda must be >= 0");
+  }
+
+  const GeomFmapsConfig& config() const { return config_; }
+  const ParamLayout& layout() const { return layout_; }
+  std::size_t num_params() const { return layout_.size(); }
+  KPFCNN<Scalar>& network() { return net_; }
+  const KPFCNN<Scalar>& network() const { return net_; }
+
+  // Mean spectral loss over `pairs`. All the batch's shapes go through the network in one
+  // call (batch-norm statistics over all of them). rotations: none, or one 3 by 3 matrix
+  // per shape applied to its points (augmentation; distances, hence neighbour lists, are
+  // unchanged). If grads is given, d(mean loss)/d(params) is ADDED to it.
+  double loss(const std::vector<const PreparedShape*>& shapes, const std::vector<Pair>& pairs, const Scalar* params,
+              Scalar* grads = nullptr, const std::vector<Eigen::Matrix3d>* rotations = nullptr) {
+    if (shapes.empty() || pairs.empty()) throw std::invalid_argument("GeomFmaps::loss: empty batch");
+    if (rotations && rotations->size() != shapes.size())
+      throw std::invalid_argument("GeomFmaps::loss: one rotation per shape is needed");
+    std::vector<const Pyramid*> parts;
+    for (const PreparedShape* s : shapes) parts.push_back(&s->pyramid);
+    batch_ = stack_pyramids(parts);
+    if (rotations) rotate(batch_, *rotations);
+    const Matrix<Scalar> x0 = input_features<Scalar>(batch_.levels[0].points);
+    const Matrix<Scalar>& F = net_.forward(batch_, x0, params);
+
+    const Scalar scale = Scalar(1) / static_cast<Scalar>(pairs.size());
+    Matrix<Scalar> dF;
+    if (grads) dF = Matrix<Scalar>::Zero(F.rows(), F.cols());
+    double total = 0;
+    for (const Pair& p : pairs) {
+      if (p.source < 0 || p.target < 0 || p.source >= static_cast<int>(shapes.size()) ||
+          p.target >= static_cast<int>(shapes.size()) || !p.C_gt)
+        throw std::invalid_argument("GeomFmaps::loss: a pair refers to no shape or has no C_gt");
+      const PreparedShape& a = *shapes[static_cast<size_t>(p.source)];
+      const PreparedShape& b = *shapes[static_cast<size_t>(p.target)];
+      PairSpectra ps;
+      ps.source_begin = batch_.levels[0].offsets[static_cast<size_t>(p.source)];
+      ps.target_begin = batch_.levels[0].offsets[static_cast<size_t>(p.target)];
+      ps.source_proj = &a.sub.MPhi_sub;
+      ps.target_proj = &b.sub.MPhi_sub;
+      ps.source_evals = &a.evals;
+      ps.target_evals = &b.evals;
+      ps.C_gt = p.C_gt;
+      FmapHead<Scalar> head(static_cast<Scalar>(config_.lambda));
+      const ColMatrix<Scalar>& C = head.forward(F, ps);
+      const ColMatrix<Scalar> Cgt = p.C_gt->template cast<Scalar>();
+      ColMatrix<Scalar> dC;
+      total += static_cast<double>(spectral_loss<Scalar>(C, Cgt, grads ? &dC : nullptr, scale));
+      if (grads) head.backward(&dF, dC);
+    }
+    if (grads) net_.backward(nullptr, dF, params, grads);
+    return total / static_cast<double>(pairs.size());
+  }
+
+  // Learned features of one shape (its own network call): n by out_features.
+  Matrix<Scalar> features(const PreparedShape& shape, const Scalar* params) {
+    return net_.forward(shape.pyramid, input_features<Scalar>(shape.pyramid.levels[0].points), params);
+  }
+
+  // The functional map C (k by k, target by source: C A ~ B) of a test pair, each shape
+  // through the network on its own.
+  Eigen::MatrixXd fmap(const PreparedShape& source, const PreparedShape& target, const Scalar* params) {
+    const Matrix<Scalar> F1 = features(source, params);
+    const Matrix<Scalar> F2 = features(target, params);
+    const ColMatrix<Scalar> A = source.sub.MPhi_sub.cast<Scalar>().transpose() * F1;
+    const ColMatrix<Scalar> B = target.sub.MPhi_sub.template cast<Scalar>().transpose() * F2;
+    RegularizedFmap<Scalar> layer;
+    layer.lambda = static_cast<Scalar>(config_.lambda);
+    return layer.forward(A, B, source.evals.template cast<Scalar>(), target.evals.template cast<Scalar>()).template cast<double>();
+  }
+
+  // A model file holding the configuration, the weights and every KPConv's kernel points.
+  ModelFile to_model_file(const Scalar* params) const {
+    ModelFile m = make_model_file(layout_, params, config_to_json(config_));
+    const auto convs = net_.convolutions();
+    const auto& names = net_.convolution_names();
+    for (size_t i = 0; i < convs.size(); ++i)
+      m.constants[names[i] + "/kernel_points"] = convs[i]->kernel / (kKernelRadiusFactor * convs[i]->sigma);
+    return m;
+  }
+
+  // Loads a model file's weights into params (resized) and its kernel points into the
+  // network; the file's configuration must be the one this model was built with
+  // (use config_from_json(file.config_json) to build it). Throws InputError naming the file.
+  void load_model_file(const ModelFile& m, std::vector<Scalar>& params) {
+    params.resize(layout_.size());
+    copy_weights(m, layout_, params.data());
+    auto convs = net_.convolutions();
+    const auto& names = net_.convolution_names();
+    for (size_t i = 0; i < convs.size(); ++i) {
+      const auto it = m.constants.find(names[i] + "/kernel_points");
+      if (it == m.constants.end())
+        throw InputError(m.path + ": model file has no kernel points for " + names[i]);
+      if (it->second.rows() != convs[i]->K || it->second.cols() != 3)
+        throw InputError(m.path + ": kernel points of " + names[i] + " have the wrong shape");
+      convs[i]->set_kernel(it->second, convs[i]->sigma);
+    }
+  }
+
+ private:
+  static void rotate(Pyramid& pyr, const std::vector<Eigen::Matrix3d>& rotations) {
+    for (auto& level : pyr.levels) {
+      for (size_t s = 0; s < rotations.size(); ++s) {
+        auto block = level.points.middleRows(level.offsets[s], level.lengths[s]);
+        block = (block * rotations[s].transpose()).eval();
+      }
+    }
+  }
+
+  GeomFmapsConfig config_;
+  ParamLayout layout_;
+  KPFCNN<Scalar> net_;
+  Pyramid batch_;  // the stacked pyramid of the last loss call (the network points into it)
+};
+
+}  // namespace gfm::nn

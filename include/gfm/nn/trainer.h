@@ -1,0 +1,91 @@
+// Training of the GeomFmaps model on a dataset in the FAUST_r layout (method.md,
+// "Training"): all ordered pairs of the training shapes, batches of pairs, augmentation,
+// Adam or momentum SGD, checkpoints that resume exactly, validation on held-out pairs.
+//
+// Determinism: the pair order of epoch e and the augmentation of step s are drawn from
+// generators seeded by (seed, e) and (seed, s), so a run is a function of its
+// configuration and its thread count, and a resumed run repeats the uninterrupted one
+// bit for bit (the checkpoint holds the weights, the optimizer state and the step).
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "gfm/nn/geomfmaps.h"
+
+namespace gfm::nn {
+
+struct TrainConfig {
+  // Data.
+  std::string dataset;                // root folder (off/, corres/, splits/)
+  std::string train_split = "train";  // split names ("train", "test", "all")
+  std::string val_split = "test";
+  int val_pairs = 10;                 // first N unordered pairs of val_split (0: no validation)
+  int k_store = 100;                  // eigenpairs per shape (cached; gfm-match's default)
+  std::string mass = "lumped";        // "lumped" or "voronoi"
+  std::string cache_dir;              // basis cache ("" = none)
+  double neighbor_percentile = 0.8;   // neighbour limits calibrated on the training shapes
+  // Model.
+  GeomFmapsConfig model;
+  // Optimization.
+  std::string optimizer = "adam";     // "adam" or "sgd" (momentum, per-tensor clipping)
+  double lr_start = 1e-3, lr_end = 1e-4;  // exponential decay over the whole run
+  double momentum = 0.98;
+  double clip_norm = 100;
+  int epochs = 1;
+  int batch_pairs = 4;
+  // Augmentation.
+  bool rotate_up = true;              // random rotation about the up axis (y)
+  double scale_jitter = 0;            // anisotropic scaling in [1 - s, 1 + s] per axis (0: off)
+  double noise = 0;                   // Gaussian noise on the vertices, sigma (0: off)
+  // Run.
+  std::uint64_t seed = 1;
+  int threads = 0;                    // 0 = all cores
+  int checkpoint_every = 100;         // steps
+  int validate_every = 1;             // epochs (0: only at the end)
+  std::string output;                 // folder: model.gfm, checkpoint.gfm, log.jsonl, config.json
+};
+
+std::string train_config_to_json(const TrainConfig& config, int indent = 2);
+// Fields left out keep their defaults; unknown fields are errors (typos must not pass).
+TrainConfig train_config_from_json(const std::string& json, const std::string& where);
+// Checks ranges and consistency; throws InputError naming `where` and the field.
+void validate_train_config(const TrainConfig& config, const std::string& where);
+
+struct TrainProgress {
+  long step = 0, total_steps = 0;
+  int epoch = 0, epochs = 0;
+  double loss = 0;           // of the last step
+  double mean_loss = 0;      // over the epoch so far
+  double steps_per_second = 0;
+  double eta_seconds = 0;
+};
+
+struct ValidationResult {
+  long step = 0;
+  double loss = 0;           // mean spectral loss over the validation pairs
+  double error = 0;          // mean geodesic error (x100 not applied), point map from the layer's C
+};
+
+struct TrainHooks {
+  std::function<void(const std::string&)> log;            // messages
+  std::function<void(const TrainProgress&)> progress;     // after every step
+  std::function<void(const ValidationResult&)> validated;
+  long stop_after = 0;  // stop (with a checkpoint) once this many steps are done; 0 = never
+};
+
+struct TrainResult {
+  long steps = 0;
+  bool finished = false;      // false when stopped by stop_after
+  std::vector<ValidationResult> validation;
+  std::string model_path;     // the final model (when finished)
+};
+
+// Trains (resume: continue from output/checkpoint.gfm). Throws InputError for bad data or
+// configuration, NumericalError when the loss or a gradient turns non-finite (the last
+// good checkpoint is kept).
+TrainResult train(const TrainConfig& config, bool resume, const TrainHooks& hooks = {});
+
+}  // namespace gfm::nn

@@ -1,0 +1,240 @@
+// The whole learned model on small synthetic shapes: batch loss and its gradient, model
+// files, configuration JSON, and training that drives the loss down.
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
+#include <random>
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+
+#include "gfm/nn/geomfmaps.h"
+#include "gfm/nn/optim.h"
+#include "gfm/pointmap.h"
+#include "gfm/synth.h"
+#include "gradcheck.h"
+#include "test_util.h"
+
+namespace gfm::nn {
+namespace {
+
+GeomFmapsConfig tiny_config() {
+  GeomFmapsConfig c;
+  c.network.widths = {8, 16, 32};
+  c.network.out_features = 16;
+  c.network.dl = 0.08;
+  c.k = 8;
+  return c;
+}
+
+struct Family {
+  std::vector<Shape> shapes;
+  std::vector<PreparedShape> prepared;
+  std::vector<std::vector<int>> vts;
+};
+
+// Three shapes of the synthetic family (independent meshes, ground truth by construction).
+const Family& family() {
+  static const Family f = [] {
+    SynthOptions so;
+    so.num_shapes = 3;
+    so.num_test = 1;
+    so.base_levels = 3;
+    so.edge_length = 0.08;
+    so.num_samples = 200;
+    Family fam;
+    ShapeOptions opt;
+    opt.k = 20;
+    for (const SynthShape& s : make_synth_family(so)) {
+      fam.shapes.push_back(make_shape(s.mesh, opt, s.name));
+      fam.vts.push_back(s.vts);
+    }
+    for (const Shape& s : fam.shapes) fam.prepared.push_back(prepare_shape(s, tiny_config()));
+    return fam;
+  }();
+  return f;
+}
+
+Eigen::MatrixXd ground_truth(int a, int b, int k) {
+  const Family& f = family();
+  const auto to_vec = [](const std::vector<int>& v) {
+    return Eigen::Map<const Eigen::VectorXi>(v.data(), static_cast<Eigen::Index>(v.size())).eval();
+  };
+  return fmap_from_correspondences(to_vec(f.vts[static_cast<size_t>(a)]), to_vec(f.vts[static_cast<size_t>(b)]),
+                                   f.shapes[static_cast<size_t>(a)].basis.evecs,
+                                   f.shapes[static_cast<size_t>(b)].basis.evecs, k, k);
+}
+
+template <typename Scalar>
+std::vector<Scalar> initial_params(const GeomFmaps<Scalar>& model, std::uint64_t seed) {
+  std::vector<Scalar> p(model.num_params());
+  std::mt19937_64 rng(seed);
+  init_params(model.layout(), p.data(), rng);
+  return p;
+}
+
+TEST(GeomFmapsConfig, JsonRoundTripAndErrors) {
+  GeomFmapsConfig c = tiny_config();
+  c.lambda = 0.0;
+  c.limits.conv = {30, 25, 20};
+  c.limits.pool = {31, 26};
+  const GeomFmapsConfig d = config_from_json(config_to_json(c), "test");
+  EXPECT_EQ(d.network.widths, c.network.widths);
+  EXPECT_EQ(d.network.out_features, 16);
+  EXPECT_EQ(d.network.dl, 0.08);
+  EXPECT_EQ(d.k, 8);
+  EXPECT_EQ(d.lambda, 0.0);
+  EXPECT_EQ(d.limits.conv, c.limits.conv);
+  EXPECT_EQ(d.limits.pool, c.limits.pool);
+  const auto msg = [](const std::string& json) {
+    try {
+      config_from_json(json, "cfg.json");
+    } catch (const InputError& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  EXPECT_NE(msg("{").find("cfg.json: not valid JSON"), std::string::npos);
+  EXPECT_NE(msg("[1]").find("JSON object"), std::string::npos);
+  EXPECT_NE(msg(R"({"k": "thirty"})").find("'k' has the wrong type"), std::string::npos);
+  EXPECT_NE(msg(R"({"widths": [8, 10]})").find("multiple of 4"), std::string::npos);
+  EXPECT_NE(msg(R"({"lambda": -1})").find("lambda"), std::string::npos);
+  EXPECT_NE(msg(R"({"widths": [8, 16], "conv_limits": [3]})").find("conv_limits"), std::string::npos);
+  EXPECT_EQ(config_from_json("{}", "x").k, 30);  // defaults
+}
+
+TEST(GeomFmaps, PreparedShapesCarryTheBasis) {
+  const Family& f = family();
+  for (size_t s = 0; s < f.prepared.size(); ++s) {
+    const PreparedShape& p = f.prepared[s];
+    EXPECT_EQ(p.pyramid.num_levels(), 3);
+    EXPECT_EQ(p.sub.MPhi_sub.cols(), 8);
+    EXPECT_EQ(p.sub.MPhi_sub.rows(), p.pyramid.levels[0].size());
+    // Summed M Phi rows project exactly: (M Phi)_sub^T 1 = Phi^T M 1.
+    const Eigen::VectorXd full = f.shapes[s].basis.evecs.leftCols(8).transpose() * f.shapes[s].mass;
+    EXPECT_LT((p.sub.MPhi_sub.colwise().sum().transpose() - full).norm(), 1e-12);
+  }
+  Shape small = f.shapes[0];
+  small.basis.evals.conservativeResize(5);
+  small.basis.evecs.conservativeResize(Eigen::NoChange, 5);
+  EXPECT_THROW(prepare_shape(small, tiny_config()), InputError);
+}
+
+TEST(GeomFmaps, BatchLossGradient) {
+  const Family& f = family();
+  GeomFmaps<double> model(tiny_config());
+  std::vector<double> p = initial_params(model, 3);
+  const Eigen::MatrixXd C01 = ground_truth(0, 1, 8), C21 = ground_truth(2, 1, 8), C12 = ground_truth(1, 2, 8);
+  const std::vector<const PreparedShape*> shapes = {&f.prepared[0], &f.prepared[1], &f.prepared[2]};
+  std::vector<GeomFmaps<double>::Pair> pairs(3);
+  pairs[0].source = 0, pairs[0].target = 1, pairs[0].C_gt = &C01;
+  pairs[1].source = 2, pairs[1].target = 1, pairs[1].C_gt = &C21;
+  pairs[2].source = 1, pairs[2].target = 2, pairs[2].C_gt = &C12;
+  const Eigen::Matrix3d R = Eigen::AngleAxisd(0.7, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  const std::vector<Eigen::Matrix3d> rot = {R, Eigen::Matrix3d::Identity(), R.transpose()};
+  std::vector<double> g(p.size(), 0.0);
+  const double l = model.loss(shapes, pairs, p.data(), g.data(), &rot);
+  // Mean of the pair losses.
+  double sum = 0;
+  for (const auto& pr : pairs) {
+    const std::vector<const PreparedShape*> all = shapes;
+    sum += model.loss(all, {pr}, p.data(), nullptr, &rot);
+  }
+  EXPECT_NEAR(l, sum / 3, 1e-10 * l);
+  // Directional derivative along a random direction of all weights.
+#ifdef _OPENMP
+  const int saved = omp_get_max_threads();
+  omp_set_num_threads(1);
+#endif
+  std::mt19937_64 rng(9);
+  std::normal_distribution<double> nd;
+  std::vector<double> v(p.size());
+  double gv = 0;
+  for (size_t i = 0; i < p.size(); ++i) gv += g[i] * (v[i] = nd(rng));
+  const double h = 1e-6;
+  std::vector<double> pp = p, pm = p;
+  for (size_t i = 0; i < p.size(); ++i) {
+    pp[i] += h * v[i];
+    pm[i] -= h * v[i];
+  }
+  const double num = (model.loss(shapes, pairs, pp.data(), nullptr, &rot) - model.loss(shapes, pairs, pm.data(), nullptr, &rot)) / (2 * h);
+#ifdef _OPENMP
+  omp_set_num_threads(saved);
+#endif
+  EXPECT_LT(std::abs(num - gv) / std::abs(gv), 1e-6) << num << " vs " << gv;
+  // Rotations change the input features, so they change the loss.
+  EXPECT_GT(std::abs(model.loss(shapes, pairs, p.data()) - l), 1e-6 * l);
+}
+
+TEST(GeomFmaps, FloatAndDoubleAgree) {
+  const Family& f = family();
+  GeomFmaps<double> md(tiny_config());
+  GeomFmaps<float> mf(tiny_config());
+  const std::vector<double> p = initial_params(md, 4);
+  const std::vector<float> pf(p.begin(), p.end());
+  const Eigen::MatrixXd C = ground_truth(0, 1, 8);
+  std::vector<GeomFmaps<double>::Pair> pd(1);
+  pd[0].source = 0, pd[0].target = 1, pd[0].C_gt = &C;
+  std::vector<GeomFmaps<float>::Pair> pfl(1);
+  pfl[0].source = 0, pfl[0].target = 1, pfl[0].C_gt = &C;
+  const std::vector<const PreparedShape*> shapes = {&f.prepared[0], &f.prepared[1]};
+  std::vector<double> gd(p.size(), 0.0);
+  std::vector<float> gf(p.size(), 0.0f);
+  const double ld = md.loss(shapes, pd, p.data(), gd.data());
+  const double lf = mf.loss(shapes, pfl, pf.data(), gf.data());
+  EXPECT_LT(std::abs(ld - lf) / ld, 1e-4);
+  double num = 0, den = 0;
+  for (size_t i = 0; i < gd.size(); ++i) {
+    num += (gd[i] - gf[i]) * (gd[i] - gf[i]);
+    den += gd[i] * gd[i];
+  }
+  EXPECT_LT(std::sqrt(num / den), 1e-4);
+}
+
+TEST(GeomFmaps, ModelFileRoundTrip) {
+  const Family& f = family();
+  test::TempDir dir;
+  GeomFmaps<float> model(tiny_config());
+  const std::vector<float> p = initial_params(model, 5);
+  const Eigen::MatrixXd C = model.fmap(f.prepared[0], f.prepared[1], p.data());
+  save_model(dir.file("m.gfm"), model.to_model_file(p.data()));
+  const ModelFile file = load_model(dir.file("m.gfm"));
+  GeomFmapsConfig cfg = config_from_json(file.config_json, file.path);
+  cfg.network.kernel_seed = 999;  // kernels must come from the file, not from the seed
+  GeomFmaps<float> loaded(cfg);
+  std::vector<float> q;
+  loaded.load_model_file(file, q);
+  EXPECT_EQ(q, p);
+  EXPECT_EQ((loaded.fmap(f.prepared[0], f.prepared[1], q.data()) - C).norm(), 0.0);
+  // A network of other widths does not fit the file.
+  GeomFmapsConfig other = tiny_config();
+  other.network.widths = {8, 16, 64};
+  GeomFmaps<float> wrong(other);
+  EXPECT_THROW(wrong.load_model_file(file, q), InputError);
+}
+
+TEST(GeomFmaps, AdamDrivesTheLossDownOnATinyPair) {
+  const Family& f = family();
+  GeomFmaps<float> model(tiny_config());
+  std::vector<float> p = initial_params(model, 6);
+  const Eigen::MatrixXd C01 = ground_truth(0, 1, 8), C10 = ground_truth(1, 0, 8);
+  const std::vector<const PreparedShape*> shapes = {&f.prepared[0], &f.prepared[1]};
+  std::vector<GeomFmaps<float>::Pair> pairs(2);
+  pairs[0].source = 0, pairs[0].target = 1, pairs[0].C_gt = &C01;
+  pairs[1].source = 1, pairs[1].target = 0, pairs[1].C_gt = &C10;
+  AdamOptions ao;
+  ao.schedule = LrSchedule::exponential(1e-2, 1e-3, 200);
+  Adam<float> adam(model.layout(), ao);
+  std::vector<float> g(p.size());
+  const double first = model.loss(shapes, pairs, p.data());
+  double last = first;
+  for (int step = 0; step < 200; ++step) {
+    std::fill(g.begin(), g.end(), 0.0f);
+    last = model.loss(shapes, pairs, p.data(), g.data());
+    adam.step(p.data(), g.data(), p.size());
+  }
+  EXPECT_LT(last, 0.2 * first) << "first " << first << " last " << last;
+}
+
+}  // namespace
+}  // namespace gfm::nn

@@ -1,0 +1,195 @@
+// gfm-train and gfm-match --model end to end on a tiny synthetic dataset (made here with
+// the library's generator): training, exact resume (after a clean stop and after SIGKILL),
+// the NaN guard, configuration errors, model-based matching and batch mode.
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <csignal>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <sys/wait.h>
+#include <thread>
+#include <unistd.h>
+
+#include "gfm/correspondence.h"
+#include "gfm/nn/model_file.h"
+#include "gfm/synth.h"
+#include "test_util.h"
+
+using gfm::test::TempDir;
+
+namespace {
+
+std::string app(const std::string& name) { return std::string(GFM_APP_DIR) + "/" + name; }
+
+std::string slurp(const std::string& p) {
+  std::ifstream in(p);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+int run(const std::string& cmd, const TempDir& dir) {
+  const std::string full = cmd + " >" + dir.file("stdout.txt") + " 2>" + dir.file("stderr.txt");
+  const int status = std::system(full.c_str());
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
+// Five small shapes (three for training, two for validation), once for all tests.
+const std::string& tiny_dataset() {
+  static TempDir* dir = new TempDir();  // lives until exit
+  static const std::string root = [] {
+    gfm::SynthOptions so;
+    so.num_shapes = 5;
+    so.num_test = 2;
+    so.base_levels = 3;
+    so.edge_length = 0.08;
+    so.num_samples = 200;
+    const std::string r = dir->file("tiny");
+    gfm::write_synth_dataset(r, gfm::make_synth_family(so), so.num_test);
+    return r;
+  }();
+  return root;
+}
+
+std::string train_args(const std::string& out, const std::string& cache) {
+  return app("gfm-train") + " --dataset " + tiny_dataset() + " --output " + out + " --cache-dir " + cache +
+         " --batch-pairs 2 --widths 8,16,32 --out-features 16 --k 8 --dl 0.08 --threads 2 -q";
+}
+
+std::vector<float> weights(const std::string& model) { return gfm::nn::load_model(model).weights; }
+
+}  // namespace
+
+TEST(TrainApp, TrainsResumesExactlyAndMatches) {
+  if (!std::filesystem::exists(app("gfm-train"))) GTEST_SKIP() << "gfm-train not built";
+  TempDir dir;
+  const std::string cache = dir.file("cache");
+  const std::string a = dir.file("a"), b = dir.file("b");
+  ASSERT_EQ(run(train_args(a, cache) + " --epochs 3 --checkpoint-every 2 --val-pairs 1", dir), 0) << slurp(dir.file("stderr.txt"));
+  ASSERT_TRUE(std::filesystem::exists(a + "/model.gfm"));
+  // The log has one line per step (3 epochs of 3 steps) and one per validation.
+  std::ifstream log(a + "/log.jsonl");
+  int steps = 0, vals = 0;
+  for (std::string line; std::getline(log, line);) (line.find("val_loss") != std::string::npos ? vals : steps)++;
+  EXPECT_EQ(steps, 9);
+  EXPECT_EQ(vals, 3);
+
+  // Interrupted after 5 steps, resumed: the same weights, bit for bit.
+  ASSERT_EQ(run(train_args(b, cache) + " --epochs 3 --checkpoint-every 2 --val-pairs 1 --stop-after 5", dir), 0);
+  EXPECT_FALSE(std::filesystem::exists(b + "/model.gfm"));
+  ASSERT_EQ(run(train_args(b, cache) + " --epochs 3 --checkpoint-every 2 --val-pairs 1 --resume", dir), 0) << slurp(dir.file("stderr.txt"));
+  EXPECT_EQ(weights(a + "/model.gfm"), weights(b + "/model.gfm"));
+
+  // A resumed run must keep the configuration.
+  EXPECT_EQ(run(train_args(b, cache) + " --epochs 3 --val-pairs 1 --lr-start 0.01 --resume", dir), 2);
+  EXPECT_NE(slurp(dir.file("stderr.txt")).find("different training configuration"), std::string::npos);
+
+  // Matching with the model: one pair, then batch mode over the test split.
+  const std::string off = tiny_dataset() + "/off/";
+  ASSERT_EQ(run(app("gfm-match") + " " + off + "synth_003.off " + off + "synth_004.off " + dir.file("p.map") +
+                    " --model " + a + "/model.gfm --cache-dir " + cache + " -q",
+                dir),
+            0)
+      << slurp(dir.file("stderr.txt"));
+  const gfm::Mesh m3 = gfm::read_mesh(off + "synth_003.off"), m4 = gfm::read_mesh(off + "synth_004.off");
+  const Eigen::VectorXi T = gfm::read_map(dir.file("p.map"), m3.num_vertices(), m4.num_vertices());
+  EXPECT_EQ(T.size(), m3.num_vertices());
+  std::filesystem::create_directories(dir.file("maps"));
+  ASSERT_EQ(run(app("gfm-match") + " --dataset " + tiny_dataset() + " --split test --out-dir " + dir.file("maps") +
+                    " --model " + a + "/model.gfm --no-zoomout --cache-dir " + cache + " -q",
+                dir),
+            0)
+      << slurp(dir.file("stderr.txt"));
+  EXPECT_TRUE(std::filesystem::exists(dir.file("maps/synth_003_synth_004.map")));
+  // Batch mode is the single-pair tool applied to each pair.
+  ASSERT_EQ(run(app("gfm-match") + " " + off + "synth_003.off " + off + "synth_004.off " + dir.file("q.map") +
+                    " --model " + a + "/model.gfm --no-zoomout --cache-dir " + cache + " -q",
+                dir),
+            0);
+  EXPECT_EQ(slurp(dir.file("q.map")), slurp(dir.file("maps/synth_003_synth_004.map")));
+}
+
+TEST(TrainApp, ResumesExactlyAfterSigkill) {
+  if (!std::filesystem::exists(app("gfm-train"))) GTEST_SKIP() << "gfm-train not built";
+  TempDir dir;
+  const std::string cache = dir.file("cache");
+  const std::string a = dir.file("a"), b = dir.file("b");
+  const std::string args = " --epochs 40 --checkpoint-every 1 --val-pairs 0";
+  ASSERT_EQ(run(train_args(a, cache) + args, dir), 0) << slurp(dir.file("stderr.txt"));
+  // Start the same run and kill it hard once some checkpoints exist.
+  const std::string cmd = train_args(b, cache) + args;
+  const pid_t pid = fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    execl("/bin/sh", "sh", "-c", ("exec " + cmd).c_str(), static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  const auto t0 = std::chrono::steady_clock::now();
+  bool killed = false;
+  while (std::chrono::steady_clock::now() - t0 < std::chrono::seconds(60)) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    std::ifstream log(b + "/log.jsonl");
+    int lines = 0;
+    for (std::string line; std::getline(log, line);) ++lines;
+    if (lines >= 30) {
+      kill(pid, SIGKILL);
+      killed = true;
+      break;
+    }
+  }
+  int status = 0;
+  waitpid(pid, &status, 0);
+  if (!killed || !WIFSIGNALED(status)) GTEST_SKIP() << "the run ended before it could be killed";
+  ASSERT_FALSE(std::filesystem::exists(b + "/model.gfm"));
+  ASSERT_EQ(run(train_args(b, cache) + args + " --resume", dir), 0) << slurp(dir.file("stderr.txt"));
+  EXPECT_EQ(weights(a + "/model.gfm"), weights(b + "/model.gfm"));
+}
+
+TEST(TrainApp, StopsOnNonFiniteLossAndKeepsTheCheckpoint) {
+  if (!std::filesystem::exists(app("gfm-train"))) GTEST_SKIP() << "gfm-train not built";
+  TempDir dir;
+  // A learning rate of 1e30 blows the weights up within a few steps.
+  const int rc = run(train_args(dir.file("a"), dir.file("cache")) +
+                         " --epochs 20 --checkpoint-every 1 --val-pairs 0 --optimizer sgd --lr-start 1e30 --lr-end 1e30",
+                     dir);
+  EXPECT_EQ(rc, 3) << slurp(dir.file("stderr.txt"));
+  const std::string err = slurp(dir.file("stderr.txt"));
+  EXPECT_NE(err.find("not finite"), std::string::npos) << err;
+  ASSERT_TRUE(std::filesystem::exists(dir.file("a/checkpoint.gfm")));
+  EXPECT_NO_THROW(gfm::nn::load_model(dir.file("a/checkpoint.gfm")));  // finite weights only
+  EXPECT_FALSE(std::filesystem::exists(dir.file("a/model.gfm")));
+}
+
+TEST(TrainApp, ConfigurationFilesAndErrors) {
+  if (!std::filesystem::exists(app("gfm-train"))) GTEST_SKIP() << "gfm-train not built";
+  TempDir dir;
+  // --print-config shows the defaults merged with the file and the options.
+  dir.write("c.json", R"({"epochs": 7, "model": {"k": 12}})");
+  ASSERT_EQ(run(app("gfm-train") + " --config " + dir.file("c.json") + " --batch-pairs 3 --print-config", dir), 0);
+  const std::string out = slurp(dir.file("stdout.txt"));
+  EXPECT_NE(out.find("\"epochs\": 7"), std::string::npos) << out;
+  EXPECT_NE(out.find("\"batch_pairs\": 3"), std::string::npos);
+  EXPECT_NE(out.find("\"k\": 12"), std::string::npos);
+  dir.write("bad.json", R"({"epoch": 7})");
+  EXPECT_EQ(run(app("gfm-train") + " --config " + dir.file("bad.json") + " --print-config", dir), 2);
+  EXPECT_NE(slurp(dir.file("stderr.txt")).find("unknown field 'epoch'"), std::string::npos);
+  EXPECT_EQ(run(app("gfm-train") + " --output " + dir.file("o"), dir), 2);
+  EXPECT_NE(slurp(dir.file("stderr.txt")).find("'dataset'"), std::string::npos);
+  EXPECT_EQ(run(app("gfm-train") + " --dataset " + dir.path.string() + " --output " + dir.file("o"), dir), 2);
+  EXPECT_EQ(run(app("gfm-train") + " --widths 8,x", dir), 2);
+  // Resume without a checkpoint.
+  EXPECT_EQ(run(train_args(dir.file("none"), dir.file("cache")) + " --resume", dir), 2);
+  EXPECT_NE(slurp(dir.file("stderr.txt")).find("no checkpoint"), std::string::npos);
+  // A damaged model file for gfm-match.
+  dir.write("broken.gfm", "GFMMODEL garbage");
+  const std::string off = tiny_dataset() + "/off/";
+  EXPECT_EQ(run(app("gfm-match") + " " + off + "synth_003.off " + off + "synth_004.off " + dir.file("p.map") +
+                    " --model " + dir.file("broken.gfm") + " -q",
+                dir),
+            2);
+  EXPECT_NE(slurp(dir.file("stderr.txt")).find("broken.gfm"), std::string::npos);
+}
