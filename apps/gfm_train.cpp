@@ -50,7 +50,7 @@ int main(int argc, char** argv) {
     long stop_after = 0;
     app::Log log{"gfm-train"};
     // Options that override the configuration file (only when given).
-    std::string o_dataset, o_output, o_optimizer, o_cache;
+    std::string o_dataset, o_output, o_optimizer, o_cache, o_gt;
     int o_epochs = -1, o_batch = -1, o_k = -1, o_threads = -1, o_ckpt = -1, o_val = -1, o_valevery = -1, o_out = -1;
     double o_lambda = -1, o_lr0 = -1, o_lr1 = -1, o_dl = -1, o_scale = -1, o_noise = -1;
     long long o_seed = -1;
@@ -60,6 +60,8 @@ int main(int argc, char** argv) {
     cli.add_flag("--resume", resume, "Continue from OUTPUT/checkpoint.gfm exactly where it stopped");
     cli.add_option("--dataset", o_dataset, "Dataset folder (FAUST_r layout)");
     cli.add_option("--output", o_output, "Output folder");
+    cli.add_option("--ground-truth", o_gt, "vts (corres/NAME.vts) or identity (shapes sharing one connectivity)")
+        ->check(CLI::IsMember({"vts", "identity"}));
     cli.add_option("--epochs", o_epochs, "Epochs over all ordered training pairs")->check(CLI::PositiveNumber);
     cli.add_option("--batch-pairs", o_batch, "Pairs per step")->check(CLI::PositiveNumber);
     cli.add_option("--widths", widths, "Network widths per pyramid level, e.g. 32,64,128,256,512");
@@ -94,6 +96,7 @@ int main(int argc, char** argv) {
     if (!o_dataset.empty()) cfg.dataset = o_dataset;
     if (!o_output.empty()) cfg.output = o_output;
     if (!o_optimizer.empty()) cfg.optimizer = o_optimizer;
+    if (!o_gt.empty()) cfg.ground_truth = o_gt;
     if (!o_cache.empty()) cfg.cache_dir = o_cache;
     if (!widths.empty()) cfg.model.network.widths = parse_widths(widths);
     if (o_epochs > 0) cfg.epochs = o_epochs;

@@ -19,3 +19,7 @@ add_executable(bench_eigs bench_eigs.cpp)
 target_link_libraries(bench_eigs PRIVATE gfm Spectra::Spectra)
 add_executable(bench_zoomout bench_zoomout.cpp)
 target_link_libraries(bench_zoomout PRIVATE gfm)
+
+# Feature extractor and training step, side by side with PyTorch (bench/run_network_bench.sh).
+add_executable(bench_network bench_network.cpp)
+target_link_libraries(bench_network PRIVATE gfm nlohmann_json::nlohmann_json)

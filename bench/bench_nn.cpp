@@ -3,8 +3,10 @@
 //   bench_nn [mesh_a.off mesh_b.off] [--cache DIR] [--reps N] [--no-legacy] [--no-flann]
 //
 // 1. match_shapes with default options (reports its own ZoomOut time);
-// 2. ZoomOut 30->100 step 1 side by side: gfm::zoomout (current nearest_neighbors) and the
-//    same loop with the previous implementation (double GEMM blocks, legacy_nn below);
+// 2. ZoomOut (the default schedule) side by side: gfm::zoomout (one NearestNeighborSearch for
+//    all iterations) and the same loop with the previous implementation (double GEMM blocks,
+//    legacy_nn below); then the time of the searches inside the loop, with one
+//    NearestNeighborSearch (as gfm::zoomout) and with a fresh nearest_neighbors call each time;
 // 3. nearest_neighbors alone on the embeddings of the final map at d = 30, 60, 100:
 //    current, legacy, FLANN exact kd-tree (if available), each checked against a plain
 //    double brute force (indices must agree except on exact distance ties).
@@ -228,19 +230,29 @@ int main(int argc, char** argv) {
                 c_old, t_old / t_new,
                 static_cast<int>((T_new.array() != T_old.array()).count()), static_cast<int>(T_new.size()));
   std::printf("\n");
-  {  // where the time of the current ZoomOut goes
-    double t_nn = 0;
-    auto timed_nn = [&](const Eigen::MatrixXd& P, const Eigen::MatrixXd& Q) {
+  {  // where the time of the current ZoomOut goes, with and without the state between searches
+    gfm::NearestNeighborSearch search;
+    double t_search = 0, t_fresh = 0;
+    auto timed_search = [&](const Eigen::MatrixXd& P, const Eigen::MatrixXd& Q) {
+      const double t0 = now();
+      Eigen::VectorXi r = search.find(P, Q);
+      t_search += now() - t0;
+      return r;
+    };
+    auto timed_fresh = [&](const Eigen::MatrixXd& P, const Eigen::MatrixXd& Q) {
       const double t0 = now();
       Eigen::VectorXi r = gfm::nearest_neighbors(P, Q);
-      t_nn += now() - t0;
+      t_fresh += now() - t0;
       return r;
     };
     const double t0 = now();
-    const Eigen::VectorXi T = zoomout_with(timed_nn, mr.C21_init, Phi_a, Phi_b, s1.mass, k0, k1);
+    const Eigen::VectorXi T = zoomout_with(timed_search, mr.C21_init, Phi_a, Phi_b, s1.mass, k0, k1);
     const double t_all = now() - t0;
-    std::printf("zoomout breakdown (current): total %.3f s, nearest_neighbors %.3f s, rest %.3f s%s\n", t_all, t_nn,
-                t_all - t_nn, (T.array() == T_new.array()).all() ? "" : " (map differs from gfm::zoomout!)");
+    const Eigen::VectorXi T_fresh = zoomout_with(timed_fresh, mr.C21_init, Phi_a, Phi_b, s1.mass, k0, k1);
+    std::printf("zoomout breakdown (current): total %.3f s, NearestNeighborSearch %.3f s, rest %.3f s%s\n", t_all,
+                t_search, t_all - t_search, (T.array() == T_new.array()).all() ? "" : " (map differs from gfm::zoomout!)");
+    std::printf("  the same searches with a fresh nearest_neighbors call each: %.3f s%s\n", t_fresh,
+                (T_fresh.array() == T.array()).all() ? "" : " (map differs!)");
   }
 
   // nearest_neighbors alone on the final map's embeddings.

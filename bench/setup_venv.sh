@@ -2,7 +2,17 @@
 # Creates bench/.venv (git-ignored) with the Python peers of the geometry benchmarks:
 # numpy, scipy and pyFM (PyPI package "pyfmaps", imported as pyFM). Python is used by the
 # benchmarks only; the toolkit never depends on it. Re-running is cheap (skips what is there).
+#   bench/setup_venv.sh --torch   also installs PyTorch (CPU) for bench/torch_kpfcnn.py: the CPU wheel
+#                                 index first, the default index (whose wheel also runs on a CPU) if
+#                                 that one cannot be reached.
 set -euo pipefail
+with_torch=0
+for a in "$@"; do
+  case "$a" in
+    --torch) with_torch=1 ;;
+    *) echo "setup_venv: unknown option $a" >&2; exit 2 ;;
+  esac
+done
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 venv="$here/.venv"
 py="${PYTHON:-python3}"
@@ -19,3 +29,11 @@ fi
 import numpy, scipy, importlib.metadata as md
 print(f"setup_venv: numpy {numpy.__version__}, scipy {scipy.__version__}, pyfmaps {md.version('pyfmaps')}")
 PY
+if ((with_torch)) && ! "$venv/bin/python" -c 'import torch' 2>/dev/null; then
+  echo "setup_venv: installing torch (CPU)" >&2
+  "$venv/bin/python" -m pip install --quiet torch --index-url https://download.pytorch.org/whl/cpu ||
+    "$venv/bin/python" -m pip install --quiet torch
+fi
+if ((with_torch)); then
+  "$venv/bin/python" -c 'import torch; print(f"setup_venv: torch {torch.__version__}")'
+fi

@@ -19,11 +19,13 @@ namespace gfm {
 namespace {
 
 using Index = Eigen::Index;
+using ConstRef = Eigen::Ref<const Eigen::MatrixXd>;
+using RowMatrixXf = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
 // Squared Euclidean distance between row j of `points` and row q of `queries`, summed in
 // coordinate order in double: the reference value of a distance. Every candidate that the
 // float scores cannot separate is decided by it.
-double row_sq_dist(const Eigen::MatrixXd& points, Index j, const Eigen::MatrixXd& queries, Index q) {
+double row_sq_dist(const ConstRef& points, Index j, const ConstRef& queries, Index q) {
   double s = 0;
   for (Index i = 0; i < points.cols(); ++i) {
     const double t = points(j, i) - queries(q, i);
@@ -33,8 +35,7 @@ double row_sq_dist(const Eigen::MatrixXd& points, Index j, const Eigen::MatrixXd
 }
 
 // Plain double brute force (pathological inputs only: coordinates beyond float range, NaN).
-void brute_force_nn(const Eigen::MatrixXd& points, const Eigen::MatrixXd& queries, Eigen::VectorXi& idx,
-                    Eigen::VectorXd& best) {
+void brute_force_nn(const ConstRef& points, const ConstRef& queries, Eigen::VectorXi& idx, Eigen::VectorXd& best) {
   const Index n = points.rows(), m = queries.rows();
 #pragma omp parallel for schedule(dynamic, 16)
   for (Index q = 0; q < m; ++q) {
@@ -107,19 +108,25 @@ inline Index find_first(const float* s, Index n, float v) {
 // With mu the mean point, p = point - mu and x = query - mu, the float product
 // [p, |p|^2] . [-2x, 1] is s ~ |p|^2 - 2 p.x, the squared distance minus |x|^2, within
 // E(x) = (d+4) u (R^2 + 2 R |x|)  (u = 2^-24, R = max |p|: rounding of the inputs to float
-// plus a sum of d+1 products in any order). `bound` is 2E(x), widened by 10%, plus a margin
-// for the double rounding of the reference distances and of the centering.
+// plus a sum of d+1 products in any order). bound(x) is 2E(x), widened by 10%, plus a margin
+// for the double rounding of the reference distances and of the centering. The same holds for
+// any vector of norm at most R in place of p (a cluster centre, a mean of points) and any
+// vector in place of x (another centre).
 struct FloatScores {
-  Eigen::MatrixXf P;      // n by d+1: [p, |p|^2]
-  Eigen::MatrixXf Q;      // m by d+1: [-2x, 1]
+  RowMatrixXf P;          // n by d+1: [p, |p|^2]
+  RowMatrixXf Q;          // m by d+1: [-2x, 1]
   Eigen::VectorXd pn;     // |p|^2 (double)
   Eigen::VectorXd xnorm;  // |x|
   double R = 0, R2 = 0;
   Index d = 0;
-  double bound(Index q) const {
+  double bound_at(double x) const {
     constexpr double kUf = 0x1p-24, kUd = 0x1p-53;
-    const double x = xnorm(q);
     return 2.2 * (d + 4) * kUf * (R2 + 2 * R * x) + 8 * (d + 4) * kUd * (R + x) * (R + x);
+  }
+  double bound(Index q) const { return bound_at(xnorm(q)); }
+  // Upper bound of the distance from x (norm xn) to a vector whose score against x is s.
+  double upper(double s, double xn) const {
+    return std::sqrt(std::max(0.0, s + xn * xn + bound_at(xn))) + 1e-9 * (R + xn);
   }
 };
 
@@ -127,8 +134,8 @@ struct FloatScores {
 // identity when ids is null): certified float argmin, else double re-check of every point
 // the bound cannot exclude (smallest distance, lowest index on ties).
 struct Decider {
-  const Eigen::MatrixXd& points;
-  const Eigen::MatrixXd& queries;
+  const ConstRef& points;
+  const ConstRef& queries;
   const FloatScores& fs;
   bool want_dist;
   void operator()(const float* s, Index len, const Index* ids, Index q, int& out_idx, double& out_dist,
@@ -179,24 +186,146 @@ void nn_all_pairs(const FloatScores& fs, const Decider& decide, Eigen::VectorXi&
   }
 }
 
-// Exact pruning by balls. K centers drawn from the points; every point joins its (roughly)
-// nearest center, giving clusters with a radius r_c measured in double. A center is a point,
-// and so is every point of the query's home cluster (nearest center), so the best of them
-// bounds the nearest-neighbour distance from above (u_q), and cluster c can hold the nearest
-// point of q only if |q - center_c| - r_c <= u_q. Queries are grouped by home cluster; each
-// group is scored (float GEMM) against the union of the clusters its queries need and decided
-// as in nn_all_pairs. The float error of every score used in a bound, and a relative margin,
-// are folded into the tests, so no cluster holding the reference nearest point is dropped.
-// One parallel region with three synchronization points: on a loaded machine every
-// fork/join can cost a scheduler time slice.
-void nn_pruned(const Eigen::MatrixXd& points, const Eigen::MatrixXd& queries, const Eigen::RowVectorXd& mu,
-               FloatScores& fs, const Decider& decide, Index K, Eigen::VectorXi& idx, Eigen::VectorXd& best) {
+// Number of clusters of the pruned search: about 5 sqrt(n), of sqrt(n) / 5 points each
+// (ZoomOut's embeddings on FAUST_r: 4 to 6 sqrt(n) are equally fast).
+Index cluster_count(Index n) {
+  return std::clamp<Index>(static_cast<Index>(5 * std::sqrt(static_cast<double>(n))), 1, n);
+}
+
+// The clusters of one search: members, centres, radii, and the queries they are home to.
+struct Clusters {
+  Index K = 0;                        // clusters (none empty)
+  std::vector<Index> start, order;    // cluster k holds the points order[start[k] .. start[k+1])
+  std::vector<Index> qstart, qorder;  // and is the home of the queries qorder[qstart[k] .. qstart[k+1])
+  RowMatrixXf Ps;                     // the float rows [p, |p|^2] in cluster order
+  RowMatrixXf Cf, Cq;                 // centres c: [c, |c|^2] and [-2c, 1]
+  Eigen::VectorXd radius;             // an upper bound of the radius of every cluster
+  Eigen::VectorXd cbase;              // |c|^2 less the score bound: score(c', c) + cbase <= |c' - c|^2
+  Index size(Index k) const { return start[k + 1] - start[k]; }
+};
+
+// Scratch space of one thread.
+struct BlockWork {
+  std::vector<char> use;
+  std::vector<Index> kept, ids, cand;
+  std::vector<double> ub;
+  std::vector<int> near;
+  RowMatrixXf Qg, Cg, Pg;
+  Eigen::MatrixXf S;
+};
+
+// Decides the queries qorder[a .. a+nq) of home h; ch(c) is the score of centre c against c_h.
+void decide_block(const Clusters& cl, const FloatScores& fs, const Decider& decide, Index h, const float* ch, Index a,
+                  Index nq, BlockWork& w, Eigen::VectorXi& idx, Eigen::VectorXd& best) {
+  const Index d = fs.d;
+  w.Qg.resize(nq, d + 1);
+  for (Index t = 0; t < nq; ++t) w.Qg.row(t) = fs.Q.row(cl.qorder[a + t]);
+  // u_q from the points of the home cluster; T = max_q (u_q + |q - c_h|).
+  w.S.noalias() = cl.Ps.middleRows(cl.start[h], cl.size(h)) * w.Qg.transpose();
+  const Eigen::VectorXf sh = w.Qg * cl.Cf.row(h).transpose();
+  w.ub.resize(nq);
+  double T = 0;
+  for (Index t = 0; t < nq; ++t) {
+    const double x = fs.xnorm(cl.qorder[a + t]);
+    w.ub[t] = fs.upper(w.S.col(t).minCoeff(), x);
+    T = std::max(T, w.ub[t] + fs.upper(sh(t), x));
+  }
+  // The clusters with |c_h - c_k| - r_k <= T, then per query |x - c_k| - r_k <= u_q (squared,
+  // the float scores less their error bounds).
+  w.kept.clear();
+  for (Index k = 0; k < cl.K; ++k) {
+    const double lim = T + cl.radius(k);
+    if (static_cast<double>(ch[k]) + cl.cbase(h) <= lim * lim) w.kept.push_back(k);
+  }
+  const Index nk = static_cast<Index>(w.kept.size());
+  w.Cg.resize(nk, d + 1);
+  for (Index i = 0; i < nk; ++i) w.Cg.row(i) = cl.Cf.row(w.kept[i]);
+  w.S.noalias() = w.Cg * w.Qg.transpose();
+  for (Index t = 0; t < nq; ++t) {
+    const Index q = cl.qorder[a + t];
+    const double x = fs.xnorm(q), base = x * x - fs.bound(q);
+    for (Index i = 0; i < nk; ++i) {
+      const double lim = w.ub[t] + cl.radius(w.kept[i]);
+      w.use[w.kept[i]] |= static_cast<char>(static_cast<double>(w.S(i, t)) + base <= lim * lim);
+    }
+  }
+  // The points of the clusters some query needs, scored and decided.
+  Index np = 0;
+  for (const Index k : w.kept)
+    if (w.use[k]) np += cl.size(k);
+  w.Pg.resize(np, d + 1);
+  w.ids.resize(np);
+  Index r = 0;
+  for (const Index k : w.kept) {
+    if (!w.use[k]) continue;
+    w.use[k] = 0;
+    w.Pg.middleRows(r, cl.size(k)) = cl.Ps.middleRows(cl.start[k], cl.size(k));
+    std::copy(cl.order.begin() + cl.start[k], cl.order.begin() + cl.start[k + 1], w.ids.begin() + r);
+    r += cl.size(k);
+  }
+  w.S.noalias() = w.Pg * w.Qg.transpose();
+  for (Index t = 0; t < nq; ++t) {
+    const Index q = cl.qorder[a + t];
+    decide(w.S.col(t).data(), np, w.ids.data(), q, idx(q), best(q), w.cand);
+  }
+}
+
+// The k-means step for the points of cluster h: each moves to its nearest centre (in float),
+// looked for among the centres that can be within 2 |p - c_h| of c_h.
+void move_to_nearest_centre(const Clusters& cl, Index h, const float* ch, BlockWork& w, std::vector<int>& next) {
+  const Index d = cl.Cf.cols() - 1;
+  w.near.clear();
+  const double lim = 4 * cl.radius(h) * cl.radius(h) - cl.cbase(h);
+  for (Index k = 0; k < cl.K; ++k)
+    if (k != h && static_cast<double>(ch[k]) <= lim) w.near.push_back(static_cast<int>(k));
+  for (Index t = cl.start[h]; t < cl.start[h + 1]; ++t) {
+    const auto p = cl.Ps.row(t).head(d);
+    float bv = (p - cl.Cf.row(h).head(d)).squaredNorm();
+    int bk = static_cast<int>(h);
+    const double plim = 4.0 * bv - cl.cbase(h);
+    for (const int k : w.near) {
+      if (static_cast<double>(ch[k]) > plim) continue;
+      const float v = (p - cl.Cf.row(k).head(d)).squaredNorm();
+      if (v < bv) {
+        bv = v;
+        bk = k;
+      }
+    }
+    next[cl.order[t]] = bk;
+  }
+}
+
+// Exact pruning by balls around clusters of the points.
+//
+// The clusters come from `cluster` (one id per point: the previous search's), or, without a
+// hint, from a fixed pseudo-random sample of K seed points that every point joins by nearest
+// seed. Each search computes the centres (means) and radii of those clusters in the current
+// embedding, so the tests below hold whatever the clustering; then every point moves to its
+// nearest centre for the next search (a k-means step).
+//
+// Every query has a home cluster: the cluster of `hint` (the previous answer), else of its
+// nearest seed. For a block of queries with home h, the nearest point of h bounds every
+// query's nearest distance from above (u_q); the nearest point of q can lie in cluster c only
+// if |q - c_c| - r_c <= u_q. By the triangle inequality |c_h - c_c| <= |q - c_h| + |q - c_c|,
+// so a cluster with |c_h - c_c| - r_c above max_q (u_q + |q - c_h|) is skipped for the whole
+// block, the others are tested per query, and the union of the clusters the queries need is
+// scored (float GEMM) and decided as in nn_all_pairs. The float error of every score used in
+// a bound, and a relative margin, are folded into the tests, so no cluster holding the
+// reference nearest point is dropped. Memory: O((n + m) d + K kGroup) beyond the inputs.
+// One parallel region with one synchronization point inside (three without a hint): on a
+// loaded machine every fork/join can cost a scheduler time slice.
+void nn_clustered(const ConstRef& points, const Eigen::RowVectorXd& mu, FloatScores& fs, const Decider& decide,
+                  const Eigen::VectorXi* hint, std::vector<int>& cluster, Eigen::VectorXi& idx, Eigen::VectorXd& best) {
+  const ConstRef& queries = decide.queries;
   const Index n = points.rows(), m = queries.rows(), d = fs.d;
-  fs.P.resize(n, d + 1);
-  fs.Q.resize(m, d + 1);
-  // Centers: a fixed pseudo-random sample (deterministic), in increasing order.
-  std::vector<Index> centers(K);
-  {
+  constexpr Index kChunk = 256, kBlock = 64, kGroup = 16;
+  const Index pchunks = (n + kChunk - 1) / kChunk, qchunks = (m + kChunk - 1) / kChunk;
+
+  std::vector<Index> seed_ids;  // without a hint: the seed points s, and [s, |s|^2]
+  RowMatrixXf seeds;
+  std::vector<int> nearest_seed;  // without a hint: the nearest seed point of every query
+  if (!hint) {
+    const Index K = cluster_count(n);
     std::vector<Index> all(n);
     for (Index j = 0; j < n; ++j) all[j] = j;
     std::uint64_t state = 0x9e3779b97f4a7c15ull;
@@ -205,143 +334,142 @@ void nn_pruned(const Eigen::MatrixXd& points, const Eigen::MatrixXd& queries, co
       const Index r = k + static_cast<Index>((state >> 33) % static_cast<std::uint64_t>(n - k));
       std::swap(all[k], all[r]);
     }
-    std::copy(all.begin(), all.begin() + K, centers.begin());
-    std::sort(centers.begin(), centers.end());
+    seed_ids.assign(all.begin(), all.begin() + K);
+    seeds.resize(K, d + 1);
+    for (Index k = 0; k < K; ++k) {
+      const Eigen::RowVectorXd c = points.row(seed_ids[k]) - mu;
+      seeds.row(k).head(d) = c.cast<float>();
+      seeds(k, d) = static_cast<float>(c.squaredNorm());
+    }
+    cluster.assign(n, 0);
+    nearest_seed.resize(m);
   }
-  Eigen::MatrixXf Cp(K, d + 1);  // [c, |c|^2] for the centers, as in fs.P
-  for (Index k = 0; k < K; ++k) {
-    const Eigen::RowVectorXd c = points.row(centers[k]) - mu;
-    Cp.row(k).head(d) = c.cast<float>();
-    Cp(k, d) = static_cast<float>(c.squaredNorm());
-  }
-  const Eigen::MatrixXf Cm2 = -2.0f * Cp.leftCols(d);
-  const Eigen::VectorXf cn = Cp.col(d);
+  const int* near_point = hint ? hint->data() : nearest_seed.data();  // a point near each query
 
-  constexpr Index kChunk = 256, kBlock = 64;
-  const Index pchunks = (n + kChunk - 1) / kChunk, qchunks = (m + kChunk - 1) / kChunk;
-  std::vector<int> owner(n), home(m);
-  std::vector<double> upper(m), radius(K, 0.0);
-  Eigen::MatrixXf D(K, m);  // query-to-center scores (squared distance minus |x|^2)
-  std::vector<Index> start(K + 1, 0), order(n), qstart(K + 1, 0), qorder(m);
-  Eigen::MatrixXf Ps(n, d + 1);  // fs.P in cluster order
-  std::vector<std::pair<Index, Index>> work;  // ranges of qorder
+  Clusters cl;
+  cl.Ps.resize(n, d + 1);
+  std::vector<int> next_cluster(n);
+  // Clusters renumbered without the empty ones; points and queries listed by cluster.
+  const auto sort_by_cluster = [&] {
+    Index nids = 0;
+    for (const int c : cluster) nids = std::max<Index>(nids, c + 1);
+    std::vector<Index> count(nids, 0), renumber(nids, -1);
+    for (const int c : cluster) ++count[c];
+    for (Index c = 0; c < nids; ++c)
+      if (count[c]) renumber[c] = cl.K++;
+    for (int& c : cluster) c = static_cast<int>(renumber[c]);
+    const Index K = cl.K;
+    const auto sort_by = [K](Index len, const auto& key, std::vector<Index>& st, std::vector<Index>& ord) {
+      st.assign(K + 1, 0);
+      for (Index i = 0; i < len; ++i) ++st[key(i) + 1];
+      for (Index k = 0; k < K; ++k) st[k + 1] += st[k];
+      std::vector<Index> fill(st.begin(), st.end() - 1);
+      ord.resize(len);
+      for (Index i = 0; i < len; ++i) ord[fill[key(i)]++] = i;
+    };
+    sort_by(n, [&](Index j) { return cluster[j]; }, cl.start, cl.order);
+    sort_by(m, [&](Index q) { return cluster[near_point[q]]; }, cl.qstart, cl.qorder);
+    cl.Cf.resize(K, d + 1);
+    cl.Cq.resize(K, d + 1);
+    cl.cbase.resize(K);
+    cl.radius.resize(K);
+  };
+  if (hint) sort_by_cluster();
 
 #pragma omp parallel
   {
-    Eigen::MatrixXf G(K, kChunk);
+    if (!hint) {
+      // 1. The nearest seed of every point and query (from their float rows).
+      Eigen::MatrixXf G;
 #pragma omp for schedule(dynamic)
-    for (Index c = 0; c < pchunks + qchunks; ++c) {
-      if (c < pchunks) {  // float rows of points, and their (approximate) nearest center
-        const Index j0 = c * kChunk, nj = std::min(kChunk, n - j0);
-        for (Index i = 0; i < d; ++i)
-          for (Index j = j0; j < j0 + nj; ++j) fs.P(j, i) = static_cast<float>(points(j, i) - mu(i));
-        for (Index j = j0; j < j0 + nj; ++j) fs.P(j, d) = static_cast<float>(fs.pn(j));
-        G.leftCols(nj).noalias() = Cm2 * fs.P.block(j0, 0, nj, d).transpose();
-        for (Index t = 0; t < nj; ++t) {
-          Eigen::Index k;
-          (G.col(t) + cn).minCoeff(&k);
-          owner[j0 + t] = static_cast<int>(k);
+      for (Index c = 0; c < pchunks + qchunks; ++c) {
+        if (c < pchunks) {
+          const Index j0 = c * kChunk, nj = std::min(kChunk, n - j0);
+          for (Index i = 0; i < d; ++i)
+            for (Index j = j0; j < j0 + nj; ++j) fs.P(j, i) = static_cast<float>(points(j, i) - mu(i));
+          for (Index j = j0; j < j0 + nj; ++j) fs.P(j, d) = static_cast<float>(fs.pn(j));
+          G.noalias() = seeds.leftCols(d) * fs.P.block(j0, 0, nj, d).transpose();
+          for (Index t = 0; t < nj; ++t) {
+            Index k;
+            (seeds.col(d) - 2 * G.col(t)).minCoeff(&k);
+            cluster[j0 + t] = static_cast<int>(k);
+          }
+        } else {
+          const Index q0 = (c - pchunks) * kChunk, nq = std::min(kChunk, m - q0);
+          for (Index i = 0; i < d; ++i)
+            for (Index q = q0; q < q0 + nq; ++q) fs.Q(q, i) = static_cast<float>(-2.0 * (queries(q, i) - mu(i)));
+          fs.Q.col(d).segment(q0, nq).setOnes();
+          G.noalias() = seeds * fs.Q.middleRows(q0, nq).transpose();
+          for (Index t = 0; t < nq; ++t) {
+            Index k;
+            G.col(t).minCoeff(&k);
+            nearest_seed[q0 + t] = static_cast<int>(seed_ids[k]);
+          }
         }
-      } else {  // float rows of queries, their scores against the centers, home and u_q
-        const Index q0 = (c - pchunks) * kChunk, nq = std::min(kChunk, m - q0);
+      }
+#pragma omp single
+      sort_by_cluster();
+    }
+    // 2. Float rows in cluster order, centres (means of the float rows, in double) and radii
+    // (the float rows are within u |p| <= u R of the points, which the radius absorbs); with a
+    // hint, also the float rows of the queries.
+#pragma omp for schedule(dynamic, 8)
+    for (Index c = 0; c < cl.K + (hint ? qchunks : 0); ++c) {
+      if (c >= cl.K) {
+        const Index q0 = (c - cl.K) * kChunk, nq = std::min(kChunk, m - q0);
         for (Index i = 0; i < d; ++i)
           for (Index q = q0; q < q0 + nq; ++q) fs.Q(q, i) = static_cast<float>(-2.0 * (queries(q, i) - mu(i)));
         fs.Q.col(d).segment(q0, nq).setOnes();
-        D.middleCols(q0, nq).noalias() = Cp * fs.Q.middleRows(q0, nq).transpose();
-        for (Index q = q0; q < q0 + nq; ++q) {
-          Eigen::Index k;
-          const double dmin = D.col(q).minCoeff(&k);
-          home[q] = static_cast<int>(k);
-          const double x = fs.xnorm(q);
-          upper[q] = std::sqrt(std::max(0.0, dmin + x * x + fs.bound(q))) + 1e-9 * (fs.R + x);
-        }
+        continue;
       }
+      const Index k = c, t0 = cl.start[k], t1 = cl.start[k + 1];
+      Eigen::RowVectorXd ctr = Eigen::RowVectorXd::Zero(d);
+      for (Index t = t0; t < t1; ++t) {
+        const Index j = cl.order[t];
+        if (hint) {
+          cl.Ps.row(t).head(d) = (points.row(j) - mu).cast<float>();
+          cl.Ps(t, d) = static_cast<float>(fs.pn(j));
+        } else {
+          cl.Ps.row(t) = fs.P.row(j);
+        }
+        ctr += cl.Ps.row(t).head(d).cast<double>();
+      }
+      ctr /= static_cast<double>(t1 - t0);
+      double r2 = 0;
+      for (Index t = t0; t < t1; ++t) r2 = std::max(r2, (cl.Ps.row(t).head(d).cast<double>() - ctr).squaredNorm());
+      cl.radius(k) = std::sqrt(r2) * (1 + 1e-12) + 1.01 * 0x1p-24 * fs.R + 1e-9 * fs.R;
+      cl.cbase(k) = ctr.squaredNorm() - fs.bound_at(ctr.norm());
+      cl.Cf.row(k).head(d) = ctr.cast<float>();
+      cl.Cf(k, d) = static_cast<float>(ctr.squaredNorm());
+      cl.Cq.row(k).head(d) = (-2.0 * ctr).cast<float>();
+      cl.Cq(k, d) = 1.0f;
     }
-#pragma omp single
-    {
-      for (Index k = 0; k < K; ++k) owner[centers[k]] = static_cast<int>(k);
-      for (Index j = 0; j < n; ++j) ++start[owner[j] + 1];
-      for (Index k = 0; k < K; ++k) start[k + 1] += start[k];
-      std::vector<Index> fill(start.begin(), start.end() - 1);
-      for (Index j = 0; j < n; ++j) order[fill[owner[j]]++] = j;
-      for (Index t = 0; t < n; ++t) Ps.row(t) = fs.P.row(order[t]);
-      for (Index k = 0; k < K; ++k) {
-        double r2 = 0;
-        for (Index t = start[k]; t < start[k + 1]; ++t)
-          r2 = std::max(r2, row_sq_dist(points, order[t], points, centers[k]));
-        radius[k] = std::sqrt(r2);
-      }
-      for (Index q = 0; q < m; ++q) ++qstart[home[q] + 1];
-      for (Index k = 0; k < K; ++k) qstart[k + 1] += qstart[k];
-      fill.assign(qstart.begin(), qstart.end() - 1);
-      for (Index q = 0; q < m; ++q) qorder[fill[home[q]]++] = q;
-      for (Index k = 0; k < K; ++k)
-        for (Index a = qstart[k]; a < qstart[k + 1]; a += kBlock)
-          work.emplace_back(a, std::min(qstart[k + 1], a + kBlock));
-    }
-
-    std::vector<char> keep(K);
-    std::vector<Index> ids, cand;
-    std::vector<double> ub(kBlock);
-    Eigen::MatrixXf Pg, Qg, S;
-#pragma omp for schedule(dynamic)
-    for (std::size_t w = 0; w < work.size(); ++w) {
-      const Index a = work[w].first, nq = work[w].second - a;
-      Qg.resize(nq, d + 1);
-      for (Index t = 0; t < nq; ++t) Qg.row(t) = fs.Q.row(qorder[a + t]);
-      {  // tighter upper bounds: the nearest point of the home cluster
-        const Index h = home[qorder[a]], len = start[h + 1] - start[h];
-        S.resize(len, nq);
-        S.noalias() = Ps.middleRows(start[h], len) * Qg.transpose();
-        for (Index t = 0; t < nq; ++t) {
-          const Index q = qorder[a + t];
-          const double x = fs.xnorm(q);
-          const double u = std::sqrt(std::max(0.0, static_cast<double>(S.col(t).minCoeff()) + x * x + fs.bound(q))) +
-                           1e-9 * (fs.R + x);
-          ub[t] = std::min(upper[q], u);
-        }
-      }
-      std::fill(keep.begin(), keep.end(), 0);
-      for (Index t = 0; t < nq; ++t) {
-        const Index q = qorder[a + t];
-        // |x - center_k| - r_k <= u, squared; the float score less its error bound gives a
-        // lower bound of |x - center_k|^2.
-        const float* dk = D.col(q).data();
-        const double x = fs.xnorm(q), base = x * x - fs.bound(q), u = ub[t];
-        for (Index k = 0; k < K; ++k) {
-          const double lim = u + radius[k];
-          keep[k] |= static_cast<char>(static_cast<double>(dk[k]) + base <= lim * lim);
-        }
-      }
-      Index np = 0;
-      for (Index k = 0; k < K; ++k)
-        if (keep[k]) np += start[k + 1] - start[k];
-      Pg.resize(np, d + 1);
-      ids.resize(np);
-      Index r = 0;
-      for (Index k = 0; k < K; ++k) {
-        if (!keep[k]) continue;
-        const Index len = start[k + 1] - start[k];
-        Pg.middleRows(r, len) = Ps.middleRows(start[k], len);
-        std::copy(order.begin() + start[k], order.begin() + start[k + 1], ids.begin() + r);
-        r += len;
-      }
-      S.resize(np, nq);
-      S.noalias() = Pg * Qg.transpose();
-      for (Index t = 0; t < nq; ++t) {
-        const Index q = qorder[a + t];
-        decide(S.col(t).data(), np, ids.data(), q, idx(q), best(q), cand);
+    // 3. kGroup clusters at a time: the scores of all centres against theirs, then for each
+    // cluster the blocks of the queries it is home to and the k-means step of its points.
+    BlockWork w;
+    w.use.assign(cl.K, 0);
+    Eigen::MatrixXf CC;
+#pragma omp for schedule(dynamic) nowait
+    for (Index g = 0; g < (cl.K + kGroup - 1) / kGroup; ++g) {
+      const Index h0 = g * kGroup, ng = std::min(kGroup, cl.K - h0);
+      CC.noalias() = cl.Cf * cl.Cq.middleRows(h0, ng).transpose();
+      for (Index h = h0; h < h0 + ng; ++h) {
+        const float* ch = CC.col(h - h0).data();
+        for (Index a = cl.qstart[h]; a < cl.qstart[h + 1]; a += kBlock)
+          decide_block(cl, fs, decide, h, ch, a, std::min(kBlock, cl.qstart[h + 1] - a), w, idx, best);
+        move_to_nearest_centre(cl, h, ch, w, next_cluster);
       }
     }
   }
+  cluster.swap(next_cluster);
 }
 
 }  // namespace
 
 // Exact nearest neighbours: float scores (FloatScores) for speed, double decisions for
-// exactness (Decider), and for large inputs exact ball pruning (nn_pruned).
-Eigen::VectorXi nearest_neighbors(const Eigen::MatrixXd& points, const Eigen::MatrixXd& queries,
-                                  Eigen::VectorXd* sq_dist) {
+// exactness (Decider), and for large inputs exact ball pruning (nn_clustered).
+Eigen::VectorXi NearestNeighborSearch::find(const Eigen::Ref<const Eigen::MatrixXd>& points,
+                                            const Eigen::Ref<const Eigen::MatrixXd>& queries, Eigen::VectorXd* sq_dist) {
   if (points.cols() != queries.cols())
     throw std::invalid_argument("nearest_neighbors: points have " + std::to_string(points.cols()) +
                                 " columns, queries " + std::to_string(queries.cols()));
@@ -349,10 +477,13 @@ Eigen::VectorXi nearest_neighbors(const Eigen::MatrixXd& points, const Eigen::Ma
   const Index n = points.rows(), m = queries.rows(), d = points.cols();
   Eigen::VectorXi idx = Eigen::VectorXi::Zero(m);
   Eigen::VectorXd best = Eigen::VectorXd::Zero(m);
-  if (m == 0 || d == 0) {
+  const auto finish = [&](bool clustered) {
+    if (!clustered) cluster_.clear();
+    last_ = idx;
     if (sq_dist) *sq_dist = best;
     return idx;
-  }
+  };
+  if (m == 0 || d == 0) return finish(false);
 
   FloatScores fs;
   fs.d = d;
@@ -365,26 +496,36 @@ Eigen::VectorXi nearest_neighbors(const Eigen::MatrixXd& points, const Eigen::Ma
   // Float scores are useless beyond float range or when d u is not small: plain double.
   if (!(std::isfinite(fs.R2) && std::isfinite(X) && fs.R2 + 2 * fs.R * X < 1e36 && (d + 4) * 0x1p-24 < 1e-3)) {
     brute_force_nn(points, queries, idx, best);
-    if (sq_dist) *sq_dist = best;
-    return idx;
+    return finish(false);
   }
   const Decider decide{points, queries, fs, sq_dist != nullptr};
-  // Pruning pays once the K centers cost little next to all pairs (K = 4 sqrt(n): about 280
-  // for n = 5000, where ZoomOut's embeddings then score 3-15% of the pairs).
-  const Index K = static_cast<Index>(std::sqrt(static_cast<double>(n)) * 4);
-  if (n >= 8 * K && m >= 4 * K) {
-    nn_pruned(points, queries, mu, fs, decide, K, idx, best);
-  } else {
-    fs.P.resize(n, d + 1);
-    fs.P.leftCols(d) = (points.rowwise() - mu).cast<float>();
-    fs.P.col(d) = fs.pn.cast<float>();
-    fs.Q.resize(m, d + 1);
-    fs.Q.leftCols(d) = (-2.0 * (queries.rowwise() - mu)).cast<float>();
-    fs.Q.col(d).setOnes();
-    nn_all_pairs(fs, decide, idx, best);
+  // Pruning pays once clusters have several points and, without a previous search to start
+  // from, once the queries are many more than the seeds.
+  const Index K = cluster_count(n);
+  const bool hinted = last_.size() == m && static_cast<Index>(cluster_.size()) == n;
+  fs.Q.resize(m, d + 1);
+  if (n >= 8 * K && m >= (hinted ? K : 4 * K)) {
+    if (!hinted) fs.P.resize(n, d + 1);  // with a hint, the float rows go straight into cluster order
+    nn_clustered(points, mu, fs, decide, hinted ? &last_ : nullptr, cluster_, idx, best);
+    return finish(true);
   }
-  if (sq_dist) *sq_dist = best;
-  return idx;
+  fs.P.resize(n, d + 1);
+  fs.P.leftCols(d) = (points.rowwise() - mu).cast<float>();
+  fs.P.col(d) = fs.pn.cast<float>();
+  fs.Q.leftCols(d) = (-2.0 * (queries.rowwise() - mu)).cast<float>();
+  fs.Q.col(d).setOnes();
+  nn_all_pairs(fs, decide, idx, best);
+  return finish(false);
+}
+
+void NearestNeighborSearch::reset() {
+  cluster_.clear();
+  last_.resize(0);
+}
+
+Eigen::VectorXi nearest_neighbors(const Eigen::MatrixXd& points, const Eigen::MatrixXd& queries,
+                                  Eigen::VectorXd* sq_dist) {
+  return NearestNeighborSearch().find(points, queries, sq_dist);
 }
 
 Eigen::VectorXi pointmap_from_fmap(const Eigen::MatrixXd& C_ab, const Eigen::MatrixXd& Phi_a,

@@ -39,6 +39,7 @@ json train_json(const TrainConfig& c) {
   j["train_split"] = c.train_split;
   j["val_split"] = c.val_split;
   j["val_pairs"] = c.val_pairs;
+  j["ground_truth"] = c.ground_truth;
   j["k_store"] = c.k_store;
   j["mass"] = c.mass;
   j["cache_dir"] = c.cache_dir;
@@ -92,6 +93,7 @@ TrainConfig train_config_from_json(const std::string& text, const std::string& w
   take(j, "train_split", c.train_split, where);
   take(j, "val_split", c.val_split, where);
   take(j, "val_pairs", c.val_pairs, where);
+  take(j, "ground_truth", c.ground_truth, where);
   take(j, "k_store", c.k_store, where);
   take(j, "mass", c.mass, where);
   take(j, "cache_dir", c.cache_dir, where);
@@ -127,6 +129,7 @@ void validate_train_config(const TrainConfig& c, const std::string& where) {
   if (c.output.empty()) bad("'output' (the output folder) is required");
   if (c.val_pairs < 0) bad("'val_pairs' must be >= 0");
   if (c.k_store < c.model.k) bad("'k_store' must be at least model.k");
+  if (c.ground_truth != "vts" && c.ground_truth != "identity") bad("'ground_truth' must be \"vts\" or \"identity\"");
   if (c.mass != "lumped" && c.mass != "voronoi") bad("'mass' must be \"lumped\" or \"voronoi\"");
   if (!(c.neighbor_percentile > 0 && c.neighbor_percentile <= 1)) bad("'neighbor_percentile' must be in (0, 1]");
   if (c.optimizer != "adam" && c.optimizer != "sgd") bad("'optimizer' must be \"adam\" or \"sgd\"");
@@ -185,10 +188,17 @@ std::vector<DataShape> load_split(const Dataset& ds, const std::vector<std::stri
   so.cache_dir = cfg.cache_dir;
   std::vector<DataShape> out(names.size());
   for (size_t i = 0; i < names.size(); ++i) {
-    const std::string vts = ds.vts_path(names[i]);
-    if (vts.empty()) throw InputError(ds.root + ": shape " + names[i] + " has no ground truth (corres/" + names[i] + ".vts)");
     out[i].shape = load_shape(ds.mesh_path(names[i]), so);
-    out[i].vts = read_vts(vts, out[i].shape.num_vertices());
+    if (cfg.ground_truth == "identity") {
+      // Vertex v of every shape corresponds to vertex v of every other one.
+      out[i].vts = Eigen::VectorXi::LinSpaced(out[i].shape.num_vertices(), 0, out[i].shape.num_vertices() - 1);
+    } else {
+      const std::string vts = ds.vts_path(names[i]);
+      if (vts.empty())
+        throw InputError(ds.root + ": shape " + names[i] + " has no ground truth (corres/" + names[i] +
+                         ".vts; use \"ground_truth\": \"identity\" for datasets with one connectivity)");
+      out[i].vts = read_vts(vts, out[i].shape.num_vertices());
+    }
     if (log && (i + 1) % 10 == 0) log("loaded " + std::to_string(i + 1) + " of " + std::to_string(names.size()) + " shapes");
   }
   return out;
@@ -196,7 +206,8 @@ std::vector<DataShape> load_split(const Dataset& ds, const std::vector<std::stri
 
 Eigen::MatrixXd ground_truth(const DataShape& a, const DataShape& b, int k) {
   if (a.vts.size() != b.vts.size())
-    throw InputError(a.shape.name + " and " + b.shape.name + ": their .vts files have different lengths");
+    throw InputError(a.shape.name + " and " + b.shape.name +
+                     ": their ground truths have different lengths (different vertex counts with identity ground truth?)");
   return fmap_from_correspondences(a.vts, b.vts, a.shape.basis.evecs, b.shape.basis.evecs, k, k);
 }
 

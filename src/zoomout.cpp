@@ -88,11 +88,14 @@ ZoomOutResult zoomout(const Eigen::MatrixXd& C_ab, const Eigen::MatrixXd& Phi_a,
   // The same steps as pointmap_from_fmap / fmap_from_pointmap, with the loop-invariant
   // (M_b Phi_b)^T computed once and the products split over the threads.
   const Eigen::MatrixXd MPhi_bT = (mass_b.asDiagonal() * Phi_b.leftCols(k1)).transpose();
+  // One search object for all iterations: the embedding and the queries change little from
+  // one iteration to the next, and it starts from the previous clustering and answer.
   Eigen::MatrixXd emb_a;
+  NearestNeighborSearch search;
   auto induced_map = [&](const Eigen::MatrixXd& C) {
     const Eigen::Index k = C.rows();
     parallel_rows_product(Phi_a.leftCols(k), C.transpose(), emb_a);
-    return nearest_neighbors(emb_a, Phi_b.leftCols(k));
+    return search.find(emb_a, Phi_b.leftCols(k));
   };
   ZoomOutResult r;
   r.C = C_ab.topLeftCorner(k0, k0);

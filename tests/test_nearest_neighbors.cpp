@@ -7,6 +7,7 @@
 #include <limits>
 #include <random>
 #include <stdexcept>
+#include <string>
 
 #include "gfm/pointmap.h"
 
@@ -191,4 +192,126 @@ TEST(NearestNeighbors, LargeCoordinateOffsets) {
 TEST(NearestNeighbors, RejectsBadShapes) {
   EXPECT_THROW(gfm::nearest_neighbors(Eigen::MatrixXd::Zero(3, 2), Eigen::MatrixXd::Zero(3, 3)), std::invalid_argument);
   EXPECT_THROW(gfm::nearest_neighbors(Eigen::MatrixXd(0, 2), Eigen::MatrixXd::Zero(3, 2)), std::invalid_argument);
+}
+
+// gfm::NearestNeighborSearch keeps a clustering and the last answer between calls; every
+// call must still give exactly what a fresh search (and the naive loop) gives.
+namespace {
+
+void expect_search_matches_naive(gfm::NearestNeighborSearch& search, const Eigen::MatrixXd& P, const Eigen::MatrixXd& Q,
+                                 const std::string& what) {
+  Eigen::VectorXd ref_d, got_d;
+  const Eigen::VectorXi ref = naive_nn(P, Q, &ref_d);
+  const Eigen::VectorXi got = search.find(P, Q, &got_d);
+  ASSERT_EQ(got.size(), ref.size()) << what;
+  int wrong = 0;
+  for (Eigen::Index q = 0; q < Q.rows(); ++q) {
+    if (got(q) != ref(q) && wrong++ < 5) ADD_FAILURE() << what << ", query " << q << ": got " << got(q) << ", expected " << ref(q);
+    EXPECT_DOUBLE_EQ(got_d(q), ref_d(q)) << what << ", query " << q;
+  }
+  EXPECT_EQ(wrong, 0) << what << ": of " << Q.rows() << " queries (n = " << P.rows() << ", d = " << P.cols() << ")";
+}
+
+}  // namespace
+
+// As in ZoomOut: the points drift a little and gain a column at every search, the queries
+// gain a column. Sizes where the clustered search runs (n >= 40 sqrt(n), many queries).
+TEST(NearestNeighborSearch, DriftingPointsAndGrowingDimension) {
+  std::mt19937 rng(11);
+  const Eigen::Index n = 2000, m = 1200, dmax = 48;
+  const Eigen::MatrixXd base = surface(n + m, dmax, rng);
+  const Eigen::MatrixXd P0 = base.topRows(n), Q = base.bottomRows(m) + 0.05 * gaussian(m, dmax, rng);
+  const Eigen::MatrixXd mix = gaussian(dmax, dmax, rng);
+  gfm::NearestNeighborSearch search;
+  for (Eigen::Index d = 20; d <= dmax; d += 4) {
+    const double t = 0.01 * static_cast<double>(d - 20);
+    const Eigen::MatrixXd A = Eigen::MatrixXd::Identity(d, d) + t * mix.topLeftCorner(d, d);
+    const Eigen::MatrixXd P = P0.leftCols(d) * A.transpose();
+    expect_search_matches_naive(search, P, Q.leftCols(d), "d = " + std::to_string(d));
+  }
+  // Dimension 1 and 2 after higher ones (one cluster can then hold many equal distances).
+  expect_search_matches_naive(search, P0.leftCols(2), Q.leftCols(2), "d = 2");
+  expect_search_matches_naive(search, P0.leftCols(1), Q.leftCols(1), "d = 1");
+}
+
+TEST(NearestNeighborSearch, DuplicatedPointsTieToLowerIndexAcrossSearches) {
+  std::mt19937 rng(12);
+  const Eigen::Index n = 2400, d = 9;
+  const Eigen::MatrixXd base = surface(n / 3, d, rng);
+  Eigen::MatrixXd P(n, d);
+  for (Eigen::Index j = 0; j < n; ++j) P.row(j) = base.row((j * 7) % base.rows());  // three copies, scattered
+  Eigen::MatrixXd Q(1500, d);
+  for (Eigen::Index q = 0; q < Q.rows(); ++q)
+    Q.row(q) = (q % 2) ? Eigen::RowVectorXd(base.row(q % base.rows())) : Eigen::RowVectorXd(surface(1, d, rng));
+  gfm::NearestNeighborSearch search;
+  for (int round = 0; round < 3; ++round) {
+    const Eigen::Index k = d - 2 + round;  // 7, 8, 9 columns
+    expect_search_matches_naive(search, P.leftCols(k), Q.leftCols(k), "round " + std::to_string(round));
+    const Eigen::VectorXi got = search.find(P.leftCols(k), Q.leftCols(k));
+    for (Eigen::Index q = 1; q < Q.rows(); q += 2) {
+      // The lowest of the three copies of base row r: the smallest j with (7 j) % (n / 3) == r.
+      const Eigen::Index r = q % base.rows();
+      Eigen::Index lowest = 0;
+      while ((lowest * 7) % base.rows() != r) ++lowest;
+      EXPECT_EQ(got(q), lowest) << "query " << q;
+    }
+  }
+  // Queries equal to the points, twice (the second search starts from the exact answer).
+  const Eigen::MatrixXd S = surface(2000, 30, rng);
+  gfm::NearestNeighborSearch self;
+  for (int round = 0; round < 2; ++round) {
+    Eigen::VectorXd dist;
+    const Eigen::VectorXi got = self.find(S, S, &dist);
+    for (Eigen::Index q = 0; q < S.rows(); ++q) {
+      EXPECT_EQ(got(q), q);
+      EXPECT_EQ(dist(q), 0.0);
+    }
+  }
+}
+
+// The state is a hint only: unrelated data of the same sizes, other sizes, reset().
+TEST(NearestNeighborSearch, StateNeverChangesTheResult) {
+  std::mt19937 rng(13);
+  gfm::NearestNeighborSearch search;
+  expect_search_matches_naive(search, surface(2000, 16, rng), surface(1000, 16, rng), "first");
+  expect_search_matches_naive(search, 3.0 * gaussian(2000, 16, rng), gaussian(1000, 16, rng), "unrelated, same sizes");
+  // Queries moved far from every point, with the previous answer as the hint.
+  const Eigen::MatrixXd P = surface(2000, 16, rng);
+  expect_search_matches_naive(search, P, surface(1000, 16, rng), "near");
+  expect_search_matches_naive(search, P, surface(1000, 16, rng) + 50.0 * gaussian(1000, 16, rng), "far");
+  expect_search_matches_naive(search, surface(2500, 16, rng), surface(1000, 16, rng), "more points");
+  expect_search_matches_naive(search, surface(2500, 16, rng), surface(1300, 16, rng), "more queries");
+  expect_search_matches_naive(search, surface(300, 16, rng), surface(200, 16, rng), "small (all pairs)");
+  expect_search_matches_naive(search, surface(2500, 16, rng), surface(1300, 16, rng), "large again");
+  search.reset();
+  expect_search_matches_naive(search, surface(2500, 16, rng), surface(1300, 16, rng), "after reset");
+  // Large coordinate offsets, twice through the same object.
+  for (const double offset : {1e4, 1e8}) {
+    Eigen::MatrixXd Po = surface(2000, 10, rng), Qo = surface(1000, 10, rng);
+    Po.array() += offset;
+    Qo.array() += offset;
+    expect_search_matches_naive(search, Po, Qo, "offset " + std::to_string(offset));
+    expect_search_matches_naive(search, Po, Qo, "offset, again " + std::to_string(offset));
+  }
+}
+
+// Near ties that float scores cannot separate (see NearTiesThatFloatCannotResolve), in a
+// second search that starts from the first one's answer.
+TEST(NearestNeighborSearch, NearTiesInARepeatedSearch) {
+  std::mt19937 rng(14);
+  const Eigen::Index m = 1300, d = 24;
+  const Eigen::MatrixXd Q = 10.0 * gaussian(m, d, rng);
+  Eigen::MatrixXd P(2 * m, d);
+  for (Eigen::Index q = 0; q < m; ++q) {
+    Eigen::RowVectorXd u = gaussian(1, d, rng), v = gaussian(1, d, rng);
+    u.normalize();
+    v.normalize();
+    P.row(2 * q) = Q.row(q) + 0.5 * (1 + 2e-9) * u;  // farther, lower index
+    P.row(2 * q + 1) = Q.row(q) + 0.5 * v;           // nearer
+  }
+  gfm::NearestNeighborSearch search;
+  for (int round = 0; round < 2; ++round) {
+    const Eigen::VectorXi got = search.find(P, Q);
+    for (Eigen::Index q = 0; q < m; ++q) EXPECT_EQ(got(q), 2 * q + 1) << "round " << round << ", query " << q;
+  }
 }

@@ -158,13 +158,13 @@ TEST(MomentumSgd, FollowsTheTensorFlowMomentumRule) {
   o.schedule = LrSchedule::constant(0.5);
   o.momentum = 0.9;
   MomentumSgd<double> sgd(layout, o);
-  double x = 0;
-  const double g1 = 1.0, g2 = 2.0;
-  sgd.step(&x, &g1, 1);  // v = 1, x = -0.5
-  EXPECT_DOUBLE_EQ(x, -0.5);
-  sgd.step(&x, &g2, 1);  // v = 0.9 + 2 = 2.9, x = -0.5 - 1.45
+  std::vector<double> x = {0.0};
+  const std::vector<double> g1 = {1.0}, g2 = {2.0};
+  sgd.step(x.data(), g1.data(), 1);  // v = 1, x = -0.5
+  EXPECT_DOUBLE_EQ(x[0], -0.5);
+  sgd.step(x.data(), g2.data(), 1);  // v = 0.9 + 2 = 2.9, x = -0.5 - 1.45
   EXPECT_DOUBLE_EQ(sgd.velocity()[0], 2.9);
-  EXPECT_DOUBLE_EQ(x, -1.95);
+  EXPECT_DOUBLE_EQ(x[0], -1.95);
 }
 
 TEST(MomentumSgd, ClipsEachTensorByItsL2Norm) {

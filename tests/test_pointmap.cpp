@@ -144,3 +144,22 @@ TEST(ZoomOut, EqualsTheReferenceComposition) {
   EXPECT_EQ(r.T, T);
   EXPECT_LT((r.C - C).cwiseAbs().maxCoeff(), 1e-10);
 }
+
+TEST(ZoomOut, EqualsTheReferenceCompositionOnALargerMesh) {
+  // 2562 vertices: zoomout()'s searches run clustered, each starting from the previous one.
+  const PermutedPair p = permuted_pair(4, 40);
+  Eigen::MatrixXd C = fmap_from_pointmap(p.perm, p.a.basis.evecs, p.b.basis.evecs, p.b.mass, 10, 10);
+  std::mt19937 rng(3);
+  std::normal_distribution<double> g(0.0, 0.1);
+  C += Eigen::MatrixXd::NullaryExpr(10, 10, [&] { return g(rng); });
+  const ZoomOutResult r = zoomout(C, p.a.basis.evecs, p.b.basis.evecs, p.b.mass, parse_zoomout_schedule("10:40:1"));
+  Eigen::VectorXi T;
+  for (int k = 10;; ++k) {
+    T = pointmap_from_fmap(C, p.a.basis.evecs, p.b.basis.evecs);
+    if (k == 40) break;
+    C = fmap_from_pointmap(T, p.a.basis.evecs, p.b.basis.evecs, p.b.mass, k + 1, k + 1);
+  }
+  EXPECT_EQ(r.T, T);
+  EXPECT_LT((r.C - C).cwiseAbs().maxCoeff(), 1e-10);
+  EXPECT_GT(accuracy(r.T, p.perm), 0.9);
+}

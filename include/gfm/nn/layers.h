@@ -17,10 +17,67 @@
 #include <limits>
 #include <stdexcept>
 #include <string>
+#ifdef _OPENMP
+#include <omp.h>
+#endif
 
 #include "gfm/nn/params.h"
 
 namespace gfm::nn {
+
+namespace detail {
+
+// C = A B, or C += A B when accumulate, split over the threads of an OpenMP team into
+// blocks of rows of C (blocks of columns when C is wider than tall); each block is one
+// single-threaded Eigen GEMM, so no two threads write the same entry. Small products run
+// on the calling thread. C: an lvalue (a matrix or a Map).
+template <typename CD, typename AD, typename BD>
+void parallel_gemm(Eigen::MatrixBase<CD>& C, const Eigen::MatrixBase<AD>& A, const Eigen::MatrixBase<BD>& B,
+                   bool accumulate) {
+  const Eigen::Index m = C.rows(), n = C.cols();
+  const bool by_rows = m >= n;
+  const double flops = 2.0 * static_cast<double>(m) * static_cast<double>(n) * static_cast<double>(A.cols());
+#pragma omp parallel if (flops > 4e6)
+  {
+    int nt = 1, t = 0;
+#ifdef _OPENMP
+    nt = omp_get_num_threads();
+    t = omp_get_thread_num();
+#endif
+    const Eigen::Index len = by_rows ? m : n;
+    // Block edges on multiples of 16 keep the GEMM micro-kernels on full panels.
+    const Eigen::Index chunk = ((len + nt - 1) / nt + 15) / 16 * 16;
+    const Eigen::Index b0 = std::min<Eigen::Index>(len, chunk * t);
+    const Eigen::Index b1 = std::min<Eigen::Index>(len, b0 + chunk);
+    if (b1 > b0) {
+      if (by_rows) {
+        auto c = C.middleRows(b0, b1 - b0);
+        if (accumulate) c.noalias() += A.middleRows(b0, b1 - b0) * B;
+        else c.noalias() = A.middleRows(b0, b1 - b0) * B;
+      } else {
+        auto c = C.middleCols(b0, b1 - b0);
+        if (accumulate) c.noalias() += A * B.middleCols(b0, b1 - b0);
+        else c.noalias() = A * B.middleCols(b0, b1 - b0);
+      }
+    }
+  }
+}
+
+// Index of the lowest set bit of a non-zero mask.
+inline int lowest_set_bit(std::uint32_t mask) {
+#if defined(__GNUC__) || defined(__clang__)
+  return __builtin_ctz(mask);
+#else
+  int b = 0;
+  while (!(mask & 1u)) {
+    mask >>= 1;
+    ++b;
+  }
+  return b;
+#endif
+}
+
+}  // namespace detail
 
 // Makes an empty gradient buffer rows by cols of zeros; checks the shape of a given one.
 template <typename Scalar>
@@ -47,14 +104,16 @@ struct Linear {
   void forward(Matrix<Scalar>& y, const Matrix<Scalar>& x_in, const Scalar* params) {
     if (x_in.cols() != W.rows) throw std::invalid_argument("Linear: input has the wrong number of channels");
     x = &x_in;
-    y.noalias() = x_in * view(params, W);
+    y.resize(x_in.rows(), W.cols);
+    detail::parallel_gemm(y, x_in, view(params, W), false);
   }
   // dW += x^T dy;  dx += dy W^T.
   void backward(Matrix<Scalar>* dx, const Matrix<Scalar>& dy, const Scalar* params, Scalar* grads) const {
-    view(grads, W).noalias() += x->transpose() * dy;
+    auto gW = view(grads, W);
+    detail::parallel_gemm(gW, x->transpose(), dy, true);
     if (dx) {
       prepare_grad(*dx, x->rows(), x->cols(), "Linear");
-      dx->noalias() += dy * view(params, W).transpose();
+      detail::parallel_gemm(*dx, dy, view(params, W).transpose(), true);
     }
   }
 };
@@ -121,6 +180,10 @@ struct LeakyReLU {
   }
   void backward(Matrix<Scalar>* dx, const Matrix<Scalar>& dy) const {
     if (!dx) return;
+    if (dx->size() == 0) {
+      *dx = (x->array() > Scalar(0)).select(dy.array(), dy.array() * slope);
+      return;
+    }
     prepare_grad(*dx, x->rows(), x->cols(), "LeakyReLU");
     dx->array() += (x->array() > Scalar(0)).select(dy.array(), dy.array() * slope);
   }

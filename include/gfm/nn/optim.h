@@ -12,6 +12,7 @@
 // deterministic.
 #pragma once
 
+#include <algorithm>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -178,12 +179,22 @@ class Adam final : public Optimizer<Scalar> {
     const Scalar eps = static_cast<Scalar>(opt_.eps);
     const Scalar decay = static_cast<Scalar>(1.0 - lr * opt_.weight_decay);
     const bool decoupled = opt_.weight_decay > 0;
-    for (std::size_t i = 0; i < n; ++i) {
-      const Scalar g = grads[i];
-      m_[i] = b1 * m_[i] + c1 * g;
-      v_[i] = b2 * v_[i] + c2 * g * g;
-      if (decoupled) values[i] *= decay;
-      values[i] -= step_size * m_[i] / (std::sqrt(v_[i]) * inv_sqrt_bc2 + eps);
+    // Blocks of array expressions, spread over threads for large buffers. The square root is
+    // the correctly rounded std::sqrt: Eigen's vectorized one may be an approximation whose
+    // use depends on the buffer's alignment, which would make a resumed run (new buffers)
+    // differ from an uninterrupted one in the last bits.
+    using Arr = Eigen::Array<Scalar, Eigen::Dynamic, 1>;
+    const std::ptrdiff_t block = 1 << 14, total = static_cast<std::ptrdiff_t>(n);
+    const std::ptrdiff_t blocks = (total + block - 1) / block;
+#pragma omp parallel for schedule(static) if (blocks > 8)
+    for (std::ptrdiff_t b = 0; b < blocks; ++b) {
+      const std::ptrdiff_t i0 = b * block, len = std::min(block, total - i0);
+      Eigen::Map<Arr> m(m_.data() + i0, len), v(v_.data() + i0, len), x(values + i0, len);
+      const Eigen::Map<const Arr> g(grads + i0, len);
+      m = b1 * m + c1 * g;
+      v = b2 * v + c2 * g * g;
+      if (decoupled) x *= decay;
+      x -= step_size * m / (v.unaryExpr([](Scalar a) { return std::sqrt(a); }) * inv_sqrt_bc2 + eps);
     }
     ++step_;
   }

@@ -23,6 +23,7 @@ struct TrainConfig {
   std::string train_split = "train";  // split names ("train", "test", "all")
   std::string val_split = "test";
   int val_pairs = 10;                 // first N unordered pairs of val_split (0: no validation)
+  std::string ground_truth = "vts";   // "vts" (corres/NAME.vts) or "identity" (one connectivity, e.g. FAUST_orig)
   int k_store = 100;                  // eigenpairs per shape (cached; gfm-match's default)
   std::string mass = "lumped";        // "lumped" or "voronoi"
   std::string cache_dir;              // basis cache ("" = none)

@@ -1,0 +1,56 @@
+#!/usr/bin/env bash
+# Reproduction of the paper's FAUST_r result (Table 1): trains GeomFmaps on tr_reg_000-079,
+# matches the 190 test pairs (all unordered pairs of tr_reg_080-099) with the model, without
+# and with ZoomOut, and scores them with exact geodesics.
+#
+#   bench/faust_r_train.sh FAUST_R_ROOT [OUT_DIR] [extra gfm-train options...]
+#
+# Also (VARIANTS, space-separated; default "regularized"):
+#   old        the same training with the old (FMNet) layer, lambda = 0 (the supplement's ablation)
+#   orig       training on FAUST_orig (one connectivity for all shapes, identity ground truth;
+#              FAUST_ORIG=/path/to/FAUST_orig), tested on FAUST_r's test pairs
+# Training curves of all variants: OUT_DIR/training.svg (bench/plot_training.py).
+set -euo pipefail
+ROOT=${1:?usage: bench/faust_r_train.sh FAUST_R_ROOT [OUT_DIR] [gfm-train options]}
+OUT=${2:-bench/out/faust_r_train}
+shift $(( $# >= 2 ? 2 : 1 ))
+cd "$(dirname "$0")/.."
+[ -x build/gfm-train ] && [ -x build/gfm-match ] && [ -x build/gfm-eval ] || bash scripts/build.sh
+export GFM_CACHE_DIR="${GFM_CACHE_DIR:-$OUT/cache}"
+VARIANTS=${VARIANTS:-regularized}
+mkdir -p "$OUT"
+for v in $VARIANTS; do
+  run="$OUT/$v"
+  opts=(--dataset "$ROOT" --output "$run" --val-pairs 10 --cache-dir "$GFM_CACHE_DIR")
+  case $v in
+    regularized) ;;
+    old) opts+=(--lambda 0) ;;
+    orig) opts=(--dataset "${FAUST_ORIG:?set FAUST_ORIG for the orig variant}" --output "$run" --ground-truth identity
+                --val-pairs 0 --cache-dir "$GFM_CACHE_DIR") ;;
+    *) echo "unknown variant $v" >&2; exit 2 ;;
+  esac
+  resume=()
+  [ -f "$run/checkpoint.gfm" ] && [ ! -f "$run/model.gfm" ] && resume=(--resume)
+  if [ ! -f "$run/model.gfm" ]; then
+    t0=$(date +%s)
+    ./build/gfm-train "${opts[@]}" "${resume[@]}" "$@"
+    echo "$v: training $(( $(date +%s) - t0 )) s" | tee -a "$OUT/times.txt"
+  fi
+  for z in plain zoomout; do
+    maps="$run/maps-$z"
+    mkdir -p "$maps"
+    zo=()
+    [ $z = plain ] && zo=(--no-zoomout)
+    t0=$(date +%s)
+    ./build/gfm-match --dataset "$ROOT" --split test --out-dir "$maps" --model "$run/model.gfm" -q "${zo[@]}"
+    t1=$(date +%s)
+    printf '%-12s %-8s ' "$v" "$z"
+    ./build/gfm-eval dataset --root "$ROOT" --maps "$maps" --split test -q --label "$v $z" \
+      --json "$run/eval-$z.json" --csv "$run/curve-$z.csv" | tail -n 1
+    echo "$v $z: matching 190 pairs $((t1 - t0)) s, scoring $(( $(date +%s) - t1 )) s" >> "$OUT/times.txt"
+  done
+done
+logs=()
+for v in $VARIANTS; do logs+=("$v=$OUT/$v/log.jsonl"); done
+python3 bench/plot_training.py "$OUT/training.svg" "${logs[@]}" || true
+echo "paper (Table 1, FAUST_r): GeomFmaps 3.1, GeomFmaps + ZoomOut 1.9"
