@@ -8,6 +8,8 @@
 # Bases are cached in $GFM_CACHE_DIR (default OUT_DIR/cache); geodesic data in the same
 # cache, so a second run skips both. Times each stage.
 set -euo pipefail
+# Spinning OpenMP threads collapse on a shared or loaded machine (bench/README.md).
+export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-passive}"
 ROOT=${1:?usage: bench/faust_r_auto.sh FAUST_R_ROOT [OUT_DIR] [gfm-match options]}
 OUT=${2:-bench/out/faust_r_auto}
 shift $(( $# >= 2 ? 2 : 1 ))

@@ -11,6 +11,8 @@
 #              FAUST_ORIG=/path/to/FAUST_orig), tested on FAUST_r's test pairs
 # Training curves of all variants: OUT_DIR/training.svg (bench/plot_training.py).
 set -euo pipefail
+# Spinning OpenMP threads collapse on a shared or loaded machine (bench/README.md).
+export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-passive}"
 ROOT=${1:?usage: bench/faust_r_train.sh FAUST_R_ROOT [OUT_DIR] [gfm-train options]}
 OUT=${2:-bench/out/faust_r_train}
 shift $(( $# >= 2 ? 2 : 1 ))

@@ -2,6 +2,8 @@
 # Installs the dependencies, builds, and runs the default test suite (ctest label "fast").
 # In CI (CI=true) warnings are errors.
 set -euo pipefail
+# Spinning OpenMP threads collapse on a shared or loaded machine (bench/README.md).
+export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-passive}"
 cd "$(dirname "$0")/.."
 extra=()
 if [ "${CI:-}" = "true" ]; then extra+=(-DGFM_WERROR=ON); fi
