@@ -4,7 +4,7 @@
 # (gfm-synth), trains a small GeomFmaps model on its training split for a few minutes
 # (gfm-train), matches every test pair with the learned model and with the automatic
 # pipeline (gfm-match, batch mode), and scores all of them (gfm-eval), with and without
-# ZoomOut. Environment: GFM_QS_SHAPES (32), GFM_QS_TEST (8), GFM_QS_EPOCHS (4).
+# ZoomOut. Environment: GFM_QS_SHAPES (32), GFM_QS_TEST (8), GFM_QS_EPOCHS (20).
 set -euo pipefail
 # Spinning OpenMP threads collapse on a shared or loaded machine (bench/README.md).
 export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-passive}"
@@ -12,7 +12,7 @@ cd "$(dirname "$0")/.."
 GFM_TARGETS="gfm-synth gfm-match gfm-eval gfm-train" bash scripts/build.sh
 SHAPES=${GFM_QS_SHAPES:-32}
 NTEST=${GFM_QS_TEST:-8}
-EPOCHS=${GFM_QS_EPOCHS:-4}
+EPOCHS=${GFM_QS_EPOCHS:-20}
 DATA=data/generated/synth-$SHAPES
 OUT=data/generated/quickstart
 export GFM_CACHE_DIR="${GFM_CACHE_DIR:-data/generated/cache}"

@@ -5,8 +5,6 @@
 #include "gfm/error.h"
 #include "gfm/nn/geomfmaps.h"
 #include "gfm/nn/model_file.h"
-#include "gfm/pointmap.h"
-#include "gfm/zoomout.h"
 
 namespace gfm {
 
@@ -77,19 +75,7 @@ MatchResult match_shapes_with_model(const Shape& s1, const Eigen::MatrixXd& A1, 
   if (progress) progress("functional map", 0, 1);
   r.C21_init = model.fmap21(s1, A1, s2, A2);
   r.seconds_fmap = seconds_since(t0);
-  t0 = std::chrono::steady_clock::now();
-  if (o.zoomout) {
-    const ZoomOutResult z = zoomout(r.C21_init, s2.basis.evecs, s1.basis.evecs, s1.mass, o.schedule,
-                                    [&](int it, int total) {
-                                      if (progress) progress("zoomout", it, total);
-                                    });
-    r.C21 = z.C;
-    r.T12 = z.T;
-  } else {
-    r.C21 = r.C21_init;
-    r.T12 = pointmap_from_fmap(r.C21, s2.basis.evecs.leftCols(k), s1.basis.evecs.leftCols(k));
-  }
-  r.seconds_zoomout = seconds_since(t0);
+  refine_match(r, s1, s2, o, progress);
   return r;
 }
 

@@ -70,7 +70,12 @@ MatchResult match_shapes(const Shape& s1, const Shape& s2, const MatchOptions& o
   r.C21_init = layer.forward(A2, A1, s2.basis.evals.head(o.k), s1.basis.evals.head(o.k));
   r.seconds_fmap = seconds_since(t0);
 
-  t0 = std::chrono::steady_clock::now();
+  refine_match(r, s1, s2, o, progress);
+  return r;
+}
+
+void refine_match(MatchResult& r, const Shape& s1, const Shape& s2, const MatchOptions& o, const ProgressFn& progress) {
+  const auto t0 = std::chrono::steady_clock::now();
   if (o.zoomout) {
     const ZoomOutResult z = zoomout(r.C21_init, s2.basis.evecs, s1.basis.evecs, s1.mass, o.schedule,
                                     [&](int it, int total) {
@@ -83,7 +88,6 @@ MatchResult match_shapes(const Shape& s1, const Shape& s2, const MatchOptions& o
     r.T12 = pointmap_from_fmap(r.C21, s2.basis.evecs, s1.basis.evecs);
   }
   r.seconds_zoomout = seconds_since(t0);
-  return r;
 }
 
 }  // namespace gfm

@@ -38,6 +38,11 @@ using ProgressFn = std::function<void(const std::string& stage, int done, int to
 MatchResult match_shapes(const Shape& source, const Shape& target, const MatchOptions& options,
                          const ProgressFn& progress = nullptr);
 
+// The last stage of both pipelines: from r.C21_init, ZoomOut (options.zoomout, with
+// options.schedule) or the point map of C21_init; fills r.C21, r.T12 and r.seconds_zoomout.
+void refine_match(MatchResult& r, const Shape& source, const Shape& target, const MatchOptions& options,
+                  const ProgressFn& progress = nullptr);
+
 // Descriptors of a shape as the pipeline computes them (#V by d, columns of unit M-norm).
 Eigen::MatrixXd pipeline_descriptors(const Shape& shape, const MatchOptions& options);
 
