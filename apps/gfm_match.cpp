@@ -150,8 +150,8 @@ int main(int argc, char** argv) {
     log("target: %d vertices, basis of %d %s", s2.num_vertices(), s2.basis.size(), s2.basis_from_cache ? "(cached)" : "computed");
     const MatchResult r = model ? match_shapes_with_model(s1, s2, *model, match, progress)
                                 : match_shapes(s1, s2, match, progress);
-    log("descriptors %.2fs, functional map %.3fs, refinement %.2fs", r.seconds_descriptors, r.seconds_fmap,
-        r.seconds_zoomout);
+    log("%s %.2fs, functional map %.3fs, refinement %.2fs", model ? "learned features" : "descriptors",
+        r.seconds_descriptors, r.seconds_fmap, r.seconds_zoomout);
     if (!fmap_out.empty()) {
       write_matrix(fmap_out, r.C21);
       log("wrote %s (%dx%d)", fmap_out.c_str(), static_cast<int>(r.C21.rows()), static_cast<int>(r.C21.cols()));

@@ -1,6 +1,8 @@
 // gfm-train: trains the GeomFmaps model (KPConv features + regularized functional-map
 // layer) on a dataset in the FAUST_r layout. Every hyperparameter lives in a JSON
 // configuration (--print-config shows it with the defaults); options override it.
+#include <unistd.h>
+
 #include <cstdio>
 #include <sstream>
 
@@ -127,8 +129,17 @@ int main(int argc, char** argv) {
     hooks.stop_after = stop_after;
     hooks.log = [&](const std::string& m) { log("%s", m.c_str()); };
     bool bar_open = false;
+    const bool tty = isatty(fileno(stderr)) != 0;
+    long next_line = 0;
     hooks.progress = [&](const nn::TrainProgress& p) {
       if (log.quiet) return;
+      if (!tty) {  // a log file: one line per 5% instead of a redrawn bar
+        if (p.step < next_line && p.step != p.total_steps) return;
+        next_line = p.step + std::max<long>(1, p.total_steps / 20);
+        log("step %ld/%ld  epoch %d/%d  loss %.4g (epoch mean %.4g)  %.2f steps/s  ETA %s", p.step, p.total_steps,
+            p.epoch + 1, p.epochs, p.loss, p.mean_loss, p.steps_per_second, clock(p.eta_seconds).c_str());
+        return;
+      }
       const int width = 30;
       const int filled = static_cast<int>(width * p.step / std::max<long>(1, p.total_steps));
       std::fprintf(stderr, "\r[%.*s%*s] %ld/%ld  epoch %d/%d  loss %.4g (epoch mean %.4g)  %.2f steps/s  ETA %s ",

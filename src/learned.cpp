@@ -56,7 +56,12 @@ MatchResult match_shapes_with_model(const Shape& s1, const Shape& s2, const Lear
   const int k = model.k();
   if (s1.basis.size() < k || s2.basis.size() < k)
     throw InputError("the model needs bases of at least " + std::to_string(k) + " eigenpairs (--k-store)");
-  return match_shapes_with_model(s1, model.coefficients(s1), s2, model.coefficients(s2), model, o, progress);
+  const auto t0 = std::chrono::steady_clock::now();
+  const Eigen::MatrixXd A1 = model.coefficients(s1), A2 = model.coefficients(s2);
+  const double features = seconds_since(t0);
+  MatchResult r = match_shapes_with_model(s1, A1, s2, A2, model, o, progress);
+  r.seconds_descriptors = features;
+  return r;
 }
 
 MatchResult match_shapes_with_model(const Shape& s1, const Eigen::MatrixXd& A1, const Shape& s2,

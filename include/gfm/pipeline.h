@@ -27,7 +27,7 @@ struct MatchResult {
   Eigen::VectorXi T12;       // for each source vertex, its target vertex (0-based)
   Eigen::MatrixXd C21_init;  // k by k descriptor map, target coefficients -> source coefficients
   Eigen::MatrixXd C21;       // final map (k1 by k1 after ZoomOut, else C21_init)
-  double seconds_descriptors = 0, seconds_fmap = 0, seconds_zoomout = 0;
+  double seconds_descriptors = 0, seconds_fmap = 0, seconds_zoomout = 0;  // descriptors: learned features with a model
 };
 
 using ProgressFn = std::function<void(const std::string& stage, int done, int total)>;
