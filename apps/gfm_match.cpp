@@ -55,7 +55,7 @@ int main(int argc, char** argv) {
         ->capture_default_str()
         ->check(CLI::NonNegativeNumber);
     auto* zoom_opt = cli.add_option("--zoomout", zoom,
-                                    "ZoomOut schedule k0:k1:step (with --model the default starts at the model's k: K:80:1)")
+                                    "ZoomOut schedule k0:k1:step (with --model the default is K:100:1, K the model's k)")
                          ->capture_default_str();
     cli.add_flag("--no-zoomout", no_zoomout, "Skip ZoomOut (point map from the descriptor map)");
     cli.add_option("--fmap", fmap_out, "Also write the final functional map C21 (target -> source coefficients) as text");
@@ -95,7 +95,7 @@ int main(int argc, char** argv) {
       model = std::make_unique<LearnedModel>(model_path);
       shape_opt.k = std::max(shape_opt.k, model->k());
       if (match.zoomout && zoom_opt->count() == 0) {
-        match.schedule = ZoomOutSchedule{model->k(), std::max(80, model->k()), 1};
+        match.schedule = ZoomOutSchedule{model->k(), std::max(100, model->k()), 1};
         shape_opt.k = std::max(shape_opt.k, match.schedule.k1);
       }
       log("model %s: k = %d, widths %zu levels", model_path.c_str(), model->k(), model->config().network.widths.size());

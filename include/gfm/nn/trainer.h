@@ -35,7 +35,7 @@ struct TrainConfig {
   double lr_start = 1e-3, lr_end = 1e-4;  // exponential decay over the whole run
   double momentum = 0.98;
   double clip_norm = 100;
-  int epochs = 1;
+  int epochs = 6;                     // 6: 3.06 / 1.91 on FAUST_r in 16.5 min (README)
   int batch_pairs = 4;
   // Augmentation.
   bool rotate_up = true;              // random rotation about the up axis (y)
