@@ -17,14 +17,7 @@ using namespace gfm;
 
 namespace {
 
-// Equal sizes and entries (Eigen's == asserts on a size mismatch instead of failing).
-template <class A, class B>
-::testing::AssertionResult same(const Eigen::MatrixBase<A>& a, const Eigen::MatrixBase<B>& b) {
-  if (a.rows() != b.rows() || a.cols() != b.cols())
-    return ::testing::AssertionFailure() << a.rows() << " by " << a.cols() << " vs " << b.rows() << " by " << b.cols();
-  if (a != b) return ::testing::AssertionFailure() << "entries differ";
-  return ::testing::AssertionSuccess();
-}
+using gfm::test::same;
 
 double sq(const Eigen::MatrixXd& A, Eigen::Index i, const Eigen::MatrixXd& B, Eigen::Index j) {
   const double dx = A(i, 0) - B(j, 0), dy = A(i, 1) - B(j, 1), dz = A(i, 2) - B(j, 2);

@@ -17,14 +17,7 @@ using namespace gfm;
 
 namespace {
 
-// Equal sizes and entries (Eigen's == asserts on a size mismatch instead of failing).
-template <class A, class B>
-::testing::AssertionResult same(const Eigen::MatrixBase<A>& a, const Eigen::MatrixBase<B>& b) {
-  if (a.rows() != b.rows() || a.cols() != b.cols())
-    return ::testing::AssertionFailure() << a.rows() << " by " << a.cols() << " vs " << b.rows() << " by " << b.cols();
-  if (a != b) return ::testing::AssertionFailure() << "entries differ";
-  return ::testing::AssertionSuccess();
-}
+using gfm::test::same;
 
 // Level 0 points of a unit-area mesh (grid subsampling of its vertices at dl).
 Eigen::MatrixXd level0(const Mesh& mesh, double dl = 0.03) {

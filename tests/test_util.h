@@ -3,6 +3,8 @@
 
 #include <gtest/gtest.h>
 
+#include <Eigen/Core>
+
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -38,6 +40,15 @@ inline std::string faust_r_root() {
   if (const char* e = std::getenv("GFM_FAUST_R"); e && *e) root = e;
   else root = std::string(GFM_SHARED_DATA) + "/FAUST_r";
   return std::filesystem::exists(root + "/off") ? root : std::string();
+}
+
+// Equal sizes and entries (Eigen's == asserts on a size mismatch instead of failing).
+template <class A, class B>
+::testing::AssertionResult same(const Eigen::MatrixBase<A>& a, const Eigen::MatrixBase<B>& b) {
+  if (a.rows() != b.rows() || a.cols() != b.cols())
+    return ::testing::AssertionFailure() << a.rows() << " by " << a.cols() << " vs " << b.rows() << " by " << b.cols();
+  if (a != b) return ::testing::AssertionFailure() << "entries differ";
+  return ::testing::AssertionSuccess();
 }
 
 #define GFM_REQUIRE_FAUST_R(root)                                                        \
