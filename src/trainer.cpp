@@ -363,6 +363,14 @@ TrainResult train(const TrainConfig& cfg_in, bool resume, const TrainHooks& hook
     save_model(ckpt_path, f);
   };
 
+  // One geodesic oracle per validation shape, kept across validations (rows stay in memory).
+  std::vector<std::unique_ptr<GeodesicOracle>> oracles;
+  {
+    GeodesicOracleOptions go;
+    go.cache_dir = cfg.cache_dir;
+    for (const auto& s : val_shapes) oracles.push_back(std::make_unique<GeodesicOracle>(s.shape.mesh, go));
+  }
+
   TrainResult result;
   auto validate = [&] {
     ValidationResult v;
@@ -382,10 +390,7 @@ TrainResult train(const TrainConfig& cfg_in, bool resume, const TrainHooks& hook
       const Eigen::MatrixXd C_BA = model.fmap(B.prepared, A.prepared, params.data());
       const Eigen::VectorXi T = pointmap_from_fmap(C_BA, B.shape.basis.evecs.leftCols(cfg.model.k),
                                                    A.shape.basis.evecs.leftCols(cfg.model.k));
-      GeodesicOracleOptions go;
-      go.cache_dir = cfg.cache_dir;
-      GeodesicOracle oracle(B.shape.mesh, go);
-      err_sum += evaluate_map(T, A.vts, B.vts, oracle).mean;
+      err_sum += evaluate_map(T, A.vts, B.vts, *oracles[static_cast<size_t>(b)]).mean;
     }
     v.loss = loss_sum / static_cast<double>(val_pairs.size());
     v.error = err_sum / static_cast<double>(val_pairs.size());
@@ -399,11 +404,16 @@ TrainResult train(const TrainConfig& cfg_in, bool resume, const TrainHooks& hook
   const long start_step = step;
   double epoch_sum = 0;
   long epoch_count = 0;
+  std::vector<int> order;
+  int order_epoch = -1;
   while (step < total) {
     const int epoch = static_cast<int>(step / per_epoch);
     const long b = step % per_epoch;
-    std::mt19937_64 order_rng = stream(cfg.seed, 2, static_cast<std::uint64_t>(epoch));
-    const std::vector<int> order = permutation(num_pairs, order_rng);
+    if (epoch != order_epoch) {  // the pair order of an epoch, drawn once
+      std::mt19937_64 order_rng = stream(cfg.seed, 2, static_cast<std::uint64_t>(epoch));
+      order = permutation(num_pairs, order_rng);
+      order_epoch = epoch;
+    }
     if (b == 0) epoch_sum = 0, epoch_count = 0;
 
     // The batch: pairs -> unique shapes.

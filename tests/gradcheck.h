@@ -31,6 +31,12 @@ inline Eigen::VectorXd numerical_gradient(const std::function<double()>& f, doub
   return g;
 }
 
+// <a, b> of two matrices of the same shape.
+template <typename M>
+double dot(const M& a, const M& b) {
+  return (a.array() * b.array()).sum();
+}
+
 // A fixed random matrix with entries uniform in [-1, 1] (row-major or not, as M).
 template <typename M>
 M random_matrix(Eigen::Index rows, Eigen::Index cols, std::uint64_t seed) {

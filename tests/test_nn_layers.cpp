@@ -15,7 +15,7 @@ using test::numerical_gradient;
 using test::random_matrix;
 using test::relative_error;
 
-double dot(const Mat& a, const Mat& b) { return (a.array() * b.array()).sum(); }
+using test::dot;
 
 // Checks d(sum(R .* y))/dx and /dparams of a layer with forward(y, x, params).
 template <typename ForwardFn, typename BackwardFn>
@@ -193,6 +193,22 @@ TEST(NearestUpsample, IsAGatherAndItsAdjointAScatter) {
   Eigen::VectorXi bad(1);
   bad << 3;
   EXPECT_THROW(up.forward(y, x, bad), std::invalid_argument);
+}
+
+TEST(NearestUpsample, Gradients) {
+  NearestUpsample<double> up;
+  Eigen::VectorXi idx(7);
+  idx << 1, 0, 3, 3, 2, 0, 1;
+  check_layer(
+      random_matrix<Mat>(4, 3, 18), {}, 7, 3, [&](Mat& y, const Mat& x, const double*) { up.forward(y, x, idx); },
+      [&](Mat* dx, const Mat& dy, const double*, double*) { up.backward(dx, dy); });
+}
+
+TEST(Concat, Gradients) {
+  const Mat b = random_matrix<Mat>(5, 2, 19);
+  check_layer(
+      random_matrix<Mat>(5, 3, 20), {}, 5, 5, [&](Mat& y, const Mat& x, const double*) { concat_forward(y, x, b); },
+      [&](Mat* dx, const Mat& dy, const double*, double*) { concat_backward<double>(dx, nullptr, dy, 3); });
 }
 
 TEST(MaxPool, AdjointOfTheSelectedGather) {

@@ -25,7 +25,7 @@ using test::numerical_gradient;
 using test::random_matrix;
 using test::relative_error;
 
-double dot(const Mat& a, const Mat& b) { return (a.array() * b.array()).sum(); }
+using test::dot;
 
 // Gradient checks run thousands of tiny forward passes: on one thread, so that a busy
 // machine's thread wake-ups do not dominate. (ThreadCount below checks the threaded path.)
