@@ -1,5 +1,6 @@
 #include "gfm/fileio.h"
 
+#include <fcntl.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -16,6 +17,20 @@
 namespace gfm {
 
 namespace fs = std::filesystem;
+
+namespace {
+
+// Flushes a file's (or folder's) data to the device, so that a crash after the rename
+// cannot leave an empty or partial file under the final name.
+bool sync_path(const std::string& path, int flags) {
+  const int fd = ::open(path.c_str(), flags);
+  if (fd < 0) return false;
+  const bool ok = ::fsync(fd) == 0;
+  ::close(fd);
+  return ok;
+}
+
+}  // namespace
 
 std::string file_extension(const std::string& path) {
   std::string ext = fs::path(path).extension().string();
@@ -34,6 +49,7 @@ void atomic_write(const std::string& path, const std::function<void(const std::s
                               .string();
   try {
     write(tmp);
+    if (!sync_path(tmp, O_RDONLY)) throw InputError(path + ": cannot flush to disk: " + std::strerror(errno));
   } catch (...) {
     std::error_code ec;
     fs::remove(tmp, ec);
@@ -45,6 +61,9 @@ void atomic_write(const std::string& path, const std::function<void(const std::s
     fs::remove(tmp, ec);
     throw InputError(path + ": cannot write: " + why);
   }
+  // The rename itself becomes durable with the folder; a folder that cannot be synced
+  // (some network file systems) does not make the write fail.
+  sync_path(dir.string(), O_RDONLY | O_DIRECTORY);
 }
 
 void atomic_write_string(const std::string& path, const std::string& contents) {

@@ -166,6 +166,45 @@ TEST(GeomFmaps, BatchLossGradient) {
   EXPECT_GT(std::abs(model.loss(shapes, pairs, p.data()) - l), 1e-6 * l);
 }
 
+// Shapes and pairs are spread over threads; a shape that takes part in several pairs
+// gathers their gradients in pair order, so the thread count changes nothing.
+TEST(GeomFmaps, ThreadCountDoesNotChangeTheBatchLoss) {
+#ifdef _OPENMP
+  const Family& f = family();
+  GeomFmaps<double> model(tiny_config());
+  const std::vector<double> p = initial_params(model, 5);
+  const Eigen::MatrixXd C01 = ground_truth(0, 1, 8), C21 = ground_truth(2, 1, 8), C10 = ground_truth(1, 0, 8),
+                        C02 = ground_truth(0, 2, 8);
+  const std::vector<const PreparedShape*> shapes = {&f.prepared[0], &f.prepared[1], &f.prepared[2]};
+  std::vector<GeomFmaps<double>::Pair> pairs(4);
+  pairs[0].source = 0, pairs[0].target = 1, pairs[0].C_gt = &C01;
+  pairs[1].source = 2, pairs[1].target = 1, pairs[1].C_gt = &C21;
+  pairs[2].source = 1, pairs[2].target = 0, pairs[2].C_gt = &C10;
+  pairs[3].source = 0, pairs[3].target = 2, pairs[3].C_gt = &C02;
+  auto run = [&](int threads, std::vector<double>& g) {
+    const int saved = omp_get_max_threads();
+    omp_set_num_threads(threads);
+    g.assign(p.size(), 0.0);
+    const double l = model.loss(shapes, pairs, p.data(), g.data());
+    omp_set_num_threads(saved);
+    return l;
+  };
+  std::vector<double> g1, g3;
+  const double l1 = run(1, g1), l3 = run(3, g3);
+  EXPECT_LT(std::abs(l1 - l3) / l1, 1e-12);
+  const Eigen::Map<const Eigen::VectorXd> a(g1.data(), static_cast<Eigen::Index>(g1.size())),
+      b(g3.data(), static_cast<Eigen::Index>(g3.size()));
+  EXPECT_GT(a.norm(), 0.0);
+  EXPECT_LT((a - b).norm() / a.norm(), 1e-12);
+  // A C_gt of the wrong size is refused before any work is done.
+  const Eigen::MatrixXd wrong = Eigen::MatrixXd::Zero(8, 7);
+  pairs[3].C_gt = &wrong;
+  EXPECT_THROW(model.loss(shapes, pairs, p.data()), std::invalid_argument);
+#else
+  GTEST_SKIP() << "built without OpenMP";
+#endif
+}
+
 TEST(GeomFmaps, FloatAndDoubleAgree) {
   const Family& f = family();
   GeomFmaps<double> md(tiny_config());

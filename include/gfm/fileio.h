@@ -8,7 +8,7 @@ namespace gfm {
 
 // Writes a file atomically: `write` receives a temporary path in the same folder (with
 // the same extension, so that format-by-extension writers work), and the temporary file
-// is renamed onto `path` only if `write` returns normally. On an exception the temporary
+// is flushed to disk and renamed onto `path` only if `write` returns normally. On an exception the temporary
 // file is removed and `path` is left as it was.
 void atomic_write(const std::string& path, const std::function<void(const std::string&)>& write);
 

@@ -88,11 +88,28 @@ class GeomFmaps {
   // call (batch-norm statistics over all of them). rotations: none, or one 3 by 3 matrix
   // per shape applied to its points (augmentation; distances, hence neighbour lists, are
   // unchanged). If grads is given, d(mean loss)/d(params) is ADDED to it.
+  //
+  // After the network, the work is spread over the cores twice: each shape's spectral
+  // coefficients (and, backward, its rows of dL/dF) on a thread of their own, then each
+  // pair's functional-map solve and loss. Sums run in a fixed order, so the result does
+  // not depend on the number of threads.
   double loss(const std::vector<const PreparedShape*>& shapes, const std::vector<Pair>& pairs, const Scalar* params,
               Scalar* grads = nullptr, const std::vector<Eigen::Matrix3d>* rotations = nullptr) {
     if (shapes.empty() || pairs.empty()) throw std::invalid_argument("GeomFmaps::loss: empty batch");
     if (rotations && rotations->size() != shapes.size())
       throw std::invalid_argument("GeomFmaps::loss: one rotation per shape is needed");
+    const int num_shapes = static_cast<int>(shapes.size());
+    // Everything that can fail is checked here, before the threaded loops.
+    for (const PreparedShape* s : shapes)
+      if (s->sub.MPhi_sub.cols() != s->evals.size())
+        throw std::invalid_argument("GeomFmaps::loss: a shape's projection and eigenvalues disagree on k");
+    for (const Pair& p : pairs) {
+      if (p.source < 0 || p.target < 0 || p.source >= num_shapes || p.target >= num_shapes || !p.C_gt)
+        throw std::invalid_argument("GeomFmaps::loss: a pair refers to no shape or has no C_gt");
+      if (p.C_gt->rows() != shapes[static_cast<size_t>(p.target)]->evals.size() ||
+          p.C_gt->cols() != shapes[static_cast<size_t>(p.source)]->evals.size())
+        throw std::invalid_argument("GeomFmaps::loss: a pair's C_gt is not target k by source k");
+    }
     std::vector<const Pyramid*> parts;
     for (const PreparedShape* s : shapes) parts.push_back(&s->pyramid);
     batch_ = stack_pyramids(parts);
@@ -100,33 +117,56 @@ class GeomFmaps {
     const Matrix<Scalar> x0 = input_features<Scalar>(batch_.levels[0].points);
     const Matrix<Scalar>& F = net_.forward(batch_, x0, params);
 
-    const Scalar scale = Scalar(1) / static_cast<Scalar>(pairs.size());
-    Matrix<Scalar> dF;
-    if (grads) dF = Matrix<Scalar>::Zero(F.rows(), F.cols());
-    double total = 0;
-    for (const Pair& p : pairs) {
-      if (p.source < 0 || p.target < 0 || p.source >= static_cast<int>(shapes.size()) ||
-          p.target >= static_cast<int>(shapes.size()) || !p.C_gt)
-        throw std::invalid_argument("GeomFmaps::loss: a pair refers to no shape or has no C_gt");
-      const PreparedShape& a = *shapes[static_cast<size_t>(p.source)];
-      const PreparedShape& b = *shapes[static_cast<size_t>(p.target)];
-      PairSpectra ps;
-      ps.source_begin = batch_.levels[0].offsets[static_cast<size_t>(p.source)];
-      ps.target_begin = batch_.levels[0].offsets[static_cast<size_t>(p.target)];
-      ps.source_proj = &a.sub.MPhi_sub;
-      ps.target_proj = &b.sub.MPhi_sub;
-      ps.source_evals = &a.evals;
-      ps.target_evals = &b.evals;
-      ps.C_gt = p.C_gt;
-      FmapHead<Scalar> head(static_cast<Scalar>(config_.lambda));
-      const ColMatrix<Scalar>& C = head.forward(F, ps);
+    for (int s = 0; s < num_shapes; ++s)
+      if (shapes[static_cast<size_t>(s)]->sub.MPhi_sub.rows() != batch_.levels[0].lengths[static_cast<size_t>(s)])
+        throw std::invalid_argument("GeomFmaps::loss: a shape's projection does not match its subsampled points");
+
+    // Spectral coefficients of every shape's features: A_s = (M_s Phi_s)_sub^T F_s (k by d).
+    std::vector<SpectralProjection<Scalar>> proj(shapes.size());
+    std::vector<ColMatrix<Scalar>> coef(shapes.size());
+#pragma omp parallel for schedule(dynamic, 1)
+    for (int s = 0; s < num_shapes; ++s) {
+      const size_t su = static_cast<size_t>(s);
+      proj[su].forward(coef[su], F, batch_.levels[0].offsets[su], shapes[su]->sub.MPhi_sub);
+    }
+
+    // One regularized solve and loss per pair.
+    const int num_pairs = static_cast<int>(pairs.size());
+    const Scalar scale = Scalar(1) / static_cast<Scalar>(num_pairs);
+    std::vector<double> losses(pairs.size());
+    std::vector<ColMatrix<Scalar>> dA(grads ? pairs.size() : 0), dB(grads ? pairs.size() : 0);
+#pragma omp parallel for schedule(dynamic, 1)
+    for (int i = 0; i < num_pairs; ++i) {
+      const Pair& p = pairs[static_cast<size_t>(i)];
+      const size_t a = static_cast<size_t>(p.source), b = static_cast<size_t>(p.target);
+      RegularizedFmap<Scalar> layer;
+      layer.lambda = static_cast<Scalar>(config_.lambda);
+      const ColMatrix<Scalar>& C =
+          layer.forward(coef[a], coef[b], shapes[a]->evals.template cast<Scalar>(), shapes[b]->evals.template cast<Scalar>());
       const ColMatrix<Scalar> Cgt = p.C_gt->template cast<Scalar>();
       ColMatrix<Scalar> dC;
-      total += static_cast<double>(spectral_loss<Scalar>(C, Cgt, grads ? &dC : nullptr, scale));
-      if (grads) head.backward(&dF, dC);
+      losses[static_cast<size_t>(i)] = static_cast<double>(spectral_loss<Scalar>(C, Cgt, grads ? &dC : nullptr, scale));
+      if (grads) layer.backward(dC, dA[static_cast<size_t>(i)], dB[static_cast<size_t>(i)]);
     }
-    if (grads) net_.backward(nullptr, dF, params, grads);
-    return total / static_cast<double>(pairs.size());
+    double total = 0;
+    for (double l : losses) total += l;
+
+    if (grads) {
+      // dL/dF of each shape: its projection times the sum, in pair order, of the
+      // coefficient gradients of the pairs it takes part in.
+      Matrix<Scalar> dF = Matrix<Scalar>::Zero(F.rows(), F.cols());
+#pragma omp parallel for schedule(dynamic, 1)
+      for (int s = 0; s < num_shapes; ++s) {
+        ColMatrix<Scalar> dcoef = ColMatrix<Scalar>::Zero(coef[static_cast<size_t>(s)].rows(), F.cols());
+        for (int i = 0; i < num_pairs; ++i) {
+          if (pairs[static_cast<size_t>(i)].source == s) dcoef += dA[static_cast<size_t>(i)];
+          if (pairs[static_cast<size_t>(i)].target == s) dcoef += dB[static_cast<size_t>(i)];
+        }
+        proj[static_cast<size_t>(s)].backward(&dF, dcoef);  // the shape's own rows only
+      }
+      net_.backward(nullptr, dF, params, grads);
+    }
+    return total / static_cast<double>(num_pairs);
   }
 
   // Learned features of one shape (its own network call): n by out_features.
