@@ -90,10 +90,16 @@ void check_basis(const Shape& shape, int k) {
 }  // namespace
 
 PreparedShape prepare_shape(const Shape& shape, const GeomFmapsConfig& config) {
+  return prepare_shape(shape, shape.mesh.V, config);
+}
+
+PreparedShape prepare_shape(const Shape& shape, const Eigen::MatrixXd& V, const GeomFmapsConfig& config) {
   check_basis(shape, config.k);
+  if (V.rows() != shape.mesh.V.rows() || V.cols() != 3)
+    throw std::invalid_argument("prepare_shape: " + shape.name + ": moved vertices of the wrong size");
   PreparedShape p;
   p.name = shape.name;
-  p.sub = subsample_shape(shape.mesh.V, shape.basis.evecs.leftCols(config.k), shape.mass, config.network.dl);
+  p.sub = subsample_shape(V, shape.basis.evecs.leftCols(config.k), shape.mass, config.network.dl);
   p.pyramid = build_pyramid(p.sub.points, pyramid_options(config, true));
   p.evals = shape.basis.evals.head(config.k);
   return p;

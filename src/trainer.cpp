@@ -430,31 +430,39 @@ TrainResult train(const TrainConfig& cfg_in, bool resume, const TrainHooks& hook
     }
     auto local = [&](int s) { return static_cast<int>(std::find(shape_ids.begin(), shape_ids.end(), s) - shape_ids.begin()); };
 
-    // Augmentation of this step.
+    // Augmentation of this step: every random number is drawn here, in shape order; the
+    // moved shapes are then subsampled and get their pyramids on threads of their own.
     std::mt19937_64 aug = stream(cfg.seed, 3, static_cast<std::uint64_t>(step));
+    const bool move = cfg.scale_jitter > 0 || cfg.noise > 0;
     std::vector<Eigen::Matrix3d> rotations;
-    std::vector<PreparedShape> jittered;
-    std::vector<const PreparedShape*> shapes;
-    jittered.reserve(shape_ids.size());
+    std::vector<Eigen::MatrixXd> moved;
     for (int s : shape_ids) {
       const DataShape& d = train_shapes[static_cast<size_t>(s)];
       const double angle = cfg.rotate_up ? 2.0 * M_PI * uniform01(aug) : 0.0;
       Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
       R(0, 0) = std::cos(angle), R(0, 2) = std::sin(angle), R(2, 0) = -std::sin(angle), R(2, 2) = std::cos(angle);
       rotations.push_back(R);
-      if (cfg.scale_jitter > 0 || cfg.noise > 0) {
-        Shape moved = d.shape;
+      if (move) {
         Eigen::Vector3d sc = Eigen::Vector3d::Ones();
         if (cfg.scale_jitter > 0)
           for (int a = 0; a < 3; ++a) sc(a) = 1.0 + cfg.scale_jitter * (2.0 * uniform01(aug) - 1.0);
-        moved.mesh.V = moved.mesh.V * sc.asDiagonal();
+        Eigen::MatrixXd V = d.shape.mesh.V * sc.asDiagonal();
         if (cfg.noise > 0)
-          for (Eigen::Index v = 0; v < moved.mesh.V.size(); ++v) moved.mesh.V.data()[v] += cfg.noise * normal(aug);
-        jittered.push_back(prepare_shape(moved, cfg.model));
-        shapes.push_back(&jittered.back());
-      } else {
-        shapes.push_back(&d.prepared);
+          for (Eigen::Index v = 0; v < V.size(); ++v) V.data()[v] += cfg.noise * normal(aug);
+        moved.push_back(std::move(V));
       }
+    }
+    std::vector<PreparedShape> jittered(moved.size());
+    std::vector<const PreparedShape*> shapes;
+    if (move) {
+      // prepare_shape cannot fail here: the same shapes were prepared at load time.
+#pragma omp parallel for schedule(dynamic, 1)
+      for (int q = 0; q < static_cast<int>(moved.size()); ++q)
+        jittered[static_cast<size_t>(q)] = prepare_shape(
+            train_shapes[static_cast<size_t>(shape_ids[static_cast<size_t>(q)])].shape, moved[static_cast<size_t>(q)], cfg.model);
+      for (const PreparedShape& p : jittered) shapes.push_back(&p);
+    } else {
+      for (int s : shape_ids) shapes.push_back(&train_shapes[static_cast<size_t>(s)].prepared);
     }
     std::vector<GeomFmaps<float>::Pair> pairs(batch.size());
     for (size_t q = 0; q < batch.size(); ++q) {

@@ -113,6 +113,23 @@ TEST(TrainApp, TrainsResumesExactlyAndMatches) {
   EXPECT_EQ(slurp(dir.file("q.map")), slurp(dir.file("maps/synth_003_synth_004.map")));
 }
 
+// Scaling and noise move the shapes, which are then prepared again on several threads:
+// the run still resumes bit for bit, and the augmentation changes what is learned.
+TEST(TrainApp, AugmentedTrainingResumesExactly) {
+  if (!std::filesystem::exists(app("gfm-train"))) GTEST_SKIP() << "gfm-train not built";
+  TempDir dir;
+  const std::string cache = dir.file("cache");
+  const std::string a = dir.file("a"), b = dir.file("b"), plain = dir.file("plain");
+  const std::string args = " --epochs 2 --checkpoint-every 2 --val-pairs 0";
+  const std::string aug = " --scale-jitter 0.1 --noise 0.005";
+  ASSERT_EQ(run(train_args(a, cache) + args + aug, dir), 0) << slurp(dir.file("stderr.txt"));
+  ASSERT_EQ(run(train_args(b, cache) + args + aug + " --stop-after 3", dir), 0) << slurp(dir.file("stderr.txt"));
+  ASSERT_EQ(run(train_args(b, cache) + args + aug + " --resume", dir), 0) << slurp(dir.file("stderr.txt"));
+  EXPECT_EQ(weights(a + "/model.gfm"), weights(b + "/model.gfm"));
+  ASSERT_EQ(run(train_args(plain, cache) + args, dir), 0) << slurp(dir.file("stderr.txt"));
+  EXPECT_NE(weights(a + "/model.gfm"), weights(plain + "/model.gfm"));
+}
+
 TEST(TrainApp, ResumesExactlyAfterSigkill) {
   if (!std::filesystem::exists(app("gfm-train"))) GTEST_SKIP() << "gfm-train not built";
   TempDir dir;

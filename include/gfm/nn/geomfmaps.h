@@ -49,6 +49,9 @@ struct PreparedShape {
 // From a shape (normalized mesh and its basis with at least k eigenpairs). Throws
 // InputError when the basis is too small.
 PreparedShape prepare_shape(const Shape& shape, const GeomFmapsConfig& config);
+// Same, with the shape's vertices replaced by V (a moved copy of shape.mesh.V: training's
+// scaling and noise), keeping its basis and mass.
+PreparedShape prepare_shape(const Shape& shape, const Eigen::MatrixXd& V, const GeomFmapsConfig& config);
 
 // The pyramid of the shape without any crop (for calibrate_neighbor_limits).
 Pyramid uncropped_pyramid(const Shape& shape, const GeomFmapsConfig& config);
