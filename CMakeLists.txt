@@ -53,13 +53,13 @@ target_include_directories(gfm_cgal PRIVATE ${PROJECT_SOURCE_DIR}/include)
 target_compile_definitions(gfm_cgal PRIVATE EIGEN_DONT_PARALLELIZE CGAL_DISABLE_ROUNDING_MATH_CHECK=ON _USE_MATH_DEFINES
                                             CGAL_EIGEN3_ENABLED)
 target_link_libraries(gfm_cgal PRIVATE Eigen3::Eigen OpenMP::OpenMP_CXX gfm_flags CGAL::CGAL)
-add_library(gfm STATIC ${GFM_SOURCES} $<TARGET_OBJECTS:gfm_cgal>)
+add_library(gfm STATIC ${GFM_SOURCES})
 target_include_directories(gfm PUBLIC ${PROJECT_SOURCE_DIR}/include)
 # Eigen's own OpenMP GEMM spins on a busy machine; the toolkit parallelizes its loops itself.
 target_compile_definitions(gfm PUBLIC EIGEN_DONT_PARALLELIZE)
 target_link_libraries(gfm
   PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX gfm_flags
-  PRIVATE Spectra::Spectra OpenMeshCore nlohmann_json::nlohmann_json PkgConfig::LZ4)
+  PRIVATE gfm_cgal Spectra::Spectra OpenMeshCore nlohmann_json::nlohmann_json PkgConfig::LZ4)
 target_include_directories(gfm SYSTEM PRIVATE ${FLANN_INCLUDE_DIR})
 target_compile_definitions(gfm PRIVATE _USE_MATH_DEFINES)
 

@@ -25,9 +25,9 @@ def read(path):
                 steps.append((r["step"], r["loss"]))
             if "val_error" in r:
                 val.append((r["step"], 100 * r["val_error"]))
-    window = max(20, len(steps) // 100)
+    window = max(1, min(20, len(steps)), len(steps) // 100)
     loss = []
-    for i in range(0, len(steps) - window + 1, window):
+    for i in range(0, len(steps), window):  # the last window may be shorter
         chunk = steps[i:i + window]
         loss.append((chunk[-1][0], sum(l for _, l in chunk) / len(chunk)))
     return loss, val
@@ -51,9 +51,11 @@ def panel(series, x0, title, ylabel, log_y, dots):
         return ""
     xmax = max(p[0] for p in pts) or 1
     ys = [p[1] for p in pts]
+    if log_y and min(ys) <= 0:
+        log_y = False
     if log_y:
         lo = 10 ** math.floor(math.log10(min(ys)))
-        hi = 10 ** math.ceil(math.log10(max(ys)))
+        hi = max(10 ** math.ceil(math.log10(max(ys))), 10 * lo)
         fy = lambda y: (math.log10(y) - math.log10(lo)) / (math.log10(hi) - math.log10(lo))
         yticks = [lo * 10 ** i for i in range(round(math.log10(hi / lo)) + 1)]
     else:
@@ -96,7 +98,7 @@ def main():
         runs.append((label,) + read(path))
     body = panel([(l, loss) for l, loss, _ in runs], 0, "training loss", "||C - C_gt||² (window mean)", True, False) + \
         "\n" + panel([(l, val) for l, _, val in runs], W, "validation error", "mean geodesic error ×100", False, True)
-    with open(sys.argv[1], "w") as f:
+    with open(sys.argv[1], "w", encoding="utf-8") as f:
         f.write(f'<svg xmlns="http://www.w3.org/2000/svg" width="{2 * W}" height="{H}" font-family="sans-serif">\n'
                 f'<rect width="100%" height="100%" fill="white"/>\n{body}\n</svg>\n')
 

@@ -22,12 +22,13 @@ namespace {
 
 // Flushes a file's (or folder's) data to the device, so that a crash after the rename
 // cannot leave an empty or partial file under the final name.
-bool sync_path(const std::string& path, int flags) {
+// Returns 0, or the errno of the failed call.
+int sync_path(const std::string& path, int flags) {
   const int fd = ::open(path.c_str(), flags);
-  if (fd < 0) return false;
-  const bool ok = ::fsync(fd) == 0;
+  if (fd < 0) return errno;
+  const int err = ::fsync(fd) == 0 ? 0 : errno;
   ::close(fd);
-  return ok;
+  return err;
 }
 
 }  // namespace
@@ -38,7 +39,9 @@ std::string file_extension(const std::string& path) {
   return ext;
 }
 
-void atomic_write(const std::string& path, const std::function<void(const std::string&)>& write) {
+void atomic_write(const std::string& path, const std::function<void(const std::string&)>& write,
+                  Durability durability) {
+  const bool flush = durability == Durability::durable;
   static std::atomic<unsigned> counter{0};
   const fs::path target(path);
   const fs::path dir = target.has_parent_path() ? target.parent_path() : fs::path(".");
@@ -49,7 +52,9 @@ void atomic_write(const std::string& path, const std::function<void(const std::s
                               .string();
   try {
     write(tmp);
-    if (!sync_path(tmp, O_RDONLY)) throw InputError(path + ": cannot flush to disk: " + std::strerror(errno));
+    if (flush)
+      if (const int err = sync_path(tmp, O_RDONLY))
+        throw InputError(path + ": cannot flush to disk: " + std::strerror(err));
   } catch (...) {
     std::error_code ec;
     fs::remove(tmp, ec);
@@ -63,17 +68,18 @@ void atomic_write(const std::string& path, const std::function<void(const std::s
   }
   // The rename itself becomes durable with the folder; a folder that cannot be synced
   // (some network file systems) does not make the write fail.
-  sync_path(dir.string(), O_RDONLY | O_DIRECTORY);
+  if (flush) sync_path(dir.string(), O_RDONLY | O_DIRECTORY);
 }
 
-void atomic_write_string(const std::string& path, const std::string& contents) {
-  atomic_write(path, [&](const std::string& tmp) {
+void atomic_write_string(const std::string& path, const std::string& contents, Durability durability) {
+  const auto write = [&](const std::string& tmp) {
     std::ofstream out(tmp, std::ios::binary);
     if (!out) throw InputError(path + ": cannot open for writing: " + std::strerror(errno));
     out.write(contents.data(), static_cast<std::streamsize>(contents.size()));
     out.close();
     if (!out) throw InputError(path + ": write failed: " + std::strerror(errno));
-  });
+  };
+  atomic_write(path, write, durability);
 }
 
 std::string read_file_bytes(const std::string& path) {

@@ -373,7 +373,7 @@ void GeodesicOracle::Impl::store_row(int v, std::vector<double> r) {
     put(s, static_cast<std::int64_t>(v));
     s.append(reinterpret_cast<const char*>(r.data()), 8 * r.size());
     try {
-      atomic_write_string((fs::path(folder) / ("row-" + std::to_string(v) + ".bin")).string(), s);
+      atomic_write_string((fs::path(folder) / ("row-" + std::to_string(v) + ".bin")).string(), s, Durability::cache);
       rows_on_disk.insert(v);
     } catch (const std::exception&) {
     }
@@ -400,7 +400,7 @@ void GeodesicOracle::Impl::store_local(const std::vector<std::pair<std::uint64_t
   std::snprintf(name, sizeof name, "pairs-%lld-%d-%u.bin", static_cast<long long>(now), static_cast<int>(::getpid()),
                 counter++);
   try {
-    atomic_write_string((fs::path(folder) / name).string(), s);
+    atomic_write_string((fs::path(folder) / name).string(), s, Durability::cache);
   } catch (const std::exception&) {
   }
 }

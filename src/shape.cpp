@@ -78,7 +78,7 @@ void write_cached_basis(const std::string& file, const std::string& key, const B
   out.write(reinterpret_cast<const char*>(&k), 8);
   out.write(reinterpret_cast<const char*>(b.evals.data()), sizeof(double) * k);
   out.write(reinterpret_cast<const char*>(b.evecs.data()), sizeof(double) * n * k);
-  atomic_write_string(file, out.str());
+  atomic_write_string(file, out.str(), Durability::cache);
 }
 
 }  // namespace

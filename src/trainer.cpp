@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <exception>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -455,11 +456,19 @@ TrainResult train(const TrainConfig& cfg_in, bool resume, const TrainHooks& hook
     std::vector<PreparedShape> jittered(moved.size());
     std::vector<const PreparedShape*> shapes;
     if (move) {
-      // prepare_shape cannot fail here: the same shapes were prepared at load time.
+      // An exception may not leave an OpenMP loop: each is kept, and the first rethrown.
+      std::vector<std::exception_ptr> failed(moved.size());
 #pragma omp parallel for schedule(dynamic, 1)
-      for (int q = 0; q < static_cast<int>(moved.size()); ++q)
-        jittered[static_cast<size_t>(q)] = prepare_shape(
-            train_shapes[static_cast<size_t>(shape_ids[static_cast<size_t>(q)])].shape, moved[static_cast<size_t>(q)], cfg.model);
+      for (int q = 0; q < static_cast<int>(moved.size()); ++q) {
+        const size_t qu = static_cast<size_t>(q);
+        try {
+          jittered[qu] = prepare_shape(train_shapes[static_cast<size_t>(shape_ids[qu])].shape, moved[qu], cfg.model);
+        } catch (...) {
+          failed[qu] = std::current_exception();
+        }
+      }
+      for (const std::exception_ptr& e : failed)
+        if (e) std::rethrow_exception(e);
       for (const PreparedShape& p : jittered) shapes.push_back(&p);
     } else {
       for (int s : shape_ids) shapes.push_back(&train_shapes[static_cast<size_t>(s)].prepared);

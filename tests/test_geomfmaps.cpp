@@ -120,18 +120,52 @@ TEST(GeomFmaps, PreparedShapesCarryTheBasis) {
   EXPECT_THROW(prepare_shape(small, tiny_config()), InputError);
 }
 
+// Training prepares moved copies of the shapes on several threads at once: the results
+// are those of a serial preparation, bit for bit, and the moved vertices are used.
+TEST(GeomFmaps, ShapesPreparedConcurrentlyAreTheSame) {
+  const Family& f = family();
+  const int n = static_cast<int>(f.shapes.size());
+  std::vector<Eigen::MatrixXd> moved;
+  for (const Shape& s : f.shapes) moved.push_back(s.mesh.V * Eigen::Vector3d(1.05, 0.95, 1.0).asDiagonal());
+  std::vector<PreparedShape> serial, parallel(f.shapes.size());
+  for (int s = 0; s < n; ++s) serial.push_back(prepare_shape(f.shapes[static_cast<size_t>(s)], moved[static_cast<size_t>(s)], tiny_config()));
+#pragma omp parallel for schedule(dynamic, 1) num_threads(3)
+  for (int s = 0; s < n; ++s)
+    parallel[static_cast<size_t>(s)] = prepare_shape(f.shapes[static_cast<size_t>(s)], moved[static_cast<size_t>(s)], tiny_config());
+  for (int s = 0; s < n; ++s) {
+    const PreparedShape &a = serial[static_cast<size_t>(s)], &b = parallel[static_cast<size_t>(s)];
+    EXPECT_TRUE(gfm::test::same(a.sub.points, b.sub.points));
+    EXPECT_TRUE(gfm::test::same(a.sub.MPhi_sub, b.sub.MPhi_sub));
+    ASSERT_EQ(a.pyramid.num_levels(), b.pyramid.num_levels());
+    for (int l = 0; l < a.pyramid.num_levels(); ++l) {
+      const PyramidLevel &la = a.pyramid.levels[static_cast<size_t>(l)], &lb = b.pyramid.levels[static_cast<size_t>(l)];
+      EXPECT_TRUE(gfm::test::same(la.points, lb.points));
+      EXPECT_TRUE(gfm::test::same(la.conv, lb.conv));
+      EXPECT_TRUE(gfm::test::same(la.pool, lb.pool));
+      EXPECT_TRUE(gfm::test::same(la.upsample, lb.upsample));
+    }
+    // The moved vertices, not the shape's own, were subsampled.
+    EXPECT_FALSE(gfm::test::same(a.sub.points, f.prepared[static_cast<size_t>(s)].sub.points));
+  }
+  EXPECT_THROW(prepare_shape(f.shapes[0], moved[0].topRows(3), tiny_config()), std::invalid_argument);
+}
+
 TEST(GeomFmaps, BatchLossGradient) {
   const Family& f = family();
   GeomFmaps<double> model(tiny_config());
   std::vector<double> p = initial_params(model, 3);
-  const Eigen::MatrixXd C01 = ground_truth(0, 1, 8), C21 = ground_truth(2, 1, 8), C12 = ground_truth(1, 2, 8);
-  const std::vector<const PreparedShape*> shapes = {&f.prepared[0], &f.prepared[1], &f.prepared[2]};
-  std::vector<GeomFmaps<double>::Pair> pairs(3);
+  const Eigen::MatrixXd C01 = ground_truth(0, 1, 8), C21 = ground_truth(2, 1, 8), C12 = ground_truth(1, 2, 8),
+                        C11 = ground_truth(1, 1, 8);
+  // Shape 1 takes part in every pair, in both roles and once as both (a pair with
+  // itself); the fourth shape is in no pair (it still enters the batch-norm statistics).
+  const std::vector<const PreparedShape*> shapes = {&f.prepared[0], &f.prepared[1], &f.prepared[2], &f.prepared[0]};
+  std::vector<GeomFmaps<double>::Pair> pairs(4);
   pairs[0].source = 0, pairs[0].target = 1, pairs[0].C_gt = &C01;
   pairs[1].source = 2, pairs[1].target = 1, pairs[1].C_gt = &C21;
   pairs[2].source = 1, pairs[2].target = 2, pairs[2].C_gt = &C12;
+  pairs[3].source = 1, pairs[3].target = 1, pairs[3].C_gt = &C11;
   const Eigen::Matrix3d R = Eigen::AngleAxisd(0.7, Eigen::Vector3d::UnitY()).toRotationMatrix();
-  const std::vector<Eigen::Matrix3d> rot = {R, Eigen::Matrix3d::Identity(), R.transpose()};
+  const std::vector<Eigen::Matrix3d> rot = {R, Eigen::Matrix3d::Identity(), R.transpose(), R};
   std::vector<double> g(p.size(), 0.0);
   const double l = model.loss(shapes, pairs, p.data(), g.data(), &rot);
   // Mean of the pair losses.
@@ -140,7 +174,7 @@ TEST(GeomFmaps, BatchLossGradient) {
     const std::vector<const PreparedShape*> all = shapes;
     sum += model.loss(all, {pr}, p.data(), nullptr, &rot);
   }
-  EXPECT_NEAR(l, sum / 3, 1e-10 * l);
+  EXPECT_NEAR(l, sum / 4, 1e-10 * l);
   // Directional derivative along a random direction of all weights.
 #ifdef _OPENMP
   const int saved = omp_get_max_threads();

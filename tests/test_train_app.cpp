@@ -124,6 +124,7 @@ TEST(TrainApp, AugmentedTrainingResumesExactly) {
   const std::string aug = " --scale-jitter 0.1 --noise 0.005";
   ASSERT_EQ(run(train_args(a, cache) + args + aug, dir), 0) << slurp(dir.file("stderr.txt"));
   ASSERT_EQ(run(train_args(b, cache) + args + aug + " --stop-after 3", dir), 0) << slurp(dir.file("stderr.txt"));
+  EXPECT_FALSE(std::filesystem::exists(b + "/model.gfm"));
   ASSERT_EQ(run(train_args(b, cache) + args + aug + " --resume", dir), 0) << slurp(dir.file("stderr.txt"));
   EXPECT_EQ(weights(a + "/model.gfm"), weights(b + "/model.gfm"));
   ASSERT_EQ(run(train_args(plain, cache) + args, dir), 0) << slurp(dir.file("stderr.txt"));

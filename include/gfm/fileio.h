@@ -6,14 +6,22 @@
 
 namespace gfm {
 
-// Writes a file atomically: `write` receives a temporary path in the same folder (with
-// the same extension, so that format-by-extension writers work), and the temporary file
-// is flushed to disk and renamed onto `path` only if `write` returns normally. On an exception the temporary
+// How much a write must survive. durable: the file and its folder are flushed to disk, so
+// that a crash leaves the old file or the whole new one (outputs, models, checkpoints).
+// cache: no flush; a crash may leave a damaged file, which the cache's reader detects
+// and recomputes (bases, geodesic rows).
+enum class Durability { durable, cache };
+
+// Writes a file atomically: `write` receives a temporary path in the same folder (with the
+// same extension, so that format-by-extension writers work), and the temporary file is
+// renamed onto `path` only if `write` returns normally. On an exception the temporary
 // file is removed and `path` is left as it was.
-void atomic_write(const std::string& path, const std::function<void(const std::string&)>& write);
+void atomic_write(const std::string& path, const std::function<void(const std::string&)>& write,
+                  Durability durability = Durability::durable);
 
 // Same, for text or bytes already in memory.
-void atomic_write_string(const std::string& path, const std::string& contents);
+void atomic_write_string(const std::string& path, const std::string& contents,
+                         Durability durability = Durability::durable);
 
 // Lower-case extension with the dot (".off"), or "" when there is none.
 std::string file_extension(const std::string& path);

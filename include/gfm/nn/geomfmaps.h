@@ -94,8 +94,8 @@ class GeomFmaps {
   //
   // After the network, the work is spread over the cores twice: each shape's spectral
   // coefficients (and, backward, its rows of dL/dF) on a thread of their own, then each
-  // pair's functional-map solve and loss. Sums run in a fixed order, so the result does
-  // not depend on the number of threads.
+  // pair's functional-map solve and loss. Sums run in a fixed order, so this part gives
+  // the same bits on any number of threads.
   double loss(const std::vector<const PreparedShape*>& shapes, const std::vector<Pair>& pairs, const Scalar* params,
               Scalar* grads = nullptr, const std::vector<Eigen::Matrix3d>* rotations = nullptr) {
     if (shapes.empty() || pairs.empty()) throw std::invalid_argument("GeomFmaps::loss: empty batch");
@@ -113,16 +113,17 @@ class GeomFmaps {
           p.C_gt->cols() != shapes[static_cast<size_t>(p.source)]->evals.size())
         throw std::invalid_argument("GeomFmaps::loss: a pair's C_gt is not target k by source k");
     }
+    for (const PreparedShape* s : shapes)
+      if (s->pyramid.levels.empty() || s->sub.MPhi_sub.rows() != s->pyramid.levels[0].size())
+        throw std::invalid_argument("GeomFmaps::loss: a shape's projection does not match its subsampled points");
     std::vector<const Pyramid*> parts;
     for (const PreparedShape* s : shapes) parts.push_back(&s->pyramid);
     batch_ = stack_pyramids(parts);
     if (rotations) rotate(batch_, *rotations);
     const Matrix<Scalar> x0 = input_features<Scalar>(batch_.levels[0].points);
     const Matrix<Scalar>& F = net_.forward(batch_, x0, params);
-
-    for (int s = 0; s < num_shapes; ++s)
-      if (shapes[static_cast<size_t>(s)]->sub.MPhi_sub.rows() != batch_.levels[0].lengths[static_cast<size_t>(s)])
-        throw std::invalid_argument("GeomFmaps::loss: a shape's projection does not match its subsampled points");
+    if (F.rows() != batch_.levels[0].size())
+      throw std::logic_error("GeomFmaps::loss: the network returned the wrong number of rows");
 
     // Spectral coefficients of every shape's features: A_s = (M_s Phi_s)_sub^T F_s (k by d).
     std::vector<SpectralProjection<Scalar>> proj(shapes.size());
