@@ -15,6 +15,7 @@
 #include "gfm/shape.h"
 #include "gfm/subsample.h"
 #include "gfm/synth.h"
+#include "fmap_head.h"
 #include "gradcheck.h"
 
 namespace gfm::nn {

@@ -5,6 +5,7 @@
 #include <Eigen/LU>
 
 #include "gfm/nn/spectral.h"
+#include "fmap_head.h"
 #include "gradcheck.h"
 
 namespace gfm::nn {
