@@ -23,3 +23,7 @@ target_link_libraries(bench_zoomout PRIVATE gfm)
 # Feature extractor and training step, side by side with PyTorch (bench/run_network_bench.sh).
 add_executable(bench_network bench_network.cpp)
 target_link_libraries(bench_network PRIVATE gfm nlohmann_json::nlohmann_json)
+
+# ZoomOut started from the ground-truth map: the refinement's own error on a dataset.
+add_executable(bench_zoomout_gt bench_zoomout_gt.cpp)
+target_link_libraries(bench_zoomout_gt PRIVATE gfm)
