@@ -29,9 +29,7 @@ const nn::GeomFmapsConfig& LearnedModel::config() const { return impl_->config; 
 int LearnedModel::k() const { return impl_->config.k; }
 
 Eigen::MatrixXd LearnedModel::coefficients(const Shape& shape) const {
-  const nn::PreparedShape p = nn::prepare_shape(shape, impl_->config);
-  const nn::Matrix<float> F = impl_->model->features(p, impl_->params.data());
-  return p.sub.MPhi_sub.transpose() * F.cast<double>();
+  return impl_->model->coefficients(nn::prepare_shape(shape, impl_->config), impl_->params.data());
 }
 
 Eigen::MatrixXd LearnedModel::fmap21(const Shape& source, const Eigen::MatrixXd& A1, const Shape& target,
@@ -39,9 +37,7 @@ Eigen::MatrixXd LearnedModel::fmap21(const Shape& source, const Eigen::MatrixXd&
   const int k = impl_->config.k;
   if (A1.rows() != k || A2.rows() != k || A1.cols() != A2.cols())
     throw std::invalid_argument("LearnedModel::fmap21: coefficients of the wrong shape");
-  RegularizedFmap<double> layer;
-  layer.lambda = impl_->config.lambda;
-  return layer.forward(A2, A1, target.basis.evals.head(k), source.basis.evals.head(k));
+  return regularized_fmap(A2, A1, target.basis.evals.head(k), source.basis.evals.head(k), impl_->config.lambda);
 }
 
 namespace {

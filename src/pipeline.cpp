@@ -65,9 +65,7 @@ MatchResult match_shapes(const Shape& s1, const Shape& s2, const MatchOptions& o
   // C21: coefficients on the target (the "from" shape of this map) to the source.
   t0 = std::chrono::steady_clock::now();
   if (progress) progress("functional map", 0, 1);
-  RegularizedFmap<double> layer;
-  layer.lambda = o.lambda;
-  r.C21_init = layer.forward(A2, A1, s2.basis.evals.head(o.k), s1.basis.evals.head(o.k));
+  r.C21_init = regularized_fmap(A2, A1, s2.basis.evals.head(o.k), s1.basis.evals.head(o.k), o.lambda);
   r.seconds_fmap = seconds_since(t0);
 
   refine_match(r, s1, s2, o, progress);

@@ -111,6 +111,23 @@ TEST(TrainApp, TrainsResumesExactlyAndMatches) {
                 dir),
             0);
   EXPECT_EQ(slurp(dir.file("q.map")), slurp(dir.file("maps/synth_003_synth_004.map")));
+
+  // The last validation (after the last step, with the final weights) scores the map that
+  // gfm-match --no-zoomout writes for the validation pair: its error is gfm-eval's.
+  double val_error = -1;
+  std::ifstream log_again(a + "/log.jsonl");
+  for (std::string line; std::getline(log_again, line);)
+    if (const size_t at = line.find("\"val_error\":"); at != std::string::npos) val_error = std::stod(line.substr(at + 12));
+  ASSERT_GT(val_error, 0);
+  ASSERT_EQ(run(app("gfm-eval") + " dataset --root " + tiny_dataset() + " --maps " + dir.file("maps") +
+                    " --split test --cache-dir " + cache + " --json " + dir.file("eval.json") + " -q",
+                dir),
+            0)
+      << slurp(dir.file("stderr.txt"));
+  const std::string eval = slurp(dir.file("eval.json"));
+  const size_t at = eval.find("\"mean_x100\":");
+  ASSERT_NE(at, std::string::npos);
+  EXPECT_NEAR(std::stod(eval.substr(at + 12)), 100 * val_error, 1e-9 * 100 * val_error);
 }
 
 // Scaling and noise move the shapes, which are then prepared again on several threads:

@@ -77,4 +77,13 @@ struct RegularizedFmap {
   }
 };
 
+// The layer's C (k2 by k1, C A ~ B) for one pair, in double, with nothing kept for a backward
+// pass: what matching uses.
+inline Eigen::MatrixXd regularized_fmap(const Eigen::MatrixXd& A, const Eigen::MatrixXd& B, const Eigen::VectorXd& mu1,
+                                        const Eigen::VectorXd& mu2, double lambda) {
+  RegularizedFmap<double> layer;
+  layer.lambda = lambda;
+  return layer.forward(A, B, mu1, mu2);
+}
+
 }  // namespace gfm

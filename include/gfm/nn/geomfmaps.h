@@ -178,16 +178,17 @@ class GeomFmaps {
     return net_.forward(shape.pyramid, input_features<Scalar>(shape.pyramid.levels[0].points), params);
   }
 
+  // Spectral coefficients of one shape's learned features, A = (M Phi)_sub^T F (k by
+  // out_features), summed in double as gfm-match does.
+  Eigen::MatrixXd coefficients(const PreparedShape& shape, const Scalar* params) {
+    return shape.sub.MPhi_sub.transpose() * features(shape, params).template cast<double>();
+  }
+
   // The functional map C (k by k, target by source: C A ~ B) of a test pair, each shape
-  // through the network on its own.
+  // through the network on its own and the layer solved in double: the map gfm-match uses.
   Eigen::MatrixXd fmap(const PreparedShape& source, const PreparedShape& target, const Scalar* params) {
-    const Matrix<Scalar> F1 = features(source, params);
-    const Matrix<Scalar> F2 = features(target, params);
-    const ColMatrix<Scalar> A = source.sub.MPhi_sub.cast<Scalar>().transpose() * F1;
-    const ColMatrix<Scalar> B = target.sub.MPhi_sub.template cast<Scalar>().transpose() * F2;
-    RegularizedFmap<Scalar> layer;
-    layer.lambda = static_cast<Scalar>(config_.lambda);
-    return layer.forward(A, B, source.evals.template cast<Scalar>(), target.evals.template cast<Scalar>()).template cast<double>();
+    return regularized_fmap(coefficients(source, params), coefficients(target, params), source.evals, target.evals,
+                            config_.lambda);
   }
 
   // A model file holding the configuration, the weights and every KPConv's kernel points.
