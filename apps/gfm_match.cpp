@@ -24,7 +24,7 @@ int main(int argc, char** argv) {
         "target vertex."};
     cli.get_formatter()->column_width(36);
     std::string source, target, output, fmap_out, colors_prefix, zoom = "20:80:1", model_path;
-    std::string dataset_root, split, pairs_file, out_dir;
+    std::string dataset_root, split, pairs_file, out_dir, up = "y", source_up, target_up;
     bool no_zoomout = false;
     int threads = 0;
     ShapeOptions shape_opt;
@@ -62,6 +62,12 @@ int main(int argc, char** argv) {
     cli.add_option("--colors", colors_prefix,
                    "Also write PREFIX.source.ply and PREFIX.target.ply: the target coloured by position, the source "
                    "by the colour of its match");
+    cli.add_option("--up", up,
+                   "Up axis of the input shapes (x, y, z, -x, -y, -z): turned to +y before the model's features, "
+                   "which were trained with rotations about y only")
+        ->capture_default_str();
+    cli.add_option("--source-up", source_up, "Up axis of the source (single pair; default --up)");
+    cli.add_option("--target-up", target_up, "Up axis of the target (single pair; default --up)");
     shape_cli.add(cli, shape_opt);
     app::add_threads_option(cli, threads);
     cli.add_flag("--quiet,-q", log.quiet, "No progress on stderr");
@@ -77,6 +83,7 @@ int main(int argc, char** argv) {
       if (split.empty() == pairs_file.empty()) throw InputError("batch mode needs exactly one of --split and --pairs");
       if (out_dir.empty()) throw InputError("batch mode needs --out-dir");
       if (!fmap_out.empty() || !colors_prefix.empty()) throw InputError("--fmap and --colors are for a single pair");
+      if (!source_up.empty() || !target_up.empty()) throw InputError("--source-up and --target-up are for a single pair; use --up");
     } else if (source.empty() || target.empty() || output.empty()) {
       throw InputError("SOURCE, TARGET and OUTPUT are required (or --dataset for batch mode); see --help");
     }
@@ -84,6 +91,9 @@ int main(int argc, char** argv) {
     app::require_output_folder(fmap_out, "functional map");
     app::require_output_folder(colors_prefix + ".source.ply", "coloured meshes");
     shape_cli.finish(shape_opt);
+    if (source_up.empty()) source_up = up;
+    if (target_up.empty()) target_up = up;
+    for (const std::string* axis : {&up, &source_up, &target_up}) rotation_to_y_up(*axis);  // reject bad axes early
     match.zoomout = !no_zoomout;
     if (match.zoomout) {
       match.schedule = parse_zoomout_schedule(zoom);
@@ -124,6 +134,7 @@ int main(int argc, char** argv) {
         auto it = shapes.find(name);
         if (it == shapes.end()) {
           it = shapes.emplace(name, load_shape(ds.mesh_path(name), shape_opt)).first;
+          turn_up(it->second, up);
           if (model) coeffs[name] = model->coefficients(it->second);
         }
         return it->second;
@@ -143,10 +154,12 @@ int main(int argc, char** argv) {
     }
 
     log("reading %s", source.c_str());
-    const Shape s1 = load_shape(source, shape_opt);
+    Shape s1 = load_shape(source, shape_opt);
+    turn_up(s1, source_up);
     log("source: %d vertices, basis of %d %s", s1.num_vertices(), s1.basis.size(), s1.basis_from_cache ? "(cached)" : "computed");
     log("reading %s", target.c_str());
-    const Shape s2 = load_shape(target, shape_opt);
+    Shape s2 = load_shape(target, shape_opt);
+    turn_up(s2, target_up);
     log("target: %d vertices, basis of %d %s", s2.num_vertices(), s2.basis.size(), s2.basis_from_cache ? "(cached)" : "computed");
     const MatchResult r = model ? match_shapes_with_model(s1, s2, *model, match, progress)
                                 : match_shapes(s1, s2, match, progress);

@@ -1,23 +1,23 @@
-// How far ZoomOut gets from the best possible start: for every test pair of a dataset in
-// the FAUST_r layout, the initial map is the ground-truth C21 (method.md's C_gt, here
-// C21 = Phi1[vts1]^+ Phi2[vts2] at k0 by k0), refined by gfm::zoomout as gfm-match runs it.
-// The error of these maps, scored by gfm-eval, is what a network that predicted C_gt
-// exactly would get with ZoomOut; it separates the refinement's own error from the
-// network's.
+// ZoomOut from the ground-truth map: for every test pair of a dataset in the FAUST_r layout,
+// the initial map is C21 = Phi1[vts1]^+ Phi2[vts2] at k0 by k0 (method.md's C_gt of the
+// reversed pair: the direction whose point map is T12, as gfm-match uses it), refined by
+// gfm::zoomout as gfm-match runs it. The error of these maps, scored by gfm-eval, is what a
+// network that predicted the ground truth exactly would start from: a reference for how
+// much of the refined error is ZoomOut's own.
 //
-//   bench_zoomout_gt ROOT --out DIR [--zoomout 30:100:1 | --no-zoomout] [--mass lumped|voronoi]
+//   bench_zoomout_gt ROOT --out DIR [--zoomout K0:K1:STEP | --no-zoomout] [--mass lumped|voronoi]
 //                    [--cache DIR] [--split test] [--reverse]
 //
 // Writes DIR/SOURCE_TARGET.map (for each source vertex, a target vertex) for the unordered
-// pairs of the split, in gfm-match's batch-mode naming. --reverse swaps source and target
-// (the maps are then TARGET_SOURCE.map, scored the same way).
-#include <omp.h>
-
+// pairs of the split, in gfm-match's batch-mode naming. --no-zoomout writes the point map of
+// the k0 by k0 map itself. --reverse swaps source and target (the maps are then
+// TARGET_SOURCE.map, scored the same way).
 #include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 #include "gfm/correspondence.h"
 #include "gfm/dataset.h"
@@ -44,10 +44,13 @@ int main(int argc, char** argv) {
       else if (a == "--split") split = next();
       else if (a == "--reverse") reverse = true;
       else if (!a.empty() && a[0] == '-') throw std::invalid_argument("unknown option " + a);
-      else root = a;
+      else if (root.empty()) root = a;
+      else throw std::invalid_argument("unexpected argument " + a);
     }
     if (root.empty() || out_dir.empty())
-      throw std::invalid_argument("usage: bench_zoomout_gt ROOT --out DIR [--zoomout K0:K1:STEP | --no-zoomout]");
+      throw std::invalid_argument(
+          "usage: bench_zoomout_gt ROOT --out DIR [--zoomout K0:K1:STEP | --no-zoomout] [--mass lumped|voronoi] "
+          "[--cache DIR] [--split test] [--reverse]");
     std::filesystem::create_directories(out_dir);
     const gfm::ZoomOutSchedule schedule = gfm::parse_zoomout_schedule(zoom);
     gfm::ShapeOptions sopt;
@@ -61,7 +64,9 @@ int main(int argc, char** argv) {
     std::vector<Eigen::VectorXi> vts(names.size());
     for (size_t i = 0; i < names.size(); ++i) {
       shapes[i] = gfm::load_shape(ds.mesh_path(names[i]), sopt);
-      vts[i] = gfm::read_vts(ds.vts_path(names[i]), shapes[i].num_vertices());
+      const std::string vts_file = ds.vts_path(names[i]);
+      if (vts_file.empty()) throw std::invalid_argument(names[i] + ": no ground truth (" + root + "/corres/" + names[i] + ".vts)");
+      vts[i] = gfm::read_vts(vts_file, shapes[i].num_vertices());
     }
     const auto pairs = gfm::unordered_pairs(names);
     const int k0 = schedule.k0;

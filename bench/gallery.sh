@@ -14,11 +14,12 @@
 # bench/.venv (bench/setup_venv.sh) for numpy.
 set -euo pipefail
 export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-passive}"
-MODEL=${1:?usage: bench/gallery.sh MODEL SHREC19_R_ROOT SMAL_R_ROOT [OUT_DIR]}
-SHREC=${2:?usage: bench/gallery.sh MODEL SHREC19_R_ROOT SMAL_R_ROOT [OUT_DIR]}
-SMAL=${3:?usage: bench/gallery.sh MODEL SHREC19_R_ROOT SMAL_R_ROOT [OUT_DIR]}
+usage="usage: bench/gallery.sh MODEL SHREC19_R_ROOT SMAL_R_ROOT [OUT_DIR]"
+MODEL=$(realpath "${1:?$usage}")
+SHREC=$(realpath "${2:?$usage}")
+SMAL=$(realpath "${3:?$usage}")
+OUT=$(realpath -m "${4:-$(dirname "$0")/../docs}")
 cd "$(dirname "$0")/.."
-OUT=${4:-docs}
 [ -x build/gfm-match ] || bash scripts/build.sh
 PY=bench/.venv/bin/python
 [ -x "$PY" ] || bash bench/setup_venv.sh
@@ -33,16 +34,15 @@ match() {  # SOURCE TARGET PREFIX [gfm-match options]
 
 match "$SHREC/obj/2.obj" "$SHREC/obj/20.obj" shrec_model --model "$MODEL"
 match "$SHREC/obj/2.obj" "$SHREC/obj/20.obj" shrec_auto
-w=$WORK
 "$PY" bench/render_colors.py "$OUT/gallery_shrec19.png" --height 250 --columns 3 --azimuth 0,180,180,180,0,0 \
-  "$w/shrec_model.target.ply" "$w/shrec_model.source.ply" "$w/shrec_auto.source.ply" \
-  "$w/shrec_model.target.ply" "$w/shrec_model.source.ply" "$w/shrec_auto.source.ply"
+  "$WORK/shrec_model.target.ply" "$WORK/shrec_model.source.ply" "$WORK/shrec_auto.source.ply" \
+  "$WORK/shrec_model.target.ply" "$WORK/shrec_model.source.ply" "$WORK/shrec_auto.source.ply"
 
 meshes=()
 for pair in "1 2" "1 30"; do
   read -r a b <<< "$pair"
   match "$SMAL/obj/$a.obj" "$SMAL/obj/$b.obj" "smal_${a}_$b"
-  meshes+=("$w/smal_${a}_$b.target.ply" "$w/smal_${a}_$b.source.ply")
+  meshes+=("$WORK/smal_${a}_$b.target.ply" "$WORK/smal_${a}_$b.source.ply")
 done
 "$PY" bench/render_colors.py "$OUT/gallery_smal.png" --height 220 --columns 2 --up=-y --azimuth 30 --elevation 15 \
   "${meshes[@]}"

@@ -9,7 +9,7 @@ import json
 import math
 import sys
 
-COLORS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e"]
+COLORS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#17becf", "#7f7f7f"]
 W, H, LEFT, TOP, BOTTOM = 440, 320, 58, 30, 40
 
 

@@ -3,16 +3,18 @@
 writes) side by side into one PNG, so that a map can be looked at without a mesh viewer.
 
     bench/render_colors.py OUT.png MESH.ply [MESH.ply ...] [--azimuth DEG[,DEG...]]
-                           [--elevation DEG] [--up [-]x|y|z] [--height PX] [--columns N]
+                           [--elevation DEG] [--up=[-]x|y|z] [--height PX] [--columns N]
 
 Every mesh is centred, turned so that --up points up the image, rotated by its --azimuth
 about that axis (one angle for all, or one per mesh: shapes that face different ways) and
 --elevation towards the viewer, scaled to the panel height (--columns N: N panels a row), and drawn with an
 orthographic camera, a z-buffer, per-vertex colours interpolated over each triangle and
-Lambert shading of the face normal. Needs numpy only (bench/setup_venv.sh); the PNG is
-written with zlib.
+Lambert shading of the face normal. A negative axis or angle needs the "=" form
+(--up=-y, --azimuth=-90,90). Needs numpy (bench/setup_venv.sh makes a venv that has it); the
+PNG is written with zlib.
 """
 import argparse
+import os
 import struct
 import sys
 import zlib
@@ -21,40 +23,55 @@ import numpy as np
 
 
 def read_ply(path):
-    """ASCII PLY with x y z red green blue per vertex and triangle faces."""
+    """ASCII PLY: x y z red green blue per vertex (other properties are skipped) and a face
+    element with a vertex_indices list; polygons are fanned into triangles."""
     with open(path) as f:
         lines = f.read().split("\n")
     if not lines or lines[0].strip() != "ply":
         raise SystemExit(f"{path}: not a PLY file")
-    nv = nf = 0
-    props = []
+    elements = []  # [name, count, [(property name, is list)]] in file order
     i = 1
     while i < len(lines) and lines[i].strip() != "end_header":
         w = lines[i].split()
-        if w[:2] == ["format", "binary_little_endian"] or w[:2] == ["format", "binary_big_endian"]:
-            raise SystemExit(f"{path}: binary PLY is not read here (gfm-match --colors writes ASCII)")
-        if w[:2] == ["element", "vertex"]:
-            nv = int(w[2])
-        elif w[:2] == ["element", "face"]:
-            nf = int(w[2])
-        elif w[0] == "property" and nf == 0 and w[1] != "list":
-            props.append(w[2])
         i += 1
+        if not w or w[0] in ("comment", "obj_info"):
+            continue
+        if w[0] == "format" and w[1] != "ascii":
+            raise SystemExit(f"{path}: {w[1]} PLY is not read here (gfm-match --colors writes ASCII)")
+        if w[0] == "element":
+            elements.append([w[1], int(w[2]), []])
+        elif w[0] == "property" and elements:
+            elements[-1][2].append((w[-1], w[1] == "list"))
     if i == len(lines):
         raise SystemExit(f"{path}: no end_header")
-    need = ["x", "y", "z", "red", "green", "blue"]
-    if any(p not in props for p in need):
-        raise SystemExit(f"{path}: needs vertex properties {' '.join(need)} (has {' '.join(props)})")
-    body = lines[i + 1:]
-    vert = np.array([body[k].split() for k in range(nv)], dtype=float)
-    cols = [props.index(p) for p in need]
-    V, C = vert[:, cols[:3]], vert[:, cols[3:]] / 255.0
+    body = iter(lines[i + 1:])
+    V = C = None
     F = []
-    for k in range(nv, nv + nf):
-        w = body[k].split()
-        n = int(w[0])
-        idx = [int(x) for x in w[1:1 + n]]
-        F += [[idx[0], idx[j], idx[j + 1]] for j in range(1, n - 1)]  # fan
+    need = ["x", "y", "z", "red", "green", "blue"]
+    for name, count, props in elements:
+        rows = [next(body).split() for _ in range(count)]
+        if name == "vertex":
+            if any(p[1] for p in props):
+                raise SystemExit(f"{path}: list properties on vertices are not read here")
+            names = [p[0] for p in props]
+            if any(p not in names for p in need):
+                raise SystemExit(f"{path}: needs vertex properties {' '.join(need)} (has {' '.join(names)})")
+            vert = np.array(rows, dtype=float).reshape(count, len(names))
+            cols = [names.index(p) for p in need]
+            V, C = vert[:, cols[:3]], vert[:, cols[3:]] / 255.0
+        elif name == "face":
+            for w in rows:
+                at, idx = 0, None
+                for pname, is_list in props:  # walk the properties to the index list
+                    n = int(w[at]) if is_list else 0
+                    if pname in ("vertex_indices", "vertex_index"):
+                        idx = [int(x) for x in w[at + 1:at + 1 + n]]
+                    at += 1 + n
+                if idx is None:
+                    raise SystemExit(f"{path}: faces have no vertex_indices")
+                F += [[idx[0], idx[j], idx[j + 1]] for j in range(1, len(idx) - 1)]
+    if V is None or not F:
+        raise SystemExit(f"{path}: needs vertices and faces")
     return V, C, np.array(F, dtype=np.int64)
 
 
@@ -70,12 +87,12 @@ def rotation(up, azimuth, elevation):
     return Rx @ Ry @ R0
 
 
-def render(V, C, F, R, height, width=None):
+def render(V, C, F, R, height):
     P = (V - V.mean(0)) @ R.T
     lo, hi = P.min(0), P.max(0)
     margin = 0.05 * height
     scale = (height - 2 * margin) / max(hi[1] - lo[1], 1e-12)
-    w = width or int(np.ceil((hi[0] - lo[0]) * scale + 2 * margin))
+    w = int(np.ceil((hi[0] - lo[0]) * scale + 2 * margin))
     X = (P[:, 0] - lo[0]) * scale + margin + (w - 2 * margin - (hi[0] - lo[0]) * scale) / 2
     Y = (hi[1] - P[:, 1]) * scale + margin
     Z = P[:, 2]
@@ -125,7 +142,6 @@ def write_png(path, img):
     tmp = path + ".tmp"
     with open(tmp, "wb") as f:
         f.write(png)
-    import os
     os.replace(tmp, path)
 
 
@@ -145,23 +161,21 @@ def main():
     if len(az) != len(args.meshes):
         raise SystemExit(f"--azimuth: {len(az)} angles for {len(args.meshes)} meshes")
     panels = [render(*read_ply(p), rotation(args.up, a, args.elevation), args.height) for p, a in zip(args.meshes, az)]
-    if not args.meshes:
-        raise SystemExit("no mesh given")
     cols = args.columns if args.columns > 0 else len(panels)
-    width = max(p.shape[1] for p in panels)
-    gap = np.ones((args.height, max(args.height // 20, 4), 3))
+    # Each column as wide as its widest panel; a white gap between columns and between rows.
+    widths = [max(p.shape[1] for p in panels[c::cols]) for c in range(cols)]
+    gap = max(args.height // 20, 4)
     rows = []
     for r in range(0, len(panels), cols):
-        row = []
-        for p in panels[r:r + cols]:
-            pad = np.ones((args.height, width, 3))
-            off = (width - p.shape[1]) // 2
-            pad[:, off:off + p.shape[1]] = p
-            row += [pad, gap] if len(panels) > cols else [p, gap]
-        rows.append(np.concatenate(row[:-1], axis=1))
-    full = max(r.shape[1] for r in rows)
-    rows = [np.concatenate([r, np.ones((args.height, full - r.shape[1], 3))], axis=1) for r in rows]
-    write_png(args.out, np.concatenate(rows, axis=0))
+        row = np.ones((args.height, sum(widths) + gap * (cols - 1), 3))
+        x = 0
+        for c, p in enumerate(panels[r:r + cols]):
+            off = x + (widths[c] - p.shape[1]) // 2
+            row[:, off:off + p.shape[1]] = p
+            x += widths[c] + gap
+        rows += [row, np.ones((gap, row.shape[1], 3))]
+    full = np.concatenate(rows[:-1], axis=0)
+    write_png(args.out, full)
     print(f"wrote {args.out}")
 
 

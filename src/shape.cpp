@@ -135,6 +135,24 @@ Shape make_shape(const Mesh& mesh, const ShapeOptions& options, const std::strin
   return s;
 }
 
+Eigen::Matrix3d rotation_to_y_up(const std::string& axis) {
+  Eigen::Matrix3d R;
+  // Rows: the new x, y (= the given axis) and z, each a signed input axis; det R = +1.
+  if (axis == "y") R << 1, 0, 0, 0, 1, 0, 0, 0, 1;
+  else if (axis == "-y") R << 1, 0, 0, 0, -1, 0, 0, 0, -1;
+  else if (axis == "z") R << 1, 0, 0, 0, 0, 1, 0, -1, 0;
+  else if (axis == "-z") R << 1, 0, 0, 0, 0, -1, 0, 1, 0;
+  else if (axis == "x") R << 0, -1, 0, 1, 0, 0, 0, 0, 1;
+  else if (axis == "-x") R << 0, 1, 0, -1, 0, 0, 0, 0, 1;
+  else throw InputError("up axis '" + axis + "': expected x, y, z, -x, -y or -z");
+  return R;
+}
+
+void turn_up(Shape& shape, const std::string& axis) {
+  const Eigen::Matrix3d R = rotation_to_y_up(axis);
+  if (axis != "y") shape.mesh.V = shape.mesh.V * R.transpose();
+}
+
 Shape load_shape(const std::string& path, const ShapeOptions& options) {
   const Mesh mesh = read_mesh(path, options.policy);
   Shape s = make_shape(mesh, options, path);

@@ -4,6 +4,9 @@
 
 #include <filesystem>
 #include <fstream>
+#include <string>
+#include <utility>
+#include <vector>
 
 #include <Eigen/Geometry>
 
@@ -117,4 +120,27 @@ TEST(Descriptors, NormalizedColumnsHaveUnitMassNorm) {
   normalize_descriptor_columns(F, s.mass);
   for (int c = 0; c < F.cols(); ++c) EXPECT_NEAR(F.col(c).cwiseProduct(s.mass).dot(F.col(c)), 1.0, 1e-12);
   EXPECT_GT(F.minCoeff(), 0.0);
+}
+
+TEST(Shape, UpAxisRotationsTakeTheAxisToY) {
+  const std::vector<std::pair<std::string, Eigen::Vector3d>> axes = {
+      {"x", Eigen::Vector3d::UnitX()},  {"y", Eigen::Vector3d::UnitY()},  {"z", Eigen::Vector3d::UnitZ()},
+      {"-x", -Eigen::Vector3d::UnitX()}, {"-y", -Eigen::Vector3d::UnitY()}, {"-z", -Eigen::Vector3d::UnitZ()}};
+  for (const auto& [name, dir] : axes) {
+    const Eigen::Matrix3d R = rotation_to_y_up(name);
+    EXPECT_EQ(R * dir, Eigen::Vector3d::UnitY()) << name;
+    EXPECT_EQ(R * R.transpose(), Eigen::Matrix3d::Identity()) << name;
+    EXPECT_EQ(R.determinant(), 1.0) << name;  // a rotation, not a mirror
+  }
+  EXPECT_THROW(rotation_to_y_up("up"), InputError);
+  EXPECT_THROW(rotation_to_y_up("+y"), InputError);
+
+  // A shape turned up keeps its basis and mass and has its vertices rotated.
+  Shape s = make_shape(test::bumpy_sphere(2), test::with_k(8));
+  const Shape before = s;
+  turn_up(s, "z");
+  EXPECT_EQ(s.mesh.V, before.mesh.V * rotation_to_y_up("z").transpose());
+  EXPECT_EQ(s.mesh.V.col(1), before.mesh.V.col(2));
+  EXPECT_EQ(s.basis.evecs, before.basis.evecs);
+  EXPECT_EQ(s.mass, before.mass);
 }

@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <chrono>
+#include <cmath>
 #include <csignal>
 #include <cstdlib>
 #include <filesystem>
@@ -14,8 +15,11 @@
 #include <thread>
 #include <unistd.h>
 
+#include <nlohmann/json.hpp>
+
 #include "gfm/correspondence.h"
 #include "gfm/nn/model_file.h"
+#include "gfm/shape.h"
 #include "gfm/synth.h"
 #include "test_util.h"
 
@@ -112,22 +116,55 @@ TEST(TrainApp, TrainsResumesExactlyAndMatches) {
             0);
   EXPECT_EQ(slurp(dir.file("q.map")), slurp(dir.file("maps/synth_003_synth_004.map")));
 
+  // A source stored z-up (its y axis turned onto z): --source-up z turns it back before the
+  // network, which gives the map of the y-up file; without it the network sees another shape.
+  gfm::Mesh z3 = m3;
+  z3.V = m3.V * gfm::rotation_to_y_up("z");  // V R: turn_up(.., "z") maps it back onto V
+  gfm::write_mesh(dir.file("z003.off"), z3);
+  const Eigen::VectorXi Ty = gfm::read_map(dir.file("q.map"));
+  auto agreement = [&](const std::string& extra) {
+    EXPECT_EQ(run(app("gfm-match") + " " + dir.file("z003.off") + " " + off + "synth_004.off " + dir.file("z.map") +
+                      " --model " + a + "/model.gfm --no-zoomout --cache-dir " + cache + " -q" + extra,
+                  dir),
+              0)
+        << slurp(dir.file("stderr.txt"));
+    const Eigen::VectorXi Tz = gfm::read_map(dir.file("z.map"), m3.num_vertices(), m4.num_vertices());
+    return static_cast<double>((Tz.array() == Ty.array()).count()) / static_cast<double>(Ty.size());
+  };
+  EXPECT_GE(agreement(" --source-up z"), 0.99);
+  EXPECT_LT(agreement(""), 0.9);
+  EXPECT_EQ(run(app("gfm-match") + " " + off + "synth_003.off " + off + "synth_004.off " + dir.file("z.map") +
+                    " --model " + a + "/model.gfm --up w -q",
+                dir),
+            2);
+  EXPECT_NE(slurp(dir.file("stderr.txt")).find("up axis 'w'"), std::string::npos);
+
   // The last validation (after the last step, with the final weights) scores the map that
-  // gfm-match --no-zoomout writes for the validation pair: its error is gfm-eval's.
+  // gfm-match --no-zoomout writes for the validation pair, synth_003 -> synth_004: its error
+  // is gfm-eval's for that map, and not the other direction's.
   double val_error = -1;
   std::ifstream log_again(a + "/log.jsonl");
-  for (std::string line; std::getline(log_again, line);)
-    if (const size_t at = line.find("\"val_error\":"); at != std::string::npos) val_error = std::stod(line.substr(at + 12));
+  for (std::string line; std::getline(log_again, line);) {
+    const nlohmann::json j = nlohmann::json::parse(line);
+    if (j.contains("val_error")) val_error = j["val_error"].get<double>();
+  }
   ASSERT_GT(val_error, 0);
-  ASSERT_EQ(run(app("gfm-eval") + " dataset --root " + tiny_dataset() + " --maps " + dir.file("maps") +
-                    " --split test --cache-dir " + cache + " --json " + dir.file("eval.json") + " -q",
+  auto score = [&](const std::string& maps) {
+    EXPECT_EQ(run(app("gfm-eval") + " dataset --root " + tiny_dataset() + " --maps " + maps + " --split test --cache-dir " +
+                      cache + " --json " + dir.file("eval.json") + " -q",
+                  dir),
+              0)
+        << slurp(dir.file("stderr.txt"));
+    return nlohmann::json::parse(slurp(dir.file("eval.json")))["mean_x100"].get<double>();
+  };
+  EXPECT_NEAR(score(dir.file("maps")), 100 * val_error, 1e-9 * 100 * val_error);
+  std::filesystem::create_directories(dir.file("reverse"));
+  ASSERT_EQ(run(app("gfm-match") + " " + off + "synth_004.off " + off + "synth_003.off " +
+                    dir.file("reverse/synth_004_synth_003.map") + " --model " + a + "/model.gfm --no-zoomout --cache-dir " +
+                    cache + " -q",
                 dir),
-            0)
-      << slurp(dir.file("stderr.txt"));
-  const std::string eval = slurp(dir.file("eval.json"));
-  const size_t at = eval.find("\"mean_x100\":");
-  ASSERT_NE(at, std::string::npos);
-  EXPECT_NEAR(std::stod(eval.substr(at + 12)), 100 * val_error, 1e-9 * 100 * val_error);
+            0);
+  EXPECT_GT(std::abs(score(dir.file("reverse")) - 100 * val_error), 1e-6);
 }
 
 // Scaling and noise move the shapes, which are then prepared again on several threads:

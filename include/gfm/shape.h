@@ -39,6 +39,15 @@ Shape make_shape(const Mesh& mesh, const ShapeOptions& options, const std::strin
 // read_mesh + make_shape.
 Shape load_shape(const std::string& path, const ShapeOptions& options = {});
 
+// The rotation R (a signed permutation, det +1) that takes the direction `axis` ("x", "y",
+// "z", "-x", "-y" or "-z") to +y, the toolkit's up axis (the one a model's rotation
+// augmentation turns about): V_up = V R^T. Throws InputError for another string.
+Eigen::Matrix3d rotation_to_y_up(const std::string& axis);
+
+// Turns a shape whose up direction is `axis` so that it points along +y (mesh.V = V R^T).
+// Its mass and basis do not change: they do not depend on the orientation.
+void turn_up(Shape& shape, const std::string& axis);
+
 // 64-bit content hash (used for cache keys).
 std::uint64_t hash_bytes(const void* data, std::size_t size, std::uint64_t seed = 0x9e3779b97f4a7c15ull);
 
