@@ -149,8 +149,7 @@ Eigen::Matrix3d rotation_to_y_up(const std::string& axis) {
 }
 
 void turn_up(Shape& shape, const std::string& axis) {
-  const Eigen::Matrix3d R = rotation_to_y_up(axis);
-  if (axis != "y") shape.mesh.V = shape.mesh.V * R.transpose();
+  shape.mesh.V = shape.mesh.V * rotation_to_y_up(axis).transpose();  // exact: a signed permutation
 }
 
 Shape load_shape(const std::string& path, const ShapeOptions& options) {
