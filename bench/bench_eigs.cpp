@@ -11,12 +11,14 @@
 //   --export       also write DIR/W.mtx (Matrix Market, symmetric, %.17g) and DIR/mass.txt
 //   --subdivide N  midpoint-subdivide the mesh N times before anything else (each triangle
 //                  into 4; ~4^N times the faces); --write-mesh writes the result (OFF)
-//   --ncv, --shift passed to EigsOptions (0 / -0.01 = the library defaults)
+//   --ncv, --shift, --slices passed to EigsOptions (0 / -0.01 / 0 = the library defaults);
+//                  --verbose reports failed attempts
 //   --breakdown    also run an instrumented copy of the solve (same operator, same Spectra
 //                  call as src/eigs.cpp's first attempt) and report where the time goes:
 //                  factorization of W - sigma M, the triangular solves, and the Lanczos rest.
 #include <Eigen/SparseCholesky>
 #include <Spectra/SymEigsSolver.h>
+#include <omp.h>
 
 #include <algorithm>
 #include <chrono>
@@ -169,6 +171,8 @@ int main(int argc, char** argv) {
       else if (a == "--write-mesh") write_mesh_path = next();
       else if (a == "--ncv") eopt.ncv = std::stoi(next());
       else if (a == "--shift") eopt.shift = std::stod(next());
+      else if (a == "--slices") eopt.slices = std::stoi(next());
+      else if (a == "--verbose") eopt.verbose = true;
       else if (a == "--breakdown") breakdown = true;
       else if (!a.empty() && a[0] == '-') throw std::invalid_argument("unknown option " + a);
       else mesh_path = a;
@@ -203,12 +207,15 @@ int main(int argc, char** argv) {
       gfm::Basis b;
       for (int r = 0; r < reps; ++r) {
         t0 = now();
-        b = gfm::laplacian_eigs(W, mass, k, eopt);
+        gfm::EigsInfo info;
+        b = gfm::laplacian_eigs(W, mass, k, eopt, &info);
         const double secs = now() - t0;
         std::printf(
             "{\"bench\":\"eigs\",\"impl\":\"gfm\",\"mesh\":\"%s\",\"n\":%d,\"k\":%d,\"ncv\":%d,\"shift\":%g,"
-            "\"seconds\":%.6f,\"assembly_seconds\":%.6f,\"lambda_max\":%.10g}\n",
-            name.c_str(), n, k, eopt.ncv, eopt.shift, secs, assembly, b.evals(k - 1));
+            "\"slices\":%d,\"attempts\":%d,\"threads\":%d,\"seconds\":%.6f,\"assembly_seconds\":%.6f,"
+            "\"lambda_max\":%.10g}\n",
+            name.c_str(), n, k, eopt.ncv, eopt.shift, info.slices, info.attempts, omp_get_max_threads(), secs,
+            assembly, b.evals(k - 1));
         std::fflush(stdout);
         if (!out_dir.empty() && r == 0) write_vector(out_dir + "/evals_gfm_k" + std::to_string(k) + ".txt", b.evals);
       }

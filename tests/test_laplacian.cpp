@@ -147,6 +147,72 @@ TEST(Eigs, MatchesDenseGeneralizedSolve) {
   }
 }
 
+TEST(Eigs, SlicedSolveMatchesDenseGeneralizedSolve) {
+  // Spectrum slicing (several pieces, each from its own shift) against the dense solve,
+  // with every piece count from 2 to 5; small meshes put Weyl's cuts far from where the
+  // eigenvalues are, so the inertia counts decide everything.
+  for (const Mesh& m : test_meshes()) {
+    const Eigen::VectorXd dense = dense_generalized_eigs(m, MassType::Lumped);
+    const Eigen::VectorXd mass = mass_diagonal(m);
+    const Eigen::SparseMatrix<double> W = cotangent_stiffness(m);
+    for (int slices : {2, 3, 5}) {
+      EigsOptions o;
+      o.slices = slices;
+      EigsInfo info;
+      const Basis b = laplacian_eigs(W, mass, 20, o, &info);
+      ASSERT_EQ(info.slices, slices) << "the sliced solve fell back:" << info.log;
+      EXPECT_EQ(info.attempts, 1);
+      for (int j = 0; j < 20; ++j) EXPECT_NEAR(b.evals(j), dense(j), 1e-8 * std::max(1.0, dense(j))) << j;
+      EXPECT_LT(orthonormality_error(b, mass), 1e-10);
+      EXPECT_LT(residual_error(b, W, mass), 1e-7);
+    }
+  }
+}
+
+TEST(Eigs, SlicedSolveOnSphereClusters) {
+  // Unit sphere, l = 0..7: 64 eigenvalues in clusters of 2l+1 that the cuts fall into.
+  // Each whole cluster must span the same space as in the one-piece solve, and match
+  // l(l+1) to the discretization error.
+  const Mesh m = icosphere(4);
+  const Eigen::SparseMatrix<double> W = cotangent_stiffness(m);
+  const Eigen::VectorXd mass = mass_diagonal(m);
+  EigsOptions one;
+  one.slices = 1;
+  const Basis ref = laplacian_eigs(W, mass, 64, one);
+  for (int slices : {3, 4, 7}) {
+    EigsOptions o;
+    o.slices = slices;
+    EigsInfo info;
+    const Basis b = laplacian_eigs(W, mass, 64, o, &info);
+    ASSERT_EQ(info.slices, slices) << info.log;
+    EXPECT_LT(orthonormality_error(b, mass), 1e-10);
+    EXPECT_LT(residual_error(b, W, mass), 1e-8);
+    int j = 0;
+    for (int l = 0; l <= 7; ++l) {
+      const int size = 2 * l + 1;
+      for (int r = 0; r < size; ++r) {
+        EXPECT_NEAR(b.evals(j + r), ref.evals(j + r), 1e-9 * std::max(1.0, ref.evals(j + r)));
+        EXPECT_NEAR(b.evals(j + r), l * (l + 1.0), 0.03 * std::max(1.0, l * (l + 1.0))) << "l " << l;
+      }
+      // Singular values of the cross Gram matrix are the cosines of the principal angles.
+      const Eigen::MatrixXd cross =
+          b.evecs.middleCols(j, size).transpose() * mass.asDiagonal() * ref.evecs.middleCols(j, size);
+      EXPECT_NEAR(cross.squaredNorm(), size, 1e-8) << "cluster l = " << l << ", " << slices << " slices";
+      j += size;
+    }
+  }
+}
+
+TEST(Eigs, AutomaticSliceCount) {
+  EXPECT_EQ(eigs_slices(30, {}), 1);
+  EXPECT_GT(eigs_slices(100, {}), 1);
+  EXPECT_GE(eigs_slices(200, {}), eigs_slices(100, {}));
+  EigsOptions o;
+  o.slices = 3;
+  EXPECT_EQ(eigs_slices(200, o), 3);
+  EXPECT_EQ(eigs_slices(2, o), 2);  // never more pieces than eigenpairs
+}
+
 TEST(Eigs, RejectsBadArguments) {
   const Mesh m = icosphere(1);
   const Eigen::SparseMatrix<double> W = cotangent_stiffness(m);

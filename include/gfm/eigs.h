@@ -19,18 +19,30 @@ struct EigsOptions {
   double shift = -0.01;    // shift-invert shift sigma (negative: W - sigma M is positive definite)
   double tol = 1e-10;      // Lanczos convergence tolerance (relative to the Ritz values)
   int max_restarts = 1000; // Lanczos restarts per attempt
-  int ncv = 0;             // Krylov dimension; 0 = automatic (max(2k+1, k+30), at most #V)
+  int ncv = 0;             // Krylov dimension of a one-piece solve; 0 = automatic (max(2k+1, k+30),
+                           // at most #V). Setting it turns slicing off.
+  int slices = 0;          // pieces the spectrum is cut into; 0 = automatic (eigs_slices), 1 = none
+  int threads = 0;         // pieces solved at once; 0 = OpenMP's default (nested regions: one)
   bool verbose = false;    // report attempts on stderr
 };
 
+// The number of pieces laplacian_eigs cuts the wanted spectrum into: options.slices when
+// set, otherwise about one per 50 eigenpairs (1 for k < 75, 2 for k = 100, 4 for k = 200,
+// at most 8).
+int eigs_slices(int k, const EigsOptions& options);
+
 // The k smallest eigenpairs of W phi = lambda M phi, with M = diag(mass) positive.
-// Shift-invert Lanczos (Spectra) on the symmetric form M^-1/2 W M^-1/2; the factorization
-// of W - sigma M is a sparse Cholesky. Retries with a larger Krylov space and a
-// different shift when an attempt does not converge or fails its checks
-// (M-orthonormality and residual); throws NumericalError when every attempt fails.
+// Shift-invert Lanczos (Spectra) on the symmetric form M^-1/2 W M^-1/2; W - sigma M is
+// factorized by a sparse L D L^T. For larger k the spectrum is cut into pieces that are
+// solved in parallel (spectrum slicing: the inertia of each cut's factorization counts the
+// eigenvalues below it), followed by a Rayleigh-Ritz step on their union. When that fails,
+// or an attempt does not converge or fails its checks (M-orthonormality and residual), one
+// solve for all k is retried with a larger Krylov space and then a different shift; throws
+// NumericalError when every attempt fails.
 // Eigenvector signs: the entry of largest magnitude is made positive.
 struct EigsInfo {
   int attempts = 0;  // attempts made (1 when the first one succeeded)
+  int slices = 1;    // pieces of the attempt that succeeded
   std::string log;   // why earlier attempts failed
 };
 Basis laplacian_eigs(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd& mass, int k,
