@@ -53,18 +53,18 @@ if(GFM_SANITIZE)
 endif()
 
 set(GFM_APPS gfm-match gfm-eval gfm-synth gfm-train)
-file(GLOB GFM_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/*.cpp)
+file(GLOB_RECURSE GFM_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/*.cpp)
 # The two sources that use CGAL are compiled on their own: CGAL's targets add
 # -frounding-math, which must not reach the numerical code (network, training).
-set(GFM_CGAL_SOURCES ${PROJECT_SOURCE_DIR}/src/geodesic.cpp ${PROJECT_SOURCE_DIR}/src/synth.cpp)
+set(GFM_CGAL_SOURCES ${PROJECT_SOURCE_DIR}/src/eval/geodesic.cpp ${PROJECT_SOURCE_DIR}/src/data/synth.cpp)
 list(REMOVE_ITEM GFM_SOURCES ${GFM_CGAL_SOURCES})
 add_library(gfm_cgal OBJECT ${GFM_CGAL_SOURCES})
-target_include_directories(gfm_cgal PRIVATE ${PROJECT_SOURCE_DIR}/include)
+target_include_directories(gfm_cgal PRIVATE ${PROJECT_SOURCE_DIR}/include ${PROJECT_SOURCE_DIR}/src)
 target_compile_definitions(gfm_cgal PRIVATE EIGEN_DONT_PARALLELIZE CGAL_DISABLE_ROUNDING_MATH_CHECK=ON _USE_MATH_DEFINES
                                             CGAL_EIGEN3_ENABLED)
 target_link_libraries(gfm_cgal PRIVATE Eigen3::Eigen OpenMP::OpenMP_CXX gfm_flags CGAL::CGAL)
 add_library(gfm STATIC ${GFM_SOURCES})
-target_include_directories(gfm PUBLIC ${PROJECT_SOURCE_DIR}/include)
+target_include_directories(gfm PUBLIC ${PROJECT_SOURCE_DIR}/include PRIVATE ${PROJECT_SOURCE_DIR}/src)
 # Eigen's own OpenMP GEMM spins on a busy machine; the toolkit parallelizes its loops itself.
 target_compile_definitions(gfm PUBLIC EIGEN_DONT_PARALLELIZE)
 target_link_libraries(gfm
@@ -75,7 +75,7 @@ target_compile_definitions(gfm PRIVATE _USE_MATH_DEFINES)
 
 # GCC 12 reports a false -Wmaybe-uninitialized inside std::vector code that OpenMesh's
 # importer instantiates; it is silenced for that file only.
-set_source_files_properties(src/mesh.cpp PROPERTIES COMPILE_OPTIONS -Wno-maybe-uninitialized)
+set_source_files_properties(src/mesh/mesh.cpp PROPERTIES COMPILE_OPTIONS -Wno-maybe-uninitialized)
 
 foreach(app ${GFM_APPS})
   string(REPLACE "-" "_" src ${app})

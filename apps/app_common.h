@@ -13,9 +13,9 @@
 #include <iostream>
 #include <string>
 
-#include "gfm/error.h"
-#include "gfm/mesh.h"
-#include "gfm/shape.h"
+#include "gfm/util/error.h"
+#include "gfm/mesh/mesh.h"
+#include "gfm/spectral/shape.h"
 
 namespace gfm::app {
 

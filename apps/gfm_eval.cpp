@@ -8,9 +8,9 @@
 #include <memory>
 
 #include "app_common.h"
-#include "gfm/correspondence.h"
-#include "gfm/evaluate.h"
-#include "gfm/geodesic.h"
+#include "gfm/data/correspondence.h"
+#include "gfm/eval/evaluate.h"
+#include "gfm/eval/geodesic.h"
 
 using namespace gfm;
 

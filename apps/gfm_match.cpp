@@ -8,11 +8,11 @@
 #include <memory>
 
 #include "app_common.h"
-#include "gfm/correspondence.h"
-#include "gfm/dataset.h"
-#include "gfm/learned.h"
+#include "gfm/data/correspondence.h"
+#include "gfm/data/dataset.h"
+#include "gfm/match/learned.h"
 #include "gfm/nn/geomfmaps.h"
-#include "gfm/pipeline.h"
+#include "gfm/match/pipeline.h"
 
 using namespace gfm;
 

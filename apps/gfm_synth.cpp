@@ -3,7 +3,7 @@
 #include <filesystem>
 
 #include "app_common.h"
-#include "gfm/synth.h"
+#include "gfm/data/synth.h"
 
 using namespace gfm;
 

@@ -7,7 +7,7 @@
 #include <sstream>
 
 #include "app_common.h"
-#include "gfm/fileio.h"
+#include "gfm/util/fileio.h"
 #include "gfm/nn/trainer.h"
 
 using namespace gfm;

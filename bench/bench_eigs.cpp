@@ -14,7 +14,7 @@
 //   --ncv, --shift, --slices passed to EigsOptions (0 / -0.01 / 0 = the library defaults);
 //                  --verbose reports failed attempts
 //   --breakdown    also run an instrumented copy of the solve (same operator, same Spectra
-//                  call as src/eigs.cpp's first attempt) and report where the time goes:
+//                  call as src/spectral/eigs.cpp's first attempt) and report where the time goes:
 //                  factorization of W - sigma M, the triangular solves, and the Lanczos rest.
 #include <Eigen/SparseCholesky>
 #include <Spectra/SymEigsSolver.h>
@@ -32,10 +32,10 @@
 #include <utility>
 #include <vector>
 
-#include "gfm/eigs.h"
-#include "gfm/fileio.h"
-#include "gfm/laplacian.h"
-#include "gfm/mesh.h"
+#include "gfm/spectral/eigs.h"
+#include "gfm/util/fileio.h"
+#include "gfm/spectral/laplacian.h"
+#include "gfm/mesh/mesh.h"
 
 namespace {
 
@@ -109,7 +109,7 @@ void write_vector(const std::string& path, const Eigen::VectorXd& v) {
   gfm::atomic_write_string(path, s);
 }
 
-// The operator of src/eigs.cpp, with counters.
+// The operator of src/spectral/eigs.cpp, with counters.
 class TimedShiftInvertOp {
  public:
   using Scalar = double;

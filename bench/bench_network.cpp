@@ -57,15 +57,15 @@
 #include <omp.h>
 #endif
 
-#include "gfm/correspondence.h"
+#include "gfm/data/correspondence.h"
 #include "gfm/nn/blocks.h"
 #include "gfm/nn/geomfmaps.h"
 #include "gfm/nn/kpfcnn.h"
 #include "gfm/nn/optim.h"
 #include "gfm/nn/params.h"
-#include "gfm/pointmap.h"
-#include "gfm/pyramid.h"
-#include "gfm/shape.h"
+#include "gfm/fmaps/pointmap.h"
+#include "gfm/pointcloud/pyramid.h"
+#include "gfm/spectral/shape.h"
 
 // ---------------------------------------------------------------------------------------------
 // Heap accounting.

@@ -29,10 +29,10 @@
 #include <flann/flann.hpp>
 #endif
 
-#include "gfm/pipeline.h"
-#include "gfm/pointmap.h"
-#include "gfm/shape.h"
-#include "gfm/zoomout.h"
+#include "gfm/match/pipeline.h"
+#include "gfm/fmaps/pointmap.h"
+#include "gfm/spectral/shape.h"
+#include "gfm/fmaps/zoomout.h"
 
 namespace {
 
@@ -141,7 +141,7 @@ Eigen::VectorXi flann_nn(const Eigen::MatrixXd& P, const Eigen::MatrixXd& Q, dou
 }
 #endif
 
-// The ZoomOut loop of src/zoomout.cpp with a pluggable nearest-neighbour search.
+// The ZoomOut loop of src/fmaps/zoomout.cpp with a pluggable nearest-neighbour search.
 Eigen::VectorXi zoomout_with(const std::function<Eigen::VectorXi(const Eigen::MatrixXd&, const Eigen::MatrixXd&)>& nn,
                              const Eigen::MatrixXd& C0, const Eigen::MatrixXd& Phi_a, const Eigen::MatrixXd& Phi_b,
                              const Eigen::VectorXd& mass_b, int k0, int k1) {

@@ -18,11 +18,11 @@
 #include <stdexcept>
 #include <string>
 
-#include "gfm/correspondence.h"
-#include "gfm/pipeline.h"
-#include "gfm/pointmap.h"
-#include "gfm/shape.h"
-#include "gfm/zoomout.h"
+#include "gfm/data/correspondence.h"
+#include "gfm/match/pipeline.h"
+#include "gfm/fmaps/pointmap.h"
+#include "gfm/spectral/shape.h"
+#include "gfm/fmaps/zoomout.h"
 
 namespace {
 

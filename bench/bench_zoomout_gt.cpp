@@ -19,12 +19,12 @@
 #include <string>
 #include <vector>
 
-#include "gfm/correspondence.h"
-#include "gfm/dataset.h"
-#include "gfm/laplacian.h"
-#include "gfm/pointmap.h"
-#include "gfm/shape.h"
-#include "gfm/zoomout.h"
+#include "gfm/data/correspondence.h"
+#include "gfm/data/dataset.h"
+#include "gfm/spectral/laplacian.h"
+#include "gfm/fmaps/pointmap.h"
+#include "gfm/spectral/shape.h"
+#include "gfm/fmaps/zoomout.h"
 
 int main(int argc, char** argv) {
   try {

@@ -1,9 +1,11 @@
 find_package(GTest REQUIRED)
 include(GoogleTest)
 
-file(GLOB GFM_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
+file(GLOB_RECURSE GFM_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
 add_executable(gfm_tests ${GFM_TEST_SOURCES})
 target_link_libraries(gfm_tests PRIVATE gfm GTest::gtest_main)
+# The shared helpers (test_util.h, gradcheck.h, fmap_head.h) sit at the top of tests/.
+target_include_directories(gfm_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_definitions(gfm_tests PRIVATE
   GFM_SHARED_DATA="${PROJECT_SOURCE_DIR}/../shared/data"
   GFM_APP_DIR="$<TARGET_FILE_DIR:gfm-match>")

@@ -77,7 +77,7 @@ template <class A, class B>
 
 }  // namespace gfm::test
 
-#include "gfm/primitives.h"
+#include "gfm/mesh/primitives.h"
 
 namespace gfm::test {
 
@@ -106,7 +106,7 @@ inline Eigen::VectorXi random_permutation(int n, unsigned seed) {
 
 }  // namespace gfm::test
 
-#include "gfm/shape.h"
+#include "gfm/spectral/shape.h"
 
 namespace gfm::test {
 // Default shape options with k eigenpairs.

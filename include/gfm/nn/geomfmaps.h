@@ -14,14 +14,14 @@
 #include <string>
 #include <vector>
 
-#include "gfm/error.h"
+#include "gfm/util/error.h"
 #include "gfm/nn/kpfcnn.h"
 #include "gfm/nn/model_file.h"
 #include "gfm/nn/params.h"
 #include "gfm/nn/spectral.h"
-#include "gfm/pyramid.h"
-#include "gfm/shape.h"
-#include "gfm/subsample.h"
+#include "gfm/pointcloud/pyramid.h"
+#include "gfm/spectral/shape.h"
+#include "gfm/pointcloud/subsample.h"
 
 namespace gfm::nn {
 

@@ -25,7 +25,7 @@
 #include "gfm/nn/blocks.h"
 #include "gfm/nn/kernel_points.h"
 #include "gfm/nn/params.h"
-#include "gfm/pyramid.h"
+#include "gfm/pointcloud/pyramid.h"
 
 namespace gfm::nn {
 

@@ -23,7 +23,7 @@
 #include <utility>
 #include <vector>
 
-#include "gfm/error.h"
+#include "gfm/util/error.h"
 #include "gfm/nn/params.h"
 
 namespace gfm::nn {

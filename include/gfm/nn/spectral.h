@@ -13,7 +13,7 @@
 #include <Eigen/Core>
 #include <stdexcept>
 
-#include "gfm/fmap.h"
+#include "gfm/fmaps/fmap.h"
 #include "gfm/nn/layers.h"
 #include "gfm/nn/params.h"
 

@@ -1,0 +1,56 @@
+// Matching with a trained model (gfm-train's model.gfm): learned features -> regularized
+// functional-map layer -> point map -> optional ZoomOut (method.md, "Matching and
+// refinement").
+#pragma once
+
+#include <Eigen/Core>
+#include <memory>
+#include <string>
+
+#include "gfm/match/pipeline.h"
+#include "gfm/spectral/shape.h"
+
+namespace gfm {
+
+namespace nn {
+struct GeomFmapsConfig;
+}
+
+class LearnedModel {
+ public:
+  // Reads a model file; throws InputError naming the file when it is missing, damaged or
+  // not a GeomFmaps model.
+  explicit LearnedModel(const std::string& path);
+  ~LearnedModel();
+  LearnedModel(LearnedModel&&) noexcept;
+  LearnedModel& operator=(LearnedModel&&) noexcept;
+
+  const nn::GeomFmapsConfig& config() const;
+  int k() const;  // size of the layer's functional map
+
+  // Spectral coefficients of a shape's learned features, A = (M Phi)_sub^T F (k by d). The
+  // shape goes through the network on its own (batch-norm statistics of that shape). Needs a
+  // basis of at least k() eigenpairs. Not thread-safe (the network keeps its activations).
+  Eigen::MatrixXd coefficients(const Shape& shape) const;
+
+  // C21 (k by k): target coefficients -> source coefficients, the map whose point map is T12
+  // (pointmap.h), from the regularized layer on the two shapes' coefficients.
+  Eigen::MatrixXd fmap21(const Shape& source, const Eigen::MatrixXd& A1, const Shape& target,
+                         const Eigen::MatrixXd& A2) const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+// Like match_shapes, with the learned map in place of the descriptor map: C21_init from the
+// model, then ZoomOut (options.zoomout, options.schedule) or the point map of C21_init.
+// options.k, descriptors and lambda are not used (the model fixes them).
+// A1, A2: coefficients(source), coefficients(target), computed once per shape in batch use.
+MatchResult match_shapes_with_model(const Shape& source, const Shape& target, const LearnedModel& model,
+                                    const MatchOptions& options, const ProgressFn& progress = nullptr);
+MatchResult match_shapes_with_model(const Shape& source, const Eigen::MatrixXd& A1, const Shape& target,
+                                    const Eigen::MatrixXd& A2, const LearnedModel& model, const MatchOptions& options,
+                                    const ProgressFn& progress = nullptr);
+
+}  // namespace gfm

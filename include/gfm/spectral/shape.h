@@ -1,0 +1,61 @@
+// A shape ready for spectral work: the unit-area mesh, its mass and its Laplacian basis,
+// with an on-disk cache of bases so that a dataset is decomposed once.
+#pragma once
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <string>
+
+#include "gfm/spectral/eigs.h"
+#include "gfm/spectral/laplacian.h"
+#include "gfm/mesh/mesh.h"
+
+namespace gfm {
+
+struct ShapeOptions {
+  int k = 100;                       // eigenpairs to compute and store (k_store of method.md)
+  MassType mass = MassType::Lumped;  // mass matrix
+  std::string cache_dir;             // "" = no cache; else bases are read from / written to this folder
+  MeshCheckPolicy policy;            // validation of the input mesh
+  EigsOptions eigs;
+};
+
+struct Shape {
+  std::string name;       // file stem ("tr_reg_080")
+  std::string path;       // file it was read from ("" for in-memory shapes)
+  Mesh mesh;              // normalized: vertex mean at 0, total area 1
+  double scale = 1;       // mesh.V = (original V - mean) * scale
+  double original_area = 0;
+  Eigen::VectorXd mass;   // diagonal of M (#V), sums to 1
+  Basis basis;            // W Phi = M Phi Lambda, Phi^T M Phi = I
+  bool basis_from_cache = false;
+  int num_vertices() const { return mesh.num_vertices(); }
+};
+
+// Builds a shape from a mesh (normalizes it, computes M and the basis, or loads the basis
+// from the cache). `name` is used in messages.
+Shape make_shape(const Mesh& mesh, const ShapeOptions& options, const std::string& name = "mesh");
+
+// read_mesh + make_shape.
+Shape load_shape(const std::string& path, const ShapeOptions& options = {});
+
+// The rotation R (a signed permutation, det +1) that takes the direction `axis` ("x", "y",
+// "z", "-x", "-y" or "-z") to +y, the toolkit's up axis (the one a model's rotation
+// augmentation turns about): V_up = V R^T. Throws InputError for another string.
+Eigen::Matrix3d rotation_to_y_up(const std::string& axis);
+
+// Turns a shape whose up direction is `axis` so that it points along +y (mesh.V = V R^T).
+// Its mass and basis do not change: they do not depend on the orientation.
+void turn_up(Shape& shape, const std::string& axis);
+
+// 64-bit content hash (used for cache keys).
+std::uint64_t hash_bytes(const void* data, std::size_t size, std::uint64_t seed = 0x9e3779b97f4a7c15ull);
+
+// Cache key of a basis: the normalized mesh's content and every parameter that changes
+// the result.
+std::string basis_cache_key(const Mesh& normalized_mesh, const ShapeOptions& options);
+
+// Default cache folder: $GFM_CACHE_DIR, else $XDG_CACHE_HOME/gfm, else ~/.cache/gfm.
+std::string default_cache_dir();
+
+}  // namespace gfm

@@ -1,0 +1,115 @@
+#include "gfm/fmaps/zoomout.h"
+
+#include <omp.h>
+
+#include <sstream>
+#include <stdexcept>
+#include <vector>
+
+#include "gfm/util/error.h"
+#include "gfm/fmaps/pointmap.h"
+
+namespace gfm {
+
+std::string ZoomOutSchedule::to_string() const {
+  return std::to_string(k0) + ":" + std::to_string(k1) + ":" + std::to_string(step);
+}
+
+ZoomOutSchedule parse_zoomout_schedule(const std::string& text) {
+  ZoomOutSchedule s;
+  std::istringstream in(text);
+  std::string part;
+  int vals[3] = {0, 0, 1}, count = 0;
+  while (std::getline(in, part, ':')) {
+    if (count == 3) throw InputError("ZoomOut schedule '" + text + "': expected k0:k1[:step]");
+    try {
+      size_t used = 0;
+      vals[count] = std::stoi(part, &used);
+      if (used != part.size()) throw std::invalid_argument(part);
+    } catch (const std::exception&) {
+      throw InputError("ZoomOut schedule '" + text + "': '" + part + "' is not an integer");
+    }
+    ++count;
+  }
+  if (count < 2) throw InputError("ZoomOut schedule '" + text + "': expected k0:k1[:step]");
+  s.k0 = vals[0];
+  s.k1 = vals[1];
+  s.step = vals[2];
+  if (s.k0 < 1 || s.k1 < s.k0 || s.step < 1)
+    throw InputError("ZoomOut schedule '" + text + "': need 1 <= k0 <= k1 and step >= 1");
+  return s;
+}
+
+namespace {
+
+// out = A * B with the rows of A split over the threads (A tall and thin, B small).
+void parallel_rows_product(const Eigen::Ref<const Eigen::MatrixXd>& A, const Eigen::MatrixXd& B, Eigen::MatrixXd& out) {
+  out.resize(A.rows(), B.cols());
+#pragma omp parallel
+  {
+    const Eigen::Index nt = omp_get_num_threads(), t = omp_get_thread_num();
+    const Eigen::Index r0 = A.rows() * t / nt, r1 = A.rows() * (t + 1) / nt;
+    out.middleRows(r0, r1 - r0).noalias() = A.middleRows(r0, r1 - r0) * B;
+  }
+}
+
+// C_ab (k by k) = (M_b Phi_b)[:, :k]^T Phi_a[T_ba, :k], with MPhi_bT = (M_b Phi_b)^T
+// precomputed (k1 by #V_b) and the sum over the vertices of b split over the threads.
+Eigen::MatrixXd fmap_from_pointmap_k(const Eigen::VectorXi& T_ba, const Eigen::MatrixXd& Phi_a,
+                                     const Eigen::MatrixXd& MPhi_bT, int k) {
+  const Eigen::Index nb = MPhi_bT.cols();
+  std::vector<Eigen::MatrixXd> partial(static_cast<size_t>(omp_get_max_threads()));
+#pragma omp parallel
+  {
+    const Eigen::Index nt = omp_get_num_threads(), t = omp_get_thread_num();
+    const Eigen::Index y0 = nb * t / nt, y1 = nb * (t + 1) / nt;
+    Eigen::MatrixXd G(y1 - y0, k);  // Pi_ba Phi_a[:, :k], rows y0..y1
+    for (Eigen::Index y = y0; y < y1; ++y) G.row(y - y0) = Phi_a.row(T_ba(y)).head(k);
+    partial[static_cast<size_t>(t)].noalias() = MPhi_bT.block(0, y0, k, y1 - y0) * G;
+  }
+  Eigen::MatrixXd C = Eigen::MatrixXd::Zero(k, k);
+  for (const auto& p : partial)
+    if (p.size() != 0) C += p;
+  return C;
+}
+
+}  // namespace
+
+ZoomOutResult zoomout(const Eigen::MatrixXd& C_ab, const Eigen::MatrixXd& Phi_a, const Eigen::MatrixXd& Phi_b,
+                      const Eigen::VectorXd& mass_b, const ZoomOutSchedule& schedule,
+                      const std::function<void(int, int)>& progress) {
+  const int k0 = schedule.k0, k1 = schedule.k1;
+  if (C_ab.rows() < k0 || C_ab.cols() < k0)
+    throw std::invalid_argument("zoomout: the initial map is smaller than k0 = " + std::to_string(k0));
+  if (Phi_a.cols() < k1 || Phi_b.cols() < k1)
+    throw std::invalid_argument("zoomout: k1 = " + std::to_string(k1) + " exceeds the basis size (" +
+                                std::to_string(std::min(Phi_a.cols(), Phi_b.cols())) + ")");
+  if (mass_b.size() != Phi_b.rows()) throw std::invalid_argument("zoomout: mass_b needs one entry per vertex of b");
+  // The same steps as pointmap_from_fmap / fmap_from_pointmap, with the loop-invariant
+  // (M_b Phi_b)^T computed once and the products split over the threads.
+  const Eigen::MatrixXd MPhi_bT = (mass_b.asDiagonal() * Phi_b.leftCols(k1)).transpose();
+  // One search object for all iterations: the embedding and the queries change little from
+  // one iteration to the next, and it starts from the previous clustering and answer.
+  Eigen::MatrixXd emb_a;
+  NearestNeighborSearch search;
+  auto induced_map = [&](const Eigen::MatrixXd& C) {
+    const Eigen::Index k = C.rows();
+    parallel_rows_product(Phi_a.leftCols(k), C.transpose(), emb_a);
+    return search.find(emb_a, Phi_b.leftCols(k));
+  };
+  ZoomOutResult r;
+  r.C = C_ab.topLeftCorner(k0, k0);
+  int k = k0;
+  const int total = schedule.iterations();
+  for (int it = 0; k < k1; ++it) {
+    if (progress) progress(it, total);
+    r.T = induced_map(r.C);
+    k = std::min(k + schedule.step, k1);
+    r.C = fmap_from_pointmap_k(r.T, Phi_a, MPhi_bT, k);
+  }
+  r.T = induced_map(r.C);
+  if (progress) progress(total, total);
+  return r;
+}
+
+}  // namespace gfm

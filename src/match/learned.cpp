@@ -1,0 +1,83 @@
+#include "gfm/match/learned.h"
+
+#include <chrono>
+
+#include "gfm/util/error.h"
+#include "gfm/nn/geomfmaps.h"
+#include "gfm/nn/model_file.h"
+
+namespace gfm {
+
+struct LearnedModel::Impl {
+  nn::GeomFmapsConfig config;
+  std::unique_ptr<nn::GeomFmaps<float>> model;
+  std::vector<float> params;
+};
+
+LearnedModel::LearnedModel(const std::string& path) : impl_(std::make_unique<Impl>()) {
+  const nn::ModelFile file = nn::load_model(path);
+  impl_->config = nn::config_from_json(file.config_json, path);
+  impl_->model = std::make_unique<nn::GeomFmaps<float>>(impl_->config);
+  impl_->model->load_model_file(file, impl_->params);
+}
+
+LearnedModel::~LearnedModel() = default;
+LearnedModel::LearnedModel(LearnedModel&&) noexcept = default;
+LearnedModel& LearnedModel::operator=(LearnedModel&&) noexcept = default;
+
+const nn::GeomFmapsConfig& LearnedModel::config() const { return impl_->config; }
+int LearnedModel::k() const { return impl_->config.k; }
+
+Eigen::MatrixXd LearnedModel::coefficients(const Shape& shape) const {
+  return impl_->model->coefficients(nn::prepare_shape(shape, impl_->config), impl_->params.data());
+}
+
+Eigen::MatrixXd LearnedModel::fmap21(const Shape& source, const Eigen::MatrixXd& A1, const Shape& target,
+                                     const Eigen::MatrixXd& A2) const {
+  const int k = impl_->config.k;
+  if (A1.rows() != k || A2.rows() != k || A1.cols() != A2.cols())
+    throw std::invalid_argument("LearnedModel::fmap21: coefficients of the wrong shape");
+  return regularized_fmap(A2, A1, target.basis.evals.head(k), source.basis.evals.head(k), impl_->config.lambda);
+}
+
+namespace {
+double seconds_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+}  // namespace
+
+MatchResult match_shapes_with_model(const Shape& s1, const Shape& s2, const LearnedModel& model,
+                                    const MatchOptions& o, const ProgressFn& progress) {
+  if (progress) progress("learned features", 0, 1);
+  const int k = model.k();
+  if (s1.basis.size() < k || s2.basis.size() < k)
+    throw InputError("the model needs bases of at least " + std::to_string(k) + " eigenpairs (--k-store)");
+  const auto t0 = std::chrono::steady_clock::now();
+  const Eigen::MatrixXd A1 = model.coefficients(s1), A2 = model.coefficients(s2);
+  const double features = seconds_since(t0);
+  MatchResult r = match_shapes_with_model(s1, A1, s2, A2, model, o, progress);
+  r.seconds_descriptors = features;
+  return r;
+}
+
+MatchResult match_shapes_with_model(const Shape& s1, const Eigen::MatrixXd& A1, const Shape& s2,
+                                    const Eigen::MatrixXd& A2, const LearnedModel& model, const MatchOptions& o,
+                                    const ProgressFn& progress) {
+  const int k = model.k();
+  if (s1.basis.size() < k || s2.basis.size() < k)
+    throw InputError("the model needs bases of at least " + std::to_string(k) + " eigenpairs (--k-store)");
+  if (o.zoomout && (o.schedule.k0 > k))
+    throw InputError("ZoomOut must start at most at the model's k = " + std::to_string(k) + " (schedule " +
+                     o.schedule.to_string() + ")");
+  if (o.zoomout && (s1.basis.size() < o.schedule.k1 || s2.basis.size() < o.schedule.k1))
+    throw InputError("ZoomOut up to " + std::to_string(o.schedule.k1) + " needs that many stored eigenpairs (--k-store)");
+  MatchResult r;
+  auto t0 = std::chrono::steady_clock::now();
+  if (progress) progress("functional map", 0, 1);
+  r.C21_init = model.fmap21(s1, A1, s2, A2);
+  r.seconds_fmap = seconds_since(t0);
+  refine_match(r, s1, s2, o, progress);
+  return r;
+}
+
+}  // namespace gfm

@@ -1,0 +1,91 @@
+#include "gfm/match/pipeline.h"
+
+#include <chrono>
+
+#include "gfm/spectral/descriptors.h"
+#include "gfm/util/error.h"
+#include "gfm/fmaps/fmap.h"
+#include "gfm/fmaps/pointmap.h"
+
+namespace gfm {
+
+namespace {
+double seconds_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+}  // namespace
+
+void validate_match_options(const MatchOptions& o, int basis_size) {
+  if (o.k < 2) throw InputError("--k must be at least 2 (got " + std::to_string(o.k) + ")");
+  if (o.k > basis_size)
+    throw InputError("--k " + std::to_string(o.k) + " exceeds the " + std::to_string(basis_size) +
+                     " stored eigenpairs (raise --k-store)");
+  if (o.descriptors != "wks" && o.descriptors != "hks" && o.descriptors != "wks+hks")
+    throw InputError("--descriptors '" + o.descriptors + "': expected wks, hks or wks+hks");
+  if (o.num_descriptors < 1) throw InputError("--num-descriptors must be positive");
+  if (o.lambda < 0) throw InputError("--lambda must be non-negative");
+  if (o.zoomout) {
+    if (o.schedule.k0 > o.k)
+      throw InputError("ZoomOut starts at k0 = " + std::to_string(o.schedule.k0) + " but the initial map has k = " +
+                       std::to_string(o.k));
+    if (o.schedule.k1 > basis_size)
+      throw InputError("ZoomOut ends at k1 = " + std::to_string(o.schedule.k1) + " but only " +
+                       std::to_string(basis_size) + " eigenpairs are stored (raise --k-store)");
+  }
+}
+
+Eigen::MatrixXd pipeline_descriptors(const Shape& shape, const MatchOptions& o) {
+  Eigen::MatrixXd F;
+  if (o.descriptors == "wks") {
+    F = wave_kernel_signature(shape.basis, o.num_descriptors, o.descriptor_eigs);
+  } else if (o.descriptors == "hks") {
+    F = heat_kernel_signature(shape.basis, o.num_descriptors, o.descriptor_eigs);
+  } else {
+    const Eigen::MatrixXd w = wave_kernel_signature(shape.basis, o.num_descriptors, o.descriptor_eigs);
+    const Eigen::MatrixXd h = heat_kernel_signature(shape.basis, o.num_descriptors, o.descriptor_eigs);
+    F.resize(w.rows(), w.cols() + h.cols());
+    F << w, h;
+  }
+  normalize_descriptor_columns(F, shape.mass);
+  return F;
+}
+
+MatchResult match_shapes(const Shape& s1, const Shape& s2, const MatchOptions& o, const ProgressFn& progress) {
+  validate_match_options(o, std::min(s1.basis.size(), s2.basis.size()));
+  MatchResult r;
+  auto t0 = std::chrono::steady_clock::now();
+  if (progress) progress("descriptors", 0, 1);
+  const Eigen::MatrixXd F1 = pipeline_descriptors(s1, o);
+  const Eigen::MatrixXd F2 = pipeline_descriptors(s2, o);
+  const Eigen::MatrixXd Phi1 = s1.basis.evecs.leftCols(o.k), Phi2 = s2.basis.evecs.leftCols(o.k);
+  const Eigen::MatrixXd A1 = Phi1.transpose() * s1.mass.asDiagonal() * F1;  // k by d
+  const Eigen::MatrixXd A2 = Phi2.transpose() * s2.mass.asDiagonal() * F2;
+  r.seconds_descriptors = seconds_since(t0);
+
+  // C21: coefficients on the target (the "from" shape of this map) to the source.
+  t0 = std::chrono::steady_clock::now();
+  if (progress) progress("functional map", 0, 1);
+  r.C21_init = regularized_fmap(A2, A1, s2.basis.evals.head(o.k), s1.basis.evals.head(o.k), o.lambda);
+  r.seconds_fmap = seconds_since(t0);
+
+  refine_match(r, s1, s2, o, progress);
+  return r;
+}
+
+void refine_match(MatchResult& r, const Shape& s1, const Shape& s2, const MatchOptions& o, const ProgressFn& progress) {
+  const auto t0 = std::chrono::steady_clock::now();
+  if (o.zoomout) {
+    const ZoomOutResult z = zoomout(r.C21_init, s2.basis.evecs, s1.basis.evecs, s1.mass, o.schedule,
+                                    [&](int it, int total) {
+                                      if (progress) progress("zoomout", it, total);
+                                    });
+    r.C21 = z.C;
+    r.T12 = z.T;
+  } else {
+    r.C21 = r.C21_init;
+    r.T12 = pointmap_from_fmap(r.C21, s2.basis.evecs, s1.basis.evecs);
+  }
+  r.seconds_zoomout = seconds_since(t0);
+}
+
+}  // namespace gfm

@@ -1,0 +1,379 @@
+#include "gfm/mesh/mesh.h"
+
+#include <Eigen/Geometry>
+
+#include <OpenMesh/Core/IO/IOManager.hh>
+#include <OpenMesh/Core/IO/MeshIO.hh>
+#include <OpenMesh/Core/IO/importer/ImporterT.hh>
+#include <OpenMesh/Core/Mesh/PolyMesh_ArrayKernelT.hh>
+#include <OpenMesh/Core/Mesh/TriMesh_ArrayKernelT.hh>
+#include <OpenMesh/Core/System/omstream.hh>
+
+#include <algorithm>
+#include <cerrno>
+#include <array>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <numeric>
+#include <sstream>
+#include <unordered_map>
+
+#include "gfm/util/error.h"
+#include "gfm/util/fileio.h"
+#include "util/union_find.h"
+
+namespace gfm {
+
+namespace {
+
+struct DoubleTraits : public OpenMesh::DefaultTraits {
+  typedef OpenMesh::Vec3d Point;
+  typedef OpenMesh::Vec3d Normal;
+  VertexAttributes(OpenMesh::Attributes::Color);
+};
+using PolyMesh = OpenMesh::PolyMesh_ArrayKernelT<DoubleTraits>;
+using TriMeshOut = OpenMesh::TriMesh_ArrayKernelT<DoubleTraits>;
+
+// Receives what OpenMesh's readers parse. Vertices go into an OpenMesh mesh as usual;
+// faces are recorded as raw index lists (including invalid ones), so that validation
+// can name the offending face instead of OpenMesh dropping it silently.
+class SoupImporter : public OpenMesh::IO::ImporterT<PolyMesh> {
+ public:
+  explicit SoupImporter(PolyMesh& m) : OpenMesh::IO::ImporterT<PolyMesh>(m) {}
+  OpenMesh::FaceHandle add_face(const VHandles& idx) override {
+    std::vector<int> f(idx.size());
+    for (size_t i = 0; i < idx.size(); ++i) f[i] = idx[i].idx();
+    faces.push_back(std::move(f));
+    return OpenMesh::FaceHandle();
+  }
+  // Header counts are not trusted for allocation (a corrupt header must not exhaust memory).
+  void reserve(unsigned int, unsigned int, unsigned int) override {}
+  std::vector<std::vector<int>> faces;
+};
+
+void silence_openmesh() {
+  static bool done = false;
+  if (!done) {
+    ::omerr().disable();
+    ::omlog().disable();
+    ::omout().disable();
+    done = true;
+  }
+}
+
+// ASCII OFF is checked before OpenMesh sees it: header counts that the file cannot hold,
+// and face lines with impossible corner counts, make OpenMesh's reader allocate without
+// bound. The vertex coordinates are also read here in double precision (OpenMesh's
+// readers parse them as float); returns them, or an empty matrix for binary OFF.
+Eigen::MatrixXd scan_ascii_off(const std::string& path, const std::string& bytes) {
+  std::istringstream in(bytes);
+  std::string tok;
+  auto next = [&](std::string& t) {
+    while (in >> t) {
+      if (!t.empty() && t[0] == '#') {
+        std::string rest;
+        std::getline(in, rest);
+        continue;
+      }
+      return true;
+    }
+    return false;
+  };
+  if (!next(tok)) throw InputError(path + ": empty file");
+  if (tok.find("OFF") == std::string::npos)
+    throw InputError(path + ": not an OFF file (first word is '" + tok.substr(0, 20) + "', expected OFF)");
+  if (tok.find('B') != std::string::npos || bytes.find("BINARY") != std::string::npos) return {};
+  const bool extra_dim = tok.find('4') != std::string::npos || tok.find("nOFF") != std::string::npos;
+  if (extra_dim) return {};  // 4D or n-dimensional OFF: left to OpenMesh
+  auto count = [&](const char* what) {
+    std::string t;
+    if (!next(t)) throw InputError(path + ": OFF header has no " + what + " count");
+    char* end = nullptr;
+    errno = 0;
+    const long long v = std::strtoll(t.c_str(), &end, 10);
+    if (*end != '\0' || v < 0 || errno == ERANGE)
+      throw InputError(path + ": OFF header: bad " + what + " count '" + t.substr(0, 30) + "'");
+    return v;
+  };
+  const long long nv = count("vertex"), nf = count("face");
+  count("edge");
+  if (nv == 0) throw InputError(path + ": mesh has no vertices");
+  // Each vertex needs at least 6 characters ("0 0 0\n"), each face at least 8.
+  const long long size = static_cast<long long>(bytes.size()) + 16;
+  if (nv > size / 6 || nf > size / 8 || nv * 6 + nf * 8 > size)
+    throw InputError(path + ": OFF header declares " + std::to_string(nv) + " vertices and " +
+                     std::to_string(nf) + " faces, more than the file's " + std::to_string(bytes.size()) +
+                     " bytes can hold (truncated file?)");
+  std::string line;
+  std::getline(in, line);  // rest of the header line
+  Eigen::MatrixXd V(nv, 3);
+  long long v = 0, f = 0;
+  while ((v < nv || f < nf) && std::getline(in, line)) {
+    const size_t a = line.find_first_not_of(" \t\r");
+    if (a == std::string::npos || line[a] == '#') continue;
+    std::istringstream ls(line);
+    if (v < nv) {
+      for (int c = 0; c < 3; ++c) {
+        std::string t;
+        if (!(ls >> t)) throw InputError(path + ": vertex " + std::to_string(v) + " has fewer than 3 coordinates");
+        char* end = nullptr;
+        V(v, c) = std::strtod(t.c_str(), &end);
+        if (*end != '\0') throw InputError(path + ": vertex " + std::to_string(v) + ": '" + t.substr(0, 30) + "' is not a number");
+      }
+      ++v;
+      continue;
+    }
+    long long corners = -1;
+    if (!(ls >> corners) || corners < 1 || corners > nv)
+      throw InputError(path + ": face " + std::to_string(f) + " declares " +
+                       (corners < 0 ? std::string("no valid") : std::to_string(corners)) + " corners (the mesh has " +
+                       std::to_string(nv) + " vertices)");
+    ++f;
+  }
+  if (v < nv) throw InputError(path + ": truncated: the header declares " + std::to_string(nv) + " vertices, the file holds " + std::to_string(v));
+  if (f < nf) throw InputError(path + ": truncated: the header declares " + std::to_string(nf) + " faces, the file holds " + std::to_string(f));
+  return V;
+}
+
+// Text formats: a NaN or Inf coordinate makes OpenMesh's parsers lose their place (the
+// error then surfaces as a misleading bad face index), so look for one first.
+void check_nonfinite_tokens(const std::string& path, const std::string& bytes, const std::string& ext) {
+  if (ext == ".ply" && bytes.find("format ascii") == std::string::npos) return;
+  if (ext == ".stl" && bytes.compare(0, 5, "solid") != 0) return;
+  std::istringstream in(bytes);
+  std::string line;
+  int lineno = 0;
+  bool body = (ext != ".ply");
+  while (std::getline(in, line)) {
+    ++lineno;
+    if (!body) {
+      body = line.rfind("end_header", 0) == 0;
+      continue;
+    }
+    if (ext == ".obj" && line.rfind("v ", 0) != 0) continue;
+    std::istringstream ls(line);
+    std::string tok;
+    while (ls >> tok) {
+      if (tok[0] == '#') break;
+      std::string t = tok;
+      if (t[0] == '+' || t[0] == '-') t = t.substr(1);
+      for (auto& ch : t) ch = static_cast<char>(std::tolower(static_cast<unsigned char>(ch)));
+      if (t == "nan" || t == "inf" || t == "infinity" || t.rfind("nan(", 0) == 0)
+        throw InputError(path + ":" + std::to_string(lineno) + ": non-finite coordinate '" + tok + "' (NaN or Inf)");
+    }
+  }
+}
+
+}  // namespace
+
+Mesh read_mesh(const std::string& path, const MeshCheckPolicy& policy, MeshReport* report_out) {
+  silence_openmesh();
+  const std::string ext = file_extension(path);
+  if (ext != ".off" && ext != ".obj" && ext != ".ply" && ext != ".stl")
+    throw InputError(path + ": unsupported mesh format '" + ext + "' (expected .off, .obj, .ply or .stl)");
+  const std::string bytes = read_file_bytes(path);
+  if (bytes.find_first_not_of(" \t\r\n") == std::string::npos) throw InputError(path + ": empty file");
+  check_nonfinite_tokens(path, bytes, ext);
+  const Eigen::MatrixXd off_coords = ext == ".off" ? scan_ascii_off(path, bytes) : Eigen::MatrixXd();
+
+  PolyMesh om;
+  SoupImporter importer(om);
+  OpenMesh::IO::Options opt;
+  if (!OpenMesh::IO::IOManager().read(path, importer, opt))
+    throw InputError(path + ": cannot parse as " + ext.substr(1) + " (malformed or truncated file)");
+
+  const int nv = static_cast<int>(om.n_vertices());
+  if (nv == 0) throw InputError(path + ": mesh has no vertices");
+  if (importer.faces.empty()) throw InputError(path + ": mesh has no faces");
+
+  Mesh mesh;
+  mesh.V.resize(nv, 3);
+  for (int i = 0; i < nv; ++i) {
+    const auto& p = om.point(OpenMesh::VertexHandle(i));
+    for (int c = 0; c < 3; ++c) {
+      if (!std::isfinite(p[c]))
+        throw InputError(path + ": vertex " + std::to_string(i) + " has a non-finite coordinate (NaN or Inf)");
+      mesh.V(i, c) = p[c];
+    }
+  }
+
+  if (off_coords.rows() == nv) mesh.V = off_coords;  // full double precision
+
+  MeshReport report;
+  std::vector<std::array<int, 3>> tris;
+  tris.reserve(importer.faces.size());
+  for (size_t fi = 0; fi < importer.faces.size(); ++fi) {
+    const auto& f = importer.faces[fi];
+    const std::string where = path + ": face " + std::to_string(fi);
+    if (f.size() < 3) throw InputError(where + " has " + std::to_string(f.size()) + " corners (at least 3 needed)");
+    for (size_t a = 0; a < f.size(); ++a) {
+      if (f[a] < 0 || f[a] >= nv)
+        throw InputError(where + " refers to vertex " + std::to_string(f[a]) + ", out of range [0, " +
+                         std::to_string(nv) + ")");
+      for (size_t b = a + 1; b < f.size(); ++b)
+        if (f[a] == f[b]) throw InputError(where + " repeats vertex " + std::to_string(f[a]));
+    }
+    if (f.size() > 3) {
+      if (!policy.triangulate)
+        throw InputError(where + " has " + std::to_string(f.size()) +
+                         " corners; only triangle meshes are accepted (enable triangulation to split polygons)");
+      ++report.polygons_triangulated;
+    }
+    for (size_t a = 1; a + 1 < f.size(); ++a) tris.push_back({f[0], f[a], f[a + 1]});
+  }
+  mesh.F.resize(static_cast<int>(tris.size()), 3);
+  for (size_t i = 0; i < tris.size(); ++i)
+    for (int c = 0; c < 3; ++c) mesh.F(static_cast<int>(i), c) = tris[i][c];
+  if (report.polygons_triangulated > 0)
+    report.warnings.push_back(path + ": " + std::to_string(report.polygons_triangulated) +
+                              " polygon(s) with more than 3 corners were fan-triangulated");
+
+  MeshReport checks = check_mesh(mesh, policy, path);
+  report.components = checks.components;
+  report.warnings.insert(report.warnings.end(), checks.warnings.begin(), checks.warnings.end());
+  if (report_out) *report_out = report;
+  return mesh;
+}
+
+Eigen::VectorXd face_areas(const Mesh& mesh) {
+  Eigen::VectorXd a(mesh.num_faces());
+  for (int f = 0; f < mesh.num_faces(); ++f) {
+    const Eigen::Vector3d p0 = mesh.V.row(mesh.F(f, 0));
+    const Eigen::Vector3d p1 = mesh.V.row(mesh.F(f, 1));
+    const Eigen::Vector3d p2 = mesh.V.row(mesh.F(f, 2));
+    a(f) = 0.5 * (p1 - p0).cross(p2 - p0).norm();
+  }
+  return a;
+}
+
+double surface_area(const Mesh& mesh) { return face_areas(mesh).sum(); }
+
+MeshReport check_mesh(const Mesh& mesh, const MeshCheckPolicy& policy, const std::string& name) {
+  MeshReport report;
+  const int nv = mesh.num_vertices(), nf = mesh.num_faces();
+  if (nv == 0) throw InputError(name + ": mesh has no vertices");
+  if (nf == 0) throw InputError(name + ": mesh has no faces");
+  if (mesh.V.cols() != 3 || mesh.F.cols() != 3) throw InputError(name + ": V must be #V by 3 and F #F by 3");
+  for (int i = 0; i < nv; ++i)
+    if (!mesh.V.row(i).allFinite())
+      throw InputError(name + ": vertex " + std::to_string(i) + " has a non-finite coordinate (NaN or Inf)");
+  for (int f = 0; f < nf; ++f)
+    for (int c = 0; c < 3; ++c) {
+      const int v = mesh.F(f, c);
+      if (v < 0 || v >= nv)
+        throw InputError(name + ": face " + std::to_string(f) + " refers to vertex " + std::to_string(v) +
+                         ", out of range [0, " + std::to_string(nv) + ")");
+      if (mesh.F(f, (c + 1) % 3) == v)
+        throw InputError(name + ": face " + std::to_string(f) + " repeats vertex " + std::to_string(v));
+    }
+
+  // Zero-area triangles, relative to the mean triangle area.
+  const Eigen::VectorXd areas = face_areas(mesh);
+  const double mean_area = areas.sum() / nf;
+  if (!(mean_area > 0)) throw InputError(name + ": every triangle has zero area");
+  int degenerate = 0, first_degenerate = -1;
+  for (int f = 0; f < nf; ++f)
+    if (areas(f) <= 1e-12 * mean_area) {
+      if (degenerate++ == 0) first_degenerate = f;
+    }
+  if (degenerate > 0) {
+    const std::string msg = name + ": " + std::to_string(degenerate) + " triangle(s) have zero area (first: face " +
+                            std::to_string(first_degenerate) + ")";
+    if (!policy.allow_degenerate) throw InputError(msg);
+    report.warnings.push_back(msg);
+  }
+
+  // Unreferenced vertices.
+  std::vector<char> used(nv, 0);
+  for (int f = 0; f < nf; ++f)
+    for (int c = 0; c < 3; ++c) used[mesh.F(f, c)] = 1;
+  const int unused = static_cast<int>(std::count(used.begin(), used.end(), 0));
+  if (unused > 0) {
+    const int first = static_cast<int>(std::find(used.begin(), used.end(), 0) - used.begin());
+    const std::string msg = name + ": " + std::to_string(unused) + " vertex(es) are not used by any face (first: vertex " +
+                            std::to_string(first) + ")";
+    if (!policy.allow_unreferenced) throw InputError(msg);
+    report.warnings.push_back(msg);
+  }
+
+  // Non-manifold edges: an undirected edge in more than two triangles.
+  std::unordered_map<long long, int> edge_count;
+  edge_count.reserve(static_cast<size_t>(nf) * 3);
+  int nonmanifold = 0;
+  long long first_edge = -1;
+  for (int f = 0; f < nf; ++f)
+    for (int c = 0; c < 3; ++c) {
+      const long long a = std::min(mesh.F(f, c), mesh.F(f, (c + 1) % 3));
+      const long long b = std::max(mesh.F(f, c), mesh.F(f, (c + 1) % 3));
+      const long long key = a * nv + b;
+      if (++edge_count[key] == 3) {
+        if (nonmanifold++ == 0) first_edge = key;
+      }
+    }
+  if (nonmanifold > 0) {
+    const std::string msg = name + ": " + std::to_string(nonmanifold) +
+                            " non-manifold edge(s) shared by more than two triangles (first: vertices " +
+                            std::to_string(first_edge / nv) + "-" + std::to_string(first_edge % nv) + ")";
+    if (!policy.allow_non_manifold) throw InputError(msg);
+    report.warnings.push_back(msg);
+  }
+
+  // Connected components through shared vertices of triangles (union-find).
+  UnionFind sets(nv);
+  for (int f = 0; f < nf; ++f)
+    for (int c = 1; c < 3; ++c) sets.unite(mesh.F(f, 0), mesh.F(f, c));
+  int components = 0;
+  for (int i = 0; i < nv; ++i)
+    if (used[i] && sets.find(i) == i) ++components;
+  report.components = components;
+  if (components > 1) {
+    const std::string msg = name + ": mesh has " + std::to_string(components) +
+                            " connected components (the spectral pipeline expects one)";
+    if (!policy.allow_components) throw InputError(msg);
+    report.warnings.push_back(msg);
+  }
+  return report;
+}
+
+void write_mesh(const std::string& path, const Mesh& mesh, const Eigen::MatrixXd& colors) {
+  silence_openmesh();
+  const std::string ext = file_extension(path);
+  if (ext != ".off" && ext != ".ply")
+    throw InputError(path + ": unsupported output format '" + ext + "' (expected .off or .ply)");
+  if (colors.size() != 0 && (colors.rows() != mesh.V.rows() || colors.cols() != 3))
+    throw InputError(path + ": colours must be #V by 3");
+  TriMeshOut om;
+  std::vector<TriMeshOut::VertexHandle> vh(mesh.num_vertices());
+  for (int i = 0; i < mesh.num_vertices(); ++i) {
+    vh[i] = om.add_vertex(TriMeshOut::Point(mesh.V(i, 0), mesh.V(i, 1), mesh.V(i, 2)));
+    if (colors.size() != 0) {
+      auto to8 = [](double x) { return static_cast<unsigned char>(std::lround(std::clamp(x, 0.0, 1.0) * 255.0)); };
+      om.set_color(vh[i], TriMeshOut::Color(to8(colors(i, 0)), to8(colors(i, 1)), to8(colors(i, 2))));
+    }
+  }
+  for (int f = 0; f < mesh.num_faces(); ++f) {
+    const auto fh = om.add_face(vh[mesh.F(f, 0)], vh[mesh.F(f, 1)], vh[mesh.F(f, 2)]);
+    if (!fh.is_valid())
+      throw InputError(path + ": cannot write face " + std::to_string(f) + " (non-manifold connectivity)");
+  }
+  OpenMesh::IO::Options opt;
+  if (colors.size() != 0) opt += OpenMesh::IO::Options::VertexColor;
+  atomic_write(path, [&](const std::string& tmp) {
+    if (!OpenMesh::IO::write_mesh(om, tmp, opt, 10))
+      throw InputError(path + ": writing the mesh failed");
+  });
+}
+
+Mesh normalize_unit_area(const Mesh& mesh, double* scale) {
+  Mesh out = mesh;
+  const Eigen::RowVector3d mean = mesh.V.colwise().mean();
+  const double area = surface_area(mesh);
+  if (!(area > 0)) throw InputError("cannot normalize a mesh of zero area");
+  const double s = 1.0 / std::sqrt(area);
+  out.V = (mesh.V.rowwise() - mean) * s;
+  if (scale) *scale = s;
+  return out;
+}
+
+}  // namespace gfm

@@ -1,0 +1,113 @@
+#include "gfm/nn/geomfmaps.h"
+
+#include <nlohmann/json.hpp>
+
+#include "gfm/util/error.h"
+
+namespace gfm::nn {
+
+std::string config_to_json(const GeomFmapsConfig& c) {
+  nlohmann::json j;
+  j["widths"] = c.network.widths;
+  j["in_features"] = c.network.in_features;
+  j["out_features"] = c.network.out_features;
+  j["kernel_size"] = c.network.kernel_size;
+  j["kernel_seed"] = c.network.kernel_seed;
+  j["dl"] = c.network.dl;
+  j["k"] = c.k;
+  j["lambda"] = c.lambda;
+  j["conv_limits"] = c.limits.conv;
+  j["pool_limits"] = c.limits.pool;
+  return j.dump();
+}
+
+namespace {
+
+template <typename T>
+void read_field(const nlohmann::json& j, const char* key, T& out, const std::string& where) {
+  if (!j.contains(key)) return;
+  try {
+    out = j.at(key).get<T>();
+  } catch (const nlohmann::json::exception&) {
+    throw InputError(where + ": field '" + key + "' has the wrong type");
+  }
+}
+
+}  // namespace
+
+GeomFmapsConfig config_from_json(const std::string& text, const std::string& where) {
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(text);
+  } catch (const nlohmann::json::exception& e) {
+    throw InputError(where + ": not valid JSON (" + e.what() + ")");
+  }
+  if (!j.is_object()) throw InputError(where + ": the configuration must be a JSON object");
+  GeomFmapsConfig c;
+  read_field(j, "widths", c.network.widths, where);
+  read_field(j, "in_features", c.network.in_features, where);
+  read_field(j, "out_features", c.network.out_features, where);
+  read_field(j, "kernel_size", c.network.kernel_size, where);
+  read_field(j, "kernel_seed", c.network.kernel_seed, where);
+  read_field(j, "dl", c.network.dl, where);
+  read_field(j, "k", c.k, where);
+  read_field(j, "lambda", c.lambda, where);
+  read_field(j, "conv_limits", c.limits.conv, where);
+  read_field(j, "pool_limits", c.limits.pool, where);
+  if (c.network.widths.empty()) throw InputError(where + ": 'widths' must list at least one level");
+  for (int w : c.network.widths)
+    if (w < 8 || w % 4 != 0) throw InputError(where + ": every width must be a multiple of 4, at least 8");
+  if (c.network.out_features < 1) throw InputError(where + ": 'out_features' must be positive");
+  if (c.network.in_features != 4) throw InputError(where + ": 'in_features' must be 4 ([1, x, y, z])");
+  if (c.network.kernel_size < 1) throw InputError(where + ": 'kernel_size' must be positive");
+  if (!(c.network.dl > 0)) throw InputError(where + ": 'dl' must be positive");
+  if (c.k < 1) throw InputError(where + ": 'k' must be positive");
+  if (!(c.lambda >= 0)) throw InputError(where + ": 'lambda' must be >= 0");
+  const size_t L = c.network.widths.size();
+  if (!c.limits.conv.empty() && c.limits.conv.size() != L)
+    throw InputError(where + ": 'conv_limits' needs one entry per level (" + std::to_string(L) + ")");
+  if (!c.limits.pool.empty() && c.limits.pool.size() + 1 != L)
+    throw InputError(where + ": 'pool_limits' needs one entry per level but the last (" + std::to_string(L - 1) + ")");
+  return c;
+}
+
+namespace {
+
+PyramidOptions pyramid_options(const GeomFmapsConfig& config, bool crop) {
+  PyramidOptions o;
+  o.dl = config.network.dl;
+  o.levels = config.levels();
+  if (crop) o.limits = config.limits;
+  return o;
+}
+
+void check_basis(const Shape& shape, int k) {
+  if (shape.basis.size() < k)
+    throw InputError(shape.name + ": the basis has " + std::to_string(shape.basis.size()) +
+                     " eigenpairs, the model needs k = " + std::to_string(k));
+}
+
+}  // namespace
+
+PreparedShape prepare_shape(const Shape& shape, const GeomFmapsConfig& config) {
+  return prepare_shape(shape, shape.mesh.V, config);
+}
+
+PreparedShape prepare_shape(const Shape& shape, const Eigen::MatrixXd& V, const GeomFmapsConfig& config) {
+  check_basis(shape, config.k);
+  if (V.rows() != shape.mesh.V.rows() || V.cols() != 3)
+    throw std::invalid_argument("prepare_shape: " + shape.name + ": moved vertices of the wrong size");
+  PreparedShape p;
+  p.name = shape.name;
+  p.sub = subsample_shape(V, shape.basis.evecs.leftCols(config.k), shape.mass, config.network.dl);
+  p.pyramid = build_pyramid(p.sub.points, pyramid_options(config, true));
+  p.evals = shape.basis.evals.head(config.k);
+  return p;
+}
+
+Pyramid uncropped_pyramid(const Shape& shape, const GeomFmapsConfig& config) {
+  const GridSubsample sub = grid_subsample(shape.mesh.V, config.network.dl);
+  return build_pyramid(sub.points, pyramid_options(config, false));
+}
+
+}  // namespace gfm::nn

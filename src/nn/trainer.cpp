@@ -1,0 +1,568 @@
+#include "gfm/nn/trainer.h"
+
+#include <omp.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <exception>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <numeric>
+#include <set>
+#include <sstream>
+
+#include "gfm/data/correspondence.h"
+#include "gfm/data/dataset.h"
+#include "gfm/util/error.h"
+#include "gfm/eval/evaluate.h"
+#include "gfm/util/fileio.h"
+#include "gfm/eval/geodesic.h"
+#include "gfm/spectral/laplacian.h"
+#include "gfm/nn/optim.h"
+#include "gfm/fmaps/pointmap.h"
+
+namespace gfm::nn {
+
+// ---------------------------------------------------------------------------------------
+// Configuration <-> JSON
+
+namespace {
+
+using json = nlohmann::json;
+
+json train_json(const TrainConfig& c) {
+  json j;
+  j["dataset"] = c.dataset;
+  j["train_split"] = c.train_split;
+  j["val_holdout"] = c.val_holdout;
+  j["val_split"] = c.val_split;
+  j["val_pairs"] = c.val_pairs;
+  j["ground_truth"] = c.ground_truth;
+  j["k_store"] = c.k_store;
+  j["mass"] = c.mass;
+  j["cache_dir"] = c.cache_dir;
+  j["neighbor_percentile"] = c.neighbor_percentile;
+  j["model"] = json::parse(config_to_json(c.model));
+  j["optimizer"] = c.optimizer;
+  j["lr_start"] = c.lr_start;
+  j["lr_end"] = c.lr_end;
+  j["momentum"] = c.momentum;
+  j["clip_norm"] = c.clip_norm;
+  j["epochs"] = c.epochs;
+  j["batch_pairs"] = c.batch_pairs;
+  j["rotate_up"] = c.rotate_up;
+  j["scale_jitter"] = c.scale_jitter;
+  j["noise"] = c.noise;
+  j["seed"] = c.seed;
+  j["threads"] = c.threads;
+  j["checkpoint_every"] = c.checkpoint_every;
+  j["validate_every"] = c.validate_every;
+  j["output"] = c.output;
+  return j;
+}
+
+template <typename T>
+void take(const json& j, const char* key, T& out, const std::string& where) {
+  if (!j.contains(key)) return;
+  try {
+    out = j.at(key).get<T>();
+  } catch (const json::exception&) {
+    throw InputError(where + ": field '" + key + "' has the wrong type");
+  }
+}
+
+}  // namespace
+
+std::string train_config_to_json(const TrainConfig& config, int indent) { return train_json(config).dump(indent); }
+
+TrainConfig train_config_from_json(const std::string& text, const std::string& where) {
+  json j;
+  try {
+    j = json::parse(text);
+  } catch (const json::exception& e) {
+    throw InputError(where + ": not valid JSON (" + e.what() + ")");
+  }
+  if (!j.is_object()) throw InputError(where + ": the configuration must be a JSON object");
+  const json known = train_json(TrainConfig());
+  for (auto it = j.begin(); it != j.end(); ++it)
+    if (!known.contains(it.key())) throw InputError(where + ": unknown field '" + it.key() + "'");
+  TrainConfig c;
+  take(j, "dataset", c.dataset, where);
+  take(j, "train_split", c.train_split, where);
+  take(j, "val_holdout", c.val_holdout, where);
+  take(j, "val_split", c.val_split, where);
+  take(j, "val_pairs", c.val_pairs, where);
+  take(j, "ground_truth", c.ground_truth, where);
+  take(j, "k_store", c.k_store, where);
+  take(j, "mass", c.mass, where);
+  take(j, "cache_dir", c.cache_dir, where);
+  take(j, "neighbor_percentile", c.neighbor_percentile, where);
+  if (j.contains("model")) {
+    if (!j["model"].is_object()) throw InputError(where + ": field 'model' must be an object");
+    const json km = json::parse(config_to_json(GeomFmapsConfig()));
+    for (auto it = j["model"].begin(); it != j["model"].end(); ++it)
+      if (!km.contains(it.key())) throw InputError(where + ": unknown field 'model." + it.key() + "'");
+    c.model = config_from_json(j["model"].dump(), where + " (model)");
+  }
+  take(j, "optimizer", c.optimizer, where);
+  take(j, "lr_start", c.lr_start, where);
+  take(j, "lr_end", c.lr_end, where);
+  take(j, "momentum", c.momentum, where);
+  take(j, "clip_norm", c.clip_norm, where);
+  take(j, "epochs", c.epochs, where);
+  take(j, "batch_pairs", c.batch_pairs, where);
+  take(j, "rotate_up", c.rotate_up, where);
+  take(j, "scale_jitter", c.scale_jitter, where);
+  take(j, "noise", c.noise, where);
+  take(j, "seed", c.seed, where);
+  take(j, "threads", c.threads, where);
+  take(j, "checkpoint_every", c.checkpoint_every, where);
+  take(j, "validate_every", c.validate_every, where);
+  take(j, "output", c.output, where);
+  return c;
+}
+
+void validate_train_config(const TrainConfig& c, const std::string& where) {
+  auto bad = [&](const std::string& what) { throw InputError(where + ": " + what); };
+  if (c.dataset.empty()) bad("'dataset' (the dataset folder) is required");
+  if (c.output.empty()) bad("'output' (the output folder) is required");
+  if (c.val_pairs < 0) bad("'val_pairs' must be >= 0");
+  if (c.val_holdout < 0) bad("'val_holdout' must be >= 0");
+  if (c.val_holdout > 0 && !c.val_split.empty())
+    bad("'val_holdout' and 'val_split' are two ways to choose validation shapes: give one");
+  if (c.val_holdout > 0 && c.val_pairs == 0)
+    bad("'val_holdout' takes shapes out of training for validation, but 'val_pairs' is 0");
+  if (c.val_holdout == 1) bad("'val_holdout' must be at least 2 (validation needs pairs)");
+  if (c.k_store < c.model.k) bad("'k_store' must be at least model.k");
+  if (c.ground_truth != "vts" && c.ground_truth != "identity") bad("'ground_truth' must be \"vts\" or \"identity\"");
+  if (c.mass != "lumped" && c.mass != "voronoi") bad("'mass' must be \"lumped\" or \"voronoi\"");
+  if (!(c.neighbor_percentile > 0 && c.neighbor_percentile <= 1)) bad("'neighbor_percentile' must be in (0, 1]");
+  if (c.optimizer != "adam" && c.optimizer != "sgd") bad("'optimizer' must be \"adam\" or \"sgd\"");
+  if (!(c.lr_start > 0) || !(c.lr_end > 0)) bad("learning rates must be positive");
+  if (!(c.momentum >= 0 && c.momentum < 1)) bad("'momentum' must be in [0, 1)");
+  if (!(c.clip_norm >= 0)) bad("'clip_norm' must be >= 0");
+  if (c.epochs < 1) bad("'epochs' must be >= 1");
+  if (c.batch_pairs < 1) bad("'batch_pairs' must be >= 1");
+  if (!(c.scale_jitter >= 0 && c.scale_jitter < 1)) bad("'scale_jitter' must be in [0, 1)");
+  if (!(c.noise >= 0)) bad("'noise' must be >= 0");
+  if (c.threads < 0) bad("'threads' must be >= 0");
+  if (c.checkpoint_every < 1) bad("'checkpoint_every' must be >= 1");
+  if (c.validate_every < 0) bad("'validate_every' must be >= 0");
+}
+
+// ---------------------------------------------------------------------------------------
+// Training
+
+namespace {
+
+// Uniform double in [0, 1) from raw 64-bit draws (the same on every platform).
+double uniform01(std::mt19937_64& rng) { return static_cast<double>(rng() >> 11) * (1.0 / 9007199254740992.0); }
+double normal(std::mt19937_64& rng) {
+  const double u1 = 1.0 - uniform01(rng), u2 = uniform01(rng);
+  return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * M_PI * u2);
+}
+// A generator for (seed, purpose, index): splitmix64 of the three.
+std::mt19937_64 stream(std::uint64_t seed, std::uint64_t purpose, std::uint64_t index) {
+  std::uint64_t z = seed * 0x9e3779b97f4a7c15ull + purpose * 0xbf58476d1ce4e5b9ull + index * 0x94d049bb133111ebull;
+  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
+  z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
+  z ^= z >> 31;
+  return std::mt19937_64(z);
+}
+std::vector<int> permutation(int n, std::mt19937_64& rng) {
+  std::vector<int> p(static_cast<size_t>(n));
+  std::iota(p.begin(), p.end(), 0);
+  for (int i = n - 1; i > 0; --i) {
+    const int j = static_cast<int>(rng() % static_cast<std::uint64_t>(i + 1));
+    std::swap(p[static_cast<size_t>(i)], p[static_cast<size_t>(j)]);
+  }
+  return p;
+}
+
+// Up to max unordered pairs of names, spread over the shapes: first every neighbouring pair
+// (i, i+1), then (i, i+2), and so on, so that 10 pairs of 10 shapes use every shape.
+std::vector<std::pair<std::string, std::string>> spread_pairs(const std::vector<std::string>& names, size_t max) {
+  std::vector<std::pair<std::string, std::string>> out;
+  for (size_t gap = 1; gap < names.size() && out.size() < max; ++gap)
+    for (size_t i = 0; i + gap < names.size() && out.size() < max; ++i) out.emplace_back(names[i], names[i + gap]);
+  return out;
+}
+
+struct DataShape {
+  Shape shape;
+  Eigen::VectorXi vts;
+  PreparedShape prepared;
+};
+
+std::vector<DataShape> load_split(const Dataset& ds, const std::vector<std::string>& names, const TrainConfig& cfg,
+                                  const std::function<void(const std::string&)>& log) {
+  ShapeOptions so;
+  so.k = cfg.k_store;
+  so.mass = mass_type_from_string(cfg.mass);
+  so.cache_dir = cfg.cache_dir;
+  std::vector<DataShape> out(names.size());
+  for (size_t i = 0; i < names.size(); ++i) {
+    out[i].shape = load_shape(ds.mesh_path(names[i]), so);
+    if (cfg.ground_truth == "identity") {
+      // Vertex v of every shape corresponds to vertex v of every other one.
+      out[i].vts = Eigen::VectorXi::LinSpaced(out[i].shape.num_vertices(), 0, out[i].shape.num_vertices() - 1);
+    } else {
+      const std::string vts = ds.vts_path(names[i]);
+      if (vts.empty())
+        throw InputError(ds.root + ": shape " + names[i] + " has no ground truth (corres/" + names[i] +
+                         ".vts; use \"ground_truth\": \"identity\" for datasets with one connectivity)");
+      out[i].vts = read_vts(vts, out[i].shape.num_vertices());
+    }
+    if (log && (i + 1) % 10 == 0) log("loaded " + std::to_string(i + 1) + " of " + std::to_string(names.size()) + " shapes");
+  }
+  return out;
+}
+
+Eigen::MatrixXd ground_truth(const DataShape& a, const DataShape& b, int k) {
+  if (a.vts.size() != b.vts.size())
+    throw InputError(a.shape.name + " and " + b.shape.name +
+                     ": their ground truths have different lengths (different vertex counts with identity ground truth?)");
+  return fmap_from_correspondences(a.vts, b.vts, a.shape.basis.evecs, b.shape.basis.evecs, k, k);
+}
+
+std::unique_ptr<Optimizer<float>> make_optimizer(const TrainConfig& cfg, const ParamLayout& layout, long total) {
+  const LrSchedule sched = LrSchedule::exponential(cfg.lr_start, cfg.lr_end, static_cast<std::uint64_t>(total));
+  if (cfg.optimizer == "adam") {
+    AdamOptions o;
+    o.schedule = sched;
+    return std::make_unique<Adam<float>>(layout, o);
+  }
+  SgdOptions o;
+  o.schedule = sched;
+  o.momentum = cfg.momentum;
+  o.clip_norm = cfg.clip_norm;
+  return std::make_unique<MomentumSgd<float>>(layout, o);
+}
+
+// The part of the configuration that a resumed run must share with the checkpoint.
+json resume_key(const TrainConfig& c) {
+  json j = train_json(c);
+  for (const char* k : {"threads", "output", "checkpoint_every", "validate_every", "cache_dir", "dataset"}) j.erase(k);
+  j["model"].erase("conv_limits");  // calibrated at the start of the run
+  j["model"].erase("pool_limits");
+  return j;
+}
+
+std::string file_config(const TrainConfig& cfg, const GeomFmapsConfig& model) {
+  json j = json::parse(config_to_json(model));
+  j["training"] = train_json(cfg);
+  return j.dump();
+}
+
+void rewrite_log(const std::string& path, long keep_through_step) {
+  std::ifstream in(path);
+  std::string line, kept;
+  while (std::getline(in, line)) {
+    try {
+      const json j = json::parse(line);
+      if (j.contains("step") && j["step"].get<long>() <= keep_through_step) kept += line + "\n";
+    } catch (const json::exception&) {
+      // A line cut by a crash: dropped.
+    }
+  }
+  atomic_write_string(path, kept);
+}
+
+}  // namespace
+
+TrainResult train(const TrainConfig& cfg_in, bool resume, const TrainHooks& hooks) {
+  validate_train_config(cfg_in, "training configuration");
+  TrainConfig cfg = cfg_in;
+  auto log = [&](const std::string& m) {
+    if (hooks.log) hooks.log(m);
+  };
+  if (cfg.threads > 0) omp_set_num_threads(cfg.threads);
+  namespace fs = std::filesystem;
+  if (!fs::is_directory(cfg.output)) {
+    std::error_code ec;
+    fs::create_directories(cfg.output, ec);
+    if (ec) throw InputError(cfg.output + ": cannot create the output folder (" + ec.message() + ")");
+  }
+  const std::string ckpt_path = (fs::path(cfg.output) / "checkpoint.gfm").string();
+  const std::string model_path = (fs::path(cfg.output) / "model.gfm").string();
+  const std::string log_path = (fs::path(cfg.output) / "log.jsonl").string();
+  if (resume && !fs::exists(ckpt_path)) throw InputError(ckpt_path + ": no checkpoint to resume from");
+
+  const Dataset ds = open_dataset(cfg.dataset);
+  std::vector<std::string> train_names = ds.split(cfg.train_split);
+  std::vector<std::string> val_names;
+  if (cfg.val_holdout > 0) {
+    if (train_names.size() < static_cast<size_t>(cfg.val_holdout) + 2)
+      throw InputError(cfg.dataset + ": split '" + cfg.train_split + "' has " + std::to_string(train_names.size()) +
+                       " shapes, too few to hold " + std::to_string(cfg.val_holdout) +
+                       " out for validation and train on at least 2");
+    val_names.assign(train_names.end() - cfg.val_holdout, train_names.end());
+    train_names.resize(train_names.size() - static_cast<size_t>(cfg.val_holdout));
+    for (const std::string& v : val_names)
+      if (std::find(ds.test.begin(), ds.test.end(), v) != ds.test.end())
+        throw InputError(cfg.dataset + ": held-out validation shape " + v + " is in the test split (split '" +
+                         cfg.train_split + "' contains test shapes); validation must not see them");
+    log("validating on the last " + std::to_string(cfg.val_holdout) + " shapes of split '" + cfg.train_split +
+        "' (" + val_names.front() + " .. " + val_names.back() + "), held out from training");
+  } else if (!cfg.val_split.empty()) {
+    val_names = ds.split(cfg.val_split);
+  }
+  if (train_names.size() < 2) throw InputError(cfg.dataset + ": split '" + cfg.train_split + "' has fewer than 2 shapes");
+  log("loading " + std::to_string(train_names.size()) + " training shapes");
+  std::vector<DataShape> train_shapes = load_split(ds, train_names, cfg, log);
+
+  // Validation pairs.
+  std::vector<DataShape> val_shapes;
+  std::vector<std::pair<int, int>> val_pairs;
+  if (cfg.val_pairs > 0 && !val_names.empty()) {
+    auto pairs = spread_pairs(val_names, static_cast<size_t>(cfg.val_pairs));
+    std::vector<std::string> used;
+    for (const auto& p : pairs)
+      for (const std::string& n : {p.first, p.second})
+        if (std::find(used.begin(), used.end(), n) == used.end()) used.push_back(n);
+    log("loading " + std::to_string(used.size()) + " validation shapes");
+    val_shapes = load_split(ds, used, cfg, nullptr);
+    for (const auto& p : pairs) {
+      const int a = static_cast<int>(std::find(used.begin(), used.end(), p.first) - used.begin());
+      const int b = static_cast<int>(std::find(used.begin(), used.end(), p.second) - used.begin());
+      val_pairs.emplace_back(a, b);
+    }
+  }
+
+  // Model configuration: neighbour limits calibrated on the training shapes (or the checkpoint's).
+  std::unique_ptr<ModelFile> ckpt;
+  if (resume) {
+    ckpt = std::make_unique<ModelFile>(load_model(ckpt_path));
+    const json stored = json::parse(ckpt->config_json);
+    if (!stored.contains("training")) throw InputError(ckpt_path + ": not a training checkpoint (no training section)");
+    const TrainConfig before = train_config_from_json(stored["training"].dump(), ckpt_path);
+    const json was = resume_key(before), now = resume_key(cfg);
+    if (was != now) {
+      std::string fields;
+      for (const json& d : json::diff(was, now)) fields += (fields.empty() ? "" : ", ") + d["path"].get<std::string>();
+      throw InputError(ckpt_path + ": the checkpoint was made with a different training configuration (differs in " +
+                       fields + ")");
+    }
+    cfg.model = config_from_json(ckpt->config_json, ckpt_path);
+  } else if (cfg.model.limits.conv.empty()) {
+    std::vector<Pyramid> pyrs;
+    for (const auto& s : train_shapes) pyrs.push_back(uncropped_pyramid(s.shape, cfg.model));
+    cfg.model.limits = calibrate_neighbor_limits(pyrs, cfg.neighbor_percentile);
+    std::string lim;
+    for (int v : cfg.model.limits.conv) lim += " " + std::to_string(v);
+    log("neighbour limits (conv):" + lim);
+  }
+  for (auto& s : train_shapes) s.prepared = prepare_shape(s.shape, cfg.model);
+  for (auto& s : val_shapes) s.prepared = prepare_shape(s.shape, cfg.model);
+
+  GeomFmaps<float> model(cfg.model);
+  std::vector<float> params(model.num_params());
+  {
+    std::mt19937_64 rng = stream(cfg.seed, 1, 0);
+    init_params(model.layout(), params.data(), rng);
+  }
+  const int n = static_cast<int>(train_shapes.size());
+  const int num_pairs = n * (n - 1);
+  const long per_epoch = (num_pairs + cfg.batch_pairs - 1) / cfg.batch_pairs;
+  const long total = per_epoch * cfg.epochs;
+  std::unique_ptr<Optimizer<float>> opt = make_optimizer(cfg, model.layout(), total);
+  long step = 0;
+  if (ckpt) {
+    model.load_model_file(*ckpt, params);
+    if (!ckpt->optimizer) throw InputError(ckpt_path + ": checkpoint has no optimizer state");
+    opt->restore(*ckpt->optimizer);
+    step = static_cast<long>(opt->steps());
+    rewrite_log(log_path, step);
+    log("resuming at step " + std::to_string(step) + " of " + std::to_string(total));
+  } else {
+    atomic_write_string(log_path, "");
+  }
+  atomic_write_string((fs::path(cfg.output) / "config.json").string(), train_config_to_json(cfg) + "\n");
+  log(std::to_string(model.num_params()) + " parameters, " + std::to_string(num_pairs) + " ordered pairs, " +
+      std::to_string(per_epoch) + " steps per epoch, " + std::to_string(total) + " steps");
+
+  std::map<long, Eigen::MatrixXd> gt_cache;  // C_gt per ordered pair (a * n + b)
+  auto gt = [&](int a, int b) -> const Eigen::MatrixXd& {
+    const long key = static_cast<long>(a) * n + b;
+    auto it = gt_cache.find(key);
+    if (it == gt_cache.end())
+      it = gt_cache.emplace(key, ground_truth(train_shapes[static_cast<size_t>(a)], train_shapes[static_cast<size_t>(b)], cfg.model.k)).first;
+    return it->second;
+  };
+
+  auto save_checkpoint = [&] {
+    ModelFile f = model.to_model_file(params.data());
+    f.config_json = file_config(cfg, cfg.model);
+    f.optimizer = opt->state();
+    save_model(ckpt_path, f);
+  };
+
+  // One geodesic oracle per validation shape, kept across validations (rows stay in memory).
+  std::vector<std::unique_ptr<GeodesicOracle>> oracles;
+  {
+    GeodesicOracleOptions go;
+    go.cache_dir = cfg.cache_dir;
+    for (const auto& s : val_shapes) oracles.push_back(std::make_unique<GeodesicOracle>(s.shape.mesh, go));
+  }
+
+  TrainResult result;
+  auto validate = [&] {
+    ValidationResult v;
+    v.step = step;
+    if (val_pairs.empty()) return;
+    double loss_sum = 0, err_sum = 0;
+    for (const auto& [a, b] : val_pairs) {
+      const DataShape& A = val_shapes[static_cast<size_t>(a)];
+      const DataShape& B = val_shapes[static_cast<size_t>(b)];
+      const Eigen::MatrixXd Cgt = ground_truth(A, B, cfg.model.k);
+      std::vector<GeomFmaps<float>::Pair> pr(1);
+      pr[0].source = 0;
+      pr[0].target = 1;
+      pr[0].C_gt = &Cgt;
+      loss_sum += model.loss({&A.prepared, &B.prepared}, pr, params.data());
+      // T_AB from C_BA (pointmap.h), scored on B.
+      const Eigen::MatrixXd C_BA = model.fmap(B.prepared, A.prepared, params.data());
+      const Eigen::VectorXi T = pointmap_from_fmap(C_BA, B.shape.basis.evecs.leftCols(cfg.model.k),
+                                                   A.shape.basis.evecs.leftCols(cfg.model.k));
+      err_sum += evaluate_map(T, A.vts, B.vts, *oracles[static_cast<size_t>(b)]).mean;
+    }
+    v.loss = loss_sum / static_cast<double>(val_pairs.size());
+    v.error = err_sum / static_cast<double>(val_pairs.size());
+    result.validation.push_back(v);
+    std::ofstream(log_path, std::ios::app) << json{{"step", step}, {"val_loss", v.loss}, {"val_error", v.error}}.dump() << "\n";
+    if (hooks.validated) hooks.validated(v);
+  };
+
+  std::vector<float> grads(params.size());
+  const auto t0 = std::chrono::steady_clock::now();
+  const long start_step = step;
+  double epoch_sum = 0;
+  long epoch_count = 0;
+  std::vector<int> order;
+  int order_epoch = -1;
+  while (step < total) {
+    const int epoch = static_cast<int>(step / per_epoch);
+    const long b = step % per_epoch;
+    if (epoch != order_epoch) {  // the pair order of an epoch, drawn once
+      std::mt19937_64 order_rng = stream(cfg.seed, 2, static_cast<std::uint64_t>(epoch));
+      order = permutation(num_pairs, order_rng);
+      order_epoch = epoch;
+    }
+    if (b == 0) epoch_sum = 0, epoch_count = 0;
+
+    // The batch: pairs -> unique shapes.
+    std::vector<int> shape_ids;
+    std::vector<std::pair<int, int>> batch;
+    for (long q = b * cfg.batch_pairs; q < std::min<long>((b + 1) * cfg.batch_pairs, num_pairs); ++q) {
+      const int pid = order[static_cast<size_t>(q)];
+      const int i = pid / (n - 1);
+      int j = pid % (n - 1);
+      if (j >= i) ++j;  // ordered pairs (i, j), j != i
+      batch.emplace_back(i, j);
+      for (int s : {i, j})
+        if (std::find(shape_ids.begin(), shape_ids.end(), s) == shape_ids.end()) shape_ids.push_back(s);
+    }
+    auto local = [&](int s) { return static_cast<int>(std::find(shape_ids.begin(), shape_ids.end(), s) - shape_ids.begin()); };
+
+    // Augmentation of this step: every random number is drawn here, in shape order; the
+    // moved shapes are then subsampled and get their pyramids on threads of their own.
+    std::mt19937_64 aug = stream(cfg.seed, 3, static_cast<std::uint64_t>(step));
+    const bool move = cfg.scale_jitter > 0 || cfg.noise > 0;
+    std::vector<Eigen::Matrix3d> rotations;
+    std::vector<Eigen::MatrixXd> moved;
+    for (int s : shape_ids) {
+      const DataShape& d = train_shapes[static_cast<size_t>(s)];
+      const double angle = cfg.rotate_up ? 2.0 * M_PI * uniform01(aug) : 0.0;
+      Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
+      R(0, 0) = std::cos(angle), R(0, 2) = std::sin(angle), R(2, 0) = -std::sin(angle), R(2, 2) = std::cos(angle);
+      rotations.push_back(R);
+      if (move) {
+        Eigen::Vector3d sc = Eigen::Vector3d::Ones();
+        if (cfg.scale_jitter > 0)
+          for (int a = 0; a < 3; ++a) sc(a) = 1.0 + cfg.scale_jitter * (2.0 * uniform01(aug) - 1.0);
+        Eigen::MatrixXd V = d.shape.mesh.V * sc.asDiagonal();
+        if (cfg.noise > 0)
+          for (Eigen::Index v = 0; v < V.size(); ++v) V.data()[v] += cfg.noise * normal(aug);
+        moved.push_back(std::move(V));
+      }
+    }
+    std::vector<PreparedShape> jittered(moved.size());
+    std::vector<const PreparedShape*> shapes;
+    if (move) {
+      // An exception may not leave an OpenMP loop: each is kept, and the first rethrown.
+      std::vector<std::exception_ptr> failed(moved.size());
+#pragma omp parallel for schedule(dynamic, 1)
+      for (int q = 0; q < static_cast<int>(moved.size()); ++q) {
+        const size_t qu = static_cast<size_t>(q);
+        try {
+          jittered[qu] = prepare_shape(train_shapes[static_cast<size_t>(shape_ids[qu])].shape, moved[qu], cfg.model);
+        } catch (...) {
+          failed[qu] = std::current_exception();
+        }
+      }
+      for (const std::exception_ptr& e : failed)
+        if (e) std::rethrow_exception(e);
+      for (const PreparedShape& p : jittered) shapes.push_back(&p);
+    } else {
+      for (int s : shape_ids) shapes.push_back(&train_shapes[static_cast<size_t>(s)].prepared);
+    }
+    std::vector<GeomFmaps<float>::Pair> pairs(batch.size());
+    for (size_t q = 0; q < batch.size(); ++q) {
+      pairs[q].source = local(batch[q].first);
+      pairs[q].target = local(batch[q].second);
+      pairs[q].C_gt = &gt(batch[q].first, batch[q].second);
+    }
+
+    std::fill(grads.begin(), grads.end(), 0.0f);
+    const double loss = model.loss(shapes, pairs, params.data(), grads.data(), &rotations);
+    bool finite = std::isfinite(loss);
+    for (size_t i = 0; finite && i < grads.size(); ++i) finite = std::isfinite(grads[i]);
+    if (!finite)
+      throw NumericalError("training diverged at step " + std::to_string(step) + " (loss " + std::to_string(loss) +
+                           "): the loss or a gradient is not finite; the last good checkpoint is " + ckpt_path);
+    opt->step(params.data(), grads.data(), params.size());
+    ++step;
+    epoch_sum += loss;
+    ++epoch_count;
+
+    const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    std::ofstream(log_path, std::ios::app)
+        << json{{"step", step}, {"epoch", epoch}, {"loss", loss}, {"lr", opt->current_lr()}, {"seconds", elapsed}}.dump()
+        << "\n";
+    if (hooks.progress) {
+      TrainProgress p;
+      p.step = step;
+      p.total_steps = total;
+      p.epoch = epoch;
+      p.epochs = cfg.epochs;
+      p.loss = loss;
+      p.mean_loss = epoch_sum / static_cast<double>(epoch_count);
+      p.steps_per_second = static_cast<double>(step - start_step) / std::max(elapsed, 1e-9);
+      p.eta_seconds = static_cast<double>(total - step) / std::max(p.steps_per_second, 1e-9);
+      hooks.progress(p);
+    }
+    const bool epoch_end = step % per_epoch == 0;
+    if (step % cfg.checkpoint_every == 0 || step == total) save_checkpoint();
+    if (epoch_end && step < total && cfg.validate_every > 0 && (step / per_epoch) % cfg.validate_every == 0) validate();
+    if (hooks.stop_after > 0 && step >= hooks.stop_after && step < total) {
+      save_checkpoint();
+      result.steps = step;
+      result.finished = false;
+      return result;
+    }
+  }
+  validate();
+  ModelFile f = model.to_model_file(params.data());
+  f.config_json = file_config(cfg, cfg.model);
+  save_model(model_path, f);
+  result.steps = step;
+  result.finished = true;
+  result.model_path = model_path;
+  return result;
+}
+
+}  // namespace gfm::nn

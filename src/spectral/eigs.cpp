@@ -1,0 +1,377 @@
+#include "gfm/spectral/eigs.h"
+
+#include <Eigen/Eigenvalues>
+#include <Eigen/SparseCholesky>
+#include <Spectra/SymEigsSolver.h>
+#include <omp.h>
+
+#include <algorithm>
+#include <cmath>
+#include <iostream>
+#include <limits>
+#include <memory>
+#include <random>
+#include <sstream>
+#include <vector>
+
+#include "gfm/util/error.h"
+
+namespace gfm {
+
+namespace {
+
+// y = M^1/2 (W - sigma M)^-1 M^1/2 x: the shift-invert operator of S = M^-1/2 W M^-1/2.
+// Its eigenvalues are nu = 1 / (lambda - sigma). W - sigma M is factorized as L D L^T, which
+// also serves shifts inside the spectrum, where it is indefinite: by Sylvester's law of
+// inertia the number of negative pivots in D is the number of eigenvalues below sigma.
+// W and mass come already permuted by a fill-reducing ordering (one for all shifts).
+class ShiftInvertOp {
+ public:
+  using Scalar = double;
+  ShiftInvertOp(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd& mass, double sigma)
+      : sqrt_mass_(mass.cwiseSqrt()), tmp_(mass.size()) {
+    Eigen::SparseMatrix<double> K = W;
+    for (int i = 0; i < K.rows(); ++i) K.coeffRef(i, i) -= sigma * mass(i);
+    ldlt_.compute(K);
+    if (ldlt_.info() != Eigen::Success) return;
+    const Eigen::VectorXd D = ldlt_.vectorD();  // returned by value
+    if (!D.allFinite() || (D.array() == 0).any()) return;
+    below_ = static_cast<int>((D.array() < 0).count());
+    ok_ = true;
+  }
+  bool ok() const { return ok_; }
+  int eigenvalues_below_shift() const { return below_; }
+  Eigen::Index rows() const { return sqrt_mass_.size(); }
+  Eigen::Index cols() const { return sqrt_mass_.size(); }
+  void perform_op(const double* x_in, double* y_out) const {
+    Eigen::Map<const Eigen::VectorXd> x(x_in, rows());
+    Eigen::Map<Eigen::VectorXd> y(y_out, rows());
+    tmp_ = sqrt_mass_.cwiseProduct(x);
+    tmp_ = ldlt_.solve(tmp_);
+    y = sqrt_mass_.cwiseProduct(tmp_);
+  }
+
+ private:
+  Eigen::VectorXd sqrt_mass_;
+  mutable Eigen::VectorXd tmp_;
+  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>, Eigen::Lower, Eigen::NaturalOrdering<int>> ldlt_;
+  int below_ = -1;
+  bool ok_ = false;
+};
+
+enum class Wanted { above, nearest };
+
+// Lanczos on op: the nev eigenpairs of S just above op's shift sigma (Wanted::above: the
+// largest nu > 0) or nearest to it (Wanted::nearest: the largest |nu|). start: the initial
+// vector (empty: Spectra's default). Returns false (with the reason in why) when Lanczos does
+// not converge. lambda ascending, Y (n by nev) the matching orthonormal eigenvectors of S.
+bool lanczos(ShiftInvertOp& op, double sigma, Wanted wanted, int nev, int ncv, int restarts, double tol,
+             const Eigen::VectorXd& start, Eigen::VectorXd& lambda, Eigen::MatrixXd& Y, std::string& why) {
+  Spectra::SymEigsSolver<ShiftInvertOp> solver(op, nev, ncv);
+  if (start.size() > 0)
+    solver.init(start.data());
+  else
+    solver.init();
+  const auto rule = wanted == Wanted::above ? Spectra::SortRule::LargestAlge : Spectra::SortRule::LargestMagn;
+  solver.compute(rule, restarts, tol, rule);
+  if (solver.info() != Spectra::CompInfo::Successful) {
+    std::ostringstream s;
+    s << "shift " << sigma << ", ncv " << ncv << ": not converged after " << solver.num_iterations() << " restarts";
+    why = s.str();
+    return false;
+  }
+  const Eigen::VectorXd nu = solver.eigenvalues();
+  if (wanted == Wanted::above && !(nu.array() > 0).all()) {
+    why = "shift " + std::to_string(sigma) + ": a wanted eigenvalue lies below the shift";
+    return false;
+  }
+  // Ascending lambda = sigma + 1 / nu.
+  const Eigen::VectorXd l = (sigma + nu.array().inverse()).matrix();
+  std::vector<int> order(static_cast<std::size_t>(nev));
+  for (int j = 0; j < nev; ++j) order[static_cast<std::size_t>(j)] = j;
+  std::sort(order.begin(), order.end(), [&](int a, int b) { return l(a) < l(b); });
+  const Eigen::MatrixXd V = solver.eigenvectors();
+  lambda.resize(nev);
+  Y.resize(V.rows(), nev);
+  for (int j = 0; j < nev; ++j) {
+    lambda(j) = l(order[static_cast<std::size_t>(j)]);
+    Y.col(j) = V.col(order[static_cast<std::size_t>(j)]);
+  }
+  return true;
+}
+
+// Krylov dimension for nev wanted eigenpairs.
+int default_ncv(int nev, int n) { return std::min(n, std::max(2 * nev + 1, nev + 30)); }
+
+int resolve_threads(int threads) { return threads > 0 ? threads : omp_get_max_threads(); }
+
+// Eigenvector signs: the entry of largest magnitude is made positive.
+void fix_signs(Basis& b) {
+  for (int j = 0; j < b.size(); ++j) {
+    Eigen::Index imax;
+    b.evecs.col(j).cwiseAbs().maxCoeff(&imax);
+    if (b.evecs(imax, j) < 0) b.evecs.col(j) *= -1.0;
+  }
+}
+
+// Spectrum slicing. The wanted part of the spectrum is cut at points b_1 < ... < b_s, the
+// last one above lambda_{k-1}; piece 0 is [sigma, b_1), piece i is [b_i, b_i+1). Each piece is
+// solved on its own, in parallel: piece 0 by shift-invert Lanczos from the shift below the
+// spectrum, the others from a shift at their centre, where the piece's eigenvalues are the
+// ones nearest the shift. A piece of m eigenpairs costs about m^2 #V in orthogonalization,
+// so s pieces do about 1/s of the work of one solve, on up to s cores. The cuts follow
+// Weyl's law for surfaces (lambda_j ~ 4 pi j / area); the inertia of each cut's
+// factorization says exactly how many eigenvalues lie below it, so every piece knows how
+// many eigenpairs it must find, and no eigenvalue can be missed or found twice. A
+// Rayleigh-Ritz step on the union makes the pieces' vectors M-orthogonal to each other,
+// which matters when two close eigenvalues fall on either side of a cut. Returns false
+// (reason in log) on any failure.
+bool sliced_eigs(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd& mass, int k, int slices,
+                 const EigsOptions& options, Basis& out, std::ostream& log) {
+  const int n = static_cast<int>(W.rows());
+  const std::size_t s = static_cast<std::size_t>(slices);
+  const int threads = std::min(resolve_threads(options.threads), slices);
+  // top: the last cut, aimed 5% above Weyl's estimate of lambda_{k-1}; raised if short.
+  double top = 1.05 * 4 * M_PI * k / mass.sum();
+  std::vector<double> cut(s + 1), centre(s);
+  std::vector<int> below(s + 1, 0);  // eigenvalues below each cut
+  std::vector<std::unique_ptr<ShiftInvertOp>> ops(s);
+  for (int tries = 0;; ++tries) {
+    cut[0] = options.shift;
+    for (std::size_t i = 1; i <= s; ++i) cut[i] = top * static_cast<double>(i) / static_cast<double>(s);
+    centre[0] = options.shift;
+    for (std::size_t i = 1; i < s; ++i) centre[i] = 0.5 * (cut[i] + cut[i + 1]);
+    // Factorizations: the s cuts (for their inertia) and the s shifts of the pieces.
+    std::vector<int> counts(s + 1, -1);
+    bool centres_ok = true;
+#pragma omp parallel for schedule(dynamic, 1) num_threads(threads)
+    for (int j = 0; j < 2 * slices; ++j) {
+      const std::size_t u = static_cast<std::size_t>(j);
+      try {
+        if (u < s) {
+          ops[u] = std::make_unique<ShiftInvertOp>(W, mass, centre[u]);
+        } else {
+          const ShiftInvertOp at_cut(W, mass, cut[u - s + 1]);
+          counts[u - s + 1] = at_cut.ok() ? at_cut.eigenvalues_below_shift() : -1;
+        }
+      } catch (const std::exception&) {  // out of memory: reported below as a failed factorization
+        if (u < s) ops[u].reset();
+      }
+    }
+    for (std::size_t i = 0; i < s; ++i) centres_ok = centres_ok && ops[i] && ops[i]->ok();
+    for (std::size_t i = 1; i <= s; ++i) {
+      below[i] = counts[i];
+      if (below[i] < below[i - 1] || !centres_ok) {
+        log << " [slices: a factorization failed or the counts at the cuts are not increasing]";
+        return false;
+      }
+    }
+    if (ops[0]->eigenvalues_below_shift() != 0) {
+      log << " [slices: eigenvalues below the shift " << options.shift << "]";
+      return false;
+    }
+    if (below[s] >= k) break;
+    if (tries == 3) {
+      log << " [slices: only " << below[s] << " eigenvalues below " << top << "]";
+      return false;
+    }
+    top *= 1.1 * k / std::max(1, below[s]);
+  }
+
+  std::vector<Eigen::VectorXd> lambda(s);
+  std::vector<Eigen::MatrixXd> Y(s);
+  std::vector<std::string> why(s);
+  std::vector<char> ok(s, 1);
+#pragma omp parallel for schedule(dynamic, 1) num_threads(threads)
+  for (int i = 0; i < slices; ++i) {
+    const std::size_t u = static_cast<std::size_t>(i);
+    const int m = below[u + 1] - below[u];  // the piece's eigenvalues
+    const int keep = std::min(below[u + 1], k) - std::min(below[u], k);
+    if (keep == 0) continue;
+    try {
+      // A margin beyond the piece lets its outermost eigenvalues converge as fast as the
+      // rest; only the ones inside [cut_i, cut_i+1) are kept, and there must be as many as
+      // the inertia says. Single-vector Lanczos can miss a copy of an exactly repeated
+      // eigenvalue (symmetric meshes): then the piece is solved again from a random start
+      // with twice the margin.
+      for (int attempt = 0; attempt < 2; ++attempt) {
+        const int base = u == 0 ? keep : m;
+        const int margin = std::max(4, base / 8) << attempt;
+        const int nev = std::min(n - 2, base + margin);
+        Eigen::VectorXd start;
+        if (attempt > 0) {
+          std::mt19937_64 rng(0x5eed + u);
+          std::uniform_real_distribution<double> uniform(-0.5, 0.5);
+          start = Eigen::VectorXd::NullaryExpr(n, [&]() { return uniform(rng); });
+        }
+        Eigen::VectorXd l;
+        Eigen::MatrixXd y;
+        if (!lanczos(*ops[u], centre[u], u == 0 ? Wanted::above : Wanted::nearest, nev, default_ncv(nev, n),
+                     options.max_restarts, options.tol, start, l, y, why[u]))
+          continue;
+        std::vector<int> inside;
+        for (int j = 0; j < nev; ++j)
+          if (l(j) >= cut[u] && l(j) < cut[u + 1]) inside.push_back(j);
+        std::sort(inside.begin(), inside.end(), [&](int a, int b) { return l(a) < l(b); });
+        // Piece 0 has the nev lowest eigenvalues, which may stop short of its cut.
+        const int expected = u == 0 ? std::min(m, nev) : m;
+        if (static_cast<int>(inside.size()) != expected) {
+          why[u] = "found " + std::to_string(inside.size()) + " eigenvalues in the piece, its inertia says " +
+                   std::to_string(expected);
+          continue;
+        }
+        lambda[u].resize(keep);
+        Y[u].resize(n, keep);
+        for (int j = 0; j < keep; ++j) {
+          lambda[u](j) = l(inside[static_cast<std::size_t>(j)]);
+          Y[u].col(j) = y.col(inside[static_cast<std::size_t>(j)]);
+        }
+        why[u].clear();
+        break;
+      }
+      ok[u] = why[u].empty();
+    } catch (const std::exception& e) {
+      ok[u] = 0;
+      why[u] = e.what();
+    }
+    ops[u].reset();
+  }
+  for (std::size_t i = 0; i < s; ++i)
+    if (!ok[i]) {
+      log << " [slice " << i << " of " << slices << ": " << why[i] << "]";
+      return false;
+    }
+  std::vector<int> first(s + 1);
+  for (std::size_t i = 0; i <= s; ++i) first[i] = std::min(below[i], k);
+
+  // Union of the pieces, back to W phi = lambda M phi: phi = M^-1/2 y.
+  Eigen::MatrixXd Phi(n, k);
+  for (std::size_t u = 0; u < s; ++u)
+    if (first[u + 1] > first[u]) Phi.middleCols(first[u], first[u + 1] - first[u]) = Y[u];
+  Phi = mass.cwiseSqrt().cwiseInverse().asDiagonal() * Phi;
+  // Rayleigh-Ritz: H x = theta G x with H = Phi^T W Phi, G = Phi^T M Phi (G ~ I).
+  const Eigen::MatrixXd WPhi = W * Phi;
+  Eigen::MatrixXd H = Phi.transpose() * WPhi;
+  H = 0.5 * (H + H.transpose()).eval();
+  Eigen::MatrixXd G = Phi.transpose() * mass.asDiagonal() * Phi;
+  G = 0.5 * (G + G.transpose()).eval();
+  Eigen::GeneralizedSelfAdjointEigenSolver<Eigen::MatrixXd> rr(H, G);
+  if (rr.info() != Eigen::Success) {
+    log << " [slices: Rayleigh-Ritz failed]";
+    return false;
+  }
+  out.evals = rr.eigenvalues();
+  out.evecs = Phi * rr.eigenvectors();
+  return true;
+}
+
+}  // namespace
+
+double orthonormality_error(const Basis& basis, const Eigen::VectorXd& mass) {
+  const Eigen::MatrixXd G = basis.evecs.transpose() * mass.asDiagonal() * basis.evecs;
+  return (G - Eigen::MatrixXd::Identity(G.rows(), G.cols())).cwiseAbs().maxCoeff();
+}
+
+double residual_error(const Basis& basis, const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd& mass) {
+  const Eigen::MatrixXd R = W * basis.evecs - mass.asDiagonal() * basis.evecs * basis.evals.asDiagonal();
+  double worst = 0;
+  for (int j = 0; j < basis.size(); ++j) {
+    // The M^-1 norm of the residual, relative to the eigenvalue scale.
+    const double r = std::sqrt((R.col(j).array().square() / mass.array()).sum());
+    worst = std::max(worst, r / std::max(1.0, std::abs(basis.evals(j))));
+  }
+  return worst;
+}
+
+int eigs_slices(int k, const EigsOptions& options) {
+  if (options.slices > 0) return std::min(options.slices, k);
+  return std::clamp((k + 25) / 50, 1, 8);
+}
+
+Basis laplacian_eigs(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd& mass, int k,
+                     const EigsOptions& options, EigsInfo* info) {
+  const int n = static_cast<int>(W.rows());
+  if (W.rows() != W.cols() || mass.size() != n)
+    throw std::invalid_argument("laplacian_eigs: W must be square and mass of the same size");
+  if (k < 1 || k >= n)
+    throw std::invalid_argument("laplacian_eigs: k = " + std::to_string(k) + " must be in [1, #V) with #V = " +
+                                std::to_string(n));
+  if (!(mass.array() > 0).all()) throw NumericalError("laplacian_eigs: the mass matrix has non-positive entries");
+  if (!(options.shift < 0)) throw std::invalid_argument("laplacian_eigs: the shift must be negative");
+
+  // One fill-reducing ordering (AMD) serves every factorization: the problem is solved as
+  // P W P^T, P mass, and the eigenvectors are permuted back.
+  Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int> to_original;  // P^-1
+  Eigen::AMDOrdering<int>()(W, to_original);
+  const Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int> to_permuted = to_original.inverse();
+  Eigen::SparseMatrix<double> Wp;
+  Wp = W.twistedBy(to_permuted);
+  const Eigen::VectorXd mass_p = to_permuted * mass;
+
+  std::ostringstream log;
+  int made = 0;
+  auto accept = [&](Basis& basis, const char* what, int slices) {
+    basis.evecs = to_original * basis.evecs;
+    fix_signs(basis);
+    const double ortho = orthonormality_error(basis, mass);
+    const double resid = residual_error(basis, W, mass);
+    if (!(ortho < 1e-8) || !(resid < 1e-6)) {
+      log << " [" << what << ": checks failed, orthonormality error " << ortho << ", residual " << resid << "]";
+      return false;
+    }
+    if (info) {
+      info->attempts = made;
+      info->slices = slices;
+      info->log = log.str();
+    }
+    return true;
+  };
+
+  // First, the sliced solve when k is large enough for it to pay.
+  const int slices = eigs_slices(k, options);
+  if (slices > 1 && options.ncv == 0) {
+    ++made;
+    Basis basis;
+    if (sliced_eigs(Wp, mass_p, k, slices, options, basis, log) && accept(basis, "slices", slices)) return basis;
+    if (options.verbose) std::cerr << "laplacian_eigs: sliced solve failed," << log.str() << "\n";
+  }
+
+  // One shift-invert Lanczos run for all k, retried with a larger Krylov space and then a
+  // different shift.
+  struct Attempt {
+    double shift;
+    int ncv;
+    int restarts;
+  };
+  const int ncv0 = options.ncv > 0 ? options.ncv : std::max(2 * k + 1, k + 30);
+  const Attempt attempts[] = {
+      {options.shift, std::min(n, ncv0), options.max_restarts},
+      {options.shift, std::min(n, std::max(3 * k, ncv0 + 40)), options.max_restarts * 5},
+      {options.shift * 10, std::min(n, std::max(4 * k, ncv0 + 80)), options.max_restarts * 10},
+  };
+  for (const Attempt& at : attempts) {
+    if (at.ncv <= k) continue;
+    ++made;
+    ShiftInvertOp op(Wp, mass_p, at.shift);
+    if (!op.ok() || op.eigenvalues_below_shift() != 0) {
+      log << " [shift " << at.shift << ": factorization of W - sigma M failed]";
+      continue;
+    }
+    Basis basis;
+    std::string why;
+    if (!lanczos(op, at.shift, Wanted::above, k, at.ncv, at.restarts, options.tol, {}, basis.evals, basis.evecs,
+                 why)) {
+      log << " [" << why << "]";
+      if (options.verbose) std::cerr << "laplacian_eigs: attempt failed," << log.str() << "\n";
+      continue;
+    }
+    basis.evecs = mass_p.cwiseSqrt().cwiseInverse().asDiagonal() * basis.evecs;
+    std::ostringstream what;
+    what << "shift " << at.shift << ", ncv " << at.ncv;
+    if (accept(basis, what.str().c_str(), 1)) return basis;
+  }
+  throw NumericalError("laplacian_eigs: the eigen-solve for k = " + std::to_string(k) + " on " +
+                       std::to_string(n) + " vertices failed:" + log.str());
+}
+
+}  // namespace gfm

@@ -1,0 +1,306 @@
+// gfm-train and gfm-match --model end to end on a tiny synthetic dataset (made here with
+// the library's generator): training, exact resume (after a clean stop and after SIGKILL),
+// the NaN guard, configuration errors, model-based matching and batch mode.
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <cmath>
+#include <csignal>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <sys/wait.h>
+#include <thread>
+#include <unistd.h>
+
+#include <nlohmann/json.hpp>
+
+#include "gfm/data/correspondence.h"
+#include "gfm/nn/model_file.h"
+#include "gfm/spectral/shape.h"
+#include "gfm/data/synth.h"
+#include "test_util.h"
+
+using gfm::test::app;
+using gfm::test::run;
+using gfm::test::slurp;
+using gfm::test::TempDir;
+
+namespace {
+
+
+
+// Five small shapes (three for training, two for validation), once for all tests.
+const std::string& tiny_dataset() {
+  static TempDir* dir = new TempDir();  // lives until exit
+  static const std::string root = [] {
+    gfm::SynthOptions so;
+    so.num_shapes = 5;
+    so.num_test = 2;
+    so.base_levels = 3;
+    so.edge_length = 0.08;
+    so.num_samples = 200;
+    const std::string r = dir->file("tiny");
+    gfm::write_synth_dataset(r, gfm::make_synth_family(so), so.num_test);
+    return r;
+  }();
+  return root;
+}
+
+std::string train_args(const std::string& out, const std::string& cache) {
+  return app("gfm-train") + " --dataset " + tiny_dataset() + " --output " + out + " --cache-dir " + cache +
+         " --batch-pairs 2 --widths 8,16,32 --out-features 16 --k 8 --dl 0.08 --threads 2 -q";
+}
+
+std::vector<float> weights(const std::string& model) { return gfm::nn::load_model(model).weights; }
+
+}  // namespace
+
+TEST(TrainApp, TrainsResumesExactlyAndMatches) {
+  if (!std::filesystem::exists(app("gfm-train"))) GTEST_SKIP() << "gfm-train not built";
+  TempDir dir;
+  const std::string cache = dir.file("cache");
+  const std::string a = dir.file("a"), b = dir.file("b");
+  ASSERT_EQ(run(train_args(a, cache) + " --epochs 3 --checkpoint-every 2 --val-split test --val-pairs 1", dir), 0) << slurp(dir.file("stderr.txt"));
+  ASSERT_TRUE(std::filesystem::exists(a + "/model.gfm"));
+  // The log has one line per step (3 epochs of 3 steps) and one per validation.
+  std::ifstream log(a + "/log.jsonl");
+  int steps = 0, vals = 0;
+  for (std::string line; std::getline(log, line);) (line.find("val_loss") != std::string::npos ? vals : steps)++;
+  EXPECT_EQ(steps, 9);
+  EXPECT_EQ(vals, 3);
+
+  // Interrupted after 5 steps, resumed: the same weights, bit for bit.
+  ASSERT_EQ(run(train_args(b, cache) + " --epochs 3 --checkpoint-every 2 --val-split test --val-pairs 1 --stop-after 5", dir), 0);
+  EXPECT_FALSE(std::filesystem::exists(b + "/model.gfm"));
+  ASSERT_EQ(run(train_args(b, cache) + " --epochs 3 --checkpoint-every 2 --val-split test --val-pairs 1 --resume", dir), 0) << slurp(dir.file("stderr.txt"));
+  EXPECT_EQ(weights(a + "/model.gfm"), weights(b + "/model.gfm"));
+
+  // A resumed run must keep the configuration.
+  EXPECT_EQ(run(train_args(b, cache) + " --epochs 3 --val-split test --val-pairs 1 --lr-start 0.01 --resume", dir), 2);
+  EXPECT_NE(slurp(dir.file("stderr.txt")).find("different training configuration (differs in /lr_start)"),
+            std::string::npos)
+      << slurp(dir.file("stderr.txt"));
+
+  // Matching with the model: one pair, then batch mode over the test split.
+  const std::string off = tiny_dataset() + "/off/";
+  ASSERT_EQ(run(app("gfm-match") + " " + off + "synth_003.off " + off + "synth_004.off " + dir.file("p.map") +
+                    " --model " + a + "/model.gfm --cache-dir " + cache + " -q",
+                dir),
+            0)
+      << slurp(dir.file("stderr.txt"));
+  const gfm::Mesh m3 = gfm::read_mesh(off + "synth_003.off"), m4 = gfm::read_mesh(off + "synth_004.off");
+  const Eigen::VectorXi T = gfm::read_map(dir.file("p.map"), m3.num_vertices(), m4.num_vertices());
+  EXPECT_EQ(T.size(), m3.num_vertices());
+  std::filesystem::create_directories(dir.file("maps"));
+  ASSERT_EQ(run(app("gfm-match") + " --dataset " + tiny_dataset() + " --split test --out-dir " + dir.file("maps") +
+                    " --model " + a + "/model.gfm --no-zoomout --cache-dir " + cache + " -q",
+                dir),
+            0)
+      << slurp(dir.file("stderr.txt"));
+  EXPECT_TRUE(std::filesystem::exists(dir.file("maps/synth_003_synth_004.map")));
+  // Batch mode is the single-pair tool applied to each pair.
+  ASSERT_EQ(run(app("gfm-match") + " " + off + "synth_003.off " + off + "synth_004.off " + dir.file("q.map") +
+                    " --model " + a + "/model.gfm --no-zoomout --cache-dir " + cache + " -q",
+                dir),
+            0);
+  EXPECT_EQ(slurp(dir.file("q.map")), slurp(dir.file("maps/synth_003_synth_004.map")));
+
+  // A source stored z-up (its y axis turned onto z): --source-up z turns it back before the
+  // network, which gives the map of the y-up file; without it the network sees another shape.
+  gfm::Mesh z3 = m3;
+  z3.V = m3.V * gfm::rotation_to_y_up("z");  // V R: turn_up(.., "z") maps it back onto V
+  gfm::write_mesh(dir.file("z003.off"), z3);
+  const Eigen::VectorXi Ty = gfm::read_map(dir.file("q.map"));
+  auto agreement = [&](const std::string& extra) {
+    EXPECT_EQ(run(app("gfm-match") + " " + dir.file("z003.off") + " " + off + "synth_004.off " + dir.file("z.map") +
+                      " --model " + a + "/model.gfm --no-zoomout --cache-dir " + cache + " -q" + extra,
+                  dir),
+              0)
+        << slurp(dir.file("stderr.txt"));
+    const Eigen::VectorXi Tz = gfm::read_map(dir.file("z.map"), m3.num_vertices(), m4.num_vertices());
+    return static_cast<double>((Tz.array() == Ty.array()).count()) / static_cast<double>(Ty.size());
+  };
+  EXPECT_GE(agreement(" --source-up z"), 0.99);
+  EXPECT_LT(agreement(""), 0.9);
+  EXPECT_EQ(run(app("gfm-match") + " " + off + "synth_003.off " + off + "synth_004.off " + dir.file("z.map") +
+                    " --model " + a + "/model.gfm --up w -q",
+                dir),
+            2);
+  EXPECT_NE(slurp(dir.file("stderr.txt")).find("up axis 'w'"), std::string::npos);
+
+  // The last validation (after the last step, with the final weights) scores the map that
+  // gfm-match --no-zoomout writes for the validation pair, synth_003 -> synth_004: its error
+  // is gfm-eval's for that map, and not the other direction's.
+  double val_error = -1;
+  std::ifstream log_again(a + "/log.jsonl");
+  for (std::string line; std::getline(log_again, line);) {
+    const nlohmann::json j = nlohmann::json::parse(line);
+    if (j.contains("val_error")) val_error = j["val_error"].get<double>();
+  }
+  ASSERT_GT(val_error, 0);
+  auto score = [&](const std::string& maps) {
+    EXPECT_EQ(run(app("gfm-eval") + " dataset --root " + tiny_dataset() + " --maps " + maps + " --split test --cache-dir " +
+                      cache + " --json " + dir.file("eval.json") + " -q",
+                  dir),
+              0)
+        << slurp(dir.file("stderr.txt"));
+    return nlohmann::json::parse(slurp(dir.file("eval.json")))["mean_x100"].get<double>();
+  };
+  EXPECT_NEAR(score(dir.file("maps")), 100 * val_error, 1e-9 * 100 * val_error);
+  std::filesystem::create_directories(dir.file("reverse"));
+  ASSERT_EQ(run(app("gfm-match") + " " + off + "synth_004.off " + off + "synth_003.off " +
+                    dir.file("reverse/synth_004_synth_003.map") + " --model " + a + "/model.gfm --no-zoomout --cache-dir " +
+                    cache + " -q",
+                dir),
+            0);
+  EXPECT_GT(std::abs(score(dir.file("reverse")) - 100 * val_error), 1e-6);
+}
+
+// --val-holdout takes the last N shapes of the training split out of training. A copy of the
+// tiny dataset whose training split lists all five shapes (its test split is a sixth, a copy
+// of synth_000 under another name) holds out synth_003 and synth_004: it trains on
+// synth_000-002 and validates on (synth_003, synth_004), which is exactly the tiny dataset's
+// training on split "train" with validation on split "test".
+TEST(TrainApp, HoldoutValidatesOnShapesLeftOutOfTraining) {
+  if (!std::filesystem::exists(app("gfm-train"))) GTEST_SKIP() << "gfm-train not built";
+  namespace fs = std::filesystem;
+  TempDir dir;
+  const std::string cache = dir.file("cache");
+  const std::string five = dir.file("five");
+  fs::copy(tiny_dataset(), five, fs::copy_options::recursive);
+  fs::copy_file(five + "/off/synth_000.off", five + "/off/other.off");
+  fs::copy_file(five + "/corres/synth_000.vts", five + "/corres/other.vts");
+  std::ofstream(five + "/splits/train.txt", std::ios::trunc) << "synth_000\nsynth_001\nsynth_002\nsynth_003\nsynth_004\n";
+  std::ofstream(five + "/splits/test.txt", std::ios::trunc) << "other\n";
+  const std::string common = " --epochs 2 --checkpoint-every 100 --val-pairs 1 --validate-every 1";
+  std::string held = train_args(dir.file("h"), cache) + common + " --val-holdout 2";
+  held.replace(held.find(tiny_dataset()), tiny_dataset().size(), five);
+  ASSERT_EQ(run(held, dir), 0) << slurp(dir.file("stderr.txt"));
+  ASSERT_EQ(run(train_args(dir.file("s"), cache) + common + " --val-split test", dir), 0) << slurp(dir.file("stderr.txt"));
+  auto val_errors = [](const std::string& run_dir) {
+    std::vector<double> e;
+    std::ifstream log(run_dir + "/log.jsonl");
+    for (std::string line; std::getline(log, line);) {
+      const nlohmann::json j = nlohmann::json::parse(line);
+      if (j.contains("val_error")) e.push_back(j["val_error"].get<double>());
+    }
+    return e;
+  };
+  const std::vector<double> h = val_errors(dir.file("h")), t = val_errors(dir.file("s"));
+  ASSERT_EQ(h.size(), 2u);
+  EXPECT_EQ(h, t);
+  EXPECT_EQ(weights(dir.file("h/model.gfm")), weights(dir.file("s/model.gfm")));
+  // Held-out shapes that are test shapes (split "all" ends with the test split), too few
+  // shapes left to train on, holding out without validating, and two ways at once: refused.
+  const std::string cfg = dir.write("all.json", R"({"train_split": "all", "val_holdout": 2})");
+  EXPECT_EQ(run(train_args(dir.file("x"), cache) + common + " --config " + cfg, dir), 2);
+  EXPECT_NE(slurp(dir.file("stderr.txt")).find("is in the test split"), std::string::npos) << slurp(dir.file("stderr.txt"));
+  EXPECT_EQ(run(train_args(dir.file("x"), cache) + common + " --val-holdout 2", dir), 2);
+  EXPECT_NE(slurp(dir.file("stderr.txt")).find("too few to hold 2 out"), std::string::npos);
+  EXPECT_EQ(run(train_args(dir.file("x"), cache) + " --epochs 2 --val-holdout 2 --val-pairs 0", dir), 2);
+  EXPECT_NE(slurp(dir.file("stderr.txt")).find("'val_pairs' is 0"), std::string::npos);
+  EXPECT_EQ(run(train_args(dir.file("x"), cache) + common + " --val-holdout 2 --val-split test", dir), 2);
+  EXPECT_NE(slurp(dir.file("stderr.txt")).find("give one"), std::string::npos);
+}
+
+// Scaling and noise move the shapes, which are then prepared again on several threads:
+// the run still resumes bit for bit, and the augmentation changes what is learned.
+TEST(TrainApp, AugmentedTrainingResumesExactly) {
+  if (!std::filesystem::exists(app("gfm-train"))) GTEST_SKIP() << "gfm-train not built";
+  TempDir dir;
+  const std::string cache = dir.file("cache");
+  const std::string a = dir.file("a"), b = dir.file("b"), plain = dir.file("plain");
+  const std::string args = " --epochs 2 --checkpoint-every 2 --val-pairs 0";
+  const std::string aug = " --scale-jitter 0.1 --noise 0.005";
+  ASSERT_EQ(run(train_args(a, cache) + args + aug, dir), 0) << slurp(dir.file("stderr.txt"));
+  ASSERT_EQ(run(train_args(b, cache) + args + aug + " --stop-after 3", dir), 0) << slurp(dir.file("stderr.txt"));
+  EXPECT_FALSE(std::filesystem::exists(b + "/model.gfm"));
+  ASSERT_EQ(run(train_args(b, cache) + args + aug + " --resume", dir), 0) << slurp(dir.file("stderr.txt"));
+  EXPECT_EQ(weights(a + "/model.gfm"), weights(b + "/model.gfm"));
+  ASSERT_EQ(run(train_args(plain, cache) + args, dir), 0) << slurp(dir.file("stderr.txt"));
+  EXPECT_NE(weights(a + "/model.gfm"), weights(plain + "/model.gfm"));
+}
+
+TEST(TrainApp, ResumesExactlyAfterSigkill) {
+  if (!std::filesystem::exists(app("gfm-train"))) GTEST_SKIP() << "gfm-train not built";
+  TempDir dir;
+  const std::string cache = dir.file("cache");
+  const std::string a = dir.file("a"), b = dir.file("b");
+  const std::string args = " --epochs 40 --checkpoint-every 1 --val-pairs 0";
+  ASSERT_EQ(run(train_args(a, cache) + args, dir), 0) << slurp(dir.file("stderr.txt"));
+  // Start the same run and kill it hard once some checkpoints exist.
+  const std::string cmd = train_args(b, cache) + args;
+  const pid_t pid = fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    execl("/bin/sh", "sh", "-c", ("exec " + cmd).c_str(), static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  const auto t0 = std::chrono::steady_clock::now();
+  bool killed = false;
+  while (std::chrono::steady_clock::now() - t0 < std::chrono::seconds(60)) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    std::ifstream log(b + "/log.jsonl");
+    int lines = 0;
+    for (std::string line; std::getline(log, line);) ++lines;
+    if (lines >= 30) {
+      kill(pid, SIGKILL);
+      killed = true;
+      break;
+    }
+  }
+  int status = 0;
+  waitpid(pid, &status, 0);
+  if (!killed || !WIFSIGNALED(status)) GTEST_SKIP() << "the run ended before it could be killed";
+  ASSERT_FALSE(std::filesystem::exists(b + "/model.gfm"));
+  ASSERT_EQ(run(train_args(b, cache) + args + " --resume", dir), 0) << slurp(dir.file("stderr.txt"));
+  EXPECT_EQ(weights(a + "/model.gfm"), weights(b + "/model.gfm"));
+}
+
+TEST(TrainApp, StopsOnNonFiniteLossAndKeepsTheCheckpoint) {
+  if (!std::filesystem::exists(app("gfm-train"))) GTEST_SKIP() << "gfm-train not built";
+  TempDir dir;
+  // A learning rate of 1e30 blows the weights up within a few steps.
+  const int rc = run(train_args(dir.file("a"), dir.file("cache")) +
+                         " --epochs 20 --checkpoint-every 1 --val-pairs 0 --optimizer sgd --lr-start 1e30 --lr-end 1e30",
+                     dir);
+  EXPECT_EQ(rc, 3) << slurp(dir.file("stderr.txt"));
+  const std::string err = slurp(dir.file("stderr.txt"));
+  EXPECT_NE(err.find("not finite"), std::string::npos) << err;
+  ASSERT_TRUE(std::filesystem::exists(dir.file("a/checkpoint.gfm")));
+  EXPECT_NO_THROW(gfm::nn::load_model(dir.file("a/checkpoint.gfm")));  // finite weights only
+  EXPECT_FALSE(std::filesystem::exists(dir.file("a/model.gfm")));
+}
+
+TEST(TrainApp, ConfigurationFilesAndErrors) {
+  if (!std::filesystem::exists(app("gfm-train"))) GTEST_SKIP() << "gfm-train not built";
+  TempDir dir;
+  // --print-config shows the defaults merged with the file and the options.
+  dir.write("c.json", R"({"epochs": 7, "model": {"k": 12}})");
+  ASSERT_EQ(run(app("gfm-train") + " --config " + dir.file("c.json") + " --batch-pairs 3 --print-config", dir), 0);
+  const std::string out = slurp(dir.file("stdout.txt"));
+  EXPECT_NE(out.find("\"epochs\": 7"), std::string::npos) << out;
+  EXPECT_NE(out.find("\"batch_pairs\": 3"), std::string::npos);
+  EXPECT_NE(out.find("\"k\": 12"), std::string::npos);
+  dir.write("bad.json", R"({"epoch": 7})");
+  EXPECT_EQ(run(app("gfm-train") + " --config " + dir.file("bad.json") + " --print-config", dir), 2);
+  EXPECT_NE(slurp(dir.file("stderr.txt")).find("unknown field 'epoch'"), std::string::npos);
+  EXPECT_EQ(run(app("gfm-train") + " --output " + dir.file("o"), dir), 2);
+  EXPECT_NE(slurp(dir.file("stderr.txt")).find("'dataset'"), std::string::npos);
+  EXPECT_EQ(run(app("gfm-train") + " --dataset " + dir.path.string() + " --output " + dir.file("o"), dir), 2);
+  EXPECT_EQ(run(app("gfm-train") + " --widths 8,x", dir), 2);
+  // Resume without a checkpoint.
+  EXPECT_EQ(run(train_args(dir.file("none"), dir.file("cache")) + " --resume", dir), 2);
+  EXPECT_NE(slurp(dir.file("stderr.txt")).find("no checkpoint"), std::string::npos);
+  // A damaged model file for gfm-match.
+  dir.write("broken.gfm", "GFMMODEL garbage");
+  const std::string off = tiny_dataset() + "/off/";
+  EXPECT_EQ(run(app("gfm-match") + " " + off + "synth_003.off " + off + "synth_004.off " + dir.file("p.map") +
+                    " --model " + dir.file("broken.gfm") + " -q",
+                dir),
+            2);
+  EXPECT_NE(slurp(dir.file("stderr.txt")).find("broken.gfm"), std::string::npos);
+}

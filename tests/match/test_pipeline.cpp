@@ -1,0 +1,103 @@
+#include "gfm/match/pipeline.h"
+
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+
+#include "gfm/data/correspondence.h"
+#include "gfm/util/error.h"
+#include "gfm/util/fileio.h"
+#include "test_util.h"
+
+using namespace gfm;
+using gfm::test::TempDir;
+
+namespace {
+
+// Fraction of source vertices whose match lies within `radius` (unit-area units) of the true one.
+double fraction_close(const Shape& target, const Eigen::VectorXi& T12, const Eigen::VectorXi& truth, double radius) {
+  int ok = 0;
+  for (int i = 0; i < T12.size(); ++i)
+    if ((target.mesh.V.row(T12(i)) - target.mesh.V.row(truth(i))).norm() <= radius) ++ok;
+  return double(ok) / T12.size();
+}
+
+}  // namespace
+
+TEST(Pipeline, MatchesAPermutedDeformedCopy) {
+  // Target = source renumbered, then bent slightly (a near-isometry) and moved.
+  const Mesh m = test::bumpy_sphere(3);
+  const Eigen::VectorXi perm = test::random_permutation(m.num_vertices(), 5);  // target y = source perm(y)
+  Mesh t = permute_vertices(m, perm);
+  for (int i = 0; i < t.num_vertices(); ++i) {
+    const double a = 0.15 * t.V(i, 1);
+    const double x = t.V(i, 0), z = t.V(i, 2);
+    t.V(i, 0) = std::cos(a) * x - std::sin(a) * z + 3.0;
+    t.V(i, 2) = std::sin(a) * x + std::cos(a) * z;
+  }
+  const Shape s1 = make_shape(m, test::with_k(60)), s2 = make_shape(t, test::with_k(60));
+  Eigen::VectorXi truth(m.num_vertices());  // T12: source vertex x -> target vertex
+  for (int y = 0; y < perm.size(); ++y) truth(perm(y)) = y;
+  MatchOptions o;
+  o.schedule = parse_zoomout_schedule("20:60:2");
+  o.k = 20;
+  o.num_descriptors = 50;
+  const MatchResult r = match_shapes(s1, s2, o);
+  ASSERT_EQ(r.T12.size(), s1.num_vertices());
+  EXPECT_EQ(r.C21.rows(), 60);
+  EXPECT_GT(fraction_close(s2, r.T12, truth, 0.05), 0.9);
+  o.zoomout = false;
+  const MatchResult r0 = match_shapes(s1, s2, o);
+  EXPECT_EQ(r0.C21.rows(), 20);
+  EXPECT_GT(fraction_close(s2, r0.T12, truth, 0.15), 0.5);
+}
+
+TEST(Pipeline, RejectsInconsistentOptions) {
+  const Shape s = make_shape(test::bumpy_sphere(2), test::with_k(40));
+  MatchOptions o;
+  o.schedule = parse_zoomout_schedule("30:100:1");
+  EXPECT_THROW(match_shapes(s, s, o), InputError);  // k1 above the stored 40
+  o.schedule = parse_zoomout_schedule("35:40:1");
+  EXPECT_THROW(match_shapes(s, s, o), InputError);  // k0 above k = 30
+  o.zoomout = false;
+  o.descriptors = "sift";
+  EXPECT_THROW(match_shapes(s, s, o), InputError);
+}
+
+TEST(MatchApp, WritesMapFmapAndColours) {
+  TempDir dir;
+  const Mesh m = test::bumpy_sphere(2);
+  write_mesh(dir.file("a.off"), m);
+  write_mesh(dir.file("b.ply"), permute_vertices(m, test::random_permutation(m.num_vertices(), 3)));
+  const std::string app = std::string(GFM_APP_DIR) + "/gfm-match";
+  const std::string cmd = app + " " + dir.file("a.off") + " " + dir.file("b.ply") + " " + dir.file("out.map") +
+                          " --k 20 --zoomout 20:40:4 --k-store 40 --fmap " + dir.file("c.txt") + " --colors " +
+                          dir.file("vis") + " --cache-dir " + dir.file("cache") + " -q";
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  EXPECT_EQ(read_map(dir.file("out.map"), m.num_vertices(), m.num_vertices()).size(), m.num_vertices());
+  const Eigen::MatrixXd C = read_matrix(dir.file("c.txt"));
+  EXPECT_EQ(C.rows(), 40);
+  EXPECT_TRUE(std::filesystem::exists(dir.file("vis.source.ply")));
+  EXPECT_TRUE(std::filesystem::exists(dir.file("vis.target.ply")));
+  // Bad input: a clear error naming the file, non-zero exit, and no output written.
+  dir.write("bad.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 9\n");
+  const std::string bad = app + " " + dir.file("bad.off") + " " + dir.file("b.ply") + " " + dir.file("bad.map") +
+                          " -q 2> " + dir.file("err.txt");
+  EXPECT_NE(std::system(bad.c_str()), 0);
+  EXPECT_FALSE(std::filesystem::exists(dir.file("bad.map")));
+  const std::string err = read_file_bytes(dir.file("err.txt"));
+  EXPECT_NE(err.find("bad.off"), std::string::npos) << err;
+  EXPECT_NE(err.find("out of range"), std::string::npos) << err;
+  // An output folder that does not exist is refused before any work, and nothing is written.
+  const std::string nodir = app + " " + dir.file("a.off") + " " + dir.file("b.ply") + " " + dir.file("out2.map") +
+                            " --fmap " + dir.file("missing/c.txt") + " -q 2> " + dir.file("err2.txt");
+  EXPECT_NE(std::system(nodir.c_str()), 0);
+  EXPECT_FALSE(std::filesystem::exists(dir.file("out2.map")));
+  EXPECT_NE(read_file_bytes(dir.file("err2.txt")).find("does not exist"), std::string::npos);
+  // --help shows the defaults.
+  const std::string help = app + " --help > " + dir.file("help.txt");
+  ASSERT_EQ(std::system(help.c_str()), 0);
+  const std::string h = read_file_bytes(dir.file("help.txt"));
+  EXPECT_NE(h.find("20:80:1"), std::string::npos);
+  EXPECT_NE(h.find("0.001"), std::string::npos);
+}

@@ -1,0 +1,217 @@
+#include "gfm/mesh/mesh.h"
+
+#include <gtest/gtest.h>
+
+#include <limits>
+
+#include "gfm/util/error.h"
+#include "gfm/util/fileio.h"
+#include "gfm/mesh/primitives.h"
+#include "test_util.h"
+
+using namespace gfm;
+using gfm::test::TempDir;
+
+namespace {
+
+const char* kTetraOff =
+    "OFF\n4 4 0\n0 0 0\n1 0 0\n0 1 0\n0 0 1\n3 0 2 1\n3 0 1 3\n3 0 3 2\n3 1 2 3\n";
+
+// Expects read_mesh to throw InputError whose message contains every fragment.
+void expect_error(const std::string& path, std::initializer_list<const char*> fragments,
+                  const MeshCheckPolicy& policy = {}) {
+  try {
+    read_mesh(path, policy);
+    FAIL() << "no error for " << path;
+  } catch (const InputError& e) {
+    const std::string msg = e.what();
+    EXPECT_NE(msg.find(path), std::string::npos) << msg;
+    for (const char* f : fragments) EXPECT_NE(msg.find(f), std::string::npos) << "missing '" << f << "' in: " << msg;
+  }
+}
+
+}  // namespace
+
+TEST(Mesh, ReadsOffTetrahedron) {
+  TempDir dir;
+  const Mesh m = read_mesh(dir.write("t.off", kTetraOff));
+  EXPECT_EQ(m.num_vertices(), 4);
+  EXPECT_EQ(m.num_faces(), 4);
+  EXPECT_DOUBLE_EQ(m.V(1, 0), 1.0);
+  EXPECT_EQ(m.F(0, 1), 2);
+}
+
+TEST(Mesh, RoundTripsEveryFormat) {
+  TempDir dir;
+  const Mesh sphere = icosphere(2);
+  for (const char* ext : {".off", ".ply"}) {
+    const std::string p = dir.file(std::string("s") + ext);
+    write_mesh(p, sphere);
+    const Mesh back = read_mesh(p);
+    ASSERT_EQ(back.num_vertices(), sphere.num_vertices()) << ext;
+    ASSERT_EQ(back.num_faces(), sphere.num_faces()) << ext;
+    EXPECT_LT((back.V - sphere.V).cwiseAbs().maxCoeff(), 1e-6) << ext;
+    EXPECT_EQ(back.F, sphere.F) << ext;
+  }
+  // OBJ and STL in (written here by hand).
+  const Mesh obj = read_mesh(dir.write("t.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n"));
+  EXPECT_EQ(obj.num_vertices(), 4);
+  EXPECT_EQ(obj.num_faces(), 4);
+  const std::string stl =
+      "solid t\n"
+      "facet normal 0 0 -1\nouter loop\nvertex 0 0 0\nvertex 0 1 0\nvertex 1 0 0\nendloop\nendfacet\n"
+      "facet normal 0 -1 0\nouter loop\nvertex 0 0 0\nvertex 1 0 0\nvertex 0 0 1\nendloop\nendfacet\n"
+      "facet normal -1 0 0\nouter loop\nvertex 0 0 0\nvertex 0 0 1\nvertex 0 1 0\nendloop\nendfacet\n"
+      "facet normal 1 1 1\nouter loop\nvertex 1 0 0\nvertex 0 1 0\nvertex 0 0 1\nendloop\nendfacet\n"
+      "endsolid t\n";
+  const Mesh s = read_mesh(dir.write("t.stl", stl));
+  EXPECT_EQ(s.num_vertices(), 4);  // shared corners are merged
+  EXPECT_EQ(s.num_faces(), 4);
+}
+
+TEST(Mesh, WritesPlyColours) {
+  TempDir dir;
+  const Mesh m = icosphere(1);
+  Eigen::MatrixXd colors = Eigen::MatrixXd::Zero(m.num_vertices(), 3);
+  colors.col(0).setConstant(1.0);
+  write_mesh(dir.file("c.ply"), m, colors);
+  const std::string text = gfm::read_file_bytes(dir.file("c.ply"));
+  EXPECT_NE(text.find("property uchar red"), std::string::npos);
+  EXPECT_EQ(read_mesh(dir.file("c.ply")).num_vertices(), m.num_vertices());
+}
+
+TEST(Mesh, MissingEmptyAndUnparsableFiles) {
+  TempDir dir;
+  expect_error(dir.file("nope.off"), {"no such file"});
+  expect_error(dir.write("empty.off", ""), {"empty"});
+  expect_error(dir.write("blank.obj", "  \n\n"), {"empty"});
+  expect_error(dir.write("junk.off", "hello world\n"), {"not an OFF file"});
+  expect_error(dir.write("trunc.off", "OFF\n4 4 0\n0 0 0\n1 0 0\n"), {});
+  expect_error(dir.write("huge.off", "OFF\n1000000000 1 0\n0 0 0\n"), {"more than the file"});
+  expect_error(dir.write("overflow.off", "OFF\n9223372036854775807 1 0\n0 0 0\n"), {"more than the file"});
+  expect_error(dir.write("erange.off", "OFF\n99999999999999999999999 1 0\n0 0 0\n"), {"bad vertex count"});
+  expect_error(dir.write("overflow2.off", "OFF\n1537228672809129301 1 0\n0 0 0\n"), {"more than the file"});
+  expect_error(dir.write("corners.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3000000000 0 1 2\n"), {"face 0", "corners"});
+  expect_error(dir.write("badcoord.off", "OFF\n3 1 0\n0 0 0\n1 x 0\n0 1 0\n3 0 1 2\n"), {"vertex 1", "not a number"});
+  expect_error(dir.write("x.xyz", "1 2 3\n"), {"unsupported mesh format"});
+  expect_error(dir.write("nofaces.off", "OFF\n3 0 0\n0 0 0\n1 0 0\n0 1 0\n"), {"no faces"});
+  expect_error(dir.write("garbage.ply", "ply\nformat ascii 1.0\nelement vertex 3\nend_header\nfoo bar\n"), {});
+}
+
+TEST(Mesh, OffCoordinatesKeepDoublePrecision) {
+  TempDir dir;
+  const Mesh m = read_mesh(
+      dir.write("p.off", "OFF\n3 1 0\n0.1234567890123456 0 0\n1 0 0\n0 1 0.9876543210987654\n3 0 1 2\n"));
+  EXPECT_EQ(m.V(0, 0), 0.1234567890123456);
+  EXPECT_EQ(m.V(2, 2), 0.9876543210987654);
+  // write_mesh keeps 10 significant digits; OBJ, PLY and STL are read in single precision.
+}
+
+TEST(Mesh, NonTriangleFacesTriangulatedOrRefused) {
+  TempDir dir;
+  const std::string quad = dir.write("q.off", "OFF\n4 1 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n4 0 1 2 3\n");
+  MeshReport report;
+  const Mesh m = read_mesh(quad, {}, &report);
+  EXPECT_EQ(m.num_faces(), 2);
+  EXPECT_EQ(report.polygons_triangulated, 1);
+  EXPECT_FALSE(report.warnings.empty());
+  MeshCheckPolicy strict;
+  strict.triangulate = false;
+  expect_error(quad, {"face 0", "4 corners"}, strict);
+}
+
+TEST(Mesh, NonFiniteCoordinates) {
+  TempDir dir;
+  expect_error(dir.write("nan.off", "OFF\n3 1 0\n0 0 0\nnan 0 0\n0 1 0\n3 0 1 2\n"), {":4:", "non-finite"});
+  expect_error(dir.write("inf.obj", "v 0 0 0\nv 1 0 0\nv 0 inf 0\nf 1 2 3\n"), {":3:", "non-finite"});
+}
+
+TEST(Mesh, NonFiniteCoordinatesInMemory) {
+  Mesh m = icosphere(1);
+  m.V(3, 1) = std::numeric_limits<double>::quiet_NaN();
+  try {
+    check_mesh(m, {}, "in-memory");
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("vertex 3"), std::string::npos) << e.what();
+  }
+}
+
+TEST(Mesh, FaceIndexOutOfRange) {
+  TempDir dir;
+  expect_error(dir.write("oob.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 7\n"), {"face 0", "vertex 7", "out of range"});
+  expect_error(dir.write("neg.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 -1 2\n"), {"face 0", "out of range"});
+  expect_error(dir.write("rep.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 1\n"), {"face 0", "repeats vertex 1"});
+}
+
+TEST(Mesh, ZeroAreaTriangles) {
+  TempDir dir;
+  // Face 1 has three collinear corners.
+  const std::string p = dir.write("deg.off", "OFF\n5 2 0\n0 0 0\n1 0 0\n0 1 0\n2 0 0\n3 0 0\n3 0 1 2\n3 1 3 4\n");
+  expect_error(p, {"zero area", "face 1"});
+  MeshCheckPolicy lenient;
+  lenient.allow_degenerate = true;
+  lenient.allow_components = true;
+  MeshReport r;
+  EXPECT_NO_THROW(read_mesh(p, lenient, &r));
+  EXPECT_FALSE(r.warnings.empty());
+}
+
+TEST(Mesh, UnreferencedVertices) {
+  TempDir dir;
+  const std::string p = dir.write("unref.off", "OFF\n4 1 0\n0 0 0\n1 0 0\n0 1 0\n5 5 5\n3 0 1 2\n");
+  expect_error(p, {"not used by any face", "vertex 3"});
+  MeshCheckPolicy lenient;
+  lenient.allow_unreferenced = true;
+  EXPECT_NO_THROW(read_mesh(p, lenient));
+}
+
+TEST(Mesh, NonManifoldEdges) {
+  TempDir dir;
+  // Three triangles share the edge 0-1.
+  const std::string p =
+      dir.write("nm.off", "OFF\n5 3 0\n0 0 0\n1 0 0\n0 1 0\n0 -1 0\n0 0 1\n3 0 1 2\n3 1 0 3\n3 0 1 4\n");
+  expect_error(p, {"non-manifold", "vertices 0-1"});
+  MeshCheckPolicy lenient;
+  lenient.allow_non_manifold = true;
+  EXPECT_NO_THROW(read_mesh(p, lenient));
+}
+
+TEST(Mesh, SeveralComponents) {
+  TempDir dir;
+  const std::string p =
+      dir.write("two.off", "OFF\n6 2 0\n0 0 0\n1 0 0\n0 1 0\n5 0 0\n6 0 0\n5 1 0\n3 0 1 2\n3 3 4 5\n");
+  expect_error(p, {"2 connected components"});
+  MeshCheckPolicy lenient;
+  lenient.allow_components = true;
+  MeshReport r;
+  read_mesh(p, lenient, &r);
+  EXPECT_EQ(r.components, 2);
+}
+
+TEST(Mesh, NormalizationGivesUnitAreaAndZeroMean) {
+  Mesh m = icosphere(3, 2.5);
+  m.V.rowwise() += Eigen::RowVector3d(10, -3, 7);
+  double scale = 0;
+  const Mesh n = normalize_unit_area(m, &scale);
+  EXPECT_NEAR(surface_area(n), 1.0, 1e-12);
+  EXPECT_LT(n.V.colwise().mean().norm(), 1e-12);
+  EXPECT_NEAR(scale, 1.0 / std::sqrt(surface_area(m)), 1e-12);
+}
+
+TEST(Mesh, AtomicWriteLeavesNoPartialFile) {
+  TempDir dir;
+  const std::string p = dir.file("out.off");
+  write_mesh(p, icosphere(1));
+  const auto before = std::filesystem::file_size(p);
+  // A mesh the writer refuses (non-manifold) must leave the previous file untouched.
+  Mesh bad;
+  bad.V = Eigen::MatrixXd::Random(5, 3);
+  bad.F.resize(3, 3);
+  bad.F << 0, 1, 2, 1, 0, 3, 0, 1, 4;
+  EXPECT_THROW(write_mesh(p, bad), InputError);
+  EXPECT_EQ(std::filesystem::file_size(p), before);
+  int files = 0;
+  for (auto& e : std::filesystem::directory_iterator(dir.path)) (void)e, ++files;
+  EXPECT_EQ(files, 1);
+}

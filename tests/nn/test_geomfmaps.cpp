@@ -1,0 +1,317 @@
+// The whole learned model on small synthetic shapes: batch loss and its gradient, model
+// files, configuration JSON, and training that drives the loss down.
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
+#include <random>
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+
+#include "gfm/nn/geomfmaps.h"
+#include "gfm/nn/optim.h"
+#include "gfm/fmaps/pointmap.h"
+#include "gfm/data/synth.h"
+#include "gradcheck.h"
+#include "test_util.h"
+
+namespace gfm::nn {
+namespace {
+
+GeomFmapsConfig tiny_config() {
+  GeomFmapsConfig c;
+  c.network.widths = {8, 16, 32};
+  c.network.out_features = 16;
+  c.network.dl = 0.08;
+  c.k = 8;
+  return c;
+}
+
+struct Family {
+  std::vector<Shape> shapes;
+  std::vector<PreparedShape> prepared;
+  std::vector<std::vector<int>> vts;
+};
+
+// Three shapes of the synthetic family (independent meshes, ground truth by construction).
+const Family& family() {
+  static const Family f = [] {
+    SynthOptions so;
+    so.num_shapes = 3;
+    so.num_test = 1;
+    so.base_levels = 3;
+    so.edge_length = 0.08;
+    so.num_samples = 200;
+    Family fam;
+    ShapeOptions opt;
+    opt.k = 20;
+    for (const SynthShape& s : make_synth_family(so)) {
+      fam.shapes.push_back(make_shape(s.mesh, opt, s.name));
+      fam.vts.push_back(s.vts);
+    }
+    for (const Shape& s : fam.shapes) fam.prepared.push_back(prepare_shape(s, tiny_config()));
+    return fam;
+  }();
+  return f;
+}
+
+Eigen::MatrixXd ground_truth(int a, int b, int k) {
+  const Family& f = family();
+  const auto to_vec = [](const std::vector<int>& v) {
+    return Eigen::Map<const Eigen::VectorXi>(v.data(), static_cast<Eigen::Index>(v.size())).eval();
+  };
+  return fmap_from_correspondences(to_vec(f.vts[static_cast<size_t>(a)]), to_vec(f.vts[static_cast<size_t>(b)]),
+                                   f.shapes[static_cast<size_t>(a)].basis.evecs,
+                                   f.shapes[static_cast<size_t>(b)].basis.evecs, k, k);
+}
+
+template <typename Scalar>
+std::vector<Scalar> initial_params(const GeomFmaps<Scalar>& model, std::uint64_t seed) {
+  std::vector<Scalar> p(model.num_params());
+  std::mt19937_64 rng(seed);
+  init_params(model.layout(), p.data(), rng);
+  return p;
+}
+
+TEST(GeomFmapsConfig, JsonRoundTripAndErrors) {
+  GeomFmapsConfig c = tiny_config();
+  c.lambda = 0.0;
+  c.limits.conv = {30, 25, 20};
+  c.limits.pool = {31, 26};
+  const GeomFmapsConfig d = config_from_json(config_to_json(c), "test");
+  EXPECT_EQ(d.network.widths, c.network.widths);
+  EXPECT_EQ(d.network.out_features, 16);
+  EXPECT_EQ(d.network.dl, 0.08);
+  EXPECT_EQ(d.k, 8);
+  EXPECT_EQ(d.lambda, 0.0);
+  EXPECT_EQ(d.limits.conv, c.limits.conv);
+  EXPECT_EQ(d.limits.pool, c.limits.pool);
+  const auto msg = [](const std::string& json) {
+    try {
+      config_from_json(json, "cfg.json");
+    } catch (const InputError& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  EXPECT_NE(msg("{").find("cfg.json: not valid JSON"), std::string::npos);
+  EXPECT_NE(msg("[1]").find("JSON object"), std::string::npos);
+  EXPECT_NE(msg(R"({"k": "thirty"})").find("'k' has the wrong type"), std::string::npos);
+  EXPECT_NE(msg(R"({"widths": [8, 10]})").find("multiple of 4"), std::string::npos);
+  EXPECT_NE(msg(R"({"lambda": -1})").find("lambda"), std::string::npos);
+  EXPECT_NE(msg(R"({"widths": [8, 16], "conv_limits": [3]})").find("conv_limits"), std::string::npos);
+  EXPECT_EQ(config_from_json("{}", "x").k, 30);  // defaults
+}
+
+TEST(GeomFmaps, PreparedShapesCarryTheBasis) {
+  const Family& f = family();
+  for (size_t s = 0; s < f.prepared.size(); ++s) {
+    const PreparedShape& p = f.prepared[s];
+    EXPECT_EQ(p.pyramid.num_levels(), 3);
+    EXPECT_EQ(p.sub.MPhi_sub.cols(), 8);
+    EXPECT_EQ(p.sub.MPhi_sub.rows(), p.pyramid.levels[0].size());
+    // Summed M Phi rows project exactly: (M Phi)_sub^T 1 = Phi^T M 1.
+    const Eigen::VectorXd full = f.shapes[s].basis.evecs.leftCols(8).transpose() * f.shapes[s].mass;
+    EXPECT_LT((p.sub.MPhi_sub.colwise().sum().transpose() - full).norm(), 1e-12);
+  }
+  Shape small = f.shapes[0];
+  small.basis.evals.conservativeResize(5);
+  small.basis.evecs.conservativeResize(Eigen::NoChange, 5);
+  EXPECT_THROW(prepare_shape(small, tiny_config()), InputError);
+}
+
+// Training prepares moved copies of the shapes on several threads at once: the results
+// are those of a serial preparation, bit for bit, and the moved vertices are used.
+TEST(GeomFmaps, ShapesPreparedConcurrentlyAreTheSame) {
+  const Family& f = family();
+  const int n = static_cast<int>(f.shapes.size());
+  std::vector<Eigen::MatrixXd> moved;
+  for (const Shape& s : f.shapes) moved.push_back(s.mesh.V * Eigen::Vector3d(1.05, 0.95, 1.0).asDiagonal());
+  std::vector<PreparedShape> serial, parallel(f.shapes.size());
+  for (int s = 0; s < n; ++s) serial.push_back(prepare_shape(f.shapes[static_cast<size_t>(s)], moved[static_cast<size_t>(s)], tiny_config()));
+#pragma omp parallel for schedule(dynamic, 1) num_threads(3)
+  for (int s = 0; s < n; ++s)
+    parallel[static_cast<size_t>(s)] = prepare_shape(f.shapes[static_cast<size_t>(s)], moved[static_cast<size_t>(s)], tiny_config());
+  for (int s = 0; s < n; ++s) {
+    const PreparedShape &a = serial[static_cast<size_t>(s)], &b = parallel[static_cast<size_t>(s)];
+    EXPECT_TRUE(gfm::test::same(a.sub.points, b.sub.points));
+    EXPECT_TRUE(gfm::test::same(a.sub.MPhi_sub, b.sub.MPhi_sub));
+    ASSERT_EQ(a.pyramid.num_levels(), b.pyramid.num_levels());
+    for (int l = 0; l < a.pyramid.num_levels(); ++l) {
+      const PyramidLevel &la = a.pyramid.levels[static_cast<size_t>(l)], &lb = b.pyramid.levels[static_cast<size_t>(l)];
+      EXPECT_TRUE(gfm::test::same(la.points, lb.points));
+      EXPECT_TRUE(gfm::test::same(la.conv, lb.conv));
+      EXPECT_TRUE(gfm::test::same(la.pool, lb.pool));
+      EXPECT_TRUE(gfm::test::same(la.upsample, lb.upsample));
+    }
+    // The moved vertices, not the shape's own, were subsampled.
+    EXPECT_FALSE(gfm::test::same(a.sub.points, f.prepared[static_cast<size_t>(s)].sub.points));
+  }
+  EXPECT_THROW(prepare_shape(f.shapes[0], moved[0].topRows(3), tiny_config()), std::invalid_argument);
+}
+
+TEST(GeomFmaps, BatchLossGradient) {
+  const Family& f = family();
+  GeomFmaps<double> model(tiny_config());
+  std::vector<double> p = initial_params(model, 3);
+  const Eigen::MatrixXd C01 = ground_truth(0, 1, 8), C21 = ground_truth(2, 1, 8), C12 = ground_truth(1, 2, 8),
+                        C11 = ground_truth(1, 1, 8);
+  // Shape 1 takes part in every pair, in both roles and once as both (a pair with
+  // itself); the fourth shape is in no pair (it still enters the batch-norm statistics).
+  const std::vector<const PreparedShape*> shapes = {&f.prepared[0], &f.prepared[1], &f.prepared[2], &f.prepared[0]};
+  std::vector<GeomFmaps<double>::Pair> pairs(4);
+  pairs[0].source = 0, pairs[0].target = 1, pairs[0].C_gt = &C01;
+  pairs[1].source = 2, pairs[1].target = 1, pairs[1].C_gt = &C21;
+  pairs[2].source = 1, pairs[2].target = 2, pairs[2].C_gt = &C12;
+  pairs[3].source = 1, pairs[3].target = 1, pairs[3].C_gt = &C11;
+  const Eigen::Matrix3d R = Eigen::AngleAxisd(0.7, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  const std::vector<Eigen::Matrix3d> rot = {R, Eigen::Matrix3d::Identity(), R.transpose(), R};
+  std::vector<double> g(p.size(), 0.0);
+  const double l = model.loss(shapes, pairs, p.data(), g.data(), &rot);
+  // Mean of the pair losses.
+  double sum = 0;
+  for (const auto& pr : pairs) {
+    const std::vector<const PreparedShape*> all = shapes;
+    sum += model.loss(all, {pr}, p.data(), nullptr, &rot);
+  }
+  EXPECT_NEAR(l, sum / 4, 1e-10 * l);
+  // Directional derivative along a random direction of all weights.
+#ifdef _OPENMP
+  const int saved = omp_get_max_threads();
+  omp_set_num_threads(1);
+#endif
+  std::mt19937_64 rng(9);
+  std::normal_distribution<double> nd;
+  std::vector<double> v(p.size());
+  double gv = 0;
+  for (size_t i = 0; i < p.size(); ++i) gv += g[i] * (v[i] = nd(rng));
+  // The network is piecewise smooth (LeakyReLU, max-pool, KPConv's hat influences): a step
+  // that moves one of its many activations across a kink spoils the difference quotient.
+  // With h = 1e-6 that happened in the x86-64-v2 build; h = 1e-8 makes it a hundred times
+  // less likely, and double's rounding still leaves the quotient good to about 1e-8.
+  const double h = 1e-8;
+  std::vector<double> pp = p, pm = p;
+  for (size_t i = 0; i < p.size(); ++i) {
+    pp[i] += h * v[i];
+    pm[i] -= h * v[i];
+  }
+  const double num = (model.loss(shapes, pairs, pp.data(), nullptr, &rot) - model.loss(shapes, pairs, pm.data(), nullptr, &rot)) / (2 * h);
+#ifdef _OPENMP
+  omp_set_num_threads(saved);
+#endif
+  EXPECT_LT(std::abs(num - gv) / std::abs(gv), 1e-6) << num << " vs " << gv;
+  // Rotations change the input features, so they change the loss.
+  EXPECT_GT(std::abs(model.loss(shapes, pairs, p.data()) - l), 1e-6 * l);
+}
+
+// Shapes and pairs are spread over threads; a shape that takes part in several pairs
+// gathers their gradients in pair order, so the thread count changes nothing.
+TEST(GeomFmaps, ThreadCountDoesNotChangeTheBatchLoss) {
+#ifdef _OPENMP
+  const Family& f = family();
+  GeomFmaps<double> model(tiny_config());
+  const std::vector<double> p = initial_params(model, 5);
+  const Eigen::MatrixXd C01 = ground_truth(0, 1, 8), C21 = ground_truth(2, 1, 8), C10 = ground_truth(1, 0, 8),
+                        C02 = ground_truth(0, 2, 8);
+  const std::vector<const PreparedShape*> shapes = {&f.prepared[0], &f.prepared[1], &f.prepared[2]};
+  std::vector<GeomFmaps<double>::Pair> pairs(4);
+  pairs[0].source = 0, pairs[0].target = 1, pairs[0].C_gt = &C01;
+  pairs[1].source = 2, pairs[1].target = 1, pairs[1].C_gt = &C21;
+  pairs[2].source = 1, pairs[2].target = 0, pairs[2].C_gt = &C10;
+  pairs[3].source = 0, pairs[3].target = 2, pairs[3].C_gt = &C02;
+  auto run = [&](int threads, std::vector<double>& g) {
+    const int saved = omp_get_max_threads();
+    omp_set_num_threads(threads);
+    g.assign(p.size(), 0.0);
+    const double l = model.loss(shapes, pairs, p.data(), g.data());
+    omp_set_num_threads(saved);
+    return l;
+  };
+  std::vector<double> g1, g3;
+  const double l1 = run(1, g1), l3 = run(3, g3);
+  EXPECT_LT(std::abs(l1 - l3) / l1, 1e-12);
+  const Eigen::Map<const Eigen::VectorXd> a(g1.data(), static_cast<Eigen::Index>(g1.size())),
+      b(g3.data(), static_cast<Eigen::Index>(g3.size()));
+  EXPECT_GT(a.norm(), 0.0);
+  EXPECT_LT((a - b).norm() / a.norm(), 1e-12);
+  // A C_gt of the wrong size is refused before any work is done.
+  const Eigen::MatrixXd wrong = Eigen::MatrixXd::Zero(8, 7);
+  pairs[3].C_gt = &wrong;
+  EXPECT_THROW(model.loss(shapes, pairs, p.data()), std::invalid_argument);
+#else
+  GTEST_SKIP() << "built without OpenMP";
+#endif
+}
+
+TEST(GeomFmaps, FloatAndDoubleAgree) {
+  const Family& f = family();
+  GeomFmaps<double> md(tiny_config());
+  GeomFmaps<float> mf(tiny_config());
+  const std::vector<double> p = initial_params(md, 4);
+  const std::vector<float> pf(p.begin(), p.end());
+  const Eigen::MatrixXd C = ground_truth(0, 1, 8);
+  std::vector<GeomFmaps<double>::Pair> pd(1);
+  pd[0].source = 0, pd[0].target = 1, pd[0].C_gt = &C;
+  std::vector<GeomFmaps<float>::Pair> pfl(1);
+  pfl[0].source = 0, pfl[0].target = 1, pfl[0].C_gt = &C;
+  const std::vector<const PreparedShape*> shapes = {&f.prepared[0], &f.prepared[1]};
+  std::vector<double> gd(p.size(), 0.0);
+  std::vector<float> gf(p.size(), 0.0f);
+  const double ld = md.loss(shapes, pd, p.data(), gd.data());
+  const double lf = mf.loss(shapes, pfl, pf.data(), gf.data());
+  EXPECT_LT(std::abs(ld - lf) / ld, 1e-4);
+  double num = 0, den = 0;
+  for (size_t i = 0; i < gd.size(); ++i) {
+    num += (gd[i] - gf[i]) * (gd[i] - gf[i]);
+    den += gd[i] * gd[i];
+  }
+  EXPECT_LT(std::sqrt(num / den), 1e-4);
+}
+
+TEST(GeomFmaps, ModelFileRoundTrip) {
+  const Family& f = family();
+  test::TempDir dir;
+  GeomFmaps<float> model(tiny_config());
+  const std::vector<float> p = initial_params(model, 5);
+  const Eigen::MatrixXd C = model.fmap(f.prepared[0], f.prepared[1], p.data());
+  save_model(dir.file("m.gfm"), model.to_model_file(p.data()));
+  const ModelFile file = load_model(dir.file("m.gfm"));
+  GeomFmapsConfig cfg = config_from_json(file.config_json, file.path);
+  cfg.network.kernel_seed = 999;  // kernels must come from the file, not from the seed
+  GeomFmaps<float> loaded(cfg);
+  std::vector<float> q;
+  loaded.load_model_file(file, q);
+  EXPECT_EQ(q, p);
+  EXPECT_EQ((loaded.fmap(f.prepared[0], f.prepared[1], q.data()) - C).norm(), 0.0);
+  // A network of other widths does not fit the file.
+  GeomFmapsConfig other = tiny_config();
+  other.network.widths = {8, 16, 64};
+  GeomFmaps<float> wrong(other);
+  EXPECT_THROW(wrong.load_model_file(file, q), InputError);
+}
+
+TEST(GeomFmaps, AdamDrivesTheLossDownOnATinyPair) {
+  const Family& f = family();
+  GeomFmaps<float> model(tiny_config());
+  std::vector<float> p = initial_params(model, 6);
+  const Eigen::MatrixXd C01 = ground_truth(0, 1, 8), C10 = ground_truth(1, 0, 8);
+  const std::vector<const PreparedShape*> shapes = {&f.prepared[0], &f.prepared[1]};
+  std::vector<GeomFmaps<float>::Pair> pairs(2);
+  pairs[0].source = 0, pairs[0].target = 1, pairs[0].C_gt = &C01;
+  pairs[1].source = 1, pairs[1].target = 0, pairs[1].C_gt = &C10;
+  AdamOptions ao;
+  ao.schedule = LrSchedule::exponential(1e-2, 1e-3, 200);
+  Adam<float> adam(model.layout(), ao);
+  std::vector<float> g(p.size());
+  const double first = model.loss(shapes, pairs, p.data());
+  double last = first;
+  for (int step = 0; step < 200; ++step) {
+    std::fill(g.begin(), g.end(), 0.0f);
+    last = model.loss(shapes, pairs, p.data(), g.data());
+    adam.step(p.data(), g.data(), p.size());
+  }
+  EXPECT_LT(last, 0.2 * first) << "first " << first << " last " << last;
+}
+
+}  // namespace
+}  // namespace gfm::nn

@@ -1,0 +1,254 @@
+#include "gfm/spectral/laplacian.h"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Eigenvalues>
+#include <algorithm>
+#include <cmath>
+#include <vector>
+
+#include "gfm/spectral/eigs.h"
+#include "gfm/util/error.h"
+#include "gfm/mesh/primitives.h"
+#include "test_util.h"
+
+using namespace gfm;
+
+namespace {
+
+std::vector<Mesh> test_meshes() {
+  Mesh noisy = icosphere(2);
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(-0.08, 0.08);
+  for (int i = 0; i < noisy.num_vertices(); ++i)
+    for (int c = 0; c < 3; ++c) noisy.V(i, c) += u(rng);  // obtuse triangles, negative cotangent weights
+  return {icosphere(2), grid_rectangle(7, 5, 1.0, 0.6), noisy, test::bumpy_sphere(2)};
+}
+
+// Eigenvalues of a cotangent Laplacian, computed densely (small meshes only).
+Eigen::VectorXd dense_generalized_eigs(const Mesh& m, MassType type) {
+  const Eigen::MatrixXd W = Eigen::MatrixXd(cotangent_stiffness(m));
+  const Eigen::MatrixXd M = mass_diagonal(m, type).asDiagonal();
+  Eigen::GeneralizedSelfAdjointEigenSolver<Eigen::MatrixXd> es(W, M);
+  return es.eigenvalues();
+}
+
+}  // namespace
+
+TEST(Laplacian, SymmetricRowsSumToZeroPositiveSemiDefinite) {
+  for (const Mesh& m : test_meshes()) {
+    const Eigen::SparseMatrix<double> W = cotangent_stiffness(m);
+    const Eigen::MatrixXd D = Eigen::MatrixXd(W);
+    EXPECT_LT((D - D.transpose()).cwiseAbs().maxCoeff(), 1e-12);
+    EXPECT_LT((W * Eigen::VectorXd::Ones(m.num_vertices())).cwiseAbs().maxCoeff(), 1e-10);
+    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(D);
+    EXPECT_GT(es.eigenvalues().minCoeff(), -1e-10 * es.eigenvalues().maxCoeff());
+    EXPECT_LT(std::abs(es.eigenvalues()(0)), 1e-10 * es.eigenvalues().maxCoeff());  // the constants
+    EXPECT_GT(es.eigenvalues()(1), 1e-6);  // one component: a single zero eigenvalue
+  }
+}
+
+TEST(Laplacian, NegativeWeightsOnObtuseMeshesKeepPsd) {
+  Mesh m = test_meshes()[2];
+  const Eigen::MatrixXd D = Eigen::MatrixXd(cotangent_stiffness(m));
+  int positive_offdiag = 0;  // W_ij > 0 means a negative cotangent weight
+  for (int i = 0; i < D.rows(); ++i)
+    for (int j = 0; j < D.cols(); ++j)
+      if (i != j && D(i, j) > 1e-14) ++positive_offdiag;
+  EXPECT_GT(positive_offdiag, 0) << "the test mesh should have obtuse angle pairs";
+}
+
+TEST(Laplacian, DirichletEnergyOfLinearFunctionIsArea) {
+  // For f linear on a flat mesh, f^T W f = integral of |grad f|^2 = |g|^2 * area (exact for P1).
+  const Mesh m = grid_rectangle(9, 6, 2.0, 1.5);
+  const Eigen::VectorXd f = 0.7 * m.V.col(0) - 1.3 * m.V.col(1);
+  const Eigen::SparseMatrix<double> W = cotangent_stiffness(m);
+  EXPECT_NEAR(f.dot(W * f), (0.7 * 0.7 + 1.3 * 1.3) * 3.0, 1e-10);
+}
+
+TEST(Laplacian, MassSumsToArea) {
+  for (const Mesh& m : test_meshes()) {
+    const double area = surface_area(m);
+    for (MassType t : {MassType::Lumped, MassType::MixedVoronoi}) {
+      const Eigen::VectorXd mass = mass_diagonal(m, t);
+      EXPECT_NEAR(mass.sum(), area, 1e-12 * area) << to_string(t);
+      EXPECT_GT(mass.minCoeff(), 0.0) << to_string(t);
+    }
+  }
+}
+
+TEST(Laplacian, VoronoiMassOnRightTriangleGrid) {
+  // On a regular grid of right isosceles triangles every interior vertex's Voronoi area is
+  // exactly h^2 (its dual cell), and the lumped one too.
+  const Mesh m = grid_rectangle(6, 6, 1.0, 1.0);
+  const Eigen::VectorXd mv = mass_diagonal(m, MassType::MixedVoronoi);
+  const double h2 = 1.0 / 36.0;
+  for (int j = 1; j < 6; ++j)
+    for (int i = 1; i < 6; ++i) EXPECT_NEAR(mv(j * 7 + i), h2, 1e-14);
+  // Corner (0,0): the quarter cell.
+  EXPECT_NEAR(mv(0), h2 / 4, 1e-14);
+}
+
+TEST(Laplacian, SphereSpectrumGroupsAndConvergence) {
+  // Unit sphere: eigenvalues l(l+1) with multiplicity 2l+1.
+  double prev_err = 1e9;
+  for (int levels : {3, 4}) {
+    const Mesh m = icosphere(levels);
+    const Basis b = laplacian_eigs(cotangent_stiffness(m), mass_diagonal(m), 16);
+    EXPECT_LT(orthonormality_error(b, mass_diagonal(m)), 1e-9);
+    double err = 0;
+    int j = 0;
+    for (int l = 0; l <= 3; ++l)
+      for (int r = 0; r < 2 * l + 1; ++r, ++j) {
+        const double exact = l * (l + 1.0);
+        err = std::max(err, std::abs(b.evals(j) - exact) / std::max(1.0, exact));
+      }
+    EXPECT_LT(err, levels == 3 ? 0.02 : 0.005) << "level " << levels;
+    EXPECT_LT(err, prev_err / 3.0) << "the error should shrink (about 4x) under refinement";
+    prev_err = err;
+  }
+}
+
+TEST(Laplacian, FlatRectangleNeumannSpectrum) {
+  const double a = 1.0, bside = 0.7;
+  std::vector<double> exact;
+  for (int p = 0; p < 8; ++p)
+    for (int q = 0; q < 8; ++q) exact.push_back(M_PI * M_PI * (p * p / (a * a) + q * q / (bside * bside)));
+  std::sort(exact.begin(), exact.end());
+  double prev_err = 1e9;
+  for (int n : {20, 40}) {
+    const Mesh m = grid_rectangle(n, static_cast<int>(std::lround(n * bside)), a, bside);
+    for (MassType t : {MassType::Lumped, MassType::MixedVoronoi}) {
+      const Basis b = laplacian_eigs(cotangent_stiffness(m), mass_diagonal(m, t), 12);
+      EXPECT_NEAR(b.evals(0), 0.0, 1e-8);
+      double err = 0;
+      for (int j = 1; j < 12; ++j) err = std::max(err, std::abs(b.evals(j) - exact[j]) / exact[j]);
+      EXPECT_LT(err, n == 20 ? 0.05 : 0.015) << "n " << n << " " << to_string(t);
+      if (t == MassType::Lumped) {
+        EXPECT_LT(err, prev_err / 2.5);
+        prev_err = err;
+      }
+    }
+  }
+}
+
+TEST(Eigs, MatchesDenseGeneralizedSolve) {
+  for (const Mesh& m : test_meshes()) {
+    for (MassType t : {MassType::Lumped, MassType::MixedVoronoi}) {
+      const Eigen::VectorXd dense = dense_generalized_eigs(m, t);
+      const Eigen::VectorXd mass = mass_diagonal(m, t);
+      const Eigen::SparseMatrix<double> W = cotangent_stiffness(m);
+      const Basis b = laplacian_eigs(W, mass, 20);
+      for (int j = 0; j < 20; ++j) EXPECT_NEAR(b.evals(j), dense(j), 1e-8 * std::max(1.0, dense(j)));
+      EXPECT_LT(orthonormality_error(b, mass), 1e-10);
+      EXPECT_LT(residual_error(b, W, mass), 1e-7);
+      for (int j = 1; j < 20; ++j) EXPECT_GE(b.evals(j), b.evals(j - 1));
+    }
+  }
+}
+
+TEST(Eigs, SlicedSolveMatchesDenseGeneralizedSolve) {
+  // Spectrum slicing (several pieces, each from its own shift) against the dense solve,
+  // with every piece count from 2 to 5; small meshes put Weyl's cuts far from where the
+  // eigenvalues are, so the inertia counts decide everything.
+  for (const Mesh& m : test_meshes()) {
+    const Eigen::VectorXd dense = dense_generalized_eigs(m, MassType::Lumped);
+    const Eigen::VectorXd mass = mass_diagonal(m);
+    const Eigen::SparseMatrix<double> W = cotangent_stiffness(m);
+    for (int slices : {2, 3, 5}) {
+      EigsOptions o;
+      o.slices = slices;
+      EigsInfo info;
+      const Basis b = laplacian_eigs(W, mass, 20, o, &info);
+      ASSERT_EQ(info.slices, slices) << "the sliced solve fell back:" << info.log;
+      EXPECT_EQ(info.attempts, 1);
+      for (int j = 0; j < 20; ++j) EXPECT_NEAR(b.evals(j), dense(j), 1e-8 * std::max(1.0, dense(j))) << j;
+      EXPECT_LT(orthonormality_error(b, mass), 1e-10);
+      EXPECT_LT(residual_error(b, W, mass), 1e-7);
+    }
+  }
+}
+
+TEST(Eigs, SlicedSolveOnSphereClusters) {
+  // Unit sphere, l = 0..7: 64 eigenvalues in clusters of 2l+1 that the cuts fall into.
+  // Each whole cluster must span the same space as in the one-piece solve, and match
+  // l(l+1) to the discretization error.
+  const Mesh m = icosphere(4);
+  const Eigen::SparseMatrix<double> W = cotangent_stiffness(m);
+  const Eigen::VectorXd mass = mass_diagonal(m);
+  EigsOptions one;
+  one.slices = 1;
+  const Basis ref = laplacian_eigs(W, mass, 64, one);
+  for (int slices : {3, 4, 7}) {
+    EigsOptions o;
+    o.slices = slices;
+    EigsInfo info;
+    const Basis b = laplacian_eigs(W, mass, 64, o, &info);
+    ASSERT_EQ(info.slices, slices) << info.log;
+    EXPECT_LT(orthonormality_error(b, mass), 1e-10);
+    EXPECT_LT(residual_error(b, W, mass), 1e-8);
+    int j = 0;
+    for (int l = 0; l <= 7; ++l) {
+      const int size = 2 * l + 1;
+      for (int r = 0; r < size; ++r) {
+        EXPECT_NEAR(b.evals(j + r), ref.evals(j + r), 1e-9 * std::max(1.0, ref.evals(j + r)));
+        EXPECT_NEAR(b.evals(j + r), l * (l + 1.0), 0.03 * std::max(1.0, l * (l + 1.0))) << "l " << l;
+      }
+      // Singular values of the cross Gram matrix are the cosines of the principal angles.
+      const Eigen::MatrixXd cross =
+          b.evecs.middleCols(j, size).transpose() * mass.asDiagonal() * ref.evecs.middleCols(j, size);
+      EXPECT_NEAR(cross.squaredNorm(), size, 1e-8) << "cluster l = " << l << ", " << slices << " slices";
+      j += size;
+    }
+  }
+}
+
+TEST(Eigs, AutomaticSliceCount) {
+  EXPECT_EQ(eigs_slices(30, {}), 1);
+  EXPECT_GT(eigs_slices(100, {}), 1);
+  EXPECT_GE(eigs_slices(200, {}), eigs_slices(100, {}));
+  EigsOptions o;
+  o.slices = 3;
+  EXPECT_EQ(eigs_slices(200, o), 3);
+  EXPECT_EQ(eigs_slices(2, o), 2);  // never more pieces than eigenpairs
+}
+
+TEST(Eigs, RejectsBadArguments) {
+  const Mesh m = icosphere(1);
+  const Eigen::SparseMatrix<double> W = cotangent_stiffness(m);
+  Eigen::VectorXd mass = mass_diagonal(m);
+  EXPECT_THROW(laplacian_eigs(W, mass, m.num_vertices()), std::invalid_argument);
+  EXPECT_THROW(laplacian_eigs(W, mass, 0), std::invalid_argument);
+  mass(3) = 0;
+  EXPECT_THROW(laplacian_eigs(W, mass, 5), NumericalError);
+}
+
+TEST(Eigs, RetriesWhenAnAttemptDoesNotConverge) {
+  const Mesh m = icosphere(3);
+  const Eigen::SparseMatrix<double> W = cotangent_stiffness(m);
+  const Eigen::VectorXd mass = mass_diagonal(m);
+  EigsOptions o;
+  o.ncv = 18;           // barely above k: one restart cannot converge
+  o.max_restarts = 1;
+  EigsInfo info;
+  const Basis b = laplacian_eigs(W, mass, 16, o, &info);
+  EXPECT_GT(info.attempts, 1) << info.log;
+  EXPECT_NE(info.log.find("not converged"), std::string::npos);
+  const Basis ref = laplacian_eigs(W, mass, 16);
+  EXPECT_LT((b.evals - ref.evals).cwiseAbs().maxCoeff(), 1e-8);
+}
+
+TEST(Eigs, ClearErrorWhenEveryAttemptFails) {
+  const Mesh m = icosphere(3);
+  EigsOptions o;
+  o.max_restarts = 0;  // no Lanczos restart allowed in any attempt
+  o.ncv = 17;
+  try {
+    laplacian_eigs(cotangent_stiffness(m), mass_diagonal(m), 16, o);
+    FAIL() << "no error";
+  } catch (const NumericalError& e) {
+    const std::string msg = e.what();
+    EXPECT_NE(msg.find("k = 16"), std::string::npos) << msg;
+    EXPECT_NE(msg.find("not converged"), std::string::npos) << msg;
+  }
+}
