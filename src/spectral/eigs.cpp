@@ -285,7 +285,7 @@ double residual_error(const Basis& basis, const Eigen::SparseMatrix<double>& W, 
 
 int eigs_slices(int k, const EigsOptions& options) {
   if (options.slices > 0) return std::min(options.slices, k);
-  return std::clamp((k + 25) / 50, 1, 8);
+  return std::clamp((k + 10) / 20, 1, 12);
 }
 
 Basis laplacian_eigs(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd& mass, int k,

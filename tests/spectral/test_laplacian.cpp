@@ -204,7 +204,7 @@ TEST(Eigs, SlicedSolveOnSphereClusters) {
 }
 
 TEST(Eigs, AutomaticSliceCount) {
-  EXPECT_EQ(eigs_slices(30, {}), 1);
+  EXPECT_EQ(eigs_slices(20, {}), 1);
   EXPECT_GT(eigs_slices(100, {}), 1);
   EXPECT_GE(eigs_slices(200, {}), eigs_slices(100, {}));
   EigsOptions o;

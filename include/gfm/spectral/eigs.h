@@ -27,8 +27,8 @@ struct EigsOptions {
 };
 
 // The number of pieces laplacian_eigs cuts the wanted spectrum into: options.slices when
-// set, otherwise about one per 50 eigenpairs (1 for k < 75, 2 for k = 100, 4 for k = 200,
-// at most 8).
+// set, otherwise about one per 20 eigenpairs (1 for k < 30, 2 for k = 30, 5 for k = 100,
+// 10 for k = 200, at most 12; measured on 5k- and 110k-vertex meshes, bench/README.md).
 int eigs_slices(int k, const EigsOptions& options);
 
 // The k smallest eigenpairs of W phi = lambda M phi, with M = diag(mass) positive.
