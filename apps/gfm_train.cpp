@@ -4,6 +4,7 @@
 #include <unistd.h>
 
 #include <cstdio>
+#include <functional>
 #include <sstream>
 
 #include "app_common.h"
@@ -47,82 +48,87 @@ int main(int argc, char** argv) {
         "OUTPUT/config.json."};
     cli.get_formatter()->column_width(38);
     nn::TrainConfig cfg;
+    cfg.cache_dir = default_cache_dir();
     std::string config_file, widths;
     bool print_config = false, resume = false, no_rotate = false;
     long stop_after = 0;
     app::Log log{"gfm-train"};
-    // Options that override the configuration file (only when given).
-    std::string o_dataset, o_output, o_optimizer, o_cache, o_gt, o_valsplit;
-    int o_holdout = -1, o_epochs = -1, o_batch = -1, o_k = -1, o_threads = -1, o_ckpt = -1, o_val = -1, o_valevery = -1, o_out = -1;
-    double o_lambda = -1, o_lr0 = -1, o_lr1 = -1, o_dl = -1, o_scale = -1, o_noise = -1;
-    long long o_seed = -1;
+    // Options bound to the configuration's fields, so that --help shows each default. After
+    // parsing, the options that were given are copied onto the configuration read from
+    // --config: the command line overrides the file.
+    std::vector<std::function<void(nn::TrainConfig&)>> overrides;
+    auto bind = [&](const std::string& name, auto field, const std::string& help) {
+      CLI::Option* opt = cli.add_option(name, field(cfg), help)->capture_default_str();
+      overrides.push_back([opt, field, &cfg](nn::TrainConfig& to) {
+        if (opt->count() > 0) field(to) = field(cfg);
+      });
+      return opt;
+    };
     cli.add_option("--config", config_file, "JSON configuration (fields left out keep their defaults)")
         ->check(CLI::ExistingFile);
     cli.add_flag("--print-config", print_config, "Print the configuration (defaults, file, options) and exit");
     cli.add_flag("--resume", resume, "Continue from OUTPUT/checkpoint.gfm exactly where it stopped");
-    cli.add_option("--dataset", o_dataset, "Dataset folder (FAUST_r layout)");
-    cli.add_option("--output", o_output, "Output folder");
-    cli.add_option("--ground-truth", o_gt, "vts (corres/NAME.vts) or identity (shapes sharing one connectivity)")
+    bind("--dataset", [](auto& c) -> auto& { return c.dataset; }, "Dataset folder (FAUST_r layout)");
+    bind("--output", [](auto& c) -> auto& { return c.output; }, "Output folder");
+    bind("--ground-truth", [](auto& c) -> auto& { return c.ground_truth; },
+         "vts (corres/NAME.vts) or identity (shapes sharing one connectivity)")
         ->check(CLI::IsMember({"vts", "identity"}));
-    cli.add_option("--epochs", o_epochs, "Epochs over all ordered training pairs")->check(CLI::PositiveNumber);
-    cli.add_option("--batch-pairs", o_batch, "Pairs per step")->check(CLI::PositiveNumber);
-    cli.add_option("--widths", widths, "Network widths per pyramid level, e.g. 32,64,128,256,512");
-    cli.add_option("--out-features", o_out, "Features per point")->check(CLI::PositiveNumber);
-    cli.add_option("--k", o_k, "Size of the functional map")->check(CLI::PositiveNumber);
-    cli.add_option("--lambda", o_lambda, "Laplacian regularization of the fmap layer (0: the old layer)")
+    bind("--epochs", [](auto& c) -> auto& { return c.epochs; }, "Epochs over all ordered training pairs")
+        ->check(CLI::PositiveNumber);
+    bind("--batch-pairs", [](auto& c) -> auto& { return c.batch_pairs; }, "Pairs per step")->check(CLI::PositiveNumber);
+    std::string default_widths;
+    for (int w : cfg.model.network.widths) default_widths += (default_widths.empty() ? "" : ",") + std::to_string(w);
+    cli.add_option("--widths", widths, "Network widths per pyramid level")->default_str(default_widths);
+    bind("--out-features", [](auto& c) -> auto& { return c.model.network.out_features; }, "Features per point")
+        ->check(CLI::PositiveNumber);
+    bind("--k", [](auto& c) -> auto& { return c.model.k; }, "Size of the functional map")->check(CLI::PositiveNumber);
+    bind("--lambda", [](auto& c) -> auto& { return c.model.lambda; },
+         "Laplacian regularization of the fmap layer (0: the old layer)")
         ->check(CLI::NonNegativeNumber);
-    cli.add_option("--dl", o_dl, "Level-0 grid cell (unit-area shapes)")->check(CLI::PositiveNumber);
-    cli.add_option("--optimizer", o_optimizer, "adam or sgd")->check(CLI::IsMember({"adam", "sgd"}));
-    cli.add_option("--lr-start", o_lr0, "Initial learning rate")->check(CLI::PositiveNumber);
-    cli.add_option("--lr-end", o_lr1, "Final learning rate (exponential decay)")->check(CLI::PositiveNumber);
+    bind("--dl", [](auto& c) -> auto& { return c.model.network.dl; }, "Level-0 grid cell (unit-area shapes)")
+        ->check(CLI::PositiveNumber);
+    bind("--optimizer", [](auto& c) -> auto& { return c.optimizer; }, "adam or sgd")
+        ->check(CLI::IsMember({"adam", "sgd"}));
+    bind("--lr-start", [](auto& c) -> auto& { return c.lr_start; }, "Initial learning rate")->check(CLI::PositiveNumber);
+    bind("--lr-end", [](auto& c) -> auto& { return c.lr_end; }, "Final learning rate (exponential decay)")
+        ->check(CLI::PositiveNumber);
     cli.add_flag("--no-rotate", no_rotate, "No random rotation about the up axis");
-    cli.add_option("--scale-jitter", o_scale, "Anisotropic scaling in [1-s, 1+s]")->check(CLI::Range(0.0, 0.99));
-    cli.add_option("--noise", o_noise, "Gaussian vertex noise sigma")->check(CLI::NonNegativeNumber);
-    cli.add_option("--val-holdout", o_holdout,
-                   "Hold the last N training shapes out of training and validate on their pairs")
+    bind("--scale-jitter", [](auto& c) -> auto& { return c.scale_jitter; }, "Anisotropic scaling in [1-s, 1+s]")
+        ->check(CLI::Range(0.0, 0.99));
+    bind("--noise", [](auto& c) -> auto& { return c.noise; }, "Gaussian vertex noise sigma")
         ->check(CLI::NonNegativeNumber);
-    cli.add_option("--val-split", o_valsplit, "Validate on the pairs of this split instead (e.g. test, to watch a run)");
-    cli.add_option("--val-pairs", o_val, "Validation pairs at most (0: none)")->check(CLI::NonNegativeNumber);
-    cli.add_option("--validate-every", o_valevery, "Validate every N epochs (0: at the end only)")
+    bind("--val-holdout", [](auto& c) -> auto& { return c.val_holdout; },
+         "Hold the last N training shapes out of training and validate on their pairs")
         ->check(CLI::NonNegativeNumber);
-    cli.add_option("--checkpoint-every", o_ckpt, "Checkpoint every N steps")->check(CLI::PositiveNumber);
-    cli.add_option("--seed", o_seed, "Seed of the weights, pair order and augmentation")->check(CLI::NonNegativeNumber);
-    cli.add_option("--cache-dir", o_cache, "Folder for cached bases and geodesics");
-    cli.add_option("--stop-after", stop_after, "Stop after this many steps (with a checkpoint; --resume continues)")
+    bind("--val-split", [](auto& c) -> auto& { return c.val_split; },
+         "Validate on the pairs of this split instead (e.g. test, to watch a run; \"\" for none)");
+    bind("--val-pairs", [](auto& c) -> auto& { return c.val_pairs; }, "Validation pairs at most (0: none)")
         ->check(CLI::NonNegativeNumber);
-    app::add_threads_option(cli, o_threads);
+    bind("--validate-every", [](auto& c) -> auto& { return c.validate_every; },
+         "Validate every N epochs (0: at the end only)")
+        ->check(CLI::NonNegativeNumber);
+    bind("--checkpoint-every", [](auto& c) -> auto& { return c.checkpoint_every; }, "Checkpoint every N steps")
+        ->check(CLI::PositiveNumber);
+    bind("--seed", [](auto& c) -> auto& { return c.seed; }, "Seed of the weights, pair order and augmentation");
+    bind("--cache-dir", [](auto& c) -> auto& { return c.cache_dir; }, "Folder for cached bases and geodesics");
+    cli.add_option("--stop-after", stop_after, "Stop after this many steps (with a checkpoint; --resume continues; 0: no stop)")
+        ->capture_default_str()
+        ->check(CLI::NonNegativeNumber);
+    bind("--threads", [](auto& c) -> auto& { return c.threads; }, "Worker threads (0 = all cores)")
+        ->check(CLI::Range(0, 1024));
     cli.add_flag("--quiet,-q", log.quiet, "No progress on stderr");
     try {
       cli.parse(argc, argv);
     } catch (const CLI::ParseError& e) {
       return cli.exit(e);
     }
-    cfg.cache_dir = default_cache_dir();
-    if (!config_file.empty()) cfg = nn::train_config_from_json(read_file_bytes(config_file), config_file);
-    if (!o_dataset.empty()) cfg.dataset = o_dataset;
-    if (!o_output.empty()) cfg.output = o_output;
-    if (!o_optimizer.empty()) cfg.optimizer = o_optimizer;
-    if (!o_gt.empty()) cfg.ground_truth = o_gt;
-    if (!o_cache.empty()) cfg.cache_dir = o_cache;
+    if (!config_file.empty()) {
+      nn::TrainConfig from_file = nn::train_config_from_json(read_file_bytes(config_file), config_file);
+      for (const auto& apply : overrides) apply(from_file);
+      cfg = from_file;
+    }
     if (!widths.empty()) cfg.model.network.widths = parse_widths(widths);
-    if (o_epochs > 0) cfg.epochs = o_epochs;
-    if (o_batch > 0) cfg.batch_pairs = o_batch;
-    if (o_out > 0) cfg.model.network.out_features = o_out;
-    if (o_k > 0) cfg.model.k = o_k;
-    if (o_lambda >= 0) cfg.model.lambda = o_lambda;
-    if (o_dl > 0) cfg.model.network.dl = o_dl;
-    if (o_lr0 > 0) cfg.lr_start = o_lr0;
-    if (o_lr1 > 0) cfg.lr_end = o_lr1;
     if (no_rotate) cfg.rotate_up = false;
-    if (o_scale >= 0) cfg.scale_jitter = o_scale;
-    if (o_noise >= 0) cfg.noise = o_noise;
-    if (o_holdout >= 0) cfg.val_holdout = o_holdout;
-    if (!o_valsplit.empty()) cfg.val_split = o_valsplit;
-    if (o_val >= 0) cfg.val_pairs = o_val;
-    if (o_valevery >= 0) cfg.validate_every = o_valevery;
-    if (o_ckpt > 0) cfg.checkpoint_every = o_ckpt;
-    if (o_seed >= 0) cfg.seed = static_cast<std::uint64_t>(o_seed);
-    if (o_threads >= 0) cfg.threads = o_threads;
     // The model section is checked by the same rules as a model file's.
     cfg.model = nn::config_from_json(nn::config_to_json(cfg.model), "options");
     if (print_config) {

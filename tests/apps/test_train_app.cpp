@@ -285,6 +285,20 @@ TEST(TrainApp, ConfigurationFilesAndErrors) {
   EXPECT_NE(out.find("\"epochs\": 7"), std::string::npos) << out;
   EXPECT_NE(out.find("\"batch_pairs\": 3"), std::string::npos);
   EXPECT_NE(out.find("\"k\": 12"), std::string::npos);
+  // An option overrides the file even when it sets the default value or an empty string.
+  dir.write("v.json", R"({"epochs": 7, "val_split": "test", "seed": 5})");
+  ASSERT_EQ(run(app("gfm-train") + " --config " + dir.file("v.json") + " --epochs 6 --val-split '' --print-config", dir),
+            0);
+  const std::string over = slurp(dir.file("stdout.txt"));
+  EXPECT_NE(over.find("\"epochs\": 6"), std::string::npos) << over;
+  EXPECT_NE(over.find("\"val_split\": \"\""), std::string::npos) << over;
+  EXPECT_NE(over.find("\"seed\": 5"), std::string::npos) << over;  // not given: the file's value
+  // --help shows each option's default.
+  ASSERT_EQ(run(app("gfm-train") + " --help", dir), 0);
+  const std::string help = slurp(dir.file("stdout.txt"));
+  for (const char* shown : {"--epochs INT:POSITIVE=6", "--lambda FLOAT:NONNEGATIVE=0.001", "--optimizer TEXT:{adam,sgd}=adam",
+                            "--widths TEXT=32,64,128,256,512", "--seed UINT=1"})
+    EXPECT_NE(help.find(shown), std::string::npos) << shown << " in\n" << help;
   dir.write("bad.json", R"({"epoch": 7})");
   EXPECT_EQ(run(app("gfm-train") + " --config " + dir.file("bad.json") + " --print-config", dir), 2);
   EXPECT_NE(slurp(dir.file("stderr.txt")).find("unknown field 'epoch'"), std::string::npos);
