@@ -30,6 +30,7 @@
 #endif
 
 #include "gfm/match/pipeline.h"
+#include "gfm/fmaps/nearest_neighbors.h"
 #include "gfm/fmaps/pointmap.h"
 #include "gfm/spectral/shape.h"
 #include "gfm/fmaps/zoomout.h"

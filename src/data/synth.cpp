@@ -13,7 +13,7 @@
 #include "gfm/data/correspondence.h"
 #include "gfm/util/error.h"
 #include "gfm/util/fileio.h"
-#include "gfm/fmaps/pointmap.h"
+#include "gfm/fmaps/nearest_neighbors.h"
 #include "gfm/mesh/primitives.h"
 
 namespace gfm {

@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "gfm/util/error.h"
+#include "gfm/fmaps/nearest_neighbors.h"
 #include "gfm/fmaps/pointmap.h"
 
 namespace gfm {

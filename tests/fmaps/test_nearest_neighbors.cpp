@@ -9,7 +9,7 @@
 #include <stdexcept>
 #include <string>
 
-#include "gfm/fmaps/pointmap.h"
+#include "gfm/fmaps/nearest_neighbors.h"
 
 namespace {
 
