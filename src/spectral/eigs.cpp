@@ -23,7 +23,9 @@ namespace {
 // y = M^1/2 (W - sigma M)^-1 M^1/2 x: the shift-invert operator of S = M^-1/2 W M^-1/2.
 // Its eigenvalues are nu = 1 / (lambda - sigma). W - sigma M is factorized as L D L^T, which
 // also serves shifts inside the spectrum, where it is indefinite: by Sylvester's law of
-// inertia the number of negative pivots in D is the number of eigenvalues below sigma.
+// inertia the number of negative pivots in D is the number of eigenvalues below sigma. There
+// is no pivoting: a near-zero pivot gives a poor operator or a wrong count, which the count
+// and residual checks downstream turn into a failed attempt.
 // W and mass come already permuted by a fill-reducing ordering (one for all shifts).
 class ShiftInvertOp {
  public:
@@ -64,7 +66,7 @@ enum class Wanted { above, nearest };
 // Lanczos on op: the nev eigenpairs of S just above op's shift sigma (Wanted::above: the
 // largest nu > 0) or nearest to it (Wanted::nearest: the largest |nu|). start: the initial
 // vector (empty: Spectra's default). Returns false (with the reason in why) when Lanczos does
-// not converge. lambda ascending, Y (n by nev) the matching orthonormal eigenvectors of S.
+// not converge, or when Wanted::above finds an eigenvalue below the shift. lambda ascending, Y (n by nev) the matching orthonormal eigenvectors of S.
 bool lanczos(ShiftInvertOp& op, double sigma, Wanted wanted, int nev, int ncv, int restarts, double tol,
              const Eigen::VectorXd& start, Eigen::VectorXd& lambda, Eigen::MatrixXd& Y, std::string& why) {
   Spectra::SymEigsSolver<ShiftInvertOp> solver(op, nev, ncv);
@@ -115,7 +117,8 @@ void fix_signs(Basis& b) {
 }
 
 // Spectrum slicing. The wanted part of the spectrum is cut at points b_1 < ... < b_s, the
-// last one above lambda_{k-1}; piece 0 is [sigma, b_1), piece i is [b_i, b_i+1). Each piece is
+// last one above lambda_{k-1}; piece 0 is [sigma, b_1), piece i is [b_i, b_i+1); `solved`
+// receives the number of pieces that held wanted eigenpairs. Each piece is
 // solved on its own, in parallel: piece 0 by shift-invert Lanczos from the shift below the
 // spectrum, the others from a shift at their centre, where the piece's eigenvalues are the
 // ones nearest the shift. A piece of m eigenpairs costs about m^2 #V in orthogonalization,
@@ -127,55 +130,69 @@ void fix_signs(Basis& b) {
 // which matters when two close eigenvalues fall on either side of a cut. Returns false
 // (reason in log) on any failure.
 bool sliced_eigs(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd& mass, int k, int slices,
-                 const EigsOptions& options, Basis& out, std::ostream& log) {
+                 const EigsOptions& options, Basis& out, int& solved, std::ostream& log) {
   const int n = static_cast<int>(W.rows());
   const std::size_t s = static_cast<std::size_t>(slices);
   const int threads = std::min(resolve_threads(options.threads), slices);
-  // top: the last cut, aimed 5% above Weyl's estimate of lambda_{k-1}; raised if short.
+  // The cuts: s of them, evenly spaced up to `top`, which is aimed 5% above Weyl's estimate
+  // of lambda_{k-1} and then moved until the count below it is at least k and not much more
+  // (eigenvalues above lambda_{k-1} are found only to be dropped).
   double top = 1.05 * 4 * M_PI * k / mass.sum();
-  std::vector<double> cut(s + 1), centre(s);
+  std::vector<double> cut(s + 1);
   std::vector<int> below(s + 1, 0);  // eigenvalues below each cut
-  std::vector<std::unique_ptr<ShiftInvertOp>> ops(s);
   for (int tries = 0;; ++tries) {
     cut[0] = options.shift;
     for (std::size_t i = 1; i <= s; ++i) cut[i] = top * static_cast<double>(i) / static_cast<double>(s);
-    centre[0] = options.shift;
-    for (std::size_t i = 1; i < s; ++i) centre[i] = 0.5 * (cut[i] + cut[i + 1]);
-    // Factorizations: the s cuts (for their inertia) and the s shifts of the pieces.
     std::vector<int> counts(s + 1, -1);
-    bool centres_ok = true;
 #pragma omp parallel for schedule(dynamic, 1) num_threads(threads)
-    for (int j = 0; j < 2 * slices; ++j) {
+    for (int j = 1; j <= slices; ++j) {
       const std::size_t u = static_cast<std::size_t>(j);
       try {
-        if (u < s) {
-          ops[u] = std::make_unique<ShiftInvertOp>(W, mass, centre[u]);
-        } else {
-          const ShiftInvertOp at_cut(W, mass, cut[u - s + 1]);
-          counts[u - s + 1] = at_cut.ok() ? at_cut.eigenvalues_below_shift() : -1;
-        }
+        const ShiftInvertOp at_cut(W, mass, cut[u]);
+        if (at_cut.ok()) counts[u] = at_cut.eigenvalues_below_shift();
       } catch (const std::exception&) {  // out of memory: reported below as a failed factorization
-        if (u < s) ops[u].reset();
       }
     }
-    for (std::size_t i = 0; i < s; ++i) centres_ok = centres_ok && ops[i] && ops[i]->ok();
     for (std::size_t i = 1; i <= s; ++i) {
       below[i] = counts[i];
-      if (below[i] < below[i - 1] || !centres_ok) {
+      if (below[i] < below[i - 1]) {
         log << " [slices: a factorization failed or the counts at the cuts are not increasing]";
         return false;
       }
     }
-    if (ops[0]->eigenvalues_below_shift() != 0) {
-      log << " [slices: eigenvalues below the shift " << options.shift << "]";
-      return false;
-    }
-    if (below[s] >= k) break;
-    if (tries == 3) {
+    const bool enough = below[s] >= k, tight = below[s] <= k + k / 4 + 8;
+    if ((enough && tight) || (enough && tries == 4)) break;
+    if (tries == 4) {
       log << " [slices: only " << below[s] << " eigenvalues below " << top << "]";
       return false;
     }
-    top *= 1.1 * k / std::max(1, below[s]);
+    top *= 1.05 * k / std::max(1, below[s]);  // the count grows about linearly with lambda
+  }
+
+  // Piece i holds the eigenpairs below[i] .. below[i+1]-1; `keep` of them are wanted.
+  std::vector<std::unique_ptr<ShiftInvertOp>> ops(s);
+  std::vector<double> centre(s);
+  std::vector<int> keep(s);
+  centre[0] = options.shift;
+  for (std::size_t i = 1; i < s; ++i) centre[i] = 0.5 * (cut[i] + cut[i + 1]);
+  for (std::size_t i = 0; i < s; ++i) keep[i] = std::min(below[i + 1], k) - std::min(below[i], k);
+#pragma omp parallel for schedule(dynamic, 1) num_threads(threads)
+  for (int i = 0; i < slices; ++i) {
+    const std::size_t u = static_cast<std::size_t>(i);
+    if (keep[u] == 0) continue;
+    try {
+      ops[u] = std::make_unique<ShiftInvertOp>(W, mass, centre[u]);
+    } catch (const std::exception&) {
+    }
+  }
+  for (std::size_t i = 0; i < s; ++i)
+    if (keep[i] > 0 && !(ops[i] && ops[i]->ok())) {
+      log << " [slices: the factorization at " << centre[i] << " failed]";
+      return false;
+    }
+  if (ops[0]->eigenvalues_below_shift() != 0) {
+    log << " [slices: eigenvalues below the shift " << options.shift << "]";
+    return false;
   }
 
   std::vector<Eigen::VectorXd> lambda(s);
@@ -186,18 +203,16 @@ bool sliced_eigs(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd& ma
   for (int i = 0; i < slices; ++i) {
     const std::size_t u = static_cast<std::size_t>(i);
     const int m = below[u + 1] - below[u];  // the piece's eigenvalues
-    const int keep = std::min(below[u + 1], k) - std::min(below[u], k);
-    if (keep == 0) continue;
+    if (keep[u] == 0) continue;
     try {
-      // A margin beyond the piece lets its outermost eigenvalues converge as fast as the
-      // rest; only the ones inside [cut_i, cut_i+1) are kept, and there must be as many as
-      // the inertia says. Single-vector Lanczos can miss a copy of an exactly repeated
-      // eigenvalue (symmetric meshes): then the piece is solved again from a random start
-      // with twice the margin.
+      // Every eigenvalue of the piece is computed, with a margin beyond it that lets its
+      // outermost ones converge as fast as the rest; the ones inside [cut_i, cut_i+1) must
+      // be exactly as many as the inertia says, so none is missed or found twice. Lanczos
+      // finds the copies of an exactly repeated eigenvalue (symmetric meshes) only through
+      // rounding and can miss one: then the piece is solved again with twice the margin
+      // (from another start vector).
       for (int attempt = 0; attempt < 2; ++attempt) {
-        const int base = u == 0 ? keep : m;
-        const int margin = std::max(4, base / 8) << attempt;
-        const int nev = std::min(n - 2, base + margin);
+        const int nev = std::min(n - 1, m + (std::max(4, m / 8) << attempt));
         Eigen::VectorXd start;
         if (attempt > 0) {
           std::mt19937_64 rng(0x5eed + u);
@@ -209,20 +224,17 @@ bool sliced_eigs(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd& ma
         if (!lanczos(*ops[u], centre[u], u == 0 ? Wanted::above : Wanted::nearest, nev, default_ncv(nev, n),
                      options.max_restarts, options.tol, start, l, y, why[u]))
           continue;
-        std::vector<int> inside;
+        std::vector<int> inside;  // ascending, as l is
         for (int j = 0; j < nev; ++j)
           if (l(j) >= cut[u] && l(j) < cut[u + 1]) inside.push_back(j);
-        std::sort(inside.begin(), inside.end(), [&](int a, int b) { return l(a) < l(b); });
-        // Piece 0 has the nev lowest eigenvalues, which may stop short of its cut.
-        const int expected = u == 0 ? std::min(m, nev) : m;
-        if (static_cast<int>(inside.size()) != expected) {
+        if (static_cast<int>(inside.size()) != m) {
           why[u] = "found " + std::to_string(inside.size()) + " eigenvalues in the piece, its inertia says " +
-                   std::to_string(expected);
+                   std::to_string(m);
           continue;
         }
-        lambda[u].resize(keep);
-        Y[u].resize(n, keep);
-        for (int j = 0; j < keep; ++j) {
+        lambda[u].resize(keep[u]);
+        Y[u].resize(n, keep[u]);
+        for (int j = 0; j < keep[u]; ++j) {
           lambda[u](j) = l(inside[static_cast<std::size_t>(j)]);
           Y[u].col(j) = y.col(inside[static_cast<std::size_t>(j)]);
         }
@@ -262,6 +274,7 @@ bool sliced_eigs(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd& ma
   }
   out.evals = rr.eigenvalues();
   out.evecs = Phi * rr.eigenvectors();
+  solved = static_cast<int>(std::count_if(keep.begin(), keep.end(), [](int c) { return c > 0; }));
   return true;
 }
 
@@ -332,7 +345,9 @@ Basis laplacian_eigs(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd
   if (slices > 1 && options.ncv == 0) {
     ++made;
     Basis basis;
-    if (sliced_eigs(Wp, mass_p, k, slices, options, basis, log) && accept(basis, "slices", slices)) return basis;
+    int solved = 0;
+    if (sliced_eigs(Wp, mass_p, k, slices, options, basis, solved, log) && accept(basis, "slices", solved))
+      return basis;
     if (options.verbose) std::cerr << "laplacian_eigs: sliced solve failed," << log.str() << "\n";
   }
 
@@ -353,8 +368,13 @@ Basis laplacian_eigs(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd
     if (at.ncv <= k) continue;
     ++made;
     ShiftInvertOp op(Wp, mass_p, at.shift);
-    if (!op.ok() || op.eigenvalues_below_shift() != 0) {
+    if (!op.ok()) {
       log << " [shift " << at.shift << ": factorization of W - sigma M failed]";
+      continue;
+    }
+    if (op.eigenvalues_below_shift() != 0) {
+      log << " [shift " << at.shift << ": " << op.eigenvalues_below_shift()
+          << " eigenvalues below the shift (W is not positive semi-definite)]";
       continue;
     }
     Basis basis;

@@ -160,7 +160,8 @@ TEST(Eigs, SlicedSolveMatchesDenseGeneralizedSolve) {
       o.slices = slices;
       EigsInfo info;
       const Basis b = laplacian_eigs(W, mass, 20, o, &info);
-      ASSERT_EQ(info.slices, slices) << "the sliced solve fell back:" << info.log;
+      ASSERT_GE(info.slices, 2) << "the sliced solve fell back:" << info.log;
+      EXPECT_LE(info.slices, slices);
       EXPECT_EQ(info.attempts, 1);
       for (int j = 0; j < 20; ++j) EXPECT_NEAR(b.evals(j), dense(j), 1e-8 * std::max(1.0, dense(j))) << j;
       EXPECT_LT(orthonormality_error(b, mass), 1e-10);
@@ -184,7 +185,7 @@ TEST(Eigs, SlicedSolveOnSphereClusters) {
     o.slices = slices;
     EigsInfo info;
     const Basis b = laplacian_eigs(W, mass, 64, o, &info);
-    ASSERT_EQ(info.slices, slices) << info.log;
+    ASSERT_GE(info.slices, slices - 1) << info.log;
     EXPECT_LT(orthonormality_error(b, mass), 1e-10);
     EXPECT_LT(residual_error(b, W, mass), 1e-8);
     int j = 0;
@@ -201,6 +202,54 @@ TEST(Eigs, SlicedSolveOnSphereClusters) {
       j += size;
     }
   }
+}
+
+TEST(Eigs, SlicedSolveWhenWeylsLawIsFarOff) {
+  // The cuts start from Weyl's estimate for a surface; scaling W by c moves every eigenvalue
+  // by c, so the first cuts hold far too few (c = 10) or far too many (c = 0.1) eigenvalues.
+  const Mesh m = test::bumpy_sphere(2);
+  const Eigen::VectorXd mass = mass_diagonal(m);
+  const Eigen::VectorXd dense = dense_generalized_eigs(m, MassType::Lumped);
+  for (double c : {10.0, 0.1}) {
+    const Eigen::SparseMatrix<double> W = c * cotangent_stiffness(m);
+    EigsOptions o;
+    o.slices = 4;
+    EigsInfo info;
+    const Basis b = laplacian_eigs(W, mass, 40, o, &info);
+    ASSERT_GE(info.slices, 2) << "c " << c << ":" << info.log;
+    for (int j = 0; j < 40; ++j) EXPECT_NEAR(b.evals(j), c * dense(j), 1e-8 * std::max(1.0, c * dense(j))) << c;
+    EXPECT_LT(residual_error(b, W, mass), 1e-7);
+  }
+}
+
+TEST(Eigs, SlicedSolveForAllButOneEigenpair) {
+  // k = #V - 1: the pieces together hold the whole spectrum but the top eigenvalue.
+  const Mesh m = icosphere(1);
+  const int n = m.num_vertices();
+  const Eigen::VectorXd mass = mass_diagonal(m);
+  const Eigen::SparseMatrix<double> W = cotangent_stiffness(m);
+  const Eigen::VectorXd dense = dense_generalized_eigs(m, MassType::Lumped);
+  for (int slices : {0, 2, 3}) {
+    EigsOptions o;
+    o.slices = slices;
+    const Basis b = laplacian_eigs(W, mass, n - 1, o);
+    for (int j = 0; j < n - 1; ++j) EXPECT_NEAR(b.evals(j), dense(j), 1e-8 * std::max(1.0, dense(j))) << j;
+    EXPECT_LT(orthonormality_error(b, mass), 1e-10);
+  }
+}
+
+TEST(Eigs, SlicedSolveIsTheSameOnOneAndTwoThreads) {
+  const Mesh m = icosphere(3);
+  const Eigen::VectorXd mass = mass_diagonal(m);
+  const Eigen::SparseMatrix<double> W = cotangent_stiffness(m);
+  EigsOptions o;
+  o.slices = 4;
+  o.threads = 1;
+  const Basis one = laplacian_eigs(W, mass, 60, o);
+  o.threads = 2;
+  const Basis two = laplacian_eigs(W, mass, 60, o);
+  EXPECT_EQ(one.evals, two.evals);
+  EXPECT_EQ(one.evecs, two.evecs);
 }
 
 TEST(Eigs, AutomaticSliceCount) {

@@ -26,8 +26,8 @@ struct EigsOptions {
   bool verbose = false;    // report attempts on stderr
 };
 
-// The number of pieces laplacian_eigs cuts the wanted spectrum into: options.slices when
-// set, otherwise about one per 20 eigenpairs (1 for k < 30, 2 for k = 30, 5 for k = 100,
+// The number of pieces laplacian_eigs cuts the wanted spectrum into: options.slices (at
+// most k) when set, otherwise about one per 20 eigenpairs (1 for k < 30, 2 for k = 30, 5 for k = 100,
 // 10 for k = 200, at most 12; measured on 5k- and 110k-vertex meshes, bench/README.md).
 int eigs_slices(int k, const EigsOptions& options);
 
@@ -42,7 +42,7 @@ int eigs_slices(int k, const EigsOptions& options);
 // Eigenvector signs: the entry of largest magnitude is made positive.
 struct EigsInfo {
   int attempts = 0;  // attempts made (1 when the first one succeeded)
-  int slices = 1;    // pieces of the attempt that succeeded
+  int slices = 1;    // pieces solved in the attempt that succeeded (1: one solve for all k)
   std::string log;   // why earlier attempts failed
 };
 Basis laplacian_eigs(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd& mass, int k,
