@@ -1,6 +1,7 @@
 // Evaluation of point maps by the protocol of Kim et al. 2011 (method.md, "Evaluation"):
 // geodesic errors on the target against ground truth, their mean (x100 in the paper's
-// tables), cumulative curves, and a whole dataset of maps; CSV, SVG and JSON outputs.
+// tables), and a whole dataset of maps, with CSV and JSON outputs; the cumulative curves
+// and their CSV and SVG files are in curves.h.
 //
 // Errors are measured on the TARGET with T_12 (for each source vertex, a target vertex):
 //   e_l = d_S2(T12(vts1[l]), vts2[l])   for every ground-truth line l,
@@ -23,6 +24,7 @@
 #include <string>
 #include <vector>
 
+#include "gfm/eval/curves.h"
 #include "gfm/eval/geodesic.h"
 
 namespace gfm {
@@ -51,25 +53,6 @@ PairErrors evaluate_map(const Eigen::VectorXi& T12, const Eigen::VectorXi& vts1,
 // Several maps into the same target in one oracle call (the oracle groups the pairs of
 // one ground-truth vertex across maps). Result i for maps[i].
 std::vector<PairErrors> evaluate_maps(const std::vector<MapToEvaluate>& maps, GeodesicOracle& target);
-
-// Cumulative curve: fraction[i] = fraction of errors <= thresholds[i], thresholds
-// i * max_threshold / (count - 1), i = 0..count-1 (default 0, 0.0025, ..., 0.25).
-struct Curve {
-  std::string label;
-  std::vector<double> thresholds;
-  std::vector<double> fraction;
-};
-Curve cumulative_curve(const Eigen::VectorXd& errors, const std::string& label = "", double max_threshold = 0.25,
-                       int count = 101);
-
-// CSV: header "threshold,LABEL1,LABEL2,...", one row per threshold. All curves must share
-// their thresholds (std::invalid_argument otherwise). Atomic.
-void write_curves_csv(const std::string& path, const std::vector<Curve>& curves);
-// Reads a file written by write_curves_csv (InputError naming the file when malformed).
-std::vector<Curve> read_curves_csv(const std::string& path);
-// SVG line chart of one or more curves: axes, ticks, grid, axis labels, legend. Atomic.
-void write_curves_svg(const std::string& path, const std::vector<Curve>& curves,
-                      const std::string& title = "Cumulative geodesic error");
 
 // ------------------------------------------------------------------------- datasets
 struct EvaluatedPair {
