@@ -54,6 +54,15 @@ int main(int argc, char** argv) {
     cli.add_option("--lambda", match.lambda, "Weight of the Laplacian-commutativity term")
         ->capture_default_str()
         ->check(CLI::NonNegativeNumber);
+    cli.add_option("--orient", match.orient,
+                   "Automatic pipeline: weight of the orientation-preserving term (0 = off), relative to the descriptors' "
+                   "(docs/method.md)")
+        ->capture_default_str()
+        ->check(CLI::NonNegativeNumber);
+    cli.add_option("--orient-descriptors", match.orient_descriptors,
+                   "Descriptors whose orientation operators enter the term (evenly spaced)")
+        ->capture_default_str()
+        ->check(CLI::Range(1, 10000));
     auto* zoom_opt = cli.add_option("--zoomout", zoom,
                                     "ZoomOut schedule k0:k1:step (with --model the default is K:100:1, K the model's k)")
                          ->capture_default_str();
@@ -165,6 +174,9 @@ int main(int argc, char** argv) {
                                 : match_shapes(s1, s2, match, progress);
     log("%s %.2fs, functional map %.3fs, refinement %.2fs", model ? "learned features" : "descriptors",
         r.seconds_descriptors, r.seconds_fmap, r.seconds_zoomout);
+    if (r.faces_reoriented > 0)
+      log("orientation term: %d face(s) wound against their neighbours or inwards were read reversed",
+          r.faces_reoriented);
     if (!fmap_out.empty()) {
       write_matrix(fmap_out, r.C21);
       log("wrote %s (%dx%d)", fmap_out.c_str(), static_cast<int>(r.C21.rows()), static_cast<int>(r.C21.cols()));

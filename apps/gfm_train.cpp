@@ -85,6 +85,12 @@ int main(int argc, char** argv) {
     bind("--lambda", [](auto& c) -> auto& { return c.model.lambda; },
          "Laplacian regularization of the fmap layer (0: the old layer)")
         ->check(CLI::NonNegativeNumber);
+    bind("--orient", [](auto& c) -> auto& { return c.model.orient; },
+         "Weight of the orientation-preserving term in the fmap layer, relative to the features' (0: off)")
+        ->check(CLI::NonNegativeNumber);
+    bind("--orient-features", [](auto& c) -> auto& { return c.model.orient_features; },
+         "Learned features whose orientation operators enter the term (evenly spaced)")
+        ->check(CLI::PositiveNumber);
     bind("--dl", [](auto& c) -> auto& { return c.model.network.dl; }, "Level-0 grid cell (unit-area shapes)")
         ->check(CLI::PositiveNumber);
     bind("--optimizer", [](auto& c) -> auto& { return c.optimizer; }, "adam or sgd")

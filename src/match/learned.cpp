@@ -2,6 +2,8 @@
 
 #include <chrono>
 
+#include "gfm/fmaps/fmap.h"
+#include "gfm/fmaps/orientation.h"
 #include "gfm/util/error.h"
 #include "gfm/nn/geomfmaps.h"
 #include "gfm/nn/model_file.h"
@@ -37,7 +39,18 @@ Eigen::MatrixXd LearnedModel::fmap21(const Shape& source, const Eigen::MatrixXd&
   const int k = impl_->config.k;
   if (A1.rows() != k || A2.rows() != k || A1.cols() != A2.cols())
     throw std::invalid_argument("LearnedModel::fmap21: coefficients of the wrong shape");
-  return regularized_fmap(A2, A1, target.basis.evals.head(k), source.basis.evals.head(k), impl_->config.lambda);
+  const nn::GeomFmapsConfig& c = impl_->config;
+  if (c.orient > 0) {
+    // The layer runs from the target (A2) to the source (A1), as in training's pairs.
+    const SpectralOrientation from = nn::shape_orientation(target, k), to = nn::shape_orientation(source, k);
+    std::vector<Eigen::MatrixXd> P, Q;
+    for (int col : orientation_columns(static_cast<int>(A1.cols()), c.orient_features)) {
+      P.push_back(from.of(A2.col(col)));
+      Q.push_back(to.of(A1.col(col)));
+    }
+    return oriented_fmap(A2, A1, target.basis.evals.head(k), source.basis.evals.head(k), c.lambda, P, Q, c.orient);
+  }
+  return regularized_fmap(A2, A1, target.basis.evals.head(k), source.basis.evals.head(k), c.lambda);
 }
 
 namespace {

@@ -5,7 +5,9 @@
 #include "gfm/spectral/descriptors.h"
 #include "gfm/util/error.h"
 #include "gfm/fmaps/fmap.h"
+#include "gfm/fmaps/orientation.h"
 #include "gfm/fmaps/pointmap.h"
+#include "gfm/mesh/orientation.h"
 
 namespace gfm {
 
@@ -24,6 +26,8 @@ void validate_match_options(const MatchOptions& o, int basis_size) {
     throw InputError("--descriptors '" + o.descriptors + "': expected wks, hks or wks+hks");
   if (o.num_descriptors < 1) throw InputError("--num-descriptors must be positive");
   if (o.lambda < 0) throw InputError("--lambda must be non-negative");
+  if (!(o.orient >= 0)) throw InputError("--orient must be non-negative");
+  if (o.orient_descriptors < 1) throw InputError("--orient-descriptors must be positive");
   if (o.zoomout) {
     if (o.schedule.k0 > o.k)
       throw InputError("ZoomOut starts at k0 = " + std::to_string(o.schedule.k0) + " but the initial map has k = " +
@@ -50,6 +54,16 @@ Eigen::MatrixXd pipeline_descriptors(const Shape& shape, const MatchOptions& o) 
   return F;
 }
 
+std::vector<Eigen::MatrixXd> pipeline_orientation_operators(const Shape& shape, const Eigen::MatrixXd& F, int k,
+                                                            int count, int* reoriented) {
+  const FaceOrientation orientation = orient_faces(shape.mesh, shape.path.empty() ? shape.name : shape.path);
+  if (reoriented) *reoriented += orientation.faces_reversed;
+  const OrientationOperators ops(shape.mesh, shape.basis.evecs.leftCols(k), orientation.sign);
+  std::vector<Eigen::MatrixXd> out;
+  for (int col : orientation_columns(static_cast<int>(F.cols()), count)) out.push_back(ops.of(F.col(col)));
+  return out;
+}
+
 MatchResult match_shapes(const Shape& s1, const Shape& s2, const MatchOptions& o, const ProgressFn& progress) {
   validate_match_options(o, std::min(s1.basis.size(), s2.basis.size()));
   MatchResult r;
@@ -65,7 +79,14 @@ MatchResult match_shapes(const Shape& s1, const Shape& s2, const MatchOptions& o
   // C21: coefficients on the target (the "from" shape of this map) to the source.
   t0 = std::chrono::steady_clock::now();
   if (progress) progress("functional map", 0, 1);
-  r.C21_init = regularized_fmap(A2, A1, s2.basis.evals.head(o.k), s1.basis.evals.head(o.k), o.lambda);
+  if (o.orient > 0) {
+    // The map runs from the target (the shape of A2) to the source: P on the target, Q on the source.
+    const auto P = pipeline_orientation_operators(s2, F2, o.k, o.orient_descriptors, &r.faces_reoriented);
+    const auto Q = pipeline_orientation_operators(s1, F1, o.k, o.orient_descriptors, &r.faces_reoriented);
+    r.C21_init = oriented_fmap(A2, A1, s2.basis.evals.head(o.k), s1.basis.evals.head(o.k), o.lambda, P, Q, o.orient);
+  } else {
+    r.C21_init = regularized_fmap(A2, A1, s2.basis.evals.head(o.k), s1.basis.evals.head(o.k), o.lambda);
+  }
   r.seconds_fmap = seconds_since(t0);
 
   refine_match(r, s1, s2, o, progress);

@@ -2,6 +2,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "gfm/mesh/orientation.h"
 #include "gfm/util/error.h"
 
 namespace gfm::nn {
@@ -16,6 +17,8 @@ std::string config_to_json(const GeomFmapsConfig& c) {
   j["dl"] = c.network.dl;
   j["k"] = c.k;
   j["lambda"] = c.lambda;
+  j["orient"] = c.orient;
+  j["orient_features"] = c.orient_features;
   j["conv_limits"] = c.limits.conv;
   j["pool_limits"] = c.limits.pool;
   return j.dump();
@@ -52,6 +55,8 @@ GeomFmapsConfig config_from_json(const std::string& text, const std::string& whe
   read_field(j, "dl", c.network.dl, where);
   read_field(j, "k", c.k, where);
   read_field(j, "lambda", c.lambda, where);
+  read_field(j, "orient", c.orient, where);
+  read_field(j, "orient_features", c.orient_features, where);
   read_field(j, "conv_limits", c.limits.conv, where);
   read_field(j, "pool_limits", c.limits.pool, where);
   if (c.network.widths.empty()) throw InputError(where + ": 'widths' must list at least one level");
@@ -63,6 +68,8 @@ GeomFmapsConfig config_from_json(const std::string& text, const std::string& whe
   if (!(c.network.dl > 0)) throw InputError(where + ": 'dl' must be positive");
   if (c.k < 1) throw InputError(where + ": 'k' must be positive");
   if (!(c.lambda >= 0)) throw InputError(where + ": 'lambda' must be >= 0");
+  if (!(c.orient >= 0)) throw InputError(where + ": 'orient' must be >= 0");
+  if (c.orient_features < 1) throw InputError(where + ": 'orient_features' must be positive");
   const size_t L = c.network.widths.size();
   if (!c.limits.conv.empty() && c.limits.conv.size() != L)
     throw InputError(where + ": 'conv_limits' needs one entry per level (" + std::to_string(L) + ")");
@@ -93,7 +100,8 @@ PreparedShape prepare_shape(const Shape& shape, const GeomFmapsConfig& config) {
   return prepare_shape(shape, shape.mesh.V, config);
 }
 
-PreparedShape prepare_shape(const Shape& shape, const Eigen::MatrixXd& V, const GeomFmapsConfig& config) {
+PreparedShape prepare_shape(const Shape& shape, const Eigen::MatrixXd& V, const GeomFmapsConfig& config,
+                            const SpectralOrientation* orientation) {
   check_basis(shape, config.k);
   if (V.rows() != shape.mesh.V.rows() || V.cols() != 3)
     throw std::invalid_argument("prepare_shape: " + shape.name + ": moved vertices of the wrong size");
@@ -102,7 +110,14 @@ PreparedShape prepare_shape(const Shape& shape, const Eigen::MatrixXd& V, const 
   p.sub = subsample_shape(V, shape.basis.evecs.leftCols(config.k), shape.mass, config.network.dl);
   p.pyramid = build_pyramid(p.sub.points, pyramid_options(config, true));
   p.evals = shape.basis.evals.head(config.k);
+  if (config.orient > 0) p.orientation = orientation ? *orientation : shape_orientation(shape, config.k);
   return p;
+}
+
+SpectralOrientation shape_orientation(const Shape& shape, int k) {
+  check_basis(shape, k);
+  const FaceOrientation faces = orient_faces(shape.mesh, shape.path.empty() ? shape.name : shape.path);
+  return SpectralOrientation(shape.mesh, shape.basis.evecs.leftCols(k), faces.sign);
 }
 
 Pyramid uncropped_pyramid(const Shape& shape, const GeomFmapsConfig& config) {

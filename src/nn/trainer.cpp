@@ -499,7 +499,8 @@ TrainResult train(const TrainConfig& cfg_in, bool resume, const TrainHooks& hook
       for (int q = 0; q < static_cast<int>(moved.size()); ++q) {
         const size_t qu = static_cast<size_t>(q);
         try {
-          jittered[qu] = prepare_shape(train_shapes[static_cast<size_t>(shape_ids[qu])].shape, moved[qu], cfg.model);
+          const auto& original = train_shapes[static_cast<size_t>(shape_ids[qu])];
+          jittered[qu] = prepare_shape(original.shape, moved[qu], cfg.model, &original.prepared.orientation);
         } catch (...) {
           failed[qu] = std::current_exception();
         }

@@ -157,3 +157,159 @@ TEST(RegularizedFmap, FloatAgreesWithDouble) {
   const Eigen::MatrixXf Cf = lf.forward(p.A.cast<float>(), p.B.cast<float>(), p.mu1.cast<float>(), p.mu2.cast<float>());
   EXPECT_LT((Cf.cast<double>() - Cd).norm() / Cd.norm(), 1e-4);
 }
+
+namespace {
+
+// The oriented objective as one stacked least-squares problem, row by row from its definition
+// (no normal equations): residuals of C A - B, sqrt(lambda) (mu1_j - mu2_i) C_ij, and
+// sqrt(weight) (C P_f - Q_f C), each a linear function of vec(C).
+Mat solve_oriented_by_stacking(const Problem& p, double lambda, const std::vector<Mat>& P, const std::vector<Mat>& Q,
+                               double weight) {
+  const int k1 = static_cast<int>(p.A.rows()), k2 = static_cast<int>(p.B.rows()), d = static_cast<int>(p.A.cols());
+  const int n = k1 * k2;
+  auto at = [k2](int i, int j) { return i + j * k2; };
+  std::vector<Vec> rows;
+  std::vector<double> rhs;
+  for (int i = 0; i < k2; ++i)
+    for (int c = 0; c < d; ++c) {  // (C A)(i, c) = sum_j C(i, j) A(j, c)
+      Vec r = Vec::Zero(n);
+      for (int j = 0; j < k1; ++j) r(at(i, j)) = p.A(j, c);
+      rows.push_back(r);
+      rhs.push_back(p.B(i, c));
+    }
+  for (int i = 0; i < k2; ++i)
+    for (int j = 0; j < k1; ++j) {
+      Vec r = Vec::Zero(n);
+      r(at(i, j)) = std::sqrt(lambda) * (p.mu1(j) - p.mu2(i));
+      rows.push_back(r);
+      rhs.push_back(0);
+    }
+  for (size_t f = 0; f < P.size(); ++f)
+    for (int a = 0; a < k2; ++a)
+      for (int b = 0; b < k1; ++b) {  // (C P - Q C)(a, b)
+        Vec r = Vec::Zero(n);
+        for (int m = 0; m < k1; ++m) r(at(a, m)) += std::sqrt(weight) * P[f](m, b);
+        for (int m = 0; m < k2; ++m) r(at(m, b)) -= std::sqrt(weight) * Q[f](a, m);
+        rows.push_back(r);
+        rhs.push_back(0);
+      }
+  Mat K(static_cast<Eigen::Index>(rows.size()), n);
+  for (size_t r = 0; r < rows.size(); ++r) K.row(static_cast<Eigen::Index>(r)) = rows[r].transpose();
+  const Vec c = K.colPivHouseholderQr().solve(Eigen::Map<const Vec>(rhs.data(), static_cast<Eigen::Index>(rhs.size())));
+  return Eigen::Map<const Mat>(c.data(), k2, k1);
+}
+
+std::vector<Mat> random_operators(int k, int count, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> g;
+  std::vector<Mat> out;
+  for (int f = 0; f < count; ++f) out.push_back(Mat::NullaryExpr(k, k, [&] { return g(rng); }));
+  return out;
+}
+
+}  // namespace
+
+TEST(OrientedFmap, MatchesTheStackedLeastSquaresProblem) {
+  const Problem p = random_problem(6, 5, 9, 4);
+  const auto P = random_operators(6, 3, 5), Q = random_operators(5, 3, 6);
+  for (double lambda : {0.0, 1e-3}) {
+    for (double weight : {0.1, 2.0}) {
+      // oriented_fmap's weight is relative to the descriptors' scale; the reference takes w itself.
+      const Mat C = oriented_fmap(p.A, p.B, p.mu1, p.mu2, lambda, P, Q, weight / orientation_weight_scale(p.A, p.B, P, Q));
+      ASSERT_EQ(C.rows(), 5);
+      ASSERT_EQ(C.cols(), 6);
+      const Mat ref = solve_oriented_by_stacking(p, lambda, P, Q, weight);
+      EXPECT_LT((C - ref).cwiseAbs().maxCoeff(), 1e-9 * std::max(1.0, ref.cwiseAbs().maxCoeff()))
+          << "lambda " << lambda << " weight " << weight;
+    }
+  }
+}
+
+TEST(OrientedFmap, WeightZeroIsThePerRowSolve) {
+  const Problem p = random_problem(7, 6, 12, 7);
+  const auto P = random_operators(7, 4, 8), Q = random_operators(6, 4, 9);
+  const Mat C0 = regularized_fmap(p.A, p.B, p.mu1, p.mu2, 1e-3);
+  EXPECT_EQ((oriented_fmap(p.A, p.B, p.mu1, p.mu2, 1e-3, P, Q, 0.0) - C0).cwiseAbs().maxCoeff(), 0.0);
+  // A tiny weight moves the solution only a little: the two paths solve the same problem.
+  const Mat C1 = oriented_fmap(p.A, p.B, p.mu1, p.mu2, 1e-3, P, Q, 1e-12);
+  EXPECT_LT((C1 - C0).cwiseAbs().maxCoeff(), 1e-8);
+}
+
+TEST(OrientedFmap, RecoversAMapThatTheDescriptorsAloneCannotFix) {
+  // Fewer descriptors than basis functions: C A = B has many solutions. Operators that commute
+  // with the true map, Q_f = C* P_f C*^T (C* orthogonal), single it out.
+  const int k = 6, d = 3;
+  std::mt19937 rng(11);
+  std::normal_distribution<double> g;
+  const Mat Cstar = Eigen::HouseholderQR<Mat>(Mat::NullaryExpr(k, k, [&] { return g(rng); })).householderQ();
+  Problem p;
+  p.A = Mat::NullaryExpr(k, d, [&] { return g(rng); });
+  p.B = Cstar * p.A;
+  p.mu1 = Vec::Zero(k);
+  p.mu2 = Vec::Zero(k);
+  const auto P = random_operators(k, 4, 12);
+  std::vector<Mat> Q;
+  for (const Mat& op : P) Q.push_back(Cstar * op * Cstar.transpose());
+  const Mat C = oriented_fmap(p.A, p.B, p.mu1, p.mu2, 0.0, P, Q, 1.0);
+  EXPECT_LT((C - Cstar).cwiseAbs().maxCoeff(), 1e-8);
+  // Without the term each row's system has rank d < k, and the ridge picks a solution that is not C*.
+  EXPECT_GT((regularized_fmap(p.A, p.B, p.mu1, p.mu2, 0.0) - Cstar).cwiseAbs().maxCoeff(), 0.1);
+}
+
+TEST(OrientedFmap, WeightScaleMatchesNorms) {
+  const Problem p = random_problem(4, 4, 5, 13);
+  const auto P = random_operators(4, 2, 14), Q = random_operators(4, 2, 15);
+  const double ops = P[0].squaredNorm() + P[1].squaredNorm() + Q[0].squaredNorm() + Q[1].squaredNorm();
+  EXPECT_NEAR(orientation_weight_scale(p.A, p.B, P, Q), (p.A.squaredNorm() + p.B.squaredNorm()) / ops, 1e-12);
+  EXPECT_EQ(orientation_weight_scale(p.A, p.B, {Mat::Zero(4, 4)}, {Mat::Zero(4, 4)}), 0.0);
+}
+
+TEST(OrientedFmap, BackwardMatchesCentralDifferences) {
+  // L = <W, C> for a fixed random W; every input perturbed in turn, central differences in double.
+  const Problem p = random_problem(5, 4, 7, 21);
+  const auto P = random_operators(5, 3, 22), Q = random_operators(4, 3, 23);
+  std::mt19937 rng(24);
+  std::normal_distribution<double> g;
+  const Mat W = Mat::NullaryExpr(4, 5, [&] { return g(rng); });
+  for (double weight : {0.3, 3.0}) {
+    OrientedFmap layer;
+    layer.lambda = 1e-3;
+    layer.weight = weight;
+    layer.forward(p.A, p.B, p.mu1, p.mu2, P, Q);
+    Mat dA, dB;
+    std::vector<Mat> dP, dQ;
+    layer.backward(W, dA, dB, dP, dQ);
+    auto loss = [&](const Mat& A, const Mat& B, const std::vector<Mat>& Pp, const std::vector<Mat>& Qq) {
+      OrientedFmap l2;
+      l2.lambda = 1e-3;
+      l2.weight = weight;
+      return (W.array() * l2.forward(A, B, p.mu1, p.mu2, Pp, Qq).array()).sum();
+    };
+    const double h = 1e-6;
+    // Input `which` (0 A, 1 B, 2 P_f, 3 Q_f), entry e, moved by +-h.
+    auto fd = [&](int which, size_t f, Eigen::Index e) {
+      auto at = [&](double delta) {
+        Mat A2 = p.A, B2 = p.B;
+        std::vector<Mat> P2 = P, Q2 = Q;
+        if (which == 0) A2(e) += delta;
+        if (which == 1) B2(e) += delta;
+        if (which == 2) P2[f](e) += delta;
+        if (which == 3) Q2[f](e) += delta;
+        return loss(A2, B2, P2, Q2);
+      };
+      return (at(h) - at(-h)) / (2 * h);
+    };
+    auto compare = [&](int which, size_t f, const Mat& analytic, const char* what) {
+      for (Eigen::Index e = 0; e < analytic.size(); ++e) {
+        const double num = fd(which, f, e);
+        EXPECT_NEAR(analytic(e), num, 1e-6 * std::max(1.0, std::abs(num))) << what << " entry " << e << " weight " << weight;
+      }
+    };
+    compare(0, 0, dA, "dA");
+    compare(1, 0, dB, "dB");
+    for (size_t f = 0; f < P.size(); ++f) {
+      compare(2, f, dP[f], "dP");
+      compare(3, f, dQ[f], "dQ");
+    }
+  }
+}

@@ -101,6 +101,16 @@ TEST(GeomFmapsConfig, JsonRoundTripAndErrors) {
   EXPECT_NE(msg(R"({"lambda": -1})").find("lambda"), std::string::npos);
   EXPECT_NE(msg(R"({"widths": [8, 16], "conv_limits": [3]})").find("conv_limits"), std::string::npos);
   EXPECT_EQ(config_from_json("{}", "x").k, 30);  // defaults
+  // A model file written before the orientation term existed has no 'orient': the term is off.
+  EXPECT_EQ(config_from_json(R"({"k": 30, "lambda": 0.001})", "old.gfm").orient, 0.0);
+  GeomFmapsConfig o = tiny_config();
+  o.orient = 0.5;
+  o.orient_features = 4;
+  const GeomFmapsConfig od = config_from_json(config_to_json(o), "test");
+  EXPECT_EQ(od.orient, 0.5);
+  EXPECT_EQ(od.orient_features, 4);
+  EXPECT_NE(msg(R"({"orient": -1})").find("'orient'"), std::string::npos);
+  EXPECT_NE(msg(R"({"orient_features": 0})").find("'orient_features'"), std::string::npos);
 }
 
 TEST(GeomFmaps, PreparedShapesCarryTheBasis) {
@@ -202,6 +212,52 @@ TEST(GeomFmaps, BatchLossGradient) {
   EXPECT_LT(std::abs(num - gv) / std::abs(gv), 1e-6) << num << " vs " << gv;
   // Rotations change the input features, so they change the loss.
   EXPECT_GT(std::abs(model.loss(shapes, pairs, p.data()) - l), 1e-6 * l);
+}
+
+// The same check with the orientation term in the layer: the operators of the chosen feature
+// columns come from their coefficients, and their adjoint goes back into dL/dA.
+TEST(GeomFmaps, BatchLossGradientWithTheOrientationTerm) {
+  const Family& f = family();
+  GeomFmapsConfig config = tiny_config();
+  config.orient = 1.0;
+  config.orient_features = 5;
+  std::vector<PreparedShape> prepared;
+  for (const Shape& s : f.shapes) prepared.push_back(prepare_shape(s, config));
+  ASSERT_EQ(prepared[0].orientation.k(), config.k);
+  GeomFmaps<double> model(config);
+  const std::vector<double> p = initial_params(model, 3);
+  const Eigen::MatrixXd C01 = ground_truth(0, 1, 8), C21 = ground_truth(2, 1, 8);
+  const std::vector<const PreparedShape*> shapes = {&prepared[0], &prepared[1], &prepared[2]};
+  std::vector<GeomFmaps<double>::Pair> pairs(2);
+  pairs[0].source = 0, pairs[0].target = 1, pairs[0].C_gt = &C01;
+  pairs[1].source = 2, pairs[1].target = 1, pairs[1].C_gt = &C21;
+  std::vector<double> g(p.size(), 0.0);
+  const double l = model.loss(shapes, pairs, p.data(), g.data());
+#ifdef _OPENMP
+  const int saved = omp_get_max_threads();
+  omp_set_num_threads(1);
+#endif
+  std::mt19937_64 rng(19);
+  std::normal_distribution<double> nd;
+  std::vector<double> v(p.size());
+  double gv = 0;
+  for (size_t i = 0; i < p.size(); ++i) gv += g[i] * (v[i] = nd(rng));
+  const double h = 1e-8;  // as in BatchLossGradient
+  std::vector<double> pp = p, pm = p;
+  for (size_t i = 0; i < p.size(); ++i) {
+    pp[i] += h * v[i];
+    pm[i] -= h * v[i];
+  }
+  const double num = (model.loss(shapes, pairs, pp.data()) - model.loss(shapes, pairs, pm.data())) / (2 * h);
+#ifdef _OPENMP
+  omp_set_num_threads(saved);
+#endif
+  EXPECT_LT(std::abs(num - gv) / std::abs(gv), 1e-6) << num << " vs " << gv;
+  // The term changes the loss, and a shape prepared without it is refused.
+  GeomFmaps<double> plain(tiny_config());
+  EXPECT_GT(std::abs(plain.loss(shapes, pairs, p.data()) - l), 1e-8 * l);
+  const std::vector<const PreparedShape*> unprepared = {&f.prepared[0], &f.prepared[1], &f.prepared[2]};
+  EXPECT_THROW(model.loss(unprepared, pairs, p.data()), std::invalid_argument);
 }
 
 // Shapes and pairs are spread over threads; a shape that takes part in several pairs

@@ -98,4 +98,70 @@ inline Eigen::MatrixXd regularized_fmap(const Eigen::MatrixXd& A, const Eigen::M
   return layer.forward(A, B, mu1, mu2);
 }
 
+// The solve with the orientation-preserving term of Ren et al. 2018 (docs/method.md,
+// "Orientation"):
+//
+//   minimise_C  ||C A - B||_F^2 + lambda * sum_ij C_ij^2 (mu1_j - mu2_i)^2
+//               + w * sum_f ||C P_f - Q_f C||_F^2,   w = weight * s,
+//
+// P_f (k1 by k1) and Q_f (k2 by k2) are the orientation operators of descriptor f on the
+// shape of A and on the shape of B (fmaps/orientation.h): C must carry "derivative along f's
+// turned level lines, then map" to "map, then derivative", which a map that reverses
+// orientation cannot do. `weight` is relative: s = (||A||^2 + ||B||^2) / sum_f (||P_f||^2 +
+// ||Q_f||^2) gives the operators the squared size of the descriptors (0 when every operator
+// is zero).
+//
+// The term couples the rows of C, so the normal equations are solved as one system of order
+// k1 k2 in vec(C) (column-major, C(i, j) at i + j k2), H vec(C) = vec(B A^T) with
+//
+//   H = kron(A A^T, I) + diag(lambda (mu1_j - mu2_i)^2)
+//       + w * sum_f [kron(P P^T, I) - kron(P, Q) - kron(P^T, Q^T) + kron(I, Q^T Q)],
+//
+// by a dense Cholesky factorization: (k1 k2)^3 / 3 flops, 2.4e8 at k1 = k2 = 30. A singular
+// H is solved again with a ridge, as the per-row layer does. With weight 0 (or no operators)
+// forward gives the per-row layer's C.
+//
+// Adjoint (docs/method.md, "Orientation"): with U = unvec(H^-1 vec(dL/dC)) (k2 by k1),
+// R_f = C P_f - Q_f C and S_f = U P_f - Q_f U,
+//   dL/dA = U^T B - (C^T U + U^T C) A,  dL/dB = U A,
+//   dL/dP_f = -w (U^T R_f + C^T S_f),  dL/dQ_f = w (R_f U^T + S_f C^T),
+//   dL/dw = -sum_f <S_f, R_f>, carried on through s to A, B, P and Q.
+class OrientedFmap {
+ public:
+  double lambda = 1e-3;
+  double weight = 1;  // relative weight of the orientation term (w = weight * s)
+
+  const Eigen::MatrixXd& forward(const Eigen::MatrixXd& A, const Eigen::MatrixXd& B, const Eigen::VectorXd& mu1,
+                                 const Eigen::VectorXd& mu2, const std::vector<Eigen::MatrixXd>& P,
+                                 const std::vector<Eigen::MatrixXd>& Q);
+
+  // Given dC = dL/dC (k2 by k1): accumulates dA and dB (sized on first use, as the per-row
+  // layer does) and sets dP and dQ (one matrix per operator; zero when the per-row layer ran,
+  // with weight 0 or every operator zero).
+  void backward(const Eigen::MatrixXd& dC, Eigen::MatrixXd& dA, Eigen::MatrixXd& dB, std::vector<Eigen::MatrixXd>& dP,
+                std::vector<Eigen::MatrixXd>& dQ) const;
+
+  const Eigen::MatrixXd& C() const { return C_; }
+  double effective_weight() const { return w_; }  // w = weight * s of the last forward call
+  bool ridged() const { return ridged_; }
+
+ private:
+  Eigen::MatrixXd A_, B_, C_;
+  std::vector<Eigen::MatrixXd> P_, Q_;
+  Eigen::LLT<Eigen::MatrixXd> llt_;
+  RegularizedFmap<double> plain_;  // the per-row layer, when the term is off
+  double w_ = 0, norms_ = 0, op_norms_ = 0;  // w, ||A||^2 + ||B||^2, sum_f ||P_f||^2 + ||Q_f||^2
+  bool ridged_ = false, coupled_ = false;
+};
+
+// OrientedFmap's C with nothing kept for a backward pass: what matching uses.
+Eigen::MatrixXd oriented_fmap(const Eigen::MatrixXd& A, const Eigen::MatrixXd& B, const Eigen::VectorXd& mu1,
+                              const Eigen::VectorXd& mu2, double lambda, const std::vector<Eigen::MatrixXd>& P,
+                              const std::vector<Eigen::MatrixXd>& Q, double weight);
+
+// The factor s above: (||A||^2 + ||B||^2) / sum_f (||P_f||^2 + ||Q_f||^2), Frobenius norms;
+// 0 when every operator is zero.
+double orientation_weight_scale(const Eigen::MatrixXd& A, const Eigen::MatrixXd& B,
+                                const std::vector<Eigen::MatrixXd>& P, const std::vector<Eigen::MatrixXd>& Q);
+
 }  // namespace gfm

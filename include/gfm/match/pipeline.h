@@ -5,6 +5,7 @@
 #include <Eigen/Core>
 #include <functional>
 #include <string>
+#include <vector>
 
 #include "gfm/spectral/shape.h"
 #include "gfm/fmaps/zoomout.h"
@@ -19,6 +20,10 @@ struct MatchOptions {
                                     // schedule, which sets how many are stored, does not change them;
                                     // fewer if fewer are stored)
   double lambda = 1e-3;             // Laplacian-commutativity weight of the regularized solve
+  double orient = 0;                // weight of the orientation-preserving term, relative to the
+                                    // descriptors' (orientation_weight_scale in fmap.h); 0 = off
+  int orient_descriptors = 20;      // descriptors whose orientation operators enter the term
+                                    // (evenly spaced over the descriptor columns; at most all)
   bool zoomout = true;
   ZoomOutSchedule schedule{20, 80, 1};  // the measured best accuracy per second (bench/zoomout_schedule.sh)
 };
@@ -28,6 +33,7 @@ struct MatchResult {
   Eigen::MatrixXd C21_init;  // k by k descriptor map, target coefficients -> source coefficients
   Eigen::MatrixXd C21;       // final map (k1 by k1 after ZoomOut, else C21_init)
   double seconds_descriptors = 0, seconds_fmap = 0, seconds_zoomout = 0;  // descriptors: learned features with a model
+  int faces_reoriented = 0;  // faces of either mesh whose winding the orientation term reversed (orient_faces)
 };
 
 using ProgressFn = std::function<void(const std::string& stage, int done, int total)>;
@@ -45,6 +51,13 @@ void refine_match(MatchResult& r, const Shape& source, const Shape& target, cons
 
 // Descriptors of a shape as the pipeline computes them (#V by d, columns of unit M-norm).
 Eigen::MatrixXd pipeline_descriptors(const Shape& shape, const MatchOptions& options);
+
+// The orientation operators (fmaps/orientation.h) of `count` of the columns of F, evenly
+// spaced from the first to the last (all of them when count >= F.cols()), in the first k
+// eigenfunctions of the shape, with the faces wound outwards (orient_faces). Adds the faces
+// whose winding was reversed to *reoriented, if given.
+std::vector<Eigen::MatrixXd> pipeline_orientation_operators(const Shape& shape, const Eigen::MatrixXd& F, int k,
+                                                            int count, int* reoriented = nullptr);
 
 // Throws InputError when the options are inconsistent with each other or with the shapes' bases.
 void validate_match_options(const MatchOptions& options, int basis_size);

@@ -14,6 +14,8 @@
 #include <string>
 #include <vector>
 
+#include "gfm/fmaps/fmap.h"
+#include "gfm/fmaps/orientation.h"
 #include "gfm/util/error.h"
 #include "gfm/nn/kpfcnn.h"
 #include "gfm/nn/model_file.h"
@@ -29,6 +31,11 @@ struct GeomFmapsConfig {
   NetworkConfig network;   // widths (one per pyramid level), out_features, K, kernel seed, dl
   int k = 30;              // size of the functional map (k by k)
   double lambda = 1e-3;    // Laplacian regularization of the layer; 0 = the old (FMNet) layer
+  double orient = 0;       // relative weight of the orientation-preserving term (fmap.h
+                           // OrientedFmap); 0 = off, which is also what a model file without
+                           // the field (one written before the term existed) means
+  int orient_features = 16;  // learned features whose orientation operators enter the term
+                             // (evenly spaced over the out_features columns)
   NeighborLimits limits;   // per-level neighbour limits (calibrated on a dataset); empty = none
   int levels() const { return network.levels(); }
 };
@@ -43,15 +50,22 @@ struct PreparedShape {
   SubsampledShape sub;    // level-0 points (n by 3), Phi_sub and MPhi_sub (n by k)
   Pyramid pyramid;        // levels() levels, cropped to config.limits
   Eigen::VectorXd evals;  // the first k eigenvalues
+  SpectralOrientation orientation;  // operators of the first k eigenfunctions (config.orient > 0)
   int size() const { return static_cast<int>(sub.points.rows()); }
 };
+
+// The orientation operators of a shape's first k eigenfunctions, with its faces wound
+// outwards (orient_faces; throws InputError for a surface that cannot be oriented).
+SpectralOrientation shape_orientation(const Shape& shape, int k);
 
 // From a shape (normalized mesh and its basis with at least k eigenpairs). Throws
 // InputError when the basis is too small.
 PreparedShape prepare_shape(const Shape& shape, const GeomFmapsConfig& config);
 // Same, with the shape's vertices replaced by V (a moved copy of shape.mesh.V: training's
-// scaling and noise), keeping its basis and mass.
-PreparedShape prepare_shape(const Shape& shape, const Eigen::MatrixXd& V, const GeomFmapsConfig& config);
+// scaling and noise), keeping its basis and mass. The orientation operators do not depend
+// on V: pass the shape's, when already computed, to skip computing them again.
+PreparedShape prepare_shape(const Shape& shape, const Eigen::MatrixXd& V, const GeomFmapsConfig& config,
+                            const SpectralOrientation* orientation = nullptr);
 
 // The pyramid of the shape without any crop (for calibrate_neighbor_limits).
 Pyramid uncropped_pyramid(const Shape& shape, const GeomFmapsConfig& config);
@@ -118,6 +132,10 @@ class GeomFmaps {
     for (const PreparedShape* s : shapes)
       if (s->pyramid.levels.empty() || s->sub.MPhi_sub.rows() != s->pyramid.levels[0].size())
         throw std::invalid_argument("GeomFmaps::loss: a shape's projection does not match its subsampled points");
+    if (config_.orient > 0)
+      for (const PreparedShape* s : shapes)
+        if (s->orientation.k() != s->evals.size())
+          throw std::invalid_argument("GeomFmaps::loss: the orientation term needs each shape's operators");
     std::vector<const Pyramid*> parts;
     for (const PreparedShape* s : shapes) parts.push_back(&s->pyramid);
     batch_ = stack_pyramids(parts);
@@ -145,6 +163,13 @@ class GeomFmaps {
     for (int i = 0; i < num_pairs; ++i) {
       const Pair& p = pairs[static_cast<size_t>(i)];
       const size_t a = static_cast<size_t>(p.source), b = static_cast<size_t>(p.target);
+      if (config_.orient > 0) {
+        OrientedLayer layer(config_, *shapes[a], *shapes[b], coef[a], coef[b]);
+        Eigen::MatrixXd dC;
+        losses[static_cast<size_t>(i)] = spectral_loss<double>(layer.C(), *p.C_gt, grads ? &dC : nullptr, scale);
+        if (grads) layer.backward(dC, dA[static_cast<size_t>(i)], dB[static_cast<size_t>(i)]);
+        continue;
+      }
       RegularizedFmap<double> layer;
       layer.lambda = config_.lambda;
       const Eigen::MatrixXd& C = layer.forward(coef[a], coef[b], shapes[a]->evals, shapes[b]->evals);
@@ -187,8 +212,9 @@ class GeomFmaps {
   // The functional map C (k by k, target by source: C A ~ B) of a test pair, each shape
   // through the network on its own and the layer solved in double: the map gfm-match uses.
   Eigen::MatrixXd fmap(const PreparedShape& source, const PreparedShape& target, const Scalar* params) {
-    return regularized_fmap(coefficients(source, params), coefficients(target, params), source.evals, target.evals,
-                            config_.lambda);
+    const Eigen::MatrixXd A = coefficients(source, params), B = coefficients(target, params);
+    if (config_.orient > 0) return OrientedLayer(config_, source, target, A, B).C();
+    return regularized_fmap(A, B, source.evals, target.evals, config_.lambda);
   }
 
   // A model file holding the configuration, the weights and every KPConv's kernel points.
@@ -220,6 +246,41 @@ class GeomFmaps {
   }
 
  private:
+  // The layer with the orientation term for one pair: the operators of the chosen feature
+  // columns from their coefficients (SpectralOrientation), the oriented solve, and the
+  // adjoint carried back to the coefficients.
+  class OrientedLayer {
+   public:
+    OrientedLayer(const GeomFmapsConfig& config, const PreparedShape& source, const PreparedShape& target,
+                  const Eigen::MatrixXd& A, const Eigen::MatrixXd& B)
+        : source_(source), target_(target),
+          cols_(orientation_columns(static_cast<int>(A.cols()), config.orient_features)) {
+      std::vector<Eigen::MatrixXd> P, Q;
+      for (int c : cols_) {
+        P.push_back(source.orientation.of(A.col(c)));
+        Q.push_back(target.orientation.of(B.col(c)));
+      }
+      layer_.lambda = config.lambda;
+      layer_.weight = config.orient;
+      layer_.forward(A, B, source.evals, target.evals, P, Q);
+    }
+    const Eigen::MatrixXd& C() const { return layer_.C(); }
+    void backward(const Eigen::MatrixXd& dC, Eigen::MatrixXd& dA, Eigen::MatrixXd& dB) const {
+      std::vector<Eigen::MatrixXd> dP, dQ;
+      layer_.backward(dC, dA, dB, dP, dQ);
+      for (size_t f = 0; f < cols_.size(); ++f) {
+        dA.col(cols_[f]) += source_.orientation.backward(dP[f]);
+        dB.col(cols_[f]) += target_.orientation.backward(dQ[f]);
+      }
+    }
+
+   private:
+    const PreparedShape& source_;
+    const PreparedShape& target_;
+    std::vector<int> cols_;
+    OrientedFmap layer_;
+  };
+
   static void rotate(Pyramid& pyr, const std::vector<Eigen::Matrix3d>& rotations) {
     for (auto& level : pyr.levels) {
       for (size_t s = 0; s < rotations.size(); ++s) {

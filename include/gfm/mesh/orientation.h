@@ -1,0 +1,32 @@
+// Consistent, outward face orientation. The orientation-preserving term of the functional-map
+// solve (fmaps/orientation.h) reads left from right off the winding of the faces, so a face
+// listed clockwise, or a whole mesh whose faces wind inwards, would turn the term against
+// the map it should favour.
+#pragma once
+
+#include <Eigen/Core>
+#include <string>
+
+#include "gfm/mesh/mesh.h"
+
+namespace gfm {
+
+struct FaceOrientation {
+  // +1 or -1 per face: reversing the faces marked -1 (swapping two corners) makes every
+  // pair of faces that share an edge traverse it in opposite directions, and makes each
+  // connected piece of the surface enclose a positive signed volume (outward winding).
+  Eigen::VectorXi sign;
+  int faces_reversed = 0;   // faces marked -1
+  int pieces = 0;           // pieces of faces connected through edges shared by exactly two faces
+  int pieces_inverted = 0;  // pieces whose whole winding was reversed to face outwards
+};
+
+// Orients the faces of a mesh. Faces are joined across edges that exactly two faces share
+// (an edge of more faces joins none); in each piece the face of lowest index keeps its
+// winding, the others follow it, and the piece is then reversed as a whole if its signed
+// volume (taken about the mean of its faces' corners) is negative. A piece whose signed volume is
+// zero, such as a flat patch,, keeps the winding of its first face. Throws InputError, with
+// `name` and the two faces, for a surface that cannot be oriented (a Moebius strip).
+FaceOrientation orient_faces(const Mesh& mesh, const std::string& name = "mesh");
+
+}  // namespace gfm
