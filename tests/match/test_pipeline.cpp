@@ -101,3 +101,64 @@ TEST(MatchApp, WritesMapFmapAndColours) {
   EXPECT_NE(h.find("20:80:1"), std::string::npos);
   EXPECT_NE(h.find("0.001"), std::string::npos);
 }
+
+TEST(Pipeline, TheOrientationTermTellsLeftFromRight) {
+  // A sphere bent into a shape whose only symmetry is the mirror x -> -x, and as the target
+  // its mirror image: vertex i moved to (-x, y, z), the faces reversed so that they still wind
+  // outwards. Every intrinsic quantity (WKS, eigenvalues, the Laplacian penalty) is blind to
+  // which side is which: the descriptors fix the map on the eigenfunctions that the mirror
+  // keeps (even) and leave it zero on those it negates (odd), so the descriptor map cannot
+  // tell left from right. The orientation term fixes the odd part too, to the map that takes
+  // each point to the target vertex at the same place.
+  Mesh m = icosphere(3);
+  for (int v = 0; v < m.num_vertices(); ++v) {
+    const double x = m.V(v, 0), y = m.V(v, 1), z = m.V(v, 2);
+    m.V.row(v) *= 1.0 + 0.3 * y + 0.2 * z + 0.25 * y * z + 0.3 * x * x;
+  }
+  Mesh t = m;
+  t.V.col(0) *= -1;
+  t.F.col(1).swap(t.F.col(2));
+  Eigen::VectorXi truth(m.num_vertices());  // the target vertex at the source vertex's place
+  for (int i = 0; i < m.num_vertices(); ++i) (t.V.rowwise() - m.V.row(i)).rowwise().squaredNorm().minCoeff(&truth(i));
+  const Shape s1 = make_shape(m, test::with_k(60)), s2 = make_shape(t, test::with_k(60));
+  MatchOptions o;
+  o.k = 20;
+  o.num_descriptors = 50;
+  o.schedule = parse_zoomout_schedule("20:60:2");
+  o.zoomout = false;
+  // Parity of each of the first k eigenfunctions under the mirror (truth pairs mirror images on
+  // the source too, as the two meshes share their numbering).
+  std::vector<int> odd;
+  for (int j = 0; j < o.k; ++j) {
+    const Eigen::VectorXd phi = s1.basis.evecs.col(j);
+    double p = 0;
+    for (int i = 0; i < phi.size(); ++i) p += s1.mass(i) * phi(i) * phi(truth(i));
+    ASSERT_GT(std::abs(p), 0.99) << "eigenfunction " << j << " is neither even nor odd";
+    if (p < 0) odd.push_back(j);
+  }
+  ASSERT_GE(odd.size(), 4u);
+  auto odd_block = [&](const Eigen::MatrixXd& C) {
+    double n2 = 0;
+    for (int a : odd)
+      for (int b : odd) n2 += C(a, b) * C(a, b);
+    return std::sqrt(n2 / static_cast<double>(odd.size()));
+  };
+  o.orient = 0;
+  const MatchResult plain = match_shapes(s1, s2, o);
+  EXPECT_LT(odd_block(plain.C21_init), 1e-6);
+  o.orient = 1;
+  const MatchResult r = match_shapes(s1, s2, o);
+  EXPECT_EQ(r.faces_reoriented, 0);
+  EXPECT_GT(odd_block(r.C21_init), 0.5);
+  EXPECT_GT(fraction_close(s2, r.T12, truth, 0.05), 0.95);
+  o.zoomout = true;
+  EXPECT_GT(fraction_close(s2, match_shapes(s1, s2, o).T12, truth, 0.05), 0.95);
+  // Target faces left wound inwards (not reversed after the mirror): orient_faces reads them
+  // outwards, and the map is as good.
+  Mesh inward = m;
+  inward.V.col(0) *= -1;
+  const Shape s2_inward = make_shape(inward, test::with_k(60));
+  const MatchResult ri = match_shapes(s1, s2_inward, o);
+  EXPECT_EQ(ri.faces_reoriented, m.num_faces());
+  EXPECT_GT(fraction_close(s2_inward, ri.T12, truth, 0.05), 0.95);
+}
