@@ -12,6 +12,7 @@
 #include <functional>
 #include <iostream>
 #include <string>
+#include <vector>
 
 #include "gfm/util/error.h"
 #include "gfm/mesh/mesh.h"
@@ -90,6 +91,20 @@ inline void require_output_folder(const std::string& path, const char* what) {
   const std::filesystem::path dir = p.has_parent_path() ? p.parent_path() : std::filesystem::path(".");
   if (!std::filesystem::is_directory(dir))
     throw InputError(path + ": cannot write the " + what + ": folder '" + dir.string() + "' does not exist");
+}
+
+// Refuses an output that would replace one of the inputs (the same file under another name
+// included) or that names a folder. Empty paths are skipped.
+inline void require_not_an_input(const std::string& output, const char* what, const std::vector<std::string>& inputs) {
+  if (output.empty()) return;
+  std::error_code ec;
+  if (std::filesystem::is_directory(output, ec))
+    throw InputError(output + ": cannot write the " + std::string(what) + " there: it is a folder");
+  for (const std::string& in : inputs) {
+    if (in.empty()) continue;
+    if (std::filesystem::exists(output, ec) && std::filesystem::equivalent(output, in, ec))
+      throw InputError(output + ": the " + std::string(what) + " would overwrite the input " + in);
+  }
 }
 
 inline void add_threads_option(CLI::App& app, int& threads) {

@@ -152,6 +152,12 @@ int main(int argc, char** argv) {
       return cli.exit(e);
     }
     app::apply_threads(threads);
+    {
+      const std::vector<std::string> inputs = {map_path, source, target, source_vts, target_vts, source_sym};
+      for (const auto& [file, what] : std::vector<std::pair<std::string, const char*>>{
+               {out.json, "JSON summary"}, {out.csv, "curve CSV"}, {out.svg, "SVG plot"}, {out.pairs_csv, "per-pair CSV"}})
+        app::require_not_an_input(file, what, inputs);
+    }
     gopt.method = geodesic_method_from_string(geodesic);
     gopt.cache_dir = no_cache ? std::string() : cache_dir;
     gopt.threads = threads;

@@ -97,6 +97,17 @@ int main(int argc, char** argv) {
       throw InputError("SOURCE, TARGET and OUTPUT are required (or --dataset for batch mode); see --help");
     }
     app::require_output_folder(output, "point map");
+    {
+      const std::vector<std::string> inputs = {source, target, model_path, pairs_file};
+      app::require_not_an_input(output, "point map", inputs);
+      app::require_not_an_input(fmap_out, "functional map", inputs);
+      if (!colors_prefix.empty()) {
+        app::require_not_an_input(colors_prefix + ".source.ply", "coloured source", inputs);
+        app::require_not_an_input(colors_prefix + ".target.ply", "coloured target", inputs);
+      }
+      if (!output.empty() && !fmap_out.empty() && std::filesystem::path(output) == std::filesystem::path(fmap_out))
+        throw InputError(output + ": given as both the point map and the functional map");
+    }
     app::require_output_folder(fmap_out, "functional map");
     app::require_output_folder(colors_prefix + ".source.ply", "coloured meshes");
     shape_cli.finish(shape_opt);

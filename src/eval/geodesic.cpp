@@ -30,6 +30,7 @@
 #include "gfm/util/fileio.h"
 #include "gfm/spectral/shape.h"
 #include "util/union_find.h"
+#include "util/threads.h"
 
 namespace gfm {
 namespace {
@@ -84,8 +85,6 @@ Eigen::VectorXd exact_row(const SMesh& m, int source, const Eigen::VectorXi* tar
   }
   return d;
 }
-
-int resolve_threads(int threads) { return threads > 0 ? threads : omp_get_max_threads(); }
 
 // Runs body(i) for i in [0, n) on `threads` OpenMP threads; rethrows the first exception.
 template <typename Body>

@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "gfm/util/error.h"
+#include "util/threads.h"
 
 namespace gfm {
 
@@ -104,8 +105,6 @@ bool lanczos(ShiftInvertOp& op, double sigma, Wanted wanted, int nev, int ncv, i
 
 // Krylov dimension for nev wanted eigenpairs.
 int default_ncv(int nev, int n) { return std::min(n, std::max(2 * nev + 1, nev + 30)); }
-
-int resolve_threads(int threads) { return threads > 0 ? threads : omp_get_max_threads(); }
 
 // Eigenvector signs: the entry of largest magnitude is made positive.
 void fix_signs(Basis& b) {

@@ -68,6 +68,13 @@ TEST(EvalApp, PairJsonAndErrors) {
   dir.write("bad.vts", vts + "9999\n");
   EXPECT_EQ(run_eval(base + " --source-sym-vts " + dir.file("bad.vts"), dir), 2);
   EXPECT_NE(slurp(dir.file("stderr.txt")).find("bad.vts"), std::string::npos) << slurp(dir.file("stderr.txt"));
+  // An output that is an input (the map given as --json, say) is refused, and the map is kept.
+  const std::string map_before = slurp(dir.file("g.map"));
+  EXPECT_EQ(run_eval(base + " --json " + dir.file("g.map"), dir), 2);
+  EXPECT_NE(slurp(dir.file("stderr.txt")).find("would overwrite the input"), std::string::npos)
+      << slurp(dir.file("stderr.txt"));
+  EXPECT_EQ(run_eval(base + " --csv " + dir.file("g.vts"), dir), 2);
+  EXPECT_EQ(slurp(dir.file("g.map")), map_before);
   // A missing file is refused by the option validator.
   EXPECT_NE(run_eval("pair --map " + dir.file("nope.map") + " --source x --target y --source-vts a --target-vts b", dir), 0);
   // Help shows the defaults.

@@ -94,6 +94,19 @@ TEST(MatchApp, WritesMapFmapAndColours) {
   EXPECT_NE(std::system(nodir.c_str()), 0);
   EXPECT_FALSE(std::filesystem::exists(dir.file("out2.map")));
   EXPECT_NE(read_file_bytes(dir.file("err2.txt")).find("does not exist"), std::string::npos);
+  // An output that is one of the inputs, under its own name or another, or a folder, is refused
+  // before any work, and the input is left as it was.
+  const std::string before = read_file_bytes(dir.file("a.off"));
+  std::filesystem::create_symlink(dir.file("a.off"), dir.file("alias.map"));
+  for (const std::string& out : {dir.file("a.off"), dir.file("alias.map"), dir.file("cache")}) {
+    const std::string same = app + " " + dir.file("a.off") + " " + dir.file("b.ply") + " " + out + " -q 2> " +
+                             dir.file("err3.txt");
+    EXPECT_EQ(WEXITSTATUS(std::system(same.c_str())), 2) << out;
+    const std::string e3 = read_file_bytes(dir.file("err3.txt"));
+    EXPECT_TRUE(e3.find("would overwrite the input") != std::string::npos || e3.find("it is a folder") != std::string::npos)
+        << e3;
+  }
+  EXPECT_EQ(read_file_bytes(dir.file("a.off")), before);
   // --help shows the defaults.
   const std::string help = app + " --help > " + dir.file("help.txt");
   ASSERT_EQ(std::system(help.c_str()), 0);
