@@ -4,6 +4,7 @@
 
 #include "gfm/mesh/orientation.h"
 #include "gfm/util/error.h"
+#include "util/json_fields.h"
 
 namespace gfm::nn {
 
@@ -24,20 +25,6 @@ std::string config_to_json(const GeomFmapsConfig& c) {
   return j.dump();
 }
 
-namespace {
-
-template <typename T>
-void read_field(const nlohmann::json& j, const char* key, T& out, const std::string& where) {
-  if (!j.contains(key)) return;
-  try {
-    out = j.at(key).get<T>();
-  } catch (const nlohmann::json::exception&) {
-    throw InputError(where + ": field '" + key + "' has the wrong type");
-  }
-}
-
-}  // namespace
-
 GeomFmapsConfig config_from_json(const std::string& text, const std::string& where) {
   nlohmann::json j;
   try {
@@ -47,18 +34,18 @@ GeomFmapsConfig config_from_json(const std::string& text, const std::string& whe
   }
   if (!j.is_object()) throw InputError(where + ": the configuration must be a JSON object");
   GeomFmapsConfig c;
-  read_field(j, "widths", c.network.widths, where);
-  read_field(j, "in_features", c.network.in_features, where);
-  read_field(j, "out_features", c.network.out_features, where);
-  read_field(j, "kernel_size", c.network.kernel_size, where);
-  read_field(j, "kernel_seed", c.network.kernel_seed, where);
-  read_field(j, "dl", c.network.dl, where);
-  read_field(j, "k", c.k, where);
-  read_field(j, "lambda", c.lambda, where);
-  read_field(j, "orient", c.orient, where);
-  read_field(j, "orient_features", c.orient_features, where);
-  read_field(j, "conv_limits", c.limits.conv, where);
-  read_field(j, "pool_limits", c.limits.pool, where);
+  read_json_field(j, "widths", c.network.widths, where);
+  read_json_field(j, "in_features", c.network.in_features, where);
+  read_json_field(j, "out_features", c.network.out_features, where);
+  read_json_field(j, "kernel_size", c.network.kernel_size, where);
+  read_json_field(j, "kernel_seed", c.network.kernel_seed, where);
+  read_json_field(j, "dl", c.network.dl, where);
+  read_json_field(j, "k", c.k, where);
+  read_json_field(j, "lambda", c.lambda, where);
+  read_json_field(j, "orient", c.orient, where);
+  read_json_field(j, "orient_features", c.orient_features, where);
+  read_json_field(j, "conv_limits", c.limits.conv, where);
+  read_json_field(j, "pool_limits", c.limits.pool, where);
   if (c.network.widths.empty()) throw InputError(where + ": 'widths' must list at least one level");
   for (int w : c.network.widths)
     if (w < 8 || w % 4 != 0) throw InputError(where + ": every width must be a multiple of 4, at least 8");

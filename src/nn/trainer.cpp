@@ -18,6 +18,7 @@
 #include "gfm/data/correspondence.h"
 #include "gfm/data/dataset.h"
 #include "gfm/util/error.h"
+#include "util/json_fields.h"
 #include "gfm/eval/evaluate.h"
 #include "gfm/util/fileio.h"
 #include "gfm/eval/geodesic.h"
@@ -65,16 +66,6 @@ json train_json(const TrainConfig& c) {
   return j;
 }
 
-template <typename T>
-void take(const json& j, const char* key, T& out, const std::string& where) {
-  if (!j.contains(key)) return;
-  try {
-    out = j.at(key).get<T>();
-  } catch (const json::exception&) {
-    throw InputError(where + ": field '" + key + "' has the wrong type");
-  }
-}
-
 }  // namespace
 
 std::string train_config_to_json(const TrainConfig& config, int indent) { return train_json(config).dump(indent); }
@@ -91,16 +82,16 @@ TrainConfig train_config_from_json(const std::string& text, const std::string& w
   for (auto it = j.begin(); it != j.end(); ++it)
     if (!known.contains(it.key())) throw InputError(where + ": unknown field '" + it.key() + "'");
   TrainConfig c;
-  take(j, "dataset", c.dataset, where);
-  take(j, "train_split", c.train_split, where);
-  take(j, "val_holdout", c.val_holdout, where);
-  take(j, "val_split", c.val_split, where);
-  take(j, "val_pairs", c.val_pairs, where);
-  take(j, "ground_truth", c.ground_truth, where);
-  take(j, "k_store", c.k_store, where);
-  take(j, "mass", c.mass, where);
-  take(j, "cache_dir", c.cache_dir, where);
-  take(j, "neighbor_percentile", c.neighbor_percentile, where);
+  read_json_field(j, "dataset", c.dataset, where);
+  read_json_field(j, "train_split", c.train_split, where);
+  read_json_field(j, "val_holdout", c.val_holdout, where);
+  read_json_field(j, "val_split", c.val_split, where);
+  read_json_field(j, "val_pairs", c.val_pairs, where);
+  read_json_field(j, "ground_truth", c.ground_truth, where);
+  read_json_field(j, "k_store", c.k_store, where);
+  read_json_field(j, "mass", c.mass, where);
+  read_json_field(j, "cache_dir", c.cache_dir, where);
+  read_json_field(j, "neighbor_percentile", c.neighbor_percentile, where);
   if (j.contains("model")) {
     if (!j["model"].is_object()) throw InputError(where + ": field 'model' must be an object");
     const json km = json::parse(config_to_json(GeomFmapsConfig()));
@@ -108,21 +99,21 @@ TrainConfig train_config_from_json(const std::string& text, const std::string& w
       if (!km.contains(it.key())) throw InputError(where + ": unknown field 'model." + it.key() + "'");
     c.model = config_from_json(j["model"].dump(), where + " (model)");
   }
-  take(j, "optimizer", c.optimizer, where);
-  take(j, "lr_start", c.lr_start, where);
-  take(j, "lr_end", c.lr_end, where);
-  take(j, "momentum", c.momentum, where);
-  take(j, "clip_norm", c.clip_norm, where);
-  take(j, "epochs", c.epochs, where);
-  take(j, "batch_pairs", c.batch_pairs, where);
-  take(j, "rotate_up", c.rotate_up, where);
-  take(j, "scale_jitter", c.scale_jitter, where);
-  take(j, "noise", c.noise, where);
-  take(j, "seed", c.seed, where);
-  take(j, "threads", c.threads, where);
-  take(j, "checkpoint_every", c.checkpoint_every, where);
-  take(j, "validate_every", c.validate_every, where);
-  take(j, "output", c.output, where);
+  read_json_field(j, "optimizer", c.optimizer, where);
+  read_json_field(j, "lr_start", c.lr_start, where);
+  read_json_field(j, "lr_end", c.lr_end, where);
+  read_json_field(j, "momentum", c.momentum, where);
+  read_json_field(j, "clip_norm", c.clip_norm, where);
+  read_json_field(j, "epochs", c.epochs, where);
+  read_json_field(j, "batch_pairs", c.batch_pairs, where);
+  read_json_field(j, "rotate_up", c.rotate_up, where);
+  read_json_field(j, "scale_jitter", c.scale_jitter, where);
+  read_json_field(j, "noise", c.noise, where);
+  read_json_field(j, "seed", c.seed, where);
+  read_json_field(j, "threads", c.threads, where);
+  read_json_field(j, "checkpoint_every", c.checkpoint_every, where);
+  read_json_field(j, "validate_every", c.validate_every, where);
+  read_json_field(j, "output", c.output, where);
   return c;
 }
 

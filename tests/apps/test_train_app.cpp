@@ -302,6 +302,13 @@ TEST(TrainApp, ConfigurationFilesAndErrors) {
   dir.write("bad.json", R"({"epoch": 7})");
   EXPECT_EQ(run(app("gfm-train") + " --config " + dir.file("bad.json") + " --print-config", dir), 2);
   EXPECT_NE(slurp(dir.file("stderr.txt")).find("unknown field 'epoch'"), std::string::npos);
+  // Integers are not narrowed: a count too large for its field, or a fraction, is refused by name.
+  for (const char* value : {"99999999999", "1.7"}) {
+    dir.write("big.json", std::string(R"({"epochs": )") + value + "}");
+    EXPECT_EQ(run(app("gfm-train") + " --config " + dir.file("big.json") + " --print-config", dir), 2) << value;
+    EXPECT_NE(slurp(dir.file("stderr.txt")).find("'epochs' must be an integer"), std::string::npos)
+        << slurp(dir.file("stderr.txt"));
+  }
   EXPECT_EQ(run(app("gfm-train") + " --output " + dir.file("o"), dir), 2);
   EXPECT_NE(slurp(dir.file("stderr.txt")).find("'dataset'"), std::string::npos);
   EXPECT_EQ(run(app("gfm-train") + " --dataset " + dir.path.string() + " --output " + dir.file("o"), dir), 2);

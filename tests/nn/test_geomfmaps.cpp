@@ -96,7 +96,12 @@ TEST(GeomFmapsConfig, JsonRoundTripAndErrors) {
   };
   EXPECT_NE(msg("{").find("cfg.json: not valid JSON"), std::string::npos);
   EXPECT_NE(msg("[1]").find("JSON object"), std::string::npos);
-  EXPECT_NE(msg(R"({"k": "thirty"})").find("'k' has the wrong type"), std::string::npos);
+  EXPECT_NE(msg(R"({"k": "thirty"})").find("'k' must be an integer"), std::string::npos);
+  // Integers are not narrowed: out of range or fractional values are refused by name.
+  EXPECT_NE(msg(R"({"k": 99999999999})").find("'k' must be an integer between"), std::string::npos);
+  EXPECT_NE(msg(R"({"k": 1.7})").find("'k' must be an integer"), std::string::npos);
+  EXPECT_NE(msg(R"({"widths": [8, 16.5]})").find("'widths' entry 1 must be an integer"), std::string::npos);
+  EXPECT_NE(msg(R"({"lambda": "small"})").find("'lambda' must be a number"), std::string::npos);
   EXPECT_NE(msg(R"({"widths": [8, 10]})").find("multiple of 4"), std::string::npos);
   EXPECT_NE(msg(R"({"lambda": -1})").find("lambda"), std::string::npos);
   EXPECT_NE(msg(R"({"widths": [8, 16], "conv_limits": [3]})").find("conv_limits"), std::string::npos);

@@ -1,0 +1,68 @@
+// Reading the fields of a JSON configuration (private to the library): one checked read per
+// field, shared by every configuration object, so that a value of the wrong type or out of
+// range is refused with the field's name instead of being converted. nlohmann's own get<int>
+// would narrow 99999999999 to 1215752191 and 1.7 to 1.
+#pragma once
+
+#include <cstdint>
+#include <limits>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <type_traits>
+#include <vector>
+
+#include "gfm/util/error.h"
+
+namespace gfm {
+
+namespace json_detail {
+
+template <typename T>
+struct is_vector : std::false_type {};
+template <typename E>
+struct is_vector<std::vector<E>> : std::true_type {};
+
+template <typename T>
+void convert(const nlohmann::json& v, T& out, const std::string& what) {
+  if constexpr (std::is_same_v<T, bool>) {
+    if (!v.is_boolean()) throw InputError(what + " must be true or false");
+    out = v.get<bool>();
+  } else if constexpr (std::is_integral_v<T>) {
+    const std::string range = " between " + std::to_string(std::numeric_limits<T>::min()) + " and " +
+                              std::to_string(std::numeric_limits<T>::max());
+    if (!v.is_number_integer()) throw InputError(what + " must be an integer" + range + " (got " + v.dump() + ")");
+    bool fits;
+    if (v.is_number_unsigned())
+      fits = v.get<std::uint64_t>() <= static_cast<std::uint64_t>(std::numeric_limits<T>::max());
+    else
+      fits = v.get<std::int64_t>() >= static_cast<std::int64_t>(std::numeric_limits<T>::min()) &&
+             (v.get<std::int64_t>() < 0 ||
+              static_cast<std::uint64_t>(v.get<std::int64_t>()) <= static_cast<std::uint64_t>(std::numeric_limits<T>::max()));
+    if (!fits) throw InputError(what + " must be an integer" + range + " (got " + v.dump() + ")");
+    out = v.is_number_unsigned() ? static_cast<T>(v.get<std::uint64_t>()) : static_cast<T>(v.get<std::int64_t>());
+  } else if constexpr (std::is_floating_point_v<T>) {
+    if (!v.is_number()) throw InputError(what + " must be a number (got " + v.dump() + ")");
+    out = v.get<T>();
+  } else if constexpr (is_vector<T>::value) {
+    if (!v.is_array()) throw InputError(what + " must be a list");
+    T list(v.size());
+    for (size_t i = 0; i < v.size(); ++i) convert(v[i], list[i], what + " entry " + std::to_string(i));
+    out = std::move(list);
+  } else {
+    static_assert(std::is_same_v<T, std::string>, "read_json_field: unsupported type");
+    if (!v.is_string()) throw InputError(what + " must be a string (got " + v.dump() + ")");
+    out = v.get<std::string>();
+  }
+}
+
+}  // namespace json_detail
+
+// Sets `out` from j[key] when the field is present; throws InputError naming `where` and the
+// field when its value has the wrong type or does not fit `out`.
+template <typename T>
+void read_json_field(const nlohmann::json& j, const char* key, T& out, const std::string& where) {
+  if (!j.contains(key)) return;
+  json_detail::convert(j.at(key), out, where + ": field '" + key + "'");
+}
+
+}  // namespace gfm
