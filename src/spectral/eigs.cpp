@@ -351,7 +351,11 @@ Basis laplacian_eigs(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd
   }
 
   // One shift-invert Lanczos run for all k, retried with a larger Krylov space and then a
-  // different shift.
+  // different shift, each retry from a random start vector. Lanczos finds the copies of an
+  // exactly repeated eigenvalue (symmetric meshes) only through rounding, and can miss one:
+  // the k-th value found is then the (k+1)-th eigenvalue. The inertia of W - sigma M just
+  // below the largest value found counts the eigenvalues below it, which must be exactly the
+  // values found below it; a run that fails the count is retried.
   struct Attempt {
     double shift;
     int ncv;
@@ -363,7 +367,9 @@ Basis laplacian_eigs(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd
       {options.shift, std::min(n, std::max(3 * k, ncv0 + 40)), options.max_restarts * 5},
       {options.shift * 10, std::min(n, std::max(4 * k, ncv0 + 80)), options.max_restarts * 10},
   };
+  int attempt_index = -1;
   for (const Attempt& at : attempts) {
+    ++attempt_index;
     if (at.ncv <= k) continue;
     ++made;
     ShiftInvertOp op(Wp, mass_p, at.shift);
@@ -378,11 +384,29 @@ Basis laplacian_eigs(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd
     }
     Basis basis;
     std::string why;
-    if (!lanczos(op, at.shift, Wanted::above, k, at.ncv, at.restarts, options.tol, {}, basis.evals, basis.evecs,
+    Eigen::VectorXd start;
+    if (attempt_index > 0) {
+      std::mt19937_64 rng(0x0ece + static_cast<unsigned>(attempt_index));
+      std::uniform_real_distribution<double> uniform(-0.5, 0.5);
+      start = Eigen::VectorXd::NullaryExpr(n, [&]() { return uniform(rng); });
+    }
+    if (!lanczos(op, at.shift, Wanted::above, k, at.ncv, at.restarts, options.tol, start, basis.evals, basis.evecs,
                  why)) {
       log << " [" << why << "]";
       if (options.verbose) std::cerr << "laplacian_eigs: attempt failed," << log.str() << "\n";
       continue;
+    }
+    {
+      const double top = basis.evals(k - 1);
+      const double below_top = top - 1e-6 * std::max(1.0, std::abs(top));
+      const int found = static_cast<int>((basis.evals.array() < below_top).count());
+      const ShiftInvertOp check(Wp, mass_p, below_top);
+      if (!check.ok() || check.eigenvalues_below_shift() != found) {
+        log << " [shift " << at.shift << ", ncv " << at.ncv << ": found " << found << " eigenvalues below " << below_top
+            << ", its inertia says " << (check.ok() ? check.eigenvalues_below_shift() : -1) << "]";
+        if (options.verbose) std::cerr << "laplacian_eigs: attempt failed," << log.str() << "\n";
+        continue;
+      }
     }
     basis.evecs = mass_p.cwiseSqrt().cwiseInverse().asDiagonal() * basis.evecs;
     std::ostringstream what;

@@ -36,7 +36,9 @@ std::uint64_t hash_bytes(const void* data, std::size_t size, std::uint64_t seed)
 namespace {
 
 constexpr char kBasisMagic[8] = {'G', 'F', 'M', 'B', 'A', 'S', 'I', 'S'};
-constexpr std::uint32_t kBasisVersion = 1;
+// 2: the one-piece eigen-solve checks its count against the inertia; a basis of a symmetric
+// mesh cached by version 1 can lack a copy of a repeated eigenvalue, so it is recomputed.
+constexpr std::uint32_t kBasisVersion = 2;
 
 std::string hex(std::uint64_t x) {
   char buf[17];

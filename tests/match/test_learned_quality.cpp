@@ -56,9 +56,10 @@ TEST_P(LearnedQuality, BeatsTheAutomaticPipelineAfterZoomOut) {
   // 16 shapes of about 1000 vertices, 12 for training (132 ordered pairs) and 4 for testing
   // (6 pairs), bent and twisted more than gfm-synth's defaults: enough for the intrinsic
   // descriptors to confuse the two ends and sides of some pairs (the automatic pipeline
-  // scores 14.6 with ZoomOut, its worst pair 24), which the learned features, seeing the
-  // upright coordinates, tell apart (4.0-4.2, worst pair 5.3-6.1, in native and x86-64-v2
-  // builds).
+  // without its orientation term scores 14.6 with ZoomOut, its worst pair 24), which the
+  // learned features, seeing the upright coordinates, tell apart (4.0-4.2, worst pair 5.3-6.1,
+  // in native and x86-64-v2 builds). The reference is that intrinsic pipeline (--orient 0);
+  // with the orientation term the automatic pipeline scores 5.6 here.
   ASSERT_EQ(run(app("gfm-synth") + " " + root + " --shapes 16 --test 4 --pose upright --bend 1.5 --twist 1.2 --seed 1 -q",
                 dir),
             0)
@@ -77,7 +78,7 @@ TEST_P(LearnedQuality, BeatsTheAutomaticPipelineAfterZoomOut) {
             0)
       << slurp(dir.file("stderr.txt"));
   ASSERT_EQ(run(app("gfm-match") + " --dataset " + root + " --split test --out-dir " + dir.file("automatic") + cache +
-                    " --threads 1 -q",
+                    " --orient 0 --threads 1 -q",
                 dir),
             0)
       << slurp(dir.file("stderr.txt"));

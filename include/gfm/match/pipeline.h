@@ -20,8 +20,9 @@ struct MatchOptions {
                                     // schedule, which sets how many are stored, does not change them;
                                     // fewer if fewer are stored)
   double lambda = 1e-3;             // Laplacian-commutativity weight of the regularized solve
-  double orient = 0;                // weight of the orientation-preserving term, relative to the
-                                    // descriptors' (orientation_weight_scale in fmap.h); 0 = off
+  double orient = 10;               // weight of the orientation-preserving term, relative to the
+                                    // descriptors' (fmap.h, OrientedFmap); 0 = off. Chosen on pairs
+                                    // of FAUST_r training shapes (bench/README.md)
   int orient_descriptors = 20;      // descriptors whose orientation operators enter the term
                                     // (evenly spaced over the descriptor columns; at most all)
   bool zoomout = true;
