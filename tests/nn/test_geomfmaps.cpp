@@ -73,6 +73,38 @@ std::vector<Scalar> initial_params(const GeomFmaps<Scalar>& model, std::uint64_t
   return p;
 }
 
+// The relative gap between the gradient g of the batch loss along a random direction of all
+// weights and the central difference of the loss along it, on one thread.
+double directional_gradient_gap(GeomFmaps<double>& model, const std::vector<const PreparedShape*>& shapes,
+                                const std::vector<GeomFmaps<double>::Pair>& pairs, const std::vector<double>& p,
+                                const std::vector<double>& g, std::uint64_t seed,
+                                const std::vector<Eigen::Matrix3d>* rot = nullptr) {
+#ifdef _OPENMP
+  const int saved = omp_get_max_threads();
+  omp_set_num_threads(1);
+#endif
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> nd;
+  std::vector<double> v(p.size());
+  double gv = 0;
+  for (size_t i = 0; i < p.size(); ++i) gv += g[i] * (v[i] = nd(rng));
+  // The network is piecewise smooth (LeakyReLU, max-pool, KPConv's hat influences): a step
+  // that moves one of its many activations across a kink spoils the difference quotient.
+  // With h = 1e-6 that happened in the x86-64-v2 build; h = 1e-8 makes it a hundred times
+  // less likely, and double's rounding still leaves the quotient good to about 1e-8.
+  const double h = 1e-8;
+  std::vector<double> pp = p, pm = p;
+  for (size_t i = 0; i < p.size(); ++i) {
+    pp[i] += h * v[i];
+    pm[i] -= h * v[i];
+  }
+  const double num = (model.loss(shapes, pairs, pp.data(), nullptr, rot) - model.loss(shapes, pairs, pm.data(), nullptr, rot)) / (2 * h);
+#ifdef _OPENMP
+  omp_set_num_threads(saved);
+#endif
+  return std::abs(num - gv) / std::abs(gv);
+}
+
 TEST(GeomFmapsConfig, JsonRoundTripAndErrors) {
   GeomFmapsConfig c = tiny_config();
   c.lambda = 0.0;
@@ -191,30 +223,7 @@ TEST(GeomFmaps, BatchLossGradient) {
   }
   EXPECT_NEAR(l, sum / 4, 1e-10 * l);
   // Directional derivative along a random direction of all weights.
-#ifdef _OPENMP
-  const int saved = omp_get_max_threads();
-  omp_set_num_threads(1);
-#endif
-  std::mt19937_64 rng(9);
-  std::normal_distribution<double> nd;
-  std::vector<double> v(p.size());
-  double gv = 0;
-  for (size_t i = 0; i < p.size(); ++i) gv += g[i] * (v[i] = nd(rng));
-  // The network is piecewise smooth (LeakyReLU, max-pool, KPConv's hat influences): a step
-  // that moves one of its many activations across a kink spoils the difference quotient.
-  // With h = 1e-6 that happened in the x86-64-v2 build; h = 1e-8 makes it a hundred times
-  // less likely, and double's rounding still leaves the quotient good to about 1e-8.
-  const double h = 1e-8;
-  std::vector<double> pp = p, pm = p;
-  for (size_t i = 0; i < p.size(); ++i) {
-    pp[i] += h * v[i];
-    pm[i] -= h * v[i];
-  }
-  const double num = (model.loss(shapes, pairs, pp.data(), nullptr, &rot) - model.loss(shapes, pairs, pm.data(), nullptr, &rot)) / (2 * h);
-#ifdef _OPENMP
-  omp_set_num_threads(saved);
-#endif
-  EXPECT_LT(std::abs(num - gv) / std::abs(gv), 1e-6) << num << " vs " << gv;
+  EXPECT_LT(directional_gradient_gap(model, shapes, pairs, p, g, 9, &rot), 1e-6);
   // Rotations change the input features, so they change the loss.
   EXPECT_GT(std::abs(model.loss(shapes, pairs, p.data()) - l), 1e-6 * l);
 }
@@ -238,26 +247,7 @@ TEST(GeomFmaps, BatchLossGradientWithTheOrientationTerm) {
   pairs[1].source = 2, pairs[1].target = 1, pairs[1].C_gt = &C21;
   std::vector<double> g(p.size(), 0.0);
   const double l = model.loss(shapes, pairs, p.data(), g.data());
-#ifdef _OPENMP
-  const int saved = omp_get_max_threads();
-  omp_set_num_threads(1);
-#endif
-  std::mt19937_64 rng(19);
-  std::normal_distribution<double> nd;
-  std::vector<double> v(p.size());
-  double gv = 0;
-  for (size_t i = 0; i < p.size(); ++i) gv += g[i] * (v[i] = nd(rng));
-  const double h = 1e-8;  // as in BatchLossGradient
-  std::vector<double> pp = p, pm = p;
-  for (size_t i = 0; i < p.size(); ++i) {
-    pp[i] += h * v[i];
-    pm[i] -= h * v[i];
-  }
-  const double num = (model.loss(shapes, pairs, pp.data()) - model.loss(shapes, pairs, pm.data())) / (2 * h);
-#ifdef _OPENMP
-  omp_set_num_threads(saved);
-#endif
-  EXPECT_LT(std::abs(num - gv) / std::abs(gv), 1e-6) << num << " vs " << gv;
+  EXPECT_LT(directional_gradient_gap(model, shapes, pairs, p, g, 19), 1e-6);
   // The term changes the loss, and a shape prepared without it is refused.
   GeomFmaps<double> plain(tiny_config());
   EXPECT_GT(std::abs(plain.loss(shapes, pairs, p.data()) - l), 1e-8 * l);
