@@ -21,6 +21,7 @@
 
 #include "gfm/util/error.h"
 #include "gfm/util/fileio.h"
+#include "mesh/formats.h"
 #include "util/union_find.h"
 
 namespace gfm {
@@ -62,80 +63,6 @@ void silence_openmesh() {
   }
 }
 
-// ASCII OFF is checked before OpenMesh sees it: header counts that the file cannot hold,
-// and face lines with impossible corner counts, make OpenMesh's reader allocate without
-// bound. The vertex coordinates are also read here in double precision (OpenMesh's
-// readers parse them as float); returns them, or an empty matrix for binary OFF.
-Eigen::MatrixXd scan_ascii_off(const std::string& path, const std::string& bytes) {
-  std::istringstream in(bytes);
-  std::string tok;
-  auto next = [&](std::string& t) {
-    while (in >> t) {
-      if (!t.empty() && t[0] == '#') {
-        std::string rest;
-        std::getline(in, rest);
-        continue;
-      }
-      return true;
-    }
-    return false;
-  };
-  if (!next(tok)) throw InputError(path + ": empty file");
-  if (tok.find("OFF") == std::string::npos)
-    throw InputError(path + ": not an OFF file (first word is '" + tok.substr(0, 20) + "', expected OFF)");
-  if (tok.find('B') != std::string::npos || bytes.find("BINARY") != std::string::npos) return {};
-  const bool extra_dim = tok.find('4') != std::string::npos || tok.find("nOFF") != std::string::npos;
-  if (extra_dim) return {};  // 4D or n-dimensional OFF: left to OpenMesh
-  auto count = [&](const char* what) {
-    std::string t;
-    if (!next(t)) throw InputError(path + ": OFF header has no " + what + " count");
-    char* end = nullptr;
-    errno = 0;
-    const long long v = std::strtoll(t.c_str(), &end, 10);
-    if (*end != '\0' || v < 0 || errno == ERANGE)
-      throw InputError(path + ": OFF header: bad " + what + " count '" + t.substr(0, 30) + "'");
-    return v;
-  };
-  const long long nv = count("vertex"), nf = count("face");
-  count("edge");
-  if (nv == 0) throw InputError(path + ": mesh has no vertices");
-  // Each vertex needs at least 6 characters ("0 0 0\n"), each face at least 8.
-  const long long size = static_cast<long long>(bytes.size()) + 16;
-  if (nv > size / 6 || nf > size / 8 || nv * 6 + nf * 8 > size)
-    throw InputError(path + ": OFF header declares " + std::to_string(nv) + " vertices and " +
-                     std::to_string(nf) + " faces, more than the file's " + std::to_string(bytes.size()) +
-                     " bytes can hold (truncated file?)");
-  std::string line;
-  std::getline(in, line);  // rest of the header line
-  Eigen::MatrixXd V(nv, 3);
-  long long v = 0, f = 0;
-  while ((v < nv || f < nf) && std::getline(in, line)) {
-    const size_t a = line.find_first_not_of(" \t\r");
-    if (a == std::string::npos || line[a] == '#') continue;
-    std::istringstream ls(line);
-    if (v < nv) {
-      for (int c = 0; c < 3; ++c) {
-        std::string t;
-        if (!(ls >> t)) throw InputError(path + ": vertex " + std::to_string(v) + " has fewer than 3 coordinates");
-        char* end = nullptr;
-        V(v, c) = std::strtod(t.c_str(), &end);
-        if (*end != '\0') throw InputError(path + ": vertex " + std::to_string(v) + ": '" + t.substr(0, 30) + "' is not a number");
-      }
-      ++v;
-      continue;
-    }
-    long long corners = -1;
-    if (!(ls >> corners) || corners < 1 || corners > nv)
-      throw InputError(path + ": face " + std::to_string(f) + " declares " +
-                       (corners < 0 ? std::string("no valid") : std::to_string(corners)) + " corners (the mesh has " +
-                       std::to_string(nv) + " vertices)");
-    ++f;
-  }
-  if (v < nv) throw InputError(path + ": truncated: the header declares " + std::to_string(nv) + " vertices, the file holds " + std::to_string(v));
-  if (f < nf) throw InputError(path + ": truncated: the header declares " + std::to_string(nf) + " faces, the file holds " + std::to_string(f));
-  return V;
-}
-
 // Text formats: a NaN or Inf coordinate makes OpenMesh's parsers lose their place (the
 // error then surfaces as a misleading bad face index), so look for one first.
 void check_nonfinite_tokens(const std::string& path, const std::string& bytes, const std::string& ext) {
@@ -174,37 +101,42 @@ Mesh read_mesh(const std::string& path, const MeshCheckPolicy& policy, MeshRepor
     throw InputError(path + ": unsupported mesh format '" + ext + "' (expected .off, .obj, .ply or .stl)");
   const std::string bytes = read_file_bytes(path);
   if (bytes.find_first_not_of(" \t\r\n") == std::string::npos) throw InputError(path + ": empty file");
-  check_nonfinite_tokens(path, bytes, ext);
-  const Eigen::MatrixXd off_coords = ext == ".off" ? scan_ascii_off(path, bytes) : Eigen::MatrixXd();
-
-  PolyMesh om;
-  SoupImporter importer(om);
-  OpenMesh::IO::Options opt;
-  if (!OpenMesh::IO::IOManager().read(path, importer, opt))
-    throw InputError(path + ": cannot parse as " + ext.substr(1) + " (malformed or truncated file)");
-
-  const int nv = static_cast<int>(om.n_vertices());
+  MeshSoup soup;
+  if (ext == ".off") {
+    soup = read_off(path, bytes);
+  } else {
+    check_nonfinite_tokens(path, bytes, ext);
+    if (ext == ".ply") check_ply_counts(path, bytes);
+    if (ext == ".stl") check_stl_counts(path, bytes);
+    PolyMesh om;
+    SoupImporter importer(om);
+    OpenMesh::IO::Options opt;
+    if (!OpenMesh::IO::IOManager().read(path, importer, opt))
+      throw InputError(path + ": cannot parse as " + ext.substr(1) + " (malformed or truncated file)");
+    const int nv = static_cast<int>(om.n_vertices());
+    soup.V.resize(nv, 3);
+    for (int i = 0; i < nv; ++i) {
+      const auto& p = om.point(OpenMesh::VertexHandle(i));
+      for (int c = 0; c < 3; ++c) {
+        if (!std::isfinite(p[c]))
+          throw InputError(path + ": vertex " + std::to_string(i) + " has a non-finite coordinate (NaN or Inf)");
+        soup.V(i, c) = p[c];
+      }
+    }
+    soup.faces = std::move(importer.faces);
+  }
+  const int nv = static_cast<int>(soup.V.rows());
   if (nv == 0) throw InputError(path + ": mesh has no vertices");
-  if (importer.faces.empty()) throw InputError(path + ": mesh has no faces");
+  if (soup.faces.empty()) throw InputError(path + ": mesh has no faces");
 
   Mesh mesh;
-  mesh.V.resize(nv, 3);
-  for (int i = 0; i < nv; ++i) {
-    const auto& p = om.point(OpenMesh::VertexHandle(i));
-    for (int c = 0; c < 3; ++c) {
-      if (!std::isfinite(p[c]))
-        throw InputError(path + ": vertex " + std::to_string(i) + " has a non-finite coordinate (NaN or Inf)");
-      mesh.V(i, c) = p[c];
-    }
-  }
-
-  if (off_coords.rows() == nv) mesh.V = off_coords;  // full double precision
+  mesh.V = std::move(soup.V);
 
   MeshReport report;
   std::vector<std::array<int, 3>> tris;
-  tris.reserve(importer.faces.size());
-  for (size_t fi = 0; fi < importer.faces.size(); ++fi) {
-    const auto& f = importer.faces[fi];
+  tris.reserve(soup.faces.size());
+  for (size_t fi = 0; fi < soup.faces.size(); ++fi) {
+    const auto& f = soup.faces[fi];
     const std::string where = path + ": face " + std::to_string(fi);
     if (f.size() < 3) throw InputError(where + " has " + std::to_string(f.size()) + " corners (at least 3 needed)");
     for (size_t a = 0; a < f.size(); ++a) {
@@ -237,12 +169,16 @@ Mesh read_mesh(const std::string& path, const MeshCheckPolicy& policy, MeshRepor
 }
 
 Eigen::VectorXd face_areas(const Mesh& mesh) {
-  Eigen::VectorXd a(mesh.num_faces());
+  // Edge vectors are scaled by the largest coordinate first, so that a tiny (1e-150) or
+  // huge mesh does not underflow or overflow in the cross product.
+  const double s = mesh.V.size() ? mesh.V.cwiseAbs().maxCoeff() : 0.0;
+  Eigen::VectorXd a = Eigen::VectorXd::Zero(mesh.num_faces());
+  if (!(s > 0) || !std::isfinite(s)) return a;
   for (int f = 0; f < mesh.num_faces(); ++f) {
-    const Eigen::Vector3d p0 = mesh.V.row(mesh.F(f, 0));
-    const Eigen::Vector3d p1 = mesh.V.row(mesh.F(f, 1));
-    const Eigen::Vector3d p2 = mesh.V.row(mesh.F(f, 2));
-    a(f) = 0.5 * (p1 - p0).cross(p2 - p0).norm();
+    const Eigen::Vector3d p0 = mesh.V.row(mesh.F(f, 0)) / s;
+    const Eigen::Vector3d p1 = mesh.V.row(mesh.F(f, 1)) / s;
+    const Eigen::Vector3d p2 = mesh.V.row(mesh.F(f, 2)) / s;
+    a(f) = 0.5 * (p1 - p0).cross(p2 - p0).norm() * s * s;
   }
   return a;
 }
