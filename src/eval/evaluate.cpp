@@ -18,6 +18,7 @@
 #include "gfm/data/dataset.h"
 #include "gfm/util/error.h"
 #include "gfm/util/fileio.h"
+#include "util/finite.h"
 #include "util/text.h"
 #include "gfm/mesh/mesh.h"
 
@@ -65,6 +66,7 @@ std::vector<PairErrors> evaluate_maps(const std::vector<MapToEvaluate>& maps, Ge
       b(k) = (*m.T12)((*m.vts1)(l));
     }
   const Eigen::VectorXd d = target.distances(a, b);
+  require_finite(d, "geodesic distances on the target");
   std::vector<PairErrors> out(maps.size());
   k = 0;
   for (std::size_t i = 0; i < maps.size(); ++i) {

@@ -9,6 +9,8 @@
 #include <utility>
 #include <vector>
 
+#include "util/finite.h"
+
 #ifdef __AVX__
 #include <immintrin.h>
 #endif
@@ -33,7 +35,7 @@ double row_sq_dist(const ConstRef& points, Index j, const ConstRef& queries, Ind
   return s;
 }
 
-// Plain double brute force (pathological inputs only: coordinates beyond float range, NaN).
+// Plain double brute force (pathological inputs only: coordinates beyond float range).
 void brute_force_nn(const ConstRef& points, const ConstRef& queries, Eigen::VectorXi& idx, Eigen::VectorXd& best) {
   const Index n = points.rows(), m = queries.rows();
 #pragma omp parallel for schedule(dynamic, 16)
@@ -473,6 +475,8 @@ Eigen::VectorXi NearestNeighborSearch::find(const Eigen::Ref<const Eigen::Matrix
     throw std::invalid_argument("nearest_neighbors: points have " + std::to_string(points.cols()) +
                                 " columns, queries " + std::to_string(queries.cols()));
   if (points.rows() == 0) throw std::invalid_argument("nearest_neighbors: no points");
+  require_finite(points, "nearest neighbours: the points");
+  require_finite(queries, "nearest neighbours: the queries");
   const Index n = points.rows(), m = queries.rows(), d = points.cols();
   Eigen::VectorXi idx = Eigen::VectorXi::Zero(m);
   Eigen::VectorXd best = Eigen::VectorXd::Zero(m);

@@ -7,6 +7,7 @@
 #include "gfm/util/error.h"
 #include "gfm/nn/geomfmaps.h"
 #include "gfm/nn/model_file.h"
+#include "util/finite.h"
 
 namespace gfm {
 
@@ -84,6 +85,8 @@ MatchResult match_shapes_with_model(const Shape& s1, const Eigen::MatrixXd& A1, 
                      o.schedule.to_string() + ")");
   if (o.zoomout && (s1.basis.size() < o.schedule.k1 || s2.basis.size() < o.schedule.k1))
     throw InputError("ZoomOut up to " + std::to_string(o.schedule.k1) + " needs that many stored eigenpairs (--k-store)");
+  require_finite(A1, s1.name + ": learned feature coefficients");
+  require_finite(A2, s2.name + ": learned feature coefficients");
   MatchResult r;
   auto t0 = std::chrono::steady_clock::now();
   if (progress) progress("functional map", 0, 1);

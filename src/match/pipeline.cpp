@@ -8,6 +8,7 @@
 #include "gfm/fmaps/orientation.h"
 #include "gfm/fmaps/pointmap.h"
 #include "gfm/mesh/orientation.h"
+#include "util/finite.h"
 
 namespace gfm {
 
@@ -71,6 +72,8 @@ MatchResult match_shapes(const Shape& s1, const Shape& s2, const MatchOptions& o
   if (progress) progress("descriptors", 0, 1);
   const Eigen::MatrixXd F1 = pipeline_descriptors(s1, o);
   const Eigen::MatrixXd F2 = pipeline_descriptors(s2, o);
+  require_finite(F1, s1.name + ": descriptors");
+  require_finite(F2, s2.name + ": descriptors");
   const Eigen::MatrixXd Phi1 = s1.basis.evecs.leftCols(o.k), Phi2 = s2.basis.evecs.leftCols(o.k);
   const Eigen::MatrixXd A1 = Phi1.transpose() * s1.mass.asDiagonal() * F1;  // k by d
   const Eigen::MatrixXd A2 = Phi2.transpose() * s2.mass.asDiagonal() * F2;
@@ -94,6 +97,7 @@ MatchResult match_shapes(const Shape& s1, const Shape& s2, const MatchOptions& o
 }
 
 void refine_match(MatchResult& r, const Shape& s1, const Shape& s2, const MatchOptions& o, const ProgressFn& progress) {
+  require_finite(r.C21_init, "the functional map");
   const auto t0 = std::chrono::steady_clock::now();
   if (o.zoomout) {
     const ZoomOutResult z = zoomout(r.C21_init, s2.basis.evecs, s1.basis.evecs, s1.mass, o.schedule,

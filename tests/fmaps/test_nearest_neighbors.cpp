@@ -10,6 +10,7 @@
 #include <string>
 
 #include "gfm/fmaps/nearest_neighbors.h"
+#include "gfm/util/error.h"
 
 namespace {
 
@@ -192,6 +193,25 @@ TEST(NearestNeighbors, LargeCoordinateOffsets) {
 TEST(NearestNeighbors, RejectsBadShapes) {
   EXPECT_THROW(gfm::nearest_neighbors(Eigen::MatrixXd::Zero(3, 2), Eigen::MatrixXd::Zero(3, 3)), std::invalid_argument);
   EXPECT_THROW(gfm::nearest_neighbors(Eigen::MatrixXd(0, 2), Eigen::MatrixXd::Zero(3, 2)), std::invalid_argument);
+}
+
+// A NaN distance is never "less", so a search that let one through would send every query to
+// point 0; a NaN or Inf on either side is an error instead.
+TEST(NearestNeighbors, RefusesNonFiniteValues) {
+  Eigen::MatrixXd P = Eigen::MatrixXd::Random(50, 4), Q = Eigen::MatrixXd::Random(20, 4);
+  for (double bad : {std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity()}) {
+    Eigen::MatrixXd Pb = P, Qb = Q;
+    Qb(7, 2) = bad;
+    try {
+      gfm::nearest_neighbors(P, Qb);
+      ADD_FAILURE() << "no error for a non-finite query";
+    } catch (const gfm::NumericalError& e) {
+      EXPECT_NE(std::string(e.what()).find("queries holds a non-finite value"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("row 7, column 2"), std::string::npos) << e.what();
+    }
+    Pb(3, 0) = bad;
+    EXPECT_THROW(gfm::nearest_neighbors(Pb, Q), gfm::NumericalError);
+  }
 }
 
 // gfm::NearestNeighborSearch keeps a clustering and the last answer between calls; every

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cstdlib>
+#include <limits>
 
 #include "gfm/data/correspondence.h"
 #include "gfm/util/error.h"
@@ -62,6 +63,30 @@ TEST(Pipeline, RejectsInconsistentOptions) {
   o.zoomout = false;
   o.descriptors = "sift";
   EXPECT_THROW(match_shapes(s, s, o), InputError);
+}
+
+// A NaN that reaches the descriptors, the learned coefficients or C stops the match with a
+// NumericalError naming the stage, where it once became a map of zeros.
+TEST(Pipeline, NonFiniteValuesStopTheMatch) {
+  const Shape s = make_shape(test::bumpy_sphere(2), test::with_k(40));
+  MatchOptions o;
+  o.zoomout = false;
+  Shape bad = s;
+  bad.basis.evecs(5, 3) = std::numeric_limits<double>::quiet_NaN();
+  try {
+    match_shapes(s, bad, o);
+    ADD_FAILURE() << "no error for a NaN in the basis";
+  } catch (const NumericalError& e) {
+    EXPECT_NE(std::string(e.what()).find("descriptors holds a non-finite value"), std::string::npos) << e.what();
+  }
+  MatchResult r;
+  r.C21_init = Eigen::MatrixXd::Identity(30, 30);
+  r.C21_init(2, 2) = std::numeric_limits<double>::quiet_NaN();
+  for (bool zoom : {false, true}) {
+    o.zoomout = zoom;
+    o.schedule = parse_zoomout_schedule("30:40:1");
+    EXPECT_THROW(refine_match(r, s, s, o, nullptr), NumericalError) << zoom;
+  }
 }
 
 TEST(MatchApp, WritesMapFmapAndColours) {
