@@ -137,6 +137,12 @@ TEST(GeomFmapsConfig, JsonRoundTripAndErrors) {
   EXPECT_NE(msg(R"({"widths": [8, 10]})").find("multiple of 4"), std::string::npos);
   EXPECT_NE(msg(R"({"lambda": -1})").find("lambda"), std::string::npos);
   EXPECT_NE(msg(R"({"widths": [8, 16], "conv_limits": [3]})").find("conv_limits"), std::string::npos);
+  // Values that would allocate without bound, or make no sense, are refused by name.
+  EXPECT_NE(msg(R"({"kernel_size": 200000000})").find("cfg.json: 'kernel_size' must be from 1 to 200"), std::string::npos);
+  EXPECT_NE(msg(R"({"widths": [8, 2000000000]})").find("from 8 to 8192 (got 2000000000)"), std::string::npos);
+  EXPECT_NE(msg(R"({"lambda": 1e300})").find("'lambda' must be in [0, 1e6]"), std::string::npos);
+  EXPECT_NE(msg(R"({"widths": [8, 16], "conv_limits": [0, 5]})").find("'conv_limits' entries must be from 1"), std::string::npos);
+  EXPECT_NE(msg(R"({"dl": 1e300})").find("'dl'"), std::string::npos);
   EXPECT_EQ(config_from_json("{}", "x").k, 30);  // defaults
   // A model file written before the orientation term existed has no 'orient': the term is off.
   EXPECT_EQ(config_from_json(R"({"k": 30, "lambda": 0.001})", "old.gfm").orient, 0.0);
