@@ -6,6 +6,7 @@
 #include <omp.h>
 
 #include <chrono>
+#include <cstdlib>
 #include <cstdio>
 #include <exception>
 #include <filesystem>
@@ -17,6 +18,7 @@
 #include "gfm/util/error.h"
 #include "gfm/mesh/mesh.h"
 #include "gfm/spectral/shape.h"
+#include "gfm/util/fileio.h"
 
 namespace gfm::app {
 
@@ -36,6 +38,28 @@ inline int run_main(const char* tool, const std::function<int()>& body) {
     return 4;
   }
 }
+
+// CLI11's parse errors (a missing file, an option out of range, excluded options) exit 2,
+// as every other input error does; --help and --version exit 0.
+inline int cli_exit(CLI::App& cli, const CLI::ParseError& e) {
+  const int rc = cli.exit(e);
+  return rc == 0 ? 0 : 2;
+}
+
+// Range checks with short messages (CLI11's own print the largest double in full).
+inline CLI::Validator sign_check(bool strict) {
+  return CLI::Validator(
+      [strict](std::string& text) -> std::string {
+        char* end = nullptr;
+        const double v = std::strtod(text.c_str(), &end);
+        if (end == text.c_str() || *end != '\0') return "'" + text + "' is not a number";
+        if (strict ? !(v > 0) : !(v >= 0)) return std::string("must be ") + (strict ? "positive" : "at least 0") + " (got " + text + ")";
+        return "";
+      },
+      strict ? "POSITIVE" : "NONNEGATIVE");
+}
+inline const CLI::Validator positive = sign_check(true);
+inline const CLI::Validator non_negative = sign_check(false);
 
 // Progress lines on stderr, silenced by --quiet.
 struct Log {
@@ -94,12 +118,17 @@ inline void require_output_folder(const std::string& path, const char* what) {
 }
 
 // Refuses an output that would replace one of the inputs (the same file under another name
-// included) or that names a folder. Empty paths are skipped.
+// included), or that names a folder, a device, a FIFO or a socket (a symlink is judged by its
+// target, which is what gets written). Empty paths are skipped.
 inline void require_not_an_input(const std::string& output, const char* what, const std::vector<std::string>& inputs) {
   if (output.empty()) return;
   std::error_code ec;
-  if (std::filesystem::is_directory(output, ec))
+  const auto st = std::filesystem::status(output, ec);  // a symlink's target
+  if (std::filesystem::is_directory(st))
     throw InputError(output + ": cannot write the " + std::string(what) + " there: it is a folder");
+  if (std::filesystem::exists(st) && !std::filesystem::is_regular_file(st))
+    throw InputError(output + ": cannot write the " + std::string(what) +
+                     " there: it is not a regular file (a device, FIFO or socket)");
   for (const std::string& in : inputs) {
     if (in.empty()) continue;
     if (std::filesystem::exists(output, ec) && std::filesystem::equivalent(output, in, ec))

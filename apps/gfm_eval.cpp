@@ -5,6 +5,7 @@
 // reported as mean x100, plus the symmetry-tolerant variant when .sym.vts is available.
 #include <cmath>
 #include <filesystem>
+#include <functional>
 #include <memory>
 
 #include "app_common.h"
@@ -46,28 +47,27 @@ void write_outputs(const Outputs& o, const Evaluation& ev, const app::Log& log) 
     }
     extra.insert(extra.end(), read.begin(), read.end());
   }
-  if (!o.csv.empty()) {
-    std::vector<Curve> all = curves;
-    for (const Curve& c : extra)
-      if (c.thresholds == curves[0].thresholds) all.push_back(c);
-      else log("note: --compare curve '%s' has other thresholds; it is drawn in the SVG but not written to the CSV", c.label.c_str());
-    write_curves_csv(o.csv, all);
-    log("wrote %s", o.csv.c_str());
+  // All outputs are staged, then renamed into place together: a failure leaves no file changed.
+  StagedOutputs outputs;
+  std::vector<std::string> written;
+  auto stage = [&](const std::string& path, const std::function<void(const std::string&)>& write) {
+    if (path.empty()) return;
+    outputs.stage(path, write);
+    written.push_back(path);
+  };
+  std::vector<Curve> csv_curves = curves, svg_curves = curves;
+  for (const Curve& c : extra) {
+    svg_curves.push_back(c);
+    if (c.thresholds == curves[0].thresholds) csv_curves.push_back(c);
+    else if (!o.csv.empty())
+      log("note: --compare curve '%s' has other thresholds; it is drawn in the SVG but not written to the CSV", c.label.c_str());
   }
-  if (!o.svg.empty()) {
-    std::vector<Curve> all = curves;
-    all.insert(all.end(), extra.begin(), extra.end());
-    write_curves_svg(o.svg, all, o.title);
-    log("wrote %s", o.svg.c_str());
-  }
-  if (!o.pairs_csv.empty()) {
-    write_pairs_csv(o.pairs_csv, ev);
-    log("wrote %s", o.pairs_csv.c_str());
-  }
-  if (!o.json.empty()) {
-    write_evaluation_json(o.json, ev);
-    log("wrote %s", o.json.c_str());
-  }
+  stage(o.csv, [&](const std::string& tmp) { write_curves_csv(tmp, csv_curves); });
+  stage(o.svg, [&](const std::string& tmp) { write_curves_svg(tmp, svg_curves, o.title); });
+  stage(o.pairs_csv, [&](const std::string& tmp) { write_pairs_csv(tmp, ev); });
+  stage(o.json, [&](const std::string& tmp) { write_evaluation_json(tmp, ev); });
+  outputs.commit();
+  for (const std::string& w : written) log("wrote %s", w.c_str());
 }
 
 void print_summary(const Evaluation& ev) {
@@ -104,7 +104,7 @@ int main(int argc, char** argv) {
       sub->add_option("--local-radius", gopt.local_radius,
                       "Pairs whose edge-path bound is below this (unit-area units) are solved on a local submesh")
           ->capture_default_str()
-          ->check(CLI::NonNegativeNumber);
+          ->check(app::non_negative);
       sub->add_option("--json", out.json, "Write a JSON summary (means x100, per-pair rows, curves)");
       sub->add_option("--csv", out.csv, "Write the cumulative curve(s) as CSV: threshold,LABEL[,LABEL (sym)]");
       sub->add_option("--svg", out.svg, "Write an SVG plot of the cumulative curve(s)");
@@ -149,7 +149,7 @@ int main(int argc, char** argv) {
     try {
       cli.parse(argc, argv);
     } catch (const CLI::ParseError& e) {
-      return cli.exit(e);
+      return app::cli_exit(cli, e);
     }
     app::apply_threads(threads);
     {

@@ -53,12 +53,12 @@ int main(int argc, char** argv) {
         ->check(CLI::Range(2, 5000));
     cli.add_option("--lambda", match.lambda, "Weight of the Laplacian-commutativity term")
         ->capture_default_str()
-        ->check(CLI::NonNegativeNumber);
+        ->check(app::non_negative);
     cli.add_option("--orient", match.orient,
                    "Automatic pipeline: weight of the orientation-preserving term (0 = off), relative to the descriptors' "
                    "(docs/method.md)")
         ->capture_default_str()
-        ->check(CLI::NonNegativeNumber);
+        ->check(app::non_negative);
     cli.add_option("--orient-descriptors", match.orient_descriptors,
                    "Descriptors whose orientation operators enter the term (evenly spaced)")
         ->capture_default_str()
@@ -83,7 +83,7 @@ int main(int argc, char** argv) {
     try {
       cli.parse(argc, argv);
     } catch (const CLI::ParseError& e) {
-      return cli.exit(e);
+      return app::cli_exit(cli, e);
     }
     app::apply_threads(threads);
     const bool batch = !dataset_root.empty();
@@ -148,6 +148,7 @@ int main(int argc, char** argv) {
       const Dataset ds = open_dataset(dataset_root);
       const auto pairs = split.empty() ? read_pair_list(pairs_file) : unordered_pairs(ds.split(split));
       if (pairs.empty()) throw InputError("batch mode: no pairs to match");
+      for (const auto& [a, b] : pairs) (void)ds.mesh_path(a), (void)ds.mesh_path(b);  // every mesh exists, before any work
       std::map<std::string, Shape> shapes;
       std::map<std::string, Eigen::MatrixXd> coeffs;
       auto get = [&](const std::string& name) -> const Shape& {
@@ -188,10 +189,10 @@ int main(int argc, char** argv) {
     if (r.faces_reoriented > 0)
       log("orientation term: %d face(s) wound against their neighbours or inwards were read reversed",
           r.faces_reoriented);
-    if (!fmap_out.empty()) {
-      write_matrix(fmap_out, r.C21);
-      log("wrote %s (%dx%d)", fmap_out.c_str(), static_cast<int>(r.C21.rows()), static_cast<int>(r.C21.cols()));
-    }
+    // Every output is staged first and all are renamed into place together at the end, so a
+    // run that fails part-way changes no file.
+    StagedOutputs outputs;
+    if (!fmap_out.empty()) outputs.stage(fmap_out, [&](const std::string& tmp) { write_matrix(tmp, r.C21); });
     if (!colors_prefix.empty()) {
       const Mesh m2 = read_mesh(target, shape_opt.policy), m1 = read_mesh(source, shape_opt.policy);
       const Eigen::RowVector3d lo = s2.mesh.V.colwise().minCoeff(), hi = s2.mesh.V.colwise().maxCoeff();
@@ -199,11 +200,14 @@ int main(int argc, char** argv) {
       const Eigen::RowVector3d range = (hi - lo).cwiseMax(1e-12);  // a flat target has a zero extent
       for (int i = 0; i < col2.rows(); ++i) col2.row(i) = (s2.mesh.V.row(i) - lo).cwiseQuotient(range);
       for (int i = 0; i < col1.rows(); ++i) col1.row(i) = col2.row(r.T12(i));
-      write_mesh(colors_prefix + ".source.ply", m1, col1);
-      write_mesh(colors_prefix + ".target.ply", m2, col2);
-      log("wrote %s.source.ply and %s.target.ply", colors_prefix.c_str(), colors_prefix.c_str());
+      outputs.stage(colors_prefix + ".source.ply", [&](const std::string& tmp) { write_mesh(tmp, m1, col1); });
+      outputs.stage(colors_prefix + ".target.ply", [&](const std::string& tmp) { write_mesh(tmp, m2, col2); });
     }
-    write_map(output, r.T12);
+    outputs.stage(output, [&](const std::string& tmp) { write_map(tmp, r.T12); });
+    outputs.commit();
+    if (!fmap_out.empty())
+      log("wrote %s (%dx%d)", fmap_out.c_str(), static_cast<int>(r.C21.rows()), static_cast<int>(r.C21.cols()));
+    if (!colors_prefix.empty()) log("wrote %s.source.ply and %s.target.ply", colors_prefix.c_str(), colors_prefix.c_str());
     log("wrote %s (%d lines)", output.c_str(), static_cast<int>(r.T12.size()));
     return 0;
   });

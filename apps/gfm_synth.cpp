@@ -34,7 +34,7 @@ int main(int argc, char** argv) {
     try {
       cli.parse(argc, argv);
     } catch (const CLI::ParseError& e) {
-      return cli.exit(e);
+      return app::cli_exit(cli, e);
     }
     if (o.num_test >= o.num_shapes) throw InputError("--test must be smaller than --shapes");
     log("making %d shapes (seed %u)", o.num_shapes, o.seed);

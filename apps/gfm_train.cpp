@@ -50,7 +50,7 @@ int main(int argc, char** argv) {
     nn::TrainConfig cfg;
     cfg.cache_dir = default_cache_dir();
     std::string config_file, widths;
-    bool print_config = false, resume = false, no_rotate = false;
+    bool print_config = false, resume = false, overwrite = false, no_rotate = false;
     long stop_after = 0;
     app::Log log{"gfm-train"};
     // Options bound to the configuration's fields, so that --help shows each default. After
@@ -68,65 +68,66 @@ int main(int argc, char** argv) {
         ->check(CLI::ExistingFile);
     cli.add_flag("--print-config", print_config, "Print the configuration (defaults, file, options) and exit");
     cli.add_flag("--resume", resume, "Continue from OUTPUT/checkpoint.gfm exactly where it stopped");
+    cli.add_flag("--overwrite", overwrite, "Start afresh in an OUTPUT that holds a run, replacing it")->excludes("--resume");
     bind("--dataset", [](auto& c) -> auto& { return c.dataset; }, "Dataset folder (FAUST_r layout)");
     bind("--output", [](auto& c) -> auto& { return c.output; }, "Output folder");
     bind("--ground-truth", [](auto& c) -> auto& { return c.ground_truth; },
          "vts (corres/NAME.vts) or identity (shapes sharing one connectivity)")
         ->check(CLI::IsMember({"vts", "identity"}));
     bind("--epochs", [](auto& c) -> auto& { return c.epochs; }, "Epochs over all ordered training pairs")
-        ->check(CLI::PositiveNumber);
-    bind("--batch-pairs", [](auto& c) -> auto& { return c.batch_pairs; }, "Pairs per step")->check(CLI::PositiveNumber);
+        ->check(app::positive);
+    bind("--batch-pairs", [](auto& c) -> auto& { return c.batch_pairs; }, "Pairs per step")->check(app::positive);
     std::string default_widths;
     for (int w : cfg.model.network.widths) default_widths += (default_widths.empty() ? "" : ",") + std::to_string(w);
     cli.add_option("--widths", widths, "Network widths per pyramid level")->default_str(default_widths);
     bind("--out-features", [](auto& c) -> auto& { return c.model.network.out_features; }, "Features per point")
-        ->check(CLI::PositiveNumber);
-    bind("--k", [](auto& c) -> auto& { return c.model.k; }, "Size of the functional map")->check(CLI::PositiveNumber);
+        ->check(app::positive);
+    bind("--k", [](auto& c) -> auto& { return c.model.k; }, "Size of the functional map")->check(app::positive);
     bind("--lambda", [](auto& c) -> auto& { return c.model.lambda; },
          "Laplacian regularization of the fmap layer (0: the old layer)")
-        ->check(CLI::NonNegativeNumber);
+        ->check(app::non_negative);
     bind("--orient", [](auto& c) -> auto& { return c.model.orient; },
          "Weight of the orientation-preserving term in the fmap layer, relative to the features' (0: off)")
-        ->check(CLI::NonNegativeNumber);
+        ->check(app::non_negative);
     bind("--orient-features", [](auto& c) -> auto& { return c.model.orient_features; },
          "Learned features whose orientation operators enter the term (evenly spaced)")
-        ->check(CLI::PositiveNumber);
+        ->check(app::positive);
     bind("--dl", [](auto& c) -> auto& { return c.model.network.dl; }, "Level-0 grid cell (unit-area shapes)")
-        ->check(CLI::PositiveNumber);
+        ->check(app::positive);
     bind("--optimizer", [](auto& c) -> auto& { return c.optimizer; }, "adam or sgd")
         ->check(CLI::IsMember({"adam", "sgd"}));
-    bind("--lr-start", [](auto& c) -> auto& { return c.lr_start; }, "Initial learning rate")->check(CLI::PositiveNumber);
+    bind("--lr-start", [](auto& c) -> auto& { return c.lr_start; }, "Initial learning rate")->check(app::positive);
     bind("--lr-end", [](auto& c) -> auto& { return c.lr_end; }, "Final learning rate (exponential decay)")
-        ->check(CLI::PositiveNumber);
+        ->check(app::positive);
     cli.add_flag("--no-rotate", no_rotate, "No random rotation about the up axis");
     bind("--scale-jitter", [](auto& c) -> auto& { return c.scale_jitter; }, "Anisotropic scaling in [1-s, 1+s]")
         ->check(CLI::Range(0.0, 0.99));
     bind("--noise", [](auto& c) -> auto& { return c.noise; }, "Gaussian vertex noise sigma")
-        ->check(CLI::NonNegativeNumber);
+        ->check(app::non_negative);
     bind("--val-holdout", [](auto& c) -> auto& { return c.val_holdout; },
          "Hold the last N training shapes out of training and validate on their pairs")
-        ->check(CLI::NonNegativeNumber);
+        ->check(app::non_negative);
     bind("--val-split", [](auto& c) -> auto& { return c.val_split; },
          "Validate on the pairs of this split instead (e.g. test, to watch a run; \"\" for none)");
     bind("--val-pairs", [](auto& c) -> auto& { return c.val_pairs; }, "Validation pairs at most (0: none)")
-        ->check(CLI::NonNegativeNumber);
+        ->check(app::non_negative);
     bind("--validate-every", [](auto& c) -> auto& { return c.validate_every; },
          "Validate every N epochs (0: at the end only)")
-        ->check(CLI::NonNegativeNumber);
+        ->check(app::non_negative);
     bind("--checkpoint-every", [](auto& c) -> auto& { return c.checkpoint_every; }, "Checkpoint every N steps")
-        ->check(CLI::PositiveNumber);
+        ->check(app::positive);
     bind("--seed", [](auto& c) -> auto& { return c.seed; }, "Seed of the weights, pair order and augmentation");
     bind("--cache-dir", [](auto& c) -> auto& { return c.cache_dir; }, "Folder for cached bases and geodesics");
     cli.add_option("--stop-after", stop_after, "Stop after this many steps (with a checkpoint; --resume continues; 0: no stop)")
         ->capture_default_str()
-        ->check(CLI::NonNegativeNumber);
+        ->check(app::non_negative);
     bind("--threads", [](auto& c) -> auto& { return c.threads; }, "Worker threads (0 = all cores)")
         ->check(CLI::Range(0, 1024));
     cli.add_flag("--quiet,-q", log.quiet, "No progress on stderr");
     try {
       cli.parse(argc, argv);
     } catch (const CLI::ParseError& e) {
-      return cli.exit(e);
+      return app::cli_exit(cli, e);
     }
     if (!config_file.empty()) {
       nn::TrainConfig from_file = nn::train_config_from_json(read_file_bytes(config_file), config_file);
@@ -172,7 +173,7 @@ int main(int argc, char** argv) {
     };
     nn::TrainResult r;
     try {
-      r = nn::train(cfg, resume, hooks);
+      r = nn::train(cfg, resume ? nn::RunStart::resume : overwrite ? nn::RunStart::overwrite : nn::RunStart::fresh, hooks);
     } catch (...) {
       if (bar_open) std::fputc('\n', stderr);
       throw;

@@ -42,7 +42,7 @@ for v in $VARIANTS; do
                 --val-pairs 0 --cache-dir "$GFM_CACHE_DIR") ;;
     *) echo "unknown variant $v" >&2; exit 2 ;;
   esac
-  resume=()
+  resume=(--overwrite)  # no checkpoint: start again, over whatever an interrupted run left
   [ -f "$run/checkpoint.gfm" ] && [ ! -f "$run/model.gfm" ] && resume=(--resume)
   if [ ! -f "$run/model.gfm" ]; then
     t0=$(date +%s)

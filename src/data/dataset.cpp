@@ -13,6 +13,13 @@ namespace fs = std::filesystem;
 
 namespace {
 
+// A shape name is a file name in off/ without its extension: no folders, nothing hidden,
+// so that neither a mesh read nor a map written (SOURCE_TARGET.map) can leave its folder.
+void check_shape_name(const std::string& name, const std::string& where) {
+  if (name.empty() || name[0] == '.' || name.find_first_of("/\\") != std::string::npos)
+    throw InputError(where + ": '" + name + "' is not a shape name (a mesh's file name in off/ without its extension; no folders)");
+}
+
 std::vector<std::string> read_names(const std::string& path) {
   std::istringstream in(read_file_bytes(path));
   std::vector<std::string> names;
@@ -24,6 +31,7 @@ std::vector<std::string> read_names(const std::string& path) {
 }  // namespace
 
 std::string Dataset::mesh_path(const std::string& name) const {
+  check_shape_name(name, root);
   for (const char* ext : {".off", ".obj", ".ply", ".stl"}) {
     const fs::path p = fs::path(root) / "off" / (name + ext);
     if (fs::exists(p)) return p.string();
@@ -86,6 +94,8 @@ std::vector<std::pair<std::string, std::string>> read_pair_list(const std::strin
     if (!(ls >> a)) continue;
     if (!(ls >> b) || (ls >> extra))
       throw InputError(path + ":" + std::to_string(lineno) + ": expected two shape names 'SOURCE TARGET'");
+    check_shape_name(a, path + ":" + std::to_string(lineno));
+    check_shape_name(b, path + ":" + std::to_string(lineno));
     pairs.emplace_back(a, b);
   }
   if (pairs.empty()) throw InputError(path + ": no pairs");

@@ -265,7 +265,8 @@ void rewrite_log(const std::string& path, long keep_through_step) {
 
 }  // namespace
 
-TrainResult train(const TrainConfig& cfg_in, bool resume, const TrainHooks& hooks) {
+TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& hooks) {
+  const bool resume = start == RunStart::resume;
   validate_train_config(cfg_in, "training configuration");
   TrainConfig cfg = cfg_in;
   auto log = [&](const std::string& m) {
@@ -282,6 +283,11 @@ TrainResult train(const TrainConfig& cfg_in, bool resume, const TrainHooks& hook
   const std::string model_path = (fs::path(cfg.output) / "model.gfm").string();
   const std::string log_path = (fs::path(cfg.output) / "log.jsonl").string();
   if (resume && !fs::exists(ckpt_path)) throw InputError(ckpt_path + ": no checkpoint to resume from");
+  if (start == RunStart::fresh)
+    for (const std::string& p : {model_path, ckpt_path, log_path})
+      if (fs::exists(p))
+        throw InputError(cfg.output + ": holds a run already (" + fs::path(p).filename().string() +
+                         "); continue it with --resume, or replace it with --overwrite");
 
   const Dataset ds = open_dataset(cfg.dataset);
   std::vector<std::string> train_names = ds.split(cfg.train_split);

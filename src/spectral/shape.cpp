@@ -109,7 +109,8 @@ Shape make_shape(const Mesh& mesh, const ShapeOptions& options, const std::strin
   s.mass = mass_diagonal(s.mesh, options.mass);
   if (options.k >= s.mesh.num_vertices())
     throw InputError(name + ": k = " + std::to_string(options.k) + " eigenpairs requested but the mesh has only " +
-                     std::to_string(s.mesh.num_vertices()) + " vertices");
+                     std::to_string(s.mesh.num_vertices()) +
+                     " vertices (lower --k-store, and ZoomOut's k1 with it, below the vertex count)");
   std::string file;
   const std::string key = basis_cache_key(s.mesh, options);
   if (!options.cache_dir.empty()) {

@@ -39,20 +39,42 @@ std::string file_extension(const std::string& path) {
   return ext;
 }
 
-void atomic_write(const std::string& path, const std::function<void(const std::string&)>& write,
-                  Durability durability) {
-  const bool flush = durability == Durability::durable;
-  static std::atomic<unsigned> counter{0};
-  const fs::path target(path);
+namespace {
+
+// Where an output goes: `path` with its symlinks followed, checked to be (or to become) a
+// regular file in an existing folder.
+fs::path resolve_output(const std::string& path) {
+  fs::path target(path);
+  std::error_code ec;
+  for (int hops = 0; fs::is_symlink(fs::symlink_status(target, ec)); ++hops) {
+    if (hops == 40) throw InputError(path + ": cannot write: too many levels of symbolic links");
+    const fs::path link = fs::read_symlink(target, ec);
+    if (ec) throw InputError(path + ": cannot follow the symbolic link: " + ec.message());
+    target = link.is_absolute() ? link : target.parent_path() / link;
+  }
+  const fs::file_status st = fs::status(target, ec);
+  if (fs::exists(st) && !fs::is_regular_file(st))
+    throw InputError(path + ": cannot write: " +
+                     (fs::is_directory(st) ? std::string("it is a folder")
+                                           : std::string("it is not a regular file (a device, FIFO or socket)")));
   const fs::path dir = target.has_parent_path() ? target.parent_path() : fs::path(".");
   if (!fs::is_directory(dir))
     throw InputError(path + ": cannot write: folder '" + dir.string() + "' does not exist");
-  const std::string tmp = (dir / ("." + target.stem().string() + ".tmp" + std::to_string(::getpid()) +
-                                  "-" + std::to_string(counter++) + target.extension().string()))
+  return target;
+}
+
+// Writes the temporary file for `path` (in the target's folder, with the extension of
+// `path`) and returns its name; on an exception nothing is left behind.
+std::string write_temporary(const std::string& path, const fs::path& target,
+                            const std::function<void(const std::string&)>& write, Durability durability) {
+  static std::atomic<unsigned> counter{0};
+  const fs::path dir = target.has_parent_path() ? target.parent_path() : fs::path(".");
+  const std::string tmp = (dir / ("." + target.stem().string() + ".tmp" + std::to_string(::getpid()) + "-" +
+                                  std::to_string(counter++) + fs::path(path).extension().string()))
                               .string();
   try {
     write(tmp);
-    if (flush)
+    if (durability == Durability::durable)
       if (const int err = sync_path(tmp, O_RDONLY))
         throw InputError(path + ": cannot flush to disk: " + std::strerror(err));
   } catch (...) {
@@ -60,7 +82,11 @@ void atomic_write(const std::string& path, const std::function<void(const std::s
     fs::remove(tmp, ec);
     throw;
   }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
+  return tmp;
+}
+
+void rename_into_place(const std::string& path, const std::string& tmp, const fs::path& target, Durability durability) {
+  if (std::rename(tmp.c_str(), target.c_str()) != 0) {
     const std::string why = std::strerror(errno);
     std::error_code ec;
     fs::remove(tmp, ec);
@@ -68,7 +94,37 @@ void atomic_write(const std::string& path, const std::function<void(const std::s
   }
   // The rename itself becomes durable with the folder; a folder that cannot be synced
   // (some network file systems) does not make the write fail.
-  if (flush) sync_path(dir.string(), O_RDONLY | O_DIRECTORY);
+  if (durability == Durability::durable) {
+    const fs::path dir = target.has_parent_path() ? target.parent_path() : fs::path(".");
+    sync_path(dir.string(), O_RDONLY | O_DIRECTORY);
+  }
+}
+
+}  // namespace
+
+void atomic_write(const std::string& path, const std::function<void(const std::string&)>& write,
+                  Durability durability) {
+  const fs::path target = resolve_output(path);
+  rename_into_place(path, write_temporary(path, target, write, durability), target, durability);
+}
+
+void StagedOutputs::stage(const std::string& path, const std::function<void(const std::string&)>& write) {
+  const fs::path target = resolve_output(path);
+  for (const Staged& s : staged_)
+    if (s.target == target.string()) throw InputError(path + ": given as two outputs of one run");
+  staged_.push_back({path, target.string(), write_temporary(path, target, write, Durability::durable)});
+}
+
+void StagedOutputs::commit() {
+  for (const Staged& s : staged_) rename_into_place(s.path, s.tmp, s.target, Durability::durable);
+  staged_.clear();
+}
+
+StagedOutputs::~StagedOutputs() {
+  for (const Staged& s : staged_) {
+    std::error_code ec;
+    fs::remove(s.tmp, ec);
+  }
 }
 
 void atomic_write_string(const std::string& path, const std::string& contents, Durability durability) {

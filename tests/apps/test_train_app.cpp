@@ -84,6 +84,21 @@ TEST(TrainApp, TrainsResumesExactlyAndMatches) {
             std::string::npos)
       << slurp(dir.file("stderr.txt"));
 
+  // A fresh run into a folder that holds one is refused, and the run is left as it was;
+  // --overwrite replaces it (with the same result as a run into an empty folder).
+  const std::string model_before = slurp(a + "/model.gfm"), log_before = slurp(a + "/log.jsonl");
+  EXPECT_EQ(run(train_args(a, cache) + " --epochs 1 --val-pairs 0", dir), 2);
+  EXPECT_NE(slurp(dir.file("stderr.txt")).find(a + ": holds a run already (model.gfm)"), std::string::npos)
+      << slurp(dir.file("stderr.txt"));
+  EXPECT_EQ(slurp(a + "/model.gfm"), model_before);
+  EXPECT_EQ(slurp(a + "/log.jsonl"), log_before);
+  EXPECT_EQ(run(train_args(b, cache) + " --epochs 3 --checkpoint-every 2 --val-split test --val-pairs 1 --overwrite --resume", dir), 2);
+  const std::string c = dir.file("c");
+  ASSERT_EQ(run(train_args(c, cache) + " --epochs 3 --checkpoint-every 2 --val-split test --val-pairs 1 --stop-after 2", dir), 0);
+  ASSERT_EQ(run(train_args(c, cache) + " --epochs 3 --checkpoint-every 2 --val-split test --val-pairs 1 --overwrite", dir), 0)
+      << slurp(dir.file("stderr.txt"));
+  EXPECT_EQ(weights(a + "/model.gfm"), weights(c + "/model.gfm"));
+
   // Matching with the model: one pair, then batch mode over the test split.
   const std::string off = tiny_dataset() + "/off/";
   ASSERT_EQ(run(app("gfm-match") + " " + off + "synth_003.off " + off + "synth_004.off " + dir.file("p.map") +
@@ -107,6 +122,22 @@ TEST(TrainApp, TrainsResumesExactlyAndMatches) {
                 dir),
             0);
   EXPECT_EQ(slurp(dir.file("q.map")), slurp(dir.file("maps/synth_003_synth_004.map")));
+  // Batch names are shape names: a pair naming a folder is refused before any work, so no map
+  // is written outside --out-dir; a name that is not in the dataset is found before any work too.
+  std::filesystem::create_directories(dir.file("maps2/sub"));
+  for (const char* line : {"synth_003 ../sub/synth_004\n", "synth_003 synth_004\nsynth_003 nobody\n"}) {
+    dir.write("pairs.txt", line);
+    EXPECT_EQ(run(app("gfm-match") + " --dataset " + tiny_dataset() + " --pairs " + dir.file("pairs.txt") + " --out-dir " +
+                      dir.file("maps2/sub") + " --no-zoomout --cache-dir " + cache + " -q",
+                  dir),
+              2)
+        << line;
+    const std::string err = slurp(dir.file("stderr.txt"));
+    EXPECT_TRUE(err.find("is not a shape name") != std::string::npos || err.find("no mesh named 'nobody'") != std::string::npos)
+        << err;
+    EXPECT_TRUE(std::filesystem::is_empty(dir.file("maps2/sub"))) << line;
+    EXPECT_EQ(std::distance(std::filesystem::directory_iterator(dir.file("maps2")), {}), 1) << line;
+  }
 
   // A source stored z-up (its y axis turned onto z): --source-up z turns it back before the
   // network, which gives the map of the y-up file; without it the network sees another shape.
@@ -313,6 +344,11 @@ TEST(TrainApp, ConfigurationFilesAndErrors) {
   EXPECT_NE(slurp(dir.file("stderr.txt")).find("'dataset'"), std::string::npos);
   EXPECT_EQ(run(app("gfm-train") + " --dataset " + dir.path.string() + " --output " + dir.file("o"), dir), 2);
   EXPECT_EQ(run(app("gfm-train") + " --widths 8,x", dir), 2);
+  // Errors that CLI11 finds (a missing file, a folder for a file, a value out of range) exit 2 too.
+  EXPECT_EQ(run(app("gfm-train") + " --config " + dir.file("nope.json"), dir), 2);
+  EXPECT_EQ(run(app("gfm-train") + " --config " + dir.path.string(), dir), 2);
+  EXPECT_EQ(run(app("gfm-train") + " --epochs 0", dir), 2);
+  EXPECT_EQ(run(app("gfm-eval") + " --help", dir), 0);
   // Resume without a checkpoint.
   EXPECT_EQ(run(train_args(dir.file("none"), dir.file("cache")) + " --resume", dir), 2);
   EXPECT_NE(slurp(dir.file("stderr.txt")).find("no checkpoint"), std::string::npos);

@@ -4,6 +4,8 @@
 
 #include <limits>
 
+#include <sys/stat.h>
+
 #include "gfm/util/error.h"
 #include "gfm/util/fileio.h"
 #include "gfm/mesh/primitives.h"
@@ -214,4 +216,57 @@ TEST(Mesh, AtomicWriteLeavesNoPartialFile) {
   int files = 0;
   for (auto& e : std::filesystem::directory_iterator(dir.path)) (void)e, ++files;
   EXPECT_EQ(files, 1);
+}
+
+// An output that is a symlink is written through (the link stays a link); a FIFO or a device
+// is refused before anything is written.
+TEST(Mesh, AtomicWriteFollowsSymlinksAndRefusesSpecialFiles) {
+  TempDir dir;
+  const std::string real = dir.file("real.txt"), link = dir.file("link.txt");
+  atomic_write_string(real, "old\n");
+  std::filesystem::create_symlink("real.txt", link);
+  atomic_write_string(link, "new\n");
+  EXPECT_TRUE(std::filesystem::is_symlink(link));
+  EXPECT_EQ(test::slurp(real), "new\n");
+  const std::string fifo = dir.file("fifo.txt");
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  try {
+    atomic_write_string(fifo, "x");
+    ADD_FAILURE() << "no error for a FIFO";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("not a regular file"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(atomic_write_string("/dev/null", "x"), InputError);
+  EXPECT_THROW(atomic_write_string(dir.path.string(), "x"), InputError);
+}
+
+// The outputs of one run are renamed into place together: a run that fails after staging
+// some of them leaves every file as it was, and no temporary file behind.
+TEST(Mesh, StagedOutputsCommitTogetherOrNotAtAll) {
+  TempDir dir;
+  const std::string a = dir.file("a.txt"), b = dir.file("b.off");
+  atomic_write_string(a, "old a\n");
+  try {
+    StagedOutputs out;
+    out.stage(a, [&](const std::string& tmp) { atomic_write_string(tmp, "new a\n"); });
+    out.stage(b, [&](const std::string& tmp) { write_mesh(tmp, icosphere(0)); });
+    EXPECT_THROW(out.stage(a, [](const std::string&) {}), InputError);  // the same output twice
+    throw std::runtime_error("the run fails before its commit");
+  } catch (const std::runtime_error&) {
+  }
+  EXPECT_EQ(test::slurp(a), "old a\n");
+  EXPECT_FALSE(std::filesystem::exists(b));
+  EXPECT_EQ(std::distance(std::filesystem::directory_iterator(dir.path), {}), 1);
+  {
+    StagedOutputs out;
+    out.stage(a, [&](const std::string& tmp) { atomic_write_string(tmp, "new a\n"); });
+    out.stage(b, [&](const std::string& tmp) { write_mesh(tmp, icosphere(0)); });
+    EXPECT_EQ(test::slurp(a), "old a\n");  // nothing is in place before the commit
+    out.commit();
+  }
+  EXPECT_EQ(test::slurp(a), "new a\n");
+  EXPECT_EQ(read_mesh(b).num_vertices(), 12);
+  EXPECT_EQ(std::distance(std::filesystem::directory_iterator(dir.path), {}), 2);
+  StagedOutputs out;
+  EXPECT_THROW(out.stage(dir.file("missing/c.txt"), [](const std::string&) {}), InputError);
 }

@@ -30,7 +30,8 @@ Dataset open_dataset(const std::string& root);
 // (190 for the 20 FAUST_r test shapes).
 std::vector<std::pair<std::string, std::string>> unordered_pairs(const std::vector<std::string>& names);
 
-// Reads a list of pairs, one "SOURCE TARGET" per line.
+// Reads a list of pairs, one "SOURCE TARGET" per line; a name with a folder in it (or a
+// leading dot) is refused, so that the maps written for the pairs stay in their folder.
 std::vector<std::pair<std::string, std::string>> read_pair_list(const std::string& path);
 
 }  // namespace gfm

@@ -91,9 +91,14 @@ struct TrainResult {
   std::string model_path;     // the final model (when finished)
 };
 
-// Trains (resume: continue from output/checkpoint.gfm). Throws InputError for bad data or
-// configuration, NumericalError when the loss or a gradient turns non-finite (the last
+// How a run meets its output folder. fresh: the folder must not hold a run yet (a
+// model.gfm, checkpoint.gfm or log.jsonl); resume: continue from output/checkpoint.gfm;
+// overwrite: start afresh and replace the run that is there.
+enum class RunStart { fresh, resume, overwrite };
+
+// Trains. Throws InputError for bad data or configuration (and for a fresh start in a folder
+// that holds a run), NumericalError when the loss or a gradient turns non-finite (the last
 // good checkpoint is kept).
-TrainResult train(const TrainConfig& config, bool resume, const TrainHooks& hooks = {});
+TrainResult train(const TrainConfig& config, RunStart start, const TrainHooks& hooks = {});
 
 }  // namespace gfm::nn

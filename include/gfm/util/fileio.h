@@ -3,6 +3,7 @@
 
 #include <functional>
 #include <string>
+#include <vector>
 
 namespace gfm {
 
@@ -15,9 +16,31 @@ enum class Durability { durable, cache };
 // Writes a file atomically: `write` receives a temporary path in the same folder (with the
 // same extension, so that format-by-extension writers work), and the temporary file is
 // renamed onto `path` only if `write` returns normally. On an exception the temporary
-// file is removed and `path` is left as it was.
+// file is removed and `path` is left as it was. A symlink given as `path` is followed (its
+// target is replaced, the link stays); a folder, device, FIFO or socket is refused with
+// InputError before `write` runs.
 void atomic_write(const std::string& path, const std::function<void(const std::string&)>& write,
                   Durability durability = Durability::durable);
+
+// The outputs of one run, committed together: stage() writes each to its temporary file at
+// once (with the checks of atomic_write), commit() renames them all into place. Outputs
+// staged but not committed (the run failed after staging) are removed on destruction, so
+// a failed run leaves every earlier file as it was.
+class StagedOutputs {
+ public:
+  StagedOutputs() = default;
+  StagedOutputs(const StagedOutputs&) = delete;
+  StagedOutputs& operator=(const StagedOutputs&) = delete;
+  ~StagedOutputs();
+  void stage(const std::string& path, const std::function<void(const std::string&)>& write);
+  void commit();
+
+ private:
+  struct Staged {
+    std::string path, target, tmp;
+  };
+  std::vector<Staged> staged_;
+};
 
 // Same, for text or bytes already in memory.
 void atomic_write_string(const std::string& path, const std::string& contents,
