@@ -29,6 +29,12 @@ find_package(OpenMP REQUIRED)
 find_package(PkgConfig REQUIRED)
 find_path(FLANN_INCLUDE_DIR flann/flann.hpp REQUIRED)
 pkg_check_modules(LZ4 REQUIRED IMPORTED_TARGET liblz4)
+# MPI (Open MPI on Debian) lets gfm-match's batch mode split its pairs over ranks
+# (include/gfm/util/mpi.h). Without it the tools are built as before and refuse mpirun.
+option(GFM_MPI "Use MPI when CMake finds it" ON)
+if(GFM_MPI)
+  find_package(MPI COMPONENTS CXX)
+endif()
 
 set(GFM_WARNINGS -Wall -Wextra -Wpedantic -Wshadow)
 if(GFM_WERROR)
@@ -72,6 +78,10 @@ target_link_libraries(gfm
   PRIVATE gfm_cgal Spectra::Spectra OpenMeshCore nlohmann_json::nlohmann_json PkgConfig::LZ4)
 target_include_directories(gfm SYSTEM PRIVATE ${FLANN_INCLUDE_DIR})
 target_compile_definitions(gfm PRIVATE _USE_MATH_DEFINES)
+if(MPI_CXX_FOUND)
+  set_source_files_properties(src/util/mpi.cpp PROPERTIES COMPILE_DEFINITIONS GFM_WITH_MPI)
+  target_link_libraries(gfm PRIVATE MPI::MPI_CXX)
+endif()
 
 # GCC 12 reports a false -Wmaybe-uninitialized inside std::vector code that OpenMesh's
 # importer instantiates; it is silenced for that file only.

@@ -19,24 +19,40 @@
 #include "gfm/mesh/mesh.h"
 #include "gfm/spectral/shape.h"
 #include "gfm/util/fileio.h"
+#include "gfm/util/mpi.h"
 
 namespace gfm::app {
 
 // Runs body(); turns every exception into one line on stderr and a non-zero exit code
-// (2 for bad input, 3 for numerical failure, 4 for anything else).
+// (2 for bad input, 3 for numerical failure, 4 for anything else). Under an MPI launch the
+// line names the rank, and the failing rank ends every rank at once (MPI_Abort), so that
+// none is left waiting for it.
 inline int run_main(const char* tool, const std::function<int()>& body) {
+  const auto fail = [tool](int code, const char* what) {
+    const std::string where = mpi::where();
+    std::fprintf(stderr, "%s: %s%serror: %s\n", tool, where.c_str(), where.empty() ? "" : ": ", what);
+    std::fflush(stderr);
+    mpi::abort_all(code);
+    return code;
+  };
   try {
     return body();
   } catch (const InputError& e) {
-    std::fprintf(stderr, "%s: error: %s\n", tool, e.what());
-    return 2;
+    return fail(2, e.what());
   } catch (const NumericalError& e) {
-    std::fprintf(stderr, "%s: error: %s\n", tool, e.what());
-    return 3;
+    return fail(3, e.what());
   } catch (const std::exception& e) {
-    std::fprintf(stderr, "%s: error: %s\n", tool, e.what());
-    return 4;
+    return fail(4, e.what());
   }
+}
+
+// Starts MPI when the tool was launched by mpirun or srun (once per process; finalized at
+// exit). Tools that do not split their work over ranks pass split = false: several ranks
+// are then refused, since each would repeat the whole job.
+inline void start_mpi(int& argc, char**& argv, const char* tool, bool split) {
+  static mpi::Session session(&argc, &argv);
+  if (!split && mpi::size() > 1)
+    throw InputError(std::string(tool) + " does not split its work over MPI ranks: run it as one process");
 }
 
 // CLI11's parse errors (a missing file, an option out of range, excluded options) exit 2,

@@ -81,6 +81,7 @@ Eigen::VectorXi read_gt(const std::string& path, int nv) { return read_vts(path,
 
 int main(int argc, char** argv) {
   return app::run_main("gfm-eval", [&]() -> int {
+    app::start_mpi(argc, argv, "gfm-eval", false);
     CLI::App cli{
         "Geodesic error of point maps (Kim et al. 2011 protocol): for each ground-truth line l, "
         "d(T12(vts1[l]), vts2[l]) on the unit-area target (so already divided by sqrt(area)); mean x100 as in the "

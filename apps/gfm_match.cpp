@@ -3,6 +3,7 @@
 // on the target. Without --model: the automatic pipeline; with it: the learned one.
 // Batch mode (--dataset ROOT with --split or --pairs, and --out-dir): one map per pair,
 // named SOURCE_TARGET.map, each shape read and decomposed once.
+#include <algorithm>
 #include <filesystem>
 #include <map>
 #include <memory>
@@ -18,6 +19,7 @@ using namespace gfm;
 
 int main(int argc, char** argv) {
   return app::run_main("gfm-match", [&]() -> int {
+    app::start_mpi(argc, argv, "gfm-match", true);
     CLI::App cli{
         "Dense correspondence between two triangle meshes (automatic pipeline: descriptors -> regularized "
         "functional map -> ZoomOut).\nOUTPUT gets one line per source vertex: the 0-based index of the matching "
@@ -95,6 +97,8 @@ int main(int argc, char** argv) {
       if (!source_up.empty() || !target_up.empty()) throw InputError("--source-up and --target-up are for a single pair; use --up");
     } else if (source.empty() || target.empty() || output.empty()) {
       throw InputError("SOURCE, TARGET and OUTPUT are required (or --dataset for batch mode); see --help");
+    } else if (mpi::size() > 1) {
+      throw InputError("a single pair is matched by one process: run it without mpirun (batch mode splits over ranks)");
     }
     app::require_output_folder(output, "point map");
     {
@@ -160,17 +164,34 @@ int main(int argc, char** argv) {
         }
         return it->second;
       };
-      log("batch: %zu pairs from %s", pairs.size(), dataset_root.c_str());
+      const std::string rank = mpi::size() > 1 ? mpi::where() + ": " : "";
+      if (mpi::rank() == 0)
+        log("batch: %zu pairs from %s%s", pairs.size(), dataset_root.c_str(),
+            mpi::size() > 1 ? (" over " + std::to_string(mpi::size()) + " MPI ranks").c_str() : "");
+      if (mpi::size() > 1 && !shape_opt.cache_dir.empty()) {
+        // The bases first, each shape's on one rank only, into the shared cache: no two ranks
+        // compute or write the same entry. The pairs then read them from the cache.
+        std::vector<std::string> names;
+        for (const auto& [a, b] : pairs)
+          for (const std::string& n : {a, b})
+            if (std::find(names.begin(), names.end(), n) == names.end()) names.push_back(n);
+        for (size_t j = 0; j < names.size(); ++j)
+          if (mpi::owns(static_cast<long>(j))) (void)load_shape(ds.mesh_path(names[j]), shape_opt);
+        mpi::barrier();
+      }
+      // Pair i is matched on rank i % R; each map is the one a single process writes.
       for (size_t i = 0; i < pairs.size(); ++i) {
+        if (!mpi::owns(static_cast<long>(i))) continue;
         const auto& [a, b] = pairs[i];
         const Shape& s1 = get(a);
         const Shape& s2 = get(b);
         const MatchResult r = model ? match_shapes_with_model(s1, coeffs[a], s2, coeffs[b], *model, match, progress)
                                     : match_shapes(s1, s2, match, progress);
         write_map((std::filesystem::path(out_dir) / (a + "_" + b + ".map")).string(), r.T12);
-        log("%zu/%zu %s -> %s", i + 1, pairs.size(), a.c_str(), b.c_str());
+        log("%s%zu/%zu %s -> %s", rank.c_str(), i + 1, pairs.size(), a.c_str(), b.c_str());
       }
-      log("wrote %zu maps to %s", pairs.size(), out_dir.c_str());
+      mpi::barrier();
+      if (mpi::rank() == 0) log("wrote %zu maps to %s", pairs.size(), out_dir.c_str());
       return 0;
     }
 

@@ -9,6 +9,7 @@ using namespace gfm;
 
 int main(int argc, char** argv) {
   return app::run_main("gfm-synth", [&]() -> int {
+    app::start_mpi(argc, argv, "gfm-synth", false);
     CLI::App cli{"Make a family of deformed, independently re-meshed shapes with ground-truth correspondences "
                  "(FAUST_r layout: off/, corres/*.vts, splits/)."};
     std::string out;

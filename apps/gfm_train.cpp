@@ -42,6 +42,7 @@ std::string clock(double seconds) {
 
 int main(int argc, char** argv) {
   return app::run_main("gfm-train", [&]() -> int {
+    app::start_mpi(argc, argv, "gfm-train", false);
     CLI::App cli{
         "Trains the GeomFmaps model on a dataset in the FAUST_r layout (off/, corres/*.vts, splits/).\n"
         "Writes OUTPUT/model.gfm, OUTPUT/checkpoint.gfm (with the optimizer state), OUTPUT/log.jsonl and "

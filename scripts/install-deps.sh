@@ -3,7 +3,7 @@
 # does nothing when every package is already there.
 set -euo pipefail
 PACKAGES=(g++ cmake ninja-build pkg-config libeigen3-dev libspectra-dev libcgal-dev libflann-dev
-          libopenmesh-dev libcli11-dev nlohmann-json3-dev libgtest-dev)
+          libopenmesh-dev libcli11-dev nlohmann-json3-dev libgtest-dev libopenmpi-dev openmpi-bin)
 missing=()
 for p in "${PACKAGES[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

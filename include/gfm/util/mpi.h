@@ -1,0 +1,51 @@
+// The toolkit's use of MPI: which process of a launch this is, and the few collective steps
+// the tools need. A tool started on its own (no mpirun, srun or other MPI launcher) never
+// initializes MPI and behaves as one process of one; so does a build without MPI, which
+// refuses to run under a launcher rather than let every process do all the work.
+#pragma once
+
+#include <string>
+#include <vector>
+
+namespace gfm::mpi {
+
+// True when the toolkit was built with MPI (CMake found it).
+bool built_with_mpi();
+
+// True when the environment shows an MPI launcher's process (OMPI_COMM_WORLD_SIZE,
+// PMIX_RANK or PMI_SIZE is set).
+bool launched_by_mpi();
+
+// Initializes MPI for the lifetime of the object when launched by MPI (MPI_Init), and
+// finalizes it at the end. Throws InputError when launched by MPI in a build without it.
+class Session {
+ public:
+  Session(int* argc, char*** argv);
+  ~Session();
+  Session(const Session&) = delete;
+  Session& operator=(const Session&) = delete;
+};
+
+// This process's rank and the number of ranks (0 and 1 without MPI).
+int rank();
+int size();
+
+// "rank R of N" for messages, or "" for a single process.
+std::string where();
+
+// Waits for every rank.
+void barrier();
+
+// Ends every rank at once with `code` (MPI_Abort); returns normally only without MPI.
+void abort_all(int code);
+
+// The logical AND of `ok` over the ranks (every rank must call it).
+bool all_ok(bool ok);
+
+// Every rank's `bytes`, in rank order, on every rank (every rank must call it).
+std::vector<std::string> all_gather(const std::string& bytes);
+
+// The items i of 0..n-1 that this rank owns: i % size() == rank().
+inline bool owns(long i) { return i % size() == rank(); }
+
+}  // namespace gfm::mpi

@@ -1,0 +1,106 @@
+#include "gfm/util/mpi.h"
+
+#include <algorithm>
+#include <cstdlib>
+
+#include "gfm/util/error.h"
+
+#ifdef GFM_WITH_MPI
+#include <mpi.h>
+#endif
+
+namespace gfm::mpi {
+
+namespace {
+bool g_active = false;  // MPI_Init was called by a Session
+int g_rank = 0, g_size = 1;
+}  // namespace
+
+bool built_with_mpi() {
+#ifdef GFM_WITH_MPI
+  return true;
+#else
+  return false;
+#endif
+}
+
+bool launched_by_mpi() {
+  for (const char* v : {"OMPI_COMM_WORLD_SIZE", "PMIX_RANK", "PMI_SIZE"})
+    if (const char* e = std::getenv(v); e && *e) return true;
+  return false;
+}
+
+Session::Session(int* argc, char*** argv) {
+  (void)argc, (void)argv;
+  if (!launched_by_mpi()) return;
+#ifdef GFM_WITH_MPI
+  MPI_Init(argc, argv);
+  g_active = true;
+  MPI_Comm_rank(MPI_COMM_WORLD, &g_rank);
+  MPI_Comm_size(MPI_COMM_WORLD, &g_size);
+#else
+  throw InputError(
+      "started by an MPI launcher, but this build of the toolkit has no MPI (install libopenmpi-dev and rebuild)");
+#endif
+}
+
+Session::~Session() {
+#ifdef GFM_WITH_MPI
+  if (g_active) MPI_Finalize();
+#endif
+  g_active = false;
+  g_rank = 0, g_size = 1;
+}
+
+int rank() { return g_rank; }
+int size() { return g_size; }
+
+std::string where() { return g_size > 1 ? "rank " + std::to_string(g_rank) + " of " + std::to_string(g_size) : ""; }
+
+void barrier() {
+#ifdef GFM_WITH_MPI
+  if (g_active) MPI_Barrier(MPI_COMM_WORLD);
+#endif
+}
+
+void abort_all(int code) {
+#ifdef GFM_WITH_MPI
+  if (g_active && g_size > 1) MPI_Abort(MPI_COMM_WORLD, code);
+#endif
+  (void)code;
+}
+
+bool all_ok(bool ok) {
+#ifdef GFM_WITH_MPI
+  if (g_active && g_size > 1) {
+    int mine = ok ? 1 : 0, all = 0;
+    MPI_Allreduce(&mine, &all, 1, MPI_INT, MPI_MIN, MPI_COMM_WORLD);
+    return all == 1;
+  }
+#endif
+  return ok;
+}
+
+std::vector<std::string> all_gather(const std::string& bytes) {
+#ifdef GFM_WITH_MPI
+  if (g_active && g_size > 1) {
+    const long long mine = static_cast<long long>(bytes.size());
+    std::vector<long long> sizes(static_cast<size_t>(g_size));
+    MPI_Allgather(&mine, 1, MPI_LONG_LONG, sizes.data(), 1, MPI_LONG_LONG, MPI_COMM_WORLD);
+    std::vector<std::string> out(static_cast<size_t>(g_size));
+    // One broadcast per rank keeps every count within MPI's int (chunks of up to 1 GiB).
+    for (int r = 0; r < g_size; ++r) {
+      std::string& s = out[static_cast<size_t>(r)];
+      s = r == g_rank ? bytes : std::string(static_cast<size_t>(sizes[static_cast<size_t>(r)]), '\0');
+      for (long long off = 0; off < sizes[static_cast<size_t>(r)]; off += 1ll << 30) {
+        const int n = static_cast<int>(std::min<long long>(1ll << 30, sizes[static_cast<size_t>(r)] - off));
+        MPI_Bcast(s.data() + off, n, MPI_BYTE, r, MPI_COMM_WORLD);
+      }
+    }
+    return out;
+  }
+#endif
+  return {bytes};
+}
+
+}  // namespace gfm::mpi
