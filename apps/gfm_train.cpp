@@ -42,7 +42,7 @@ std::string clock(double seconds) {
 
 int main(int argc, char** argv) {
   return app::run_main("gfm-train", [&]() -> int {
-    app::start_mpi(argc, argv, "gfm-train", false);
+    app::start_mpi(argc, argv, "gfm-train", true);
     CLI::App cli{
         "Trains the GeomFmaps model on a dataset in the FAUST_r layout (off/, corres/*.vts, splits/).\n"
         "Writes OUTPUT/model.gfm, OUTPUT/checkpoint.gfm (with the optimizer state), OUTPUT/log.jsonl and "
@@ -130,6 +130,7 @@ int main(int argc, char** argv) {
     } catch (const CLI::ParseError& e) {
       return app::cli_exit(cli, e);
     }
+    if (mpi::rank() != 0) log.quiet = true;  // rank 0 speaks for a data-parallel run
     if (!config_file.empty()) {
       nn::TrainConfig from_file = nn::train_config_from_json(read_file_bytes(config_file), config_file);
       for (const auto& apply : overrides) apply(from_file);

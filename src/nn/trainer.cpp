@@ -18,6 +18,7 @@
 #include "gfm/data/correspondence.h"
 #include "gfm/data/dataset.h"
 #include "gfm/util/error.h"
+#include "gfm/util/mpi.h"
 #include "util/json_fields.h"
 #include "gfm/eval/evaluate.h"
 #include "gfm/util/fileio.h"
@@ -195,6 +196,13 @@ std::vector<DataShape> load_split(const Dataset& ds, const std::vector<std::stri
   so.k = cfg.k_store;
   so.mass = mass_type_from_string(cfg.mass);
   so.cache_dir = cfg.cache_dir;
+  if (mpi::size() > 1 && !so.cache_dir.empty()) {
+    // Over MPI ranks the bases are computed first, shape i on rank i % R only, into the
+    // shared cache: no two ranks compute or write the same entry. Every rank then reads all.
+    for (size_t i = 0; i < names.size(); ++i)
+      if (mpi::owns(static_cast<long>(i))) (void)load_shape(ds.mesh_path(names[i]), so);
+    mpi::barrier();
+  }
   std::vector<DataShape> out(names.size());
   for (size_t i = 0; i < names.size(); ++i) {
     out[i].shape = load_shape(ds.mesh_path(names[i]), so);
@@ -269,12 +277,15 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
   const bool resume = start == RunStart::resume;
   validate_train_config(cfg_in, "training configuration");
   TrainConfig cfg = cfg_in;
+  // Over MPI ranks every rank trains (its share of each batch); rank 0 alone logs, writes
+  // the run folder and validates.
+  const bool lead = mpi::rank() == 0;
   auto log = [&](const std::string& m) {
-    if (hooks.log) hooks.log(m);
+    if (hooks.log && lead) hooks.log(m);
   };
   if (cfg.threads > 0) omp_set_num_threads(cfg.threads);
   namespace fs = std::filesystem;
-  if (!fs::is_directory(cfg.output)) {
+  if (lead && !fs::is_directory(cfg.output)) {
     std::error_code ec;
     fs::create_directories(cfg.output, ec);
     if (ec) throw InputError(cfg.output + ": cannot create the output folder (" + ec.message() + ")");
@@ -288,6 +299,7 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
       if (fs::exists(p))
         throw InputError(cfg.output + ": holds a run already (" + fs::path(p).filename().string() +
                          "); continue it with --resume, or replace it with --overwrite");
+  mpi::barrier();  // every rank has checked the folder before rank 0 writes into it
 
   const Dataset ds = open_dataset(cfg.dataset);
   std::vector<std::string> train_names = ds.split(cfg.train_split);
@@ -315,7 +327,7 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
   // Validation pairs.
   std::vector<DataShape> val_shapes;
   std::vector<std::pair<int, int>> val_pairs;
-  if (cfg.val_pairs > 0 && !val_names.empty()) {
+  if (lead && cfg.val_pairs > 0 && !val_names.empty()) {
     auto pairs = spread_pairs(val_names, static_cast<size_t>(cfg.val_pairs));
     std::vector<std::string> used;
     for (const auto& p : pairs)
@@ -373,12 +385,34 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
     if (!ckpt->optimizer) throw InputError(ckpt_path + ": checkpoint has no optimizer state");
     opt->restore(*ckpt->optimizer);
     step = static_cast<long>(opt->steps());
-    rewrite_log(log_path, step);
+    if (lead) rewrite_log(log_path, step);
     log("resuming at step " + std::to_string(step) + " of " + std::to_string(total));
-  } else {
+  } else if (lead) {
     atomic_write_string(log_path, "");
   }
-  atomic_write_string((fs::path(cfg.output) / "config.json").string(), train_config_to_json(cfg) + "\n");
+  if (lead) atomic_write_string((fs::path(cfg.output) / "config.json").string(), train_config_to_json(cfg) + "\n");
+  if (mpi::size() > 1) {
+    // Each rank owns the batch's shapes q with q % R == rank: every batch needs R shapes.
+    for (int e = 0; e < cfg.epochs; ++e) {
+      std::mt19937_64 order_rng = stream(cfg.seed, 2, static_cast<std::uint64_t>(e));
+      const std::vector<int> ord = permutation(num_pairs, order_rng);
+      for (long b = 0; b < per_epoch; ++b) {
+        std::vector<int> ids;
+        for (long q = b * cfg.batch_pairs; q < std::min<long>((b + 1) * cfg.batch_pairs, num_pairs); ++q) {
+          const int pid = ord[static_cast<size_t>(q)], i = pid / (n - 1);
+          int j = pid % (n - 1);
+          if (j >= i) ++j;
+          for (int sh : {i, j})
+            if (std::find(ids.begin(), ids.end(), sh) == ids.end()) ids.push_back(sh);
+        }
+        if (static_cast<int>(ids.size()) < mpi::size())
+          throw InputError("batch " + std::to_string(b) + " of epoch " + std::to_string(e + 1) + " has " +
+                           std::to_string(ids.size()) + " shapes for " + std::to_string(mpi::size()) +
+                           " MPI ranks (each rank needs one): use fewer ranks or a larger --batch-pairs");
+      }
+    }
+    log("data-parallel over " + std::to_string(mpi::size()) + " MPI ranks");
+  }
   log(std::to_string(model.num_params()) + " parameters, " + std::to_string(num_pairs) + " ordered pairs, " +
       std::to_string(per_epoch) + " steps per epoch, " + std::to_string(total) + " steps");
 
@@ -392,6 +426,7 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
   };
 
   auto save_checkpoint = [&] {
+    if (!lead) return;
     ModelFile f = model.to_model_file(params.data());
     f.config_json = file_config(cfg, cfg.model);
     f.optimizer = opt->state();
@@ -430,6 +465,7 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
     v.loss = loss_sum / static_cast<double>(val_pairs.size());
     v.error = err_sum / static_cast<double>(val_pairs.size());
     result.validation.push_back(v);
+    if (!lead) return;
     std::ofstream(log_path, std::ios::app) << json{{"step", step}, {"val_loss", v.loss}, {"val_error", v.error}}.dump() << "\n";
     if (hooks.validated) hooks.validated(v);
   };
@@ -495,6 +531,7 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
 #pragma omp parallel for schedule(dynamic, 1)
       for (int q = 0; q < static_cast<int>(moved.size()); ++q) {
         const size_t qu = static_cast<size_t>(q);
+        if (!mpi::owns(q)) continue;  // another rank runs this shape through the network
         try {
           const auto& original = train_shapes[static_cast<size_t>(shape_ids[qu])];
           jittered[qu] = prepare_shape(original.shape, moved[qu], cfg.model, &original.prepared.orientation);
@@ -504,7 +541,9 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
       }
       for (const std::exception_ptr& e : failed)
         if (e) std::rethrow_exception(e);
-      for (const PreparedShape& p : jittered) shapes.push_back(&p);
+      for (size_t q = 0; q < jittered.size(); ++q)
+        shapes.push_back(mpi::owns(static_cast<long>(q)) ? &jittered[q]
+                                                         : &train_shapes[static_cast<size_t>(shape_ids[q])].prepared);
     } else {
       for (int s : shape_ids) shapes.push_back(&train_shapes[static_cast<size_t>(s)].prepared);
     }
@@ -516,7 +555,16 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
     }
 
     std::fill(grads.begin(), grads.end(), 0.0f);
-    const double loss = model.loss(shapes, pairs, params.data(), grads.data(), &rotations);
+    double loss = 0;
+    if (mpi::size() > 1) {
+      GeomFmaps<float>::DataParallel dp;
+      for (size_t q = 0; q < shapes.size(); ++q) dp.owned.push_back(mpi::owns(static_cast<long>(q)) ? 1 : 0);
+      dp.sum = [](std::vector<double>& v) { mpi::sum_in_place(v); };
+      loss = model.loss(shapes, pairs, params.data(), grads.data(), &rotations, &dp);
+      mpi::sum_in_place(grads.data(), grads.size());  // the whole batch's gradient on every rank
+    } else {
+      loss = model.loss(shapes, pairs, params.data(), grads.data(), &rotations);
+    }
     bool finite = std::isfinite(loss);
     for (size_t i = 0; finite && i < grads.size(); ++i) finite = std::isfinite(grads[i]);
     if (!finite)
@@ -528,10 +576,11 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
     ++epoch_count;
 
     const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    std::ofstream(log_path, std::ios::app)
+    if (lead)
+      std::ofstream(log_path, std::ios::app)
         << json{{"step", step}, {"epoch", epoch}, {"loss", loss}, {"lr", opt->current_lr()}, {"seconds", elapsed}}.dump()
         << "\n";
-    if (hooks.progress) {
+    if (hooks.progress && lead) {
       TrainProgress p;
       p.step = step;
       p.total_steps = total;
@@ -554,9 +603,12 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
     }
   }
   validate();
-  ModelFile f = model.to_model_file(params.data());
-  f.config_json = file_config(cfg, cfg.model);
-  save_model(model_path, f);
+  if (lead) {
+    ModelFile f = model.to_model_file(params.data());
+    f.config_json = file_config(cfg, cfg.model);
+    save_model(model_path, f);
+  }
+  mpi::barrier();
   result.steps = step;
   result.finished = true;
   result.model_path = model_path;

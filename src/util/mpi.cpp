@@ -81,6 +81,34 @@ bool all_ok(bool ok) {
   return ok;
 }
 
+namespace {
+#ifdef GFM_WITH_MPI
+// MPI counts are ints: long buffers go in pieces.
+template <typename T>
+void sum_pieces(T* values, std::size_t count, MPI_Datatype type) {
+  constexpr std::size_t piece = std::size_t(1) << 28;
+  for (std::size_t off = 0; off < count; off += piece) {
+    const int n = static_cast<int>(std::min(piece, count - off));
+    MPI_Allreduce(MPI_IN_PLACE, values + off, n, type, MPI_SUM, MPI_COMM_WORLD);
+  }
+}
+#endif
+}  // namespace
+
+void sum_in_place(std::vector<double>& values) {
+#ifdef GFM_WITH_MPI
+  if (g_active && g_size > 1) sum_pieces(values.data(), values.size(), MPI_DOUBLE);
+#endif
+  (void)values;
+}
+
+void sum_in_place(float* values, std::size_t count) {
+#ifdef GFM_WITH_MPI
+  if (g_active && g_size > 1) sum_pieces(values, count, MPI_FLOAT);
+#endif
+  (void)values, (void)count;
+}
+
 std::vector<std::string> all_gather(const std::string& bytes) {
 #ifdef GFM_WITH_MPI
   if (g_active && g_size > 1) {

@@ -4,13 +4,18 @@
 #include <gtest/gtest.h>
 
 #include <chrono>
+#include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <string>
 
+#include <nlohmann/json.hpp>
+
 #include "gfm/data/synth.h"
+#include "gfm/nn/model_file.h"
 #include "gfm/util/mpi.h"
 #include "test_util.h"
 
@@ -95,8 +100,68 @@ TEST(MpiApp, ToolsThatDoNotSplitRefuseSeveralRanks) {
   if (!have_mpirun()) GTEST_SKIP() << "no MPI in this build, or no mpirun";
   TempDir dir;
   EXPECT_NE(run(mpirun(2) + app("gfm-eval") + " --help", dir), 0);
+  EXPECT_NE(run(mpirun(2) + app("gfm-synth") + " " + dir.file("x"), dir), 0);
   EXPECT_NE(slurp(dir.file("stderr.txt")).find("does not split its work over MPI ranks"), std::string::npos)
       << slurp(dir.file("stderr.txt"));
   // One rank under mpirun is a single process.
   EXPECT_EQ(run(mpirun(1) + app("gfm-eval") + " --help", dir), 0) << slurp(dir.file("stderr.txt"));
+}
+
+namespace {
+
+std::vector<float> model_weights(const std::string& path) { return gfm::nn::load_model(path).weights; }
+
+double relative_difference(const std::vector<float>& a, const std::vector<float>& b) {
+  double d = 0, n = 0;
+  for (size_t i = 0; i < a.size(); ++i) {
+    d += (double(a[i]) - double(b[i])) * (double(a[i]) - double(b[i]));
+    n += double(a[i]) * double(a[i]);
+  }
+  return std::sqrt(d / n);
+}
+
+}  // namespace
+
+// Two ranks, each running half of every batch's shapes through the network, with batch norm's
+// statistics and the gradients summed over both: the weights of the one-process run of the
+// same batches, up to float rounding (the sums run in another order). Only rank 0 writes the
+// run folder; a run stopped and resumed on two ranks repeats the uninterrupted one bit for bit.
+TEST(MpiApp, DataParallelTrainingMatchesOneProcess) {
+  if (!have_mpirun()) GTEST_SKIP() << "no MPI in this build, or no mpirun";
+  TempDir dir;
+  gfm::SynthOptions so;
+  so.num_shapes = 6;
+  so.num_test = 2;
+  so.base_levels = 3;
+  so.edge_length = 0.08;
+  so.num_samples = 200;
+  const std::string data = dir.file("data");
+  gfm::write_synth_dataset(data, gfm::make_synth_family(so), so.num_test);
+  const std::string args = " --dataset " + data + " --cache-dir " + dir.file("cache") +
+                           " --batch-pairs 4 --epochs 2 --widths 8,16,32 --out-features 16 --k 8 --dl 0.08 --threads 1"
+                           " --val-pairs 0 -q --output ";
+  ASSERT_EQ(run(app("gfm-train") + args + dir.file("one"), dir), 0) << slurp(dir.file("stderr.txt"));
+  ASSERT_EQ(run(mpirun(2) + app("gfm-train") + args + dir.file("two"), dir), 0) << slurp(dir.file("stderr.txt"));
+  EXPECT_EQ(files_in(dir.file("one")), files_in(dir.file("two")));
+  const auto w1 = model_weights(dir.file("one/model.gfm")), w2 = model_weights(dir.file("two/model.gfm"));
+  ASSERT_EQ(w1.size(), w2.size());
+  const double rel = relative_difference(w1, w2);
+  std::printf("relative weight difference, 1 process vs 2 ranks, after 6 steps: %.3g\n", rel);
+  EXPECT_LT(rel, 1e-3);  // measured: 2.0e-4 (the first step's losses differ by 4e-7, relative)
+  // The first step's loss: the same up to float rounding of the batch-norm sums.
+  const auto first_loss = [](const std::string& log) {
+    return nlohmann::json::parse(log.substr(0, log.find('\n')))["loss"].get<double>();
+  };
+  const double l1 = first_loss(slurp(dir.file("one/log.jsonl"))), l2 = first_loss(slurp(dir.file("two/log.jsonl")));
+  EXPECT_NEAR(l1, l2, 1e-5 * l1);
+  nlohmann::json c1 = nlohmann::json::parse(slurp(dir.file("one/config.json")));
+  nlohmann::json c2 = nlohmann::json::parse(slurp(dir.file("two/config.json")));
+  c1.erase("output"), c2.erase("output");
+  EXPECT_EQ(c1, c2);
+  // Stopped after 2 steps and resumed, on two ranks: the same bits as the uninterrupted run.
+  ASSERT_EQ(run(mpirun(2) + app("gfm-train") + args + dir.file("three") + " --stop-after 2", dir), 0)
+      << slurp(dir.file("stderr.txt"));
+  ASSERT_EQ(run(mpirun(2) + app("gfm-train") + args + dir.file("three") + " --resume", dir), 0)
+      << slurp(dir.file("stderr.txt"));
+  EXPECT_EQ(model_weights(dir.file("three/model.gfm")), w2);
 }

@@ -112,8 +112,19 @@ class GeomFmaps {
   // the same bits on any number of threads. Everything after the network (coefficients,
   // solve, loss and their gradients) is computed in double whatever Scalar is, the same
   // arithmetic as coefficients() and fmap() below.
+  //
+  // Data-parallel (dp given): this process runs only the shapes it owns through the network;
+  // batch norm's statistics are summed over the processes, so are the spectral coefficients
+  // (each shape's from its owner), and every process then solves every pair, so the loss is
+  // the same everywhere. The gradient ADDED to grads is this process's share: summed over
+  // the processes it is the gradient of the whole batch.
+  struct DataParallel {
+    std::vector<char> owned;  // one per shape of the batch
+    AcrossProcesses sum;      // in-place sum over the processes
+  };
   double loss(const std::vector<const PreparedShape*>& shapes, const std::vector<Pair>& pairs, const Scalar* params,
-              Scalar* grads = nullptr, const std::vector<Eigen::Matrix3d>* rotations = nullptr) {
+              Scalar* grads = nullptr, const std::vector<Eigen::Matrix3d>* rotations = nullptr,
+              const DataParallel* dp = nullptr) {
     if (shapes.empty() || pairs.empty()) throw std::invalid_argument("GeomFmaps::loss: empty batch");
     if (rotations && rotations->size() != shapes.size())
       throw std::invalid_argument("GeomFmaps::loss: one rotation per shape is needed");
@@ -136,10 +147,26 @@ class GeomFmaps {
       for (const PreparedShape* s : shapes)
         if (s->orientation.k() != s->evals.size())
           throw std::invalid_argument("GeomFmaps::loss: the orientation term needs each shape's operators");
+    if (dp && dp->owned.size() != shapes.size())
+      throw std::invalid_argument("GeomFmaps::loss: data-parallel ownership needs one flag per shape");
+    std::vector<int> mine;  // the shapes this call runs through the network
+    for (int s = 0; s < num_shapes; ++s)
+      if (!dp || dp->owned[static_cast<size_t>(s)]) mine.push_back(s);
+    if (mine.empty()) throw std::invalid_argument("GeomFmaps::loss: this process owns no shape of the batch");
+    const int num_mine = static_cast<int>(mine.size());
     std::vector<const Pyramid*> parts;
-    for (const PreparedShape* s : shapes) parts.push_back(&s->pyramid);
+    std::vector<Eigen::Matrix3d> my_rotations;
+    for (int s : mine) {
+      parts.push_back(&shapes[static_cast<size_t>(s)]->pyramid);
+      if (rotations) my_rotations.push_back((*rotations)[static_cast<size_t>(s)]);
+    }
     batch_ = stack_pyramids(parts);
-    if (rotations) rotate(batch_, *rotations);
+    if (rotations) rotate(batch_, my_rotations);
+    struct AcrossGuard {  // batch norm back to per-call statistics, whatever happens
+      KPFCNN<Scalar>& net;
+      ~AcrossGuard() { net.set_across(nullptr); }
+    } guard{net_};
+    net_.set_across(dp ? &dp->sum : nullptr);
     const Matrix<Scalar> x0 = input_features<Scalar>(batch_.levels[0].points);
     const Matrix<Scalar>& F = net_.forward(batch_, x0, params);
     if (F.rows() != batch_.levels[0].size())
@@ -149,10 +176,11 @@ class GeomFmaps {
     std::vector<SpectralProjection<Scalar>> proj(shapes.size());
     std::vector<Eigen::MatrixXd> coef(shapes.size());  // double from here on (spectral.h)
 #pragma omp parallel for schedule(dynamic, 1)
-    for (int s = 0; s < num_shapes; ++s) {
-      const size_t su = static_cast<size_t>(s);
-      proj[su].forward(coef[su], F, batch_.levels[0].offsets[su], shapes[su]->sub.MPhi_sub);
+    for (int m = 0; m < num_mine; ++m) {
+      const size_t su = static_cast<size_t>(mine[static_cast<size_t>(m)]);
+      proj[su].forward(coef[su], F, batch_.levels[0].offsets[static_cast<size_t>(m)], shapes[su]->sub.MPhi_sub);
     }
+    if (dp) share_coefficients(coef, *dp);
 
     // One regularized solve and loss per pair.
     const int num_pairs = static_cast<int>(pairs.size());
@@ -185,7 +213,8 @@ class GeomFmaps {
       // coefficient gradients of the pairs it takes part in.
       Matrix<Scalar> dF = Matrix<Scalar>::Zero(F.rows(), F.cols());
 #pragma omp parallel for schedule(dynamic, 1)
-      for (int s = 0; s < num_shapes; ++s) {
+      for (int m = 0; m < num_mine; ++m) {
+        const int s = mine[static_cast<size_t>(m)];
         Eigen::MatrixXd dcoef = Eigen::MatrixXd::Zero(coef[static_cast<size_t>(s)].rows(), F.cols());
         for (int i = 0; i < num_pairs; ++i) {
           if (pairs[static_cast<size_t>(i)].source == s) dcoef += dA[static_cast<size_t>(i)];
@@ -280,6 +309,28 @@ class GeomFmaps {
     std::vector<int> cols_;
     OrientedFmap layer_;
   };
+
+  // Every shape's coefficients on every process: each owner's, the others' zero, summed
+  // (a sum with zeros is exact).
+  static void share_coefficients(std::vector<Eigen::MatrixXd>& coef, const DataParallel& dp) {
+    Eigen::Index rows = 0, cols = 0;
+    for (size_t s = 0; s < coef.size(); ++s)
+      if (dp.owned[s]) rows = coef[s].rows(), cols = coef[s].cols();
+    std::vector<double> buffer(coef.size() * static_cast<size_t>(rows * cols + 2), 0.0);
+    const size_t stride = static_cast<size_t>(rows * cols + 2);
+    for (size_t s = 0; s < coef.size(); ++s)
+      if (dp.owned[s]) {
+        buffer[s * stride] = static_cast<double>(rows);
+        buffer[s * stride + 1] = static_cast<double>(cols);
+        std::copy(coef[s].data(), coef[s].data() + rows * cols, buffer.begin() + static_cast<std::ptrdiff_t>(s * stride + 2));
+      }
+    dp.sum(buffer);
+    for (size_t s = 0; s < coef.size(); ++s) {
+      if (buffer[s * stride] != static_cast<double>(rows) || buffer[s * stride + 1] != static_cast<double>(cols))
+        throw std::logic_error("GeomFmaps::loss: a shape of the batch has no single owner among the processes");
+      coef[s] = Eigen::Map<const Eigen::MatrixXd>(buffer.data() + s * stride + 2, rows, cols);
+    }
+  }
 
   static void rotate(Pyramid& pyr, const std::vector<Eigen::Matrix3d>& rotations) {
     for (auto& level : pyr.levels) {

@@ -100,6 +100,15 @@ class KPFCNN {
     return c;
   }
 
+  // Every batch norm's statistics summed over the processes of a data-parallel step
+  // (layers.h), or the call's own (nullptr).
+  void set_across(const AcrossProcesses* across) {
+    simple_.bn.across = across;
+    for (auto& b : enc_)
+      for (BatchNorm<Scalar>* bn : {&b.unary1.bn, &b.conv_bn, &b.unary2.bn, &b.shortcut.bn}) bn->across = across;
+    for (auto& d : dec_) d.bn.across = across;
+  }
+
   // x0: level-0 input features (N_0 by in_features). Returns N_0 by out_features.
   const Matrix<Scalar>& forward(const Pyramid& pyr, const Matrix<Scalar>& x0, const Scalar* params) {
     const int L = config_.levels();

@@ -12,6 +12,8 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <functional>
+#include <vector>
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -118,17 +120,27 @@ struct Linear {
   }
 };
 
+// Sums a vector over the processes of a data-parallel step, in place: every process gets
+// the totals (nn/geomfmaps.h; MPI in the trainer).
+using AcrossProcesses = std::function<void(std::vector<double>&)>;
+
 // Batch normalization over the N points of one forward call, per channel:
 //   y = gamma * (x - mean) / sqrt(var + eps) + beta, with the biased batch variance.
 // gfm always uses the statistics of the current call (the authors' code did so at test
 // time too); at inference each shape is its own call, so a shape's features do not depend
 // on which other shapes are processed with it.
+//
+// In a data-parallel step each process holds some of the batch's points; `across` then sums
+// the statistics (in double) over the processes, so that mean, variance and the backward
+// sums are those of the whole batch. nullptr (or empty): the points of this call alone.
 template <typename Scalar>
 struct BatchNorm {
   ParamRef gamma, beta;  // 1 by C each
   Scalar eps = Scalar(1e-5);
+  const AcrossProcesses* across = nullptr;
   Matrix<Scalar> xhat;            // cached normalized input
   Vector<Scalar> inv_std;         // cached 1 / sqrt(var + eps)
+  double count = 0;               // points behind the statistics (all processes')
 
   void declare(ParamLayout& layout, const std::string& name, Eigen::Index channels) {
     gamma = layout.add(name + "/gamma", 1, channels, Init::One);
@@ -138,7 +150,30 @@ struct BatchNorm {
   void forward(Matrix<Scalar>& y, const Matrix<Scalar>& x, const Scalar* params) {
     const Eigen::Index n = x.rows(), c = x.cols();
     if (c != gamma.cols) throw std::invalid_argument("BatchNorm: input has the wrong number of channels");
+    if (across && *across) {
+      std::vector<double> sums(static_cast<size_t>(c) + 1);
+      for (Eigen::Index j = 0; j < c; ++j) sums[static_cast<size_t>(j)] = x.col(j).template cast<double>().sum();
+      sums[static_cast<size_t>(c)] = static_cast<double>(n);
+      (*across)(sums);
+      count = sums[static_cast<size_t>(c)];
+      if (count < 1) throw std::invalid_argument("BatchNorm: no points");
+      Eigen::Matrix<Scalar, 1, Eigen::Dynamic> mean(c), var(c);
+      for (Eigen::Index j = 0; j < c; ++j) mean(j) = static_cast<Scalar>(sums[static_cast<size_t>(j)] / count);
+      xhat = x.rowwise() - mean;
+      std::vector<double> squares(static_cast<size_t>(c));
+      for (Eigen::Index j = 0; j < c; ++j) squares[static_cast<size_t>(j)] = xhat.col(j).template cast<double>().squaredNorm();
+      (*across)(squares);
+      for (Eigen::Index j = 0; j < c; ++j) var(j) = static_cast<Scalar>(squares[static_cast<size_t>(j)] / count);
+      inv_std = (var.array() + eps).rsqrt().transpose();
+      xhat.array().rowwise() *= inv_std.transpose().array();
+      const auto g = view(params, gamma);
+      const auto b = view(params, beta);
+      y.resize(n, c);
+      y.array() = (xhat.array().rowwise() * g.array().row(0)).rowwise() + b.array().row(0);
+      return;
+    }
     if (n < 1) throw std::invalid_argument("BatchNorm: no points");
+    count = static_cast<double>(n);
     const Eigen::Matrix<Scalar, 1, Eigen::Dynamic> mean = x.colwise().mean();
     xhat = x.rowwise() - mean;
     const Eigen::Matrix<Scalar, 1, Eigen::Dynamic> var = xhat.colwise().squaredNorm() / Scalar(n);
@@ -161,8 +196,20 @@ struct BatchNorm {
     prepare_grad(*dx, n, c, "BatchNorm");
     const auto g = view(params, gamma);
     const Eigen::Array<Scalar, 1, Eigen::Dynamic> scale = g.array().row(0) * inv_std.transpose().array();
-    const Eigen::Array<Scalar, 1, Eigen::Dynamic> m_dy = sum_dy.array() / Scalar(n);
-    const Eigen::Array<Scalar, 1, Eigen::Dynamic> m_dyx = sum_dy_xhat.array() / Scalar(n);
+    Eigen::Array<Scalar, 1, Eigen::Dynamic> m_dy = sum_dy.array() / Scalar(n);
+    Eigen::Array<Scalar, 1, Eigen::Dynamic> m_dyx = sum_dy_xhat.array() / Scalar(n);
+    if (across && *across) {  // the means over the whole batch (the parameter gradients stay local)
+      std::vector<double> sums(2 * static_cast<size_t>(c));
+      for (Eigen::Index j = 0; j < c; ++j) {
+        sums[static_cast<size_t>(j)] = static_cast<double>(sum_dy(j));
+        sums[static_cast<size_t>(c + j)] = static_cast<double>(sum_dy_xhat(j));
+      }
+      (*across)(sums);
+      for (Eigen::Index j = 0; j < c; ++j) {
+        m_dy(j) = static_cast<Scalar>(sums[static_cast<size_t>(j)] / count);
+        m_dyx(j) = static_cast<Scalar>(sums[static_cast<size_t>(c + j)] / count);
+      }
+    }
     dx->array() +=
         ((dy.array().rowwise() - m_dy) - xhat.array().rowwise() * m_dyx).rowwise() * scale;
   }

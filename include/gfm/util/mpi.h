@@ -4,6 +4,7 @@
 // refuses to run under a launcher rather than let every process do all the work.
 #pragma once
 
+#include <cstddef>
 #include <string>
 #include <vector>
 
@@ -44,6 +45,11 @@ bool all_ok(bool ok);
 
 // Every rank's `bytes`, in rank order, on every rank (every rank must call it).
 std::vector<std::string> all_gather(const std::string& bytes);
+
+// Sums over the ranks, in place, so that every rank holds the totals (MPI_Allreduce; every
+// rank must call it with the same length). Without MPI the values are left as they are.
+void sum_in_place(std::vector<double>& values);
+void sum_in_place(float* values, std::size_t count);
 
 // The items i of 0..n-1 that this rank owns: i % size() == rank().
 inline bool owns(long i) { return i % size() == rank(); }
