@@ -61,7 +61,9 @@ endif()
 set(GFM_APPS gfm-match gfm-eval gfm-synth gfm-train)
 file(GLOB_RECURSE GFM_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/*.cpp)
 # The two sources that use CGAL are compiled on their own: CGAL's targets add
-# -frounding-math, which must not reach the numerical code (network, training).
+# -frounding-math, which must not reach the numerical code (network, training). Of the
+# geodesic code only the solvers (eval/geodesic.cpp) use CGAL; the oracle
+# (eval/geodesic_oracle.cpp) and its disk cache (eval/geodesic_cache.cpp) do not.
 set(GFM_CGAL_SOURCES ${PROJECT_SOURCE_DIR}/src/eval/geodesic.cpp ${PROJECT_SOURCE_DIR}/src/data/synth.cpp)
 list(REMOVE_ITEM GFM_SOURCES ${GFM_CGAL_SOURCES})
 add_library(gfm_cgal OBJECT ${GFM_CGAL_SOURCES})

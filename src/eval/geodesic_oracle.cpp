@@ -1,0 +1,293 @@
+#include "gfm/eval/geodesic.h"
+
+#include <omp.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <map>
+#include <memory>
+#include <queue>
+#include <stdexcept>
+#include <tuple>
+#include <unordered_map>
+#include <unordered_set>
+
+#include "eval/geodesic_cache.h"
+#include "eval/geodesic_local.h"
+#include "gfm/util/error.h"
+#include "util/threads.h"
+
+namespace gfm {
+namespace {
+
+constexpr double kInf = kGeodesicInf;
+
+}  // namespace
+
+// ----------------------------------------------------------------------------- oracle
+
+GeodesicMethod geodesic_method_from_string(const std::string& s) {
+  if (s == "exact") return GeodesicMethod::Exact;
+  if (s == "heat") return GeodesicMethod::Heat;
+  throw InputError("geodesic method '" + s + "': expected exact or heat");
+}
+std::string to_string(GeodesicMethod m) { return m == GeodesicMethod::Exact ? "exact" : "heat"; }
+
+struct GeodesicOracle::Impl {
+  Mesh mesh;
+  GeodesicOracleOptions opt;
+  GeodesicOracleStats stats;
+  int n = 0;
+  std::unique_ptr<EdgeGraph> graph;
+
+  std::unordered_map<int, std::vector<double>> rows;  // exact (or heat) rows in memory
+  std::unordered_map<std::uint64_t, double> local;  // exact local results, by pair_key
+  GeodesicCache cache;
+  std::unique_ptr<ExactGeodesicSolver> exact;
+  std::unique_ptr<HeatGeodesicSolver> heat;
+
+  const std::vector<double>* row(int v);  // memory or disk; null if absent
+  void store_row(int v, std::vector<double> r);
+  void store_local(const std::vector<std::pair<std::uint64_t, double>>& results);
+};
+
+const std::vector<double>* GeodesicOracle::Impl::row(int v) {
+  auto it = rows.find(v);
+  if (it != rows.end()) return &it->second;
+  std::vector<double> r;
+  if (!cache.read_row(v, r)) return nullptr;
+  ++stats.rows_loaded;
+  return &(rows[v] = std::move(r));
+}
+
+void GeodesicOracle::Impl::store_row(int v, std::vector<double> r) {
+  cache.write_row(v, r);
+  rows[v] = std::move(r);
+}
+
+void GeodesicOracle::Impl::store_local(const std::vector<std::pair<std::uint64_t, double>>& results) {
+  for (auto& [k, d] : results) local[k] = d;
+  cache.write_pairs(results);
+}
+
+GeodesicOracle::GeodesicOracle(const Mesh& mesh, const GeodesicOracleOptions& options)
+    : impl_(std::make_unique<Impl>()) {
+  Impl& I = *impl_;
+  I.mesh = mesh;
+  I.opt = options;
+  I.n = mesh.num_vertices();
+  if (I.n == 0 || mesh.num_faces() == 0) throw std::invalid_argument("GeodesicOracle: empty mesh");
+  I.graph = std::make_unique<EdgeGraph>(mesh);
+  if (I.opt.method == GeodesicMethod::Exact) I.cache.open(I.opt.cache_dir, I.mesh, I.local);
+}
+GeodesicOracle::~GeodesicOracle() = default;
+
+const GeodesicOracleStats& GeodesicOracle::stats() const { return impl_->stats; }
+void GeodesicOracle::reset_stats() { impl_->stats = {}; }
+GeodesicMethod GeodesicOracle::method() const { return impl_->opt.method; }
+const Mesh& GeodesicOracle::mesh() const { return impl_->mesh; }
+std::string GeodesicOracle::cache_folder() const { return impl_->cache.folder(); }
+
+Eigen::VectorXd GeodesicOracle::distances(const Eigen::VectorXi& a, const Eigen::VectorXi& b) {
+  Impl& I = *impl_;
+  const auto t0 = std::chrono::steady_clock::now();
+  if (a.size() != b.size())
+    throw std::invalid_argument("GeodesicOracle::distances: " + std::to_string(a.size()) + " sources but " +
+                                std::to_string(b.size()) + " targets");
+  for (Eigen::Index i = 0; i < a.size(); ++i) {
+    check_geodesic_vertex(a(i), I.n, "pair");
+    check_geodesic_vertex(b(i), I.n, "pair");
+  }
+  const Eigen::Index np = a.size();
+  I.stats.pairs += np;
+  Eigen::VectorXd out = Eigen::VectorXd::Constant(np, std::numeric_limits<double>::quiet_NaN());
+
+  if (I.opt.method == GeodesicMethod::Heat) {
+    if (!I.heat) I.heat = std::make_unique<HeatGeodesicSolver>(I.mesh);
+    for (Eigen::Index i = 0; i < np; ++i) {
+      if (a(i) == b(i)) {
+        out(i) = 0;
+        ++I.stats.trivial;
+        continue;
+      }
+      auto it = I.rows.find(a(i));
+      if (it == I.rows.end()) {
+        const Eigen::VectorXd r = I.heat->distances(a(i));
+        it = I.rows.emplace(a(i), std::vector<double>(r.data(), r.data() + r.size())).first;
+        ++I.stats.heat_rows;
+      }
+      out(i) = it->second[static_cast<std::size_t>(b(i))];
+      ++I.stats.from_rows;
+    }
+    I.stats.seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    return out;
+  }
+
+  // Routes 1-4; the rest become pending unordered pairs.
+  std::unordered_map<std::uint64_t, std::vector<Eigen::Index>> pending;  // pair_key -> lines
+  std::vector<std::pair<int, int>> pending_pairs;                         // (a, b) as first asked
+  for (Eigen::Index i = 0; i < np; ++i) {
+    const int x = a(i), y = b(i);
+    if (x == y) {
+      out(i) = 0;
+      ++I.stats.trivial;
+      continue;
+    }
+    if (const auto* r = I.row(x)) {
+      out(i) = (*r)[static_cast<std::size_t>(y)];
+      ++I.stats.from_rows;
+      continue;
+    }
+    if (const auto* r = I.row(y)) {
+      out(i) = (*r)[static_cast<std::size_t>(x)];
+      ++I.stats.from_rows;
+      continue;
+    }
+    const std::uint64_t k = pair_key(x, y);
+    if (auto it = I.local.find(k); it != I.local.end()) {
+      out(i) = it->second;
+      ++I.stats.from_local_cache;
+      continue;
+    }
+    if (const double e = I.graph->edge_length(x, y); e >= 0) {
+      out(i) = e;
+      ++I.stats.trivial;
+      continue;
+    }
+    auto [it, inserted] = pending.try_emplace(k);
+    if (inserted) pending_pairs.push_back({x, y});
+    it->second.push_back(i);
+  }
+
+  // Local route, grouped by the first vertex of each pair.
+  std::vector<std::pair<int, int>> far;
+  const auto t_local = std::chrono::steady_clock::now();
+  if (!pending_pairs.empty() && I.opt.use_local) {
+    std::map<int, std::vector<int>> groups_map;
+    for (auto& [x, y] : pending_pairs) groups_map[x].push_back(y);
+    std::vector<std::pair<int, std::vector<int>>> groups(groups_map.begin(), groups_map.end());
+    const int ng = static_cast<int>(groups.size());
+    std::vector<std::vector<double>> results(static_cast<std::size_t>(ng));
+    std::vector<std::vector<char>> is_local(static_cast<std::size_t>(ng));
+    std::vector<long> faces_used(static_cast<std::size_t>(ng), 0);
+    const int nt = resolve_threads(I.opt.threads);
+    std::vector<LocalScratch> scratch(static_cast<std::size_t>(nt));
+    parallel_for(ng, nt, [&](int g) {
+      LocalScratch& s = scratch[static_cast<std::size_t>(omp_get_thread_num())];
+      const int x = groups[static_cast<std::size_t>(g)].first;
+      const std::vector<int>& ys = groups[static_cast<std::size_t>(g)].second;
+      std::vector<double> bound;
+      dijkstra_bounds(*I.graph, x, ys, I.opt.local_radius, s, bound);
+      std::vector<int> near;
+      std::vector<double> near_bound;
+      auto& flag = is_local[static_cast<std::size_t>(g)];
+      flag.assign(ys.size(), 0);
+      for (std::size_t i = 0; i < ys.size(); ++i)
+        if (std::isfinite(bound[i])) {
+          near.push_back(ys[i]);
+          near_bound.push_back(bound[i]);
+        }
+      if (near.empty()) return;
+      std::vector<double> d;
+      if (!local_exact_group(I.mesh, *I.graph, x, near, near_bound, I.opt.local_max_face_fraction, s, d,
+                             faces_used[static_cast<std::size_t>(g)]))
+        return;
+      auto& res = results[static_cast<std::size_t>(g)];
+      res.assign(ys.size(), kInf);
+      for (std::size_t i = 0, k = 0; i < ys.size(); ++i)
+        if (std::isfinite(bound[i])) {
+          res[i] = d[k++];
+          flag[i] = 1;
+        }
+    });
+    std::vector<std::pair<std::uint64_t, double>> new_local;
+    for (int g = 0; g < ng; ++g) {
+      const int x = groups[static_cast<std::size_t>(g)].first;
+      const auto& ys = groups[static_cast<std::size_t>(g)].second;
+      bool any = false;
+      for (std::size_t i = 0; i < ys.size(); ++i) {
+        if (!is_local[static_cast<std::size_t>(g)][i]) {
+          far.push_back({x, ys[i]});
+          continue;
+        }
+        any = true;
+        const std::uint64_t k = pair_key(x, ys[i]);
+        const double d = results[static_cast<std::size_t>(g)][i];
+        new_local.push_back({k, d});
+        for (Eigen::Index line : pending[k]) out(line) = d;
+        I.stats.local_pairs += static_cast<long>(pending[k].size());
+      }
+      if (any) {
+        ++I.stats.local_groups;
+        I.stats.local_faces += faces_used[static_cast<std::size_t>(g)];
+      }
+    }
+    I.store_local(new_local);
+  } else {
+    far = pending_pairs;
+  }
+  const auto t_rows = std::chrono::steady_clock::now();
+  I.stats.seconds_local += std::chrono::duration<double>(t_rows - t_local).count();
+
+  // Full rows for the far pairs: greedy cover of the pairs by their endpoints, preferring
+  // the first vertex of a pair on ties (in the evaluation, the ground-truth vertex, whose
+  // row the next maps into the same target can reuse).
+  if (!far.empty()) {
+    std::unordered_map<int, std::vector<std::size_t>> incident;
+    std::unordered_set<int> first_side;
+    for (std::size_t p = 0; p < far.size(); ++p) {
+      incident[far[p].first].push_back(p);
+      incident[far[p].second].push_back(p);
+      first_side.insert(far[p].first);
+    }
+    std::vector<char> covered(far.size(), 0);
+    std::unordered_map<int, int> count;
+    using Item = std::tuple<int, int, int>;  // (count, prefer first side, -vertex)
+    std::priority_queue<Item> pq;
+    for (auto& [v, ps] : incident) {
+      count[v] = static_cast<int>(ps.size());
+      pq.push({count[v], first_side.count(v) ? 1 : 0, -v});
+    }
+    std::vector<int> sources;
+    std::size_t left = far.size();
+    while (left > 0 && !pq.empty()) {
+      auto [c, pref, negv] = pq.top();
+      pq.pop();
+      const int v = -negv;
+      if (c != count[v]) {
+        if (count[v] > 0) pq.push({count[v], pref, negv});
+        continue;
+      }
+      if (c == 0) continue;
+      sources.push_back(v);
+      for (std::size_t p : incident[v]) {
+        if (covered[p]) continue;
+        covered[p] = 1;
+        --left;
+        --count[far[p].first];
+        --count[far[p].second];
+      }
+    }
+    if (!I.exact) I.exact = std::make_unique<ExactGeodesicSolver>(I.mesh);
+    const Eigen::MatrixXd R = I.exact->rows(sources, I.opt.threads);
+    for (std::size_t i = 0; i < sources.size(); ++i) {
+      const Eigen::VectorXd r = R.row(static_cast<Eigen::Index>(i)).transpose();
+      I.store_row(sources[i], std::vector<double>(r.data(), r.data() + r.size()));
+    }
+    I.stats.rows_computed += static_cast<long>(sources.size());
+    for (auto& [x, y] : far) {
+      const auto* r = I.row(x);
+      const double d = r ? (*r)[static_cast<std::size_t>(y)] : (*I.row(y))[static_cast<std::size_t>(x)];
+      const auto& lines = pending[pair_key(x, y)];
+      for (Eigen::Index line : lines) out(line) = d;
+      I.stats.from_rows += static_cast<long>(lines.size());
+    }
+  }
+  I.stats.seconds_rows += std::chrono::duration<double>(std::chrono::steady_clock::now() - t_rows).count();
+  I.stats.seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return out;
+}
+
+}  // namespace gfm
