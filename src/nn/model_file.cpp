@@ -11,8 +11,8 @@
 #include <set>
 #include <sstream>
 #include <stdexcept>
-#include <type_traits>
 
+#include "gfm/util/binary.h"
 #include "gfm/util/error.h"
 #include "gfm/util/fileio.h"
 
@@ -28,83 +28,6 @@ constexpr char kMagic[8] = {'G', 'F', 'M', 'M', 'O', 'D', 'E', 'L'};
 constexpr std::uint32_t kVersion = 1;
 constexpr std::size_t kHeaderBytes = 8 + 4 + 8 + 8;
 constexpr const char* kFormatName = "gfm-model";
-
-#if defined(__BYTE_ORDER__) && defined(__ORDER_BIG_ENDIAN__) && __BYTE_ORDER__ == __ORDER_BIG_ENDIAN__
-constexpr bool kLittleEndianHost = false;
-#else
-constexpr bool kLittleEndianHost = true;
-#endif
-
-// FNV-1a, 64-bit: h = (h xor byte) * prime over the bytes, from the offset basis.
-std::uint64_t fnv1a64(const char* data, std::size_t n, std::uint64_t h = 14695981039346656037ull) {
-  const auto* p = reinterpret_cast<const unsigned char*>(data);
-  for (std::size_t i = 0; i < n; ++i) {
-    h ^= p[i];
-    h *= 1099511628211ull;
-  }
-  return h;
-}
-
-std::string hex64(std::uint64_t v) {
-  static const char* digits = "0123456789abcdef";
-  std::string s(16, '0');
-  for (int i = 15; i >= 0; --i, v >>= 4) s[static_cast<std::size_t>(i)] = digits[v & 15];
-  return s;
-}
-
-bool parse_hex64(const std::string& s, std::uint64_t& v) {
-  if (s.size() != 16) return false;
-  v = 0;
-  for (char c : s) {
-    int d;
-    if (c >= '0' && c <= '9') d = c - '0';
-    else if (c >= 'a' && c <= 'f') d = c - 'a' + 10;
-    else if (c >= 'A' && c <= 'F') d = c - 'A' + 10;
-    else return false;
-    v = (v << 4) | static_cast<std::uint64_t>(d);
-  }
-  return true;
-}
-
-// Little-endian encoding of integers and of float/double arrays.
-template <typename U>
-void put_uint(std::string& out, U v) {
-  for (std::size_t i = 0; i < sizeof(U); ++i) out.push_back(static_cast<char>((v >> (8 * i)) & 0xff));
-}
-template <typename U>
-U get_uint(const char* p) {
-  U v = 0;
-  for (std::size_t i = 0; i < sizeof(U); ++i) v |= static_cast<U>(static_cast<unsigned char>(p[i])) << (8 * i);
-  return v;
-}
-
-template <typename T>
-using UintOf = std::conditional_t<sizeof(T) == 4, std::uint32_t, std::uint64_t>;
-
-template <typename T>
-void put_array(std::string& out, const T* data, std::size_t n) {
-  static_assert(sizeof(T) == 4 || sizeof(T) == 8, "4- or 8-byte scalars");
-  if (kLittleEndianHost) {
-    out.append(reinterpret_cast<const char*>(data), n * sizeof(T));
-    return;
-  }
-  for (std::size_t i = 0; i < n; ++i) {
-    UintOf<T> u;
-    std::memcpy(&u, data + i, sizeof(T));
-    put_uint(out, u);
-  }
-}
-template <typename T>
-void get_array(const char* p, T* data, std::size_t n) {
-  if (kLittleEndianHost) {
-    std::memcpy(data, p, n * sizeof(T));
-    return;
-  }
-  for (std::size_t i = 0; i < n; ++i) {
-    const UintOf<T> u = get_uint<UintOf<T>>(p + i * sizeof(T));
-    std::memcpy(data + i, &u, sizeof(T));
-  }
-}
 
 // First non-finite entry of data[0..n), or n.
 template <typename T>
@@ -249,7 +172,7 @@ void save_model(const std::string& path, const ModelFile& m) {
   if (!config.is_object()) throw std::invalid_argument(path + ": cannot save model: config is not a JSON object");
 
   // Payload: weights, constants (row-major float64), optimizer arrays (f32 then f64).
-  std::string payload;
+  BinaryWriter payload;
   json manifest;
   manifest["format"] = kFormatName;
   manifest["version"] = kVersion;
@@ -259,7 +182,7 @@ void save_model(const std::string& path, const ModelFile& m) {
   for (const TensorInfo& t : m.tensors)
     tensors.push_back(json{{"name", t.name}, {"rows", t.rows}, {"cols", t.cols}, {"offset", t.offset}});
   manifest["tensors"] = tensors;
-  put_array(payload, m.weights.data(), m.weights.size());
+  payload.f32s(m.weights.data(), m.weights.size());
   manifest["weights"] = section(0, payload.size());
 
   json constants = json::array();
@@ -267,8 +190,7 @@ void save_model(const std::string& path, const ModelFile& m) {
     const std::uint64_t offset = payload.size();
     for (Eigen::Index i = 0; i < c.rows(); ++i)
       for (Eigen::Index j = 0; j < c.cols(); ++j) {
-        const double v = c(i, j);
-        put_array(payload, &v, 1);
+        payload.f64(c(i, j));
       }
     constants.push_back(json{{"name", name},
                              {"rows", c.rows()},
@@ -284,30 +206,31 @@ void save_model(const std::string& path, const ModelFile& m) {
     json arrays = json::array();
     for (const auto& [name, a] : s.f32) {
       const std::uint64_t offset = payload.size();
-      put_array(payload, a.data(), a.size());
+      payload.f32s(a.data(), a.size());
       arrays.push_back(json{{"name", name}, {"dtype", "float32"}, {"offset", offset}, {"bytes", payload.size() - offset}});
     }
     for (const auto& [name, a] : s.f64) {
       const std::uint64_t offset = payload.size();
-      put_array(payload, a.data(), a.size());
+      payload.f64s(a.data(), a.size());
       arrays.push_back(json{{"name", name}, {"dtype", "float64"}, {"offset", offset}, {"bytes", payload.size() - offset}});
     }
     manifest["optimizer"] = json{{"kind", s.kind}, {"step", s.step}, {"arrays", arrays}};
   }
-  manifest["payload"] = json{{"bytes", payload.size()}, {"fnv1a64", hex64(fnv1a64(payload.data(), payload.size()))}};
+  manifest["payload"] = json{{"bytes", payload.size()}, {"fnv1a64", hex64(fnv1a64(payload.str()))}};
 
   const std::string text = manifest.dump(1);
-  std::string header(kMagic, sizeof(kMagic));
-  put_uint<std::uint32_t>(header, kVersion);
-  put_uint<std::uint64_t>(header, text.size());
-  put_uint<std::uint64_t>(header, fnv1a64(text.data(), text.size()));
+  BinaryWriter header;
+  header.bytes(kMagic, sizeof(kMagic));
+  header.u32(kVersion);
+  header.u64(text.size());
+  header.u64(fnv1a64(text));
 
   atomic_write(path, [&](const std::string& tmp) {
     std::ofstream out(tmp, std::ios::binary);
     if (!out) throw InputError(path + ": cannot open for writing: " + std::strerror(errno));
-    out.write(header.data(), static_cast<std::streamsize>(header.size()));
+    out.write(header.str().data(), static_cast<std::streamsize>(header.size()));
     out.write(text.data(), static_cast<std::streamsize>(text.size()));
-    out.write(payload.data(), static_cast<std::streamsize>(payload.size()));
+    out.write(payload.str().data(), static_cast<std::streamsize>(payload.size()));
     out.close();
     if (!out) throw InputError(path + ": write failed: " + std::strerror(errno));
   });
@@ -324,12 +247,14 @@ ModelFile load_model(const std::string& path) {
   if (size < kHeaderBytes)
     throw InputError(path + ": truncated in the header (" + std::to_string(size) + " bytes, the header alone is " +
                      std::to_string(kHeaderBytes) + ")");
-  const std::uint32_t version = get_uint<std::uint32_t>(bytes.data() + 8);
+  BinaryReader header(bytes, path);
+  header.seek(sizeof(kMagic), "the header");
+  const std::uint32_t version = header.u32("the header");
   if (version != kVersion)
     throw InputError(path + ": unsupported model format version " + std::to_string(version) + " (this build reads version " +
                      std::to_string(kVersion) + ")");
-  const std::uint64_t manifest_bytes = get_uint<std::uint64_t>(bytes.data() + 12);
-  const std::uint64_t manifest_hash = get_uint<std::uint64_t>(bytes.data() + 20);
+  const std::uint64_t manifest_bytes = header.u64("the header");
+  const std::uint64_t manifest_hash = header.u64("the header");
 
   // Manifest.
   if (manifest_bytes > size - kHeaderBytes)
@@ -462,24 +387,28 @@ ModelFile load_model(const std::string& path) {
   // Contents.
   if (weights.bytes % 4 != 0)
     throw InputError(path + ": the weight buffer is " + std::to_string(weights.bytes) + " bytes, not a whole number of float32");
+  // Every section lies inside the payload (checked with the manifest).
+  BinaryReader in(payload, payload_bytes, path);
   m.weights.resize(weights.bytes / 4);
-  get_array(payload + weights.offset, m.weights.data(), m.weights.size());
+  in.seek(weights.offset, "the weight buffer");
+  in.f32s(m.weights.data(), m.weights.size(), "the weight buffer");
   for (const ConstantInfo& c : constants) {
     Eigen::MatrixXd v(c.rows, c.cols);
-    const char* p = payload + c.s.offset;
+    in.seek(c.s.offset, "a constant");
     for (Eigen::Index i = 0; i < c.rows; ++i)
-      for (Eigen::Index j = 0; j < c.cols; ++j, p += 8) get_array(p, &v(i, j), 1);
+      for (Eigen::Index j = 0; j < c.cols; ++j) v(i, j) = in.f64("a constant");
     m.constants[c.name] = std::move(v);
   }
   for (const ArrayInfo& a : arrays) {
+    in.seek(a.s.offset, "an optimizer array");
     if (a.f64) {
       auto& dst = m.optimizer->f64[a.name];
       dst.resize(a.s.bytes / 8);
-      get_array(payload + a.s.offset, dst.data(), dst.size());
+      in.f64s(dst.data(), dst.size(), "an optimizer array");
     } else {
       auto& dst = m.optimizer->f32[a.name];
       dst.resize(a.s.bytes / 4);
-      get_array(payload + a.s.offset, dst.data(), dst.size());
+      in.f32s(dst.data(), dst.size(), "an optimizer array");
     }
   }
   if (const std::string problem = model_problem(m); !problem.empty()) throw InputError(path + ": " + problem);
