@@ -8,10 +8,11 @@
 #include <cstring>
 #include <exception>
 #include <filesystem>
+#include <iostream>
 
 #include "eval/geodesic_local.h"
 #include "gfm/eval/geodesic.h"
-#include "gfm/spectral/shape.h"
+#include "gfm/util/binary.h"
 #include "gfm/util/error.h"
 #include "gfm/util/fileio.h"
 
@@ -20,46 +21,42 @@ namespace {
 
 namespace fs = std::filesystem;
 
-// Cache file formats (little-endian host layout):
-//   row-<v>.bin:   magic "GFMGROW1", int64 #V, int64 source, #V doubles
-//   pairs-*.bin:   magic "GFMGPRS1", int64 #V, int64 count, count x (int32 a, int32 b, double d)
-constexpr char kRowMagic[8] = {'G', 'F', 'M', 'G', 'R', 'O', 'W', '1'};
-constexpr char kPairsMagic[8] = {'G', 'F', 'M', 'G', 'P', 'R', 'S', '1'};
+// Cache entries, sealed (util/binary.h: little-endian, checksums of header and payload):
+//   row-<v>.bin:   magic "GFMGROW2", i64 #V, i64 source, checksums; payload: #V doubles
+//   pairs-*.bin:   magic "GFMGPRS2", i64 #V, i64 count, checksums;
+//                  payload: count x (i32 a, i32 b, double d)
+// Version 1 (magic ...1, host byte order, no checksums) lived in folders of another key, so
+// its entries are not read and their distances are recomputed.
+constexpr char kRowMagic[8] = {'G', 'F', 'M', 'G', 'R', 'O', 'W', '2'};
+constexpr char kPairsMagic[8] = {'G', 'F', 'M', 'G', 'P', 'R', 'S', '2'};
+constexpr const char* kKeyTag = "gfm-geodesic-v2";
 
-template <typename T>
-void put(std::string& s, const T& x) {
-  s.append(reinterpret_cast<const char*>(&x), sizeof(T));
-}
-template <typename T>
-bool get(const std::string& s, std::size_t& pos, T& x) {
-  if (pos + sizeof(T) > s.size()) return false;
-  std::memcpy(&x, s.data() + pos, sizeof(T));
-  pos += sizeof(T);
-  return true;
-}
-
-// A cache file's bytes; false when it cannot be read (a missing entry is not an error).
-bool read_bytes(const fs::path& p, std::string& out) {
-  try {
-    out = read_file_bytes(p.string());
-    return true;
-  } catch (const InputError&) {
-    return false;
-  }
+// Reads the header of an entry with the given magic, then its checksums; returns the two
+// int64 fields. Throws InputError naming the file.
+std::pair<std::int64_t, std::int64_t> read_header(BinaryReader& in, const char* magic) {
+  if (std::memcmp(in.bytes(8, "the magic number"), magic, 8) != 0) in.fail("not a geodesic cache entry (bad magic)");
+  const std::int64_t nv = in.i64("the header"), x = in.i64("the header");
+  check_sealed_entry(in);
+  return {nv, x};
 }
 
 }  // namespace
 
 std::string geodesic_cache_key(const Mesh& mesh) {
-  std::uint64_t h = hash_bytes("gfm-geodesic-v1", 15);
-  const std::int64_t nv = mesh.V.rows(), nf = mesh.F.rows();
-  h = hash_bytes(&nv, sizeof nv, h);
-  h = hash_bytes(&nf, sizeof nf, h);
-  h = hash_bytes(mesh.V.data(), sizeof(double) * static_cast<std::size_t>(mesh.V.size()), h);
-  h = hash_bytes(mesh.F.data(), sizeof(int) * static_cast<std::size_t>(mesh.F.size()), h);
-  char buf[17];
-  std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(h));
-  return buf;
+  BinaryWriter w;
+  w.bytes(kKeyTag, std::strlen(kKeyTag));
+  w.i64(mesh.V.rows());
+  w.i64(mesh.F.rows());
+  w.f64s(mesh.V.data(), static_cast<std::size_t>(mesh.V.size()));
+  w.i32s(mesh.F.data(), static_cast<std::size_t>(mesh.F.size()));
+  return hex64(fnv1a64(w.str()));
+}
+
+void GeodesicCache::damaged(const std::string& path, const std::string& problem) {
+  warnings_.push_back(problem + "; the cached distances are ignored and recomputed");
+  std::cerr << "warning: " << warnings_.back() << "\n";
+  std::error_code ec;
+  fs::remove(path, ec);  // recomputed results go to a new entry
 }
 
 void GeodesicCache::open(const std::string& cache_dir, const Mesh& mesh,
@@ -74,6 +71,7 @@ void GeodesicCache::open(const std::string& cache_dir, const Mesh& mesh,
     folder_.clear();  // an unusable cache only costs time
     return;
   }
+  std::vector<fs::path> pairs_files;
   for (const auto& e : fs::directory_iterator(folder_, ec)) {
     const std::string name = e.path().filename().string();
     if (name.rfind("row-", 0) == 0 && e.path().extension() == ".bin") {
@@ -83,52 +81,76 @@ void GeodesicCache::open(const std::string& cache_dir, const Mesh& mesh,
       } catch (...) {
       }
     } else if (name.rfind("pairs-", 0) == 0 && e.path().extension() == ".bin") {
-      std::string s;
-      if (!read_bytes(e.path(), s) || s.size() < 24 || std::memcmp(s.data(), kPairsMagic, 8) != 0) continue;
-      std::size_t pos = 8;
-      std::int64_t nv = 0, count = 0;
-      get(s, pos, nv);
-      get(s, pos, count);
-      if (nv != n || count < 0 || s.size() != 24 + static_cast<std::size_t>(count) * 16) continue;
+      pairs_files.push_back(e.path());
+    }
+  }
+  for (const fs::path& p : pairs_files) {
+    std::string s;
+    try {
+      s = read_file_bytes(p.string());
+    } catch (const InputError&) {
+      continue;  // gone meanwhile (a missing entry is not an error)
+    }
+    try {
+      BinaryReader in(s, p.string());
+      const auto [nv, count] = read_header(in, kPairsMagic);
+      if (nv != n) in.fail("made for " + std::to_string(nv) + " vertices, the mesh has " + std::to_string(n));
+      if (count < 0 || static_cast<std::uint64_t>(count) != in.remaining() / 16 || in.remaining() % 16 != 0)
+        in.fail(std::to_string(count) + " pairs announced, the payload holds " + std::to_string(in.remaining()) + " bytes");
+      std::vector<std::pair<std::uint64_t, double>> entries;
+      entries.reserve(static_cast<std::size_t>(count));
       for (std::int64_t i = 0; i < count; ++i) {
-        std::int32_t a = 0, b = 0;
-        double d = 0;
-        get(s, pos, a);
-        get(s, pos, b);
-        get(s, pos, d);
-        if (a >= 0 && a < n && b >= 0 && b < n) local[pair_key(a, b)] = d;
+        const std::int32_t a = in.i32("a pair"), b = in.i32("a pair");
+        const double d = in.f64("a pair");
+        if (a < 0 || a >= n || b < 0 || b >= n) in.fail("pair (" + std::to_string(a) + ", " + std::to_string(b) + ") out of range");
+        entries.push_back({pair_key(a, b), d});
       }
+      for (const auto& [k, d] : entries) local[k] = d;
+    } catch (const InputError& e) {
+      damaged(p.string(), e.what());
     }
   }
 }
 
 bool GeodesicCache::read_row(int v, std::vector<double>& out) {
   if (!has_row(v)) return false;
-  const int n = n_;
+  const std::string p = (fs::path(folder_) / ("row-" + std::to_string(v) + ".bin")).string();
   std::string s;
-  const fs::path p = fs::path(folder_) / ("row-" + std::to_string(v) + ".bin");
-  std::int64_t nv = 0, src = 0;
-  std::size_t pos = 8;
-  if (!read_bytes(p, s) || s.size() != 24 + 8 * static_cast<std::size_t>(n) || std::memcmp(s.data(), kRowMagic, 8) != 0 ||
-      !get(s, pos, nv) || !get(s, pos, src) || nv != n || src != v) {
+  try {
+    s = read_file_bytes(p);
+  } catch (const InputError&) {
     rows_on_disk_.erase(v);
     return false;
   }
-  out.resize(static_cast<std::size_t>(n));
-  std::memcpy(out.data(), s.data() + 24, 8 * static_cast<std::size_t>(n));
-  return true;
+  try {
+    BinaryReader in(s, p);
+    const auto [nv, src] = read_header(in, kRowMagic);
+    if (nv != n_ || src != v)
+      in.fail("holds the row of vertex " + std::to_string(src) + " of " + std::to_string(nv) + ", expected vertex " +
+              std::to_string(v) + " of " + std::to_string(n_));
+    if (in.remaining() != 8 * static_cast<std::size_t>(n_))
+      in.fail("payload of " + std::to_string(in.remaining()) + " bytes, expected " + std::to_string(8 * n_));
+    std::vector<double> r(static_cast<std::size_t>(n_));
+    in.f64s(r.data(), r.size(), "the row");
+    out = std::move(r);
+    return true;
+  } catch (const InputError& e) {
+    rows_on_disk_.erase(v);
+    damaged(p, e.what());
+    return false;
+  }
 }
 
 void GeodesicCache::write_row(int v, const std::vector<double>& r) {
   if (folder_.empty()) return;
-  std::string s;
-  s.reserve(24 + 8 * r.size());
-  s.append(kRowMagic, 8);
-  put(s, static_cast<std::int64_t>(n_));
-  put(s, static_cast<std::int64_t>(v));
-  s.append(reinterpret_cast<const char*>(r.data()), 8 * r.size());
+  BinaryWriter header, payload;
+  header.bytes(kRowMagic, 8);
+  header.i64(n_);
+  header.i64(v);
+  payload.f64s(r.data(), r.size());
   try {
-    atomic_write_string((fs::path(folder_) / ("row-" + std::to_string(v) + ".bin")).string(), s, Durability::cache);
+    atomic_write_string((fs::path(folder_) / ("row-" + std::to_string(v) + ".bin")).string(),
+                        sealed_entry(header, payload), Durability::cache);
     rows_on_disk_.insert(v);
   } catch (const std::exception&) {
   }
@@ -136,14 +158,14 @@ void GeodesicCache::write_row(int v, const std::vector<double>& r) {
 
 void GeodesicCache::write_pairs(const std::vector<std::pair<std::uint64_t, double>>& results) {
   if (folder_.empty() || results.empty()) return;
-  std::string s;
-  s.append(kPairsMagic, 8);
-  put(s, static_cast<std::int64_t>(n_));
-  put(s, static_cast<std::int64_t>(results.size()));
+  BinaryWriter header, payload;
+  header.bytes(kPairsMagic, 8);
+  header.i64(n_);
+  header.i64(static_cast<std::int64_t>(results.size()));
   for (auto& [k, d] : results) {
-    put(s, static_cast<std::int32_t>(k >> 32));
-    put(s, static_cast<std::int32_t>(k & 0xffffffffu));
-    put(s, d);
+    payload.i32(static_cast<std::int32_t>(k >> 32));
+    payload.i32(static_cast<std::int32_t>(k & 0xffffffffu));
+    payload.f64(d);
   }
   // A unique name per write: concurrent runs never overwrite each other's results.
   static std::atomic<unsigned> counter{0};
@@ -152,7 +174,7 @@ void GeodesicCache::write_pairs(const std::vector<std::pair<std::uint64_t, doubl
   std::snprintf(name, sizeof name, "pairs-%lld-%d-%u.bin", static_cast<long long>(now), static_cast<int>(::getpid()),
                 counter++);
   try {
-    atomic_write_string((fs::path(folder_) / name).string(), s, Durability::cache);
+    atomic_write_string((fs::path(folder_) / name).string(), sealed_entry(header, payload), Durability::cache);
   } catch (const std::exception&) {
   }
 }

@@ -1,6 +1,8 @@
 // The geodesic oracle's disk cache (private to the library): one folder per mesh,
 // cache_dir/geodesic-<geodesic_cache_key>/, holding exact rows (row-<v>.bin) and local
-// results (pairs-*.bin, one file per call). A missing or unusable cache only costs time.
+// results (pairs-*.bin, one file per call). A missing or unusable cache only costs time; a
+// damaged entry (checksum, length or header mismatch) is ignored with a warning, removed,
+// and what it held is recomputed.
 #pragma once
 
 #include <cstdint>
@@ -33,10 +35,16 @@ class GeodesicCache {
   // Writes local results (pair_key, distance) into a new pairs file; a failed write is ignored.
   void write_pairs(const std::vector<std::pair<std::uint64_t, double>>& results);
 
+  // One line per damaged entry met (also printed to stderr).
+  const std::vector<std::string>& warnings() const { return warnings_; }
+
  private:
+  // A damaged entry: warns and removes it (what it held is recomputed when asked for).
+  void damaged(const std::string& path, const std::string& problem);
   std::string folder_;
   int n_ = 0;
   std::unordered_set<int> rows_on_disk_;
+  std::vector<std::string> warnings_;
 };
 
 }  // namespace gfm

@@ -89,6 +89,7 @@ void GeodesicOracle::reset_stats() { impl_->stats = {}; }
 GeodesicMethod GeodesicOracle::method() const { return impl_->opt.method; }
 const Mesh& GeodesicOracle::mesh() const { return impl_->mesh; }
 std::string GeodesicOracle::cache_folder() const { return impl_->cache.folder(); }
+const std::vector<std::string>& GeodesicOracle::cache_warnings() const { return impl_->cache.warnings(); }
 
 Eigen::VectorXd GeodesicOracle::distances(const Eigen::VectorXi& a, const Eigen::VectorXi& b) {
   Impl& I = *impl_;

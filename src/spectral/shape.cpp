@@ -3,9 +3,10 @@
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
-#include <fstream>
+#include <iostream>
 #include <sstream>
 
+#include "gfm/util/binary.h"
 #include "gfm/util/error.h"
 #include "gfm/util/fileio.h"
 
@@ -13,84 +14,82 @@ namespace gfm {
 
 namespace fs = std::filesystem;
 
-std::uint64_t hash_bytes(const void* data, std::size_t size, std::uint64_t seed) {
-  // FNV-1a over 8-byte words, with a final avalanche (splitmix64).
-  const unsigned char* p = static_cast<const unsigned char*>(data);
-  std::uint64_t h = seed ^ (size * 0x100000001b3ull);
-  std::size_t i = 0;
-  for (; i + 8 <= size; i += 8) {
-    std::uint64_t w;
-    std::memcpy(&w, p + i, 8);
-    h = (h ^ w) * 0x100000001b3ull;
-    h ^= h >> 29;
-  }
-  for (; i < size; ++i) h = (h ^ p[i]) * 0x100000001b3ull;
-  h ^= h >> 30;
-  h *= 0xbf58476d1ce4e5b9ull;
-  h ^= h >> 27;
-  h *= 0x94d049bb133111ebull;
-  h ^= h >> 31;
-  return h;
-}
-
 namespace {
 
 constexpr char kBasisMagic[8] = {'G', 'F', 'M', 'B', 'A', 'S', 'I', 'S'};
 // 2: the one-piece eigen-solve checks its count against the inertia; a basis of a symmetric
 // mesh cached by version 1 can lack a copy of a repeated eigenvalue, so it is recomputed.
-constexpr std::uint32_t kBasisVersion = 2;
+// 3: entries carry checksums of their header and payload and are little-endian on every
+// host; keys hash the mesh with FNV-1a. Entries of earlier versions have other names (the
+// version is part of the key), so they are not read: those bases are recomputed.
+constexpr std::uint32_t kBasisVersion = 3;
 
-std::string hex(std::uint64_t x) {
-  char buf[17];
-  std::snprintf(buf, sizeof buf, "%016llx", static_cast<unsigned long long>(x));
-  return buf;
-}
+// An entry, basis-<key>.bin (little-endian, util/binary.h):
+//   magic "GFMBASIS", u32 version, u32 key length, the key, i64 #V, i64 k,
+//   then the checksums of a sealed entry (payload bytes, FNV-1a of the payload, FNV-1a of
+//   the header), then the payload: k eigenvalues and the #V x k eigenvectors (column by
+//   column), as doubles.
+enum class CacheRead { hit, absent, damaged };
 
-bool read_cached_basis(const std::string& file, const std::string& key, int nv, int k, Basis& out) {
-  std::ifstream in(file, std::ios::binary);
-  if (!in) return false;
-  char magic[8];
-  std::uint32_t version = 0, keylen = 0;
-  std::int64_t n = 0, kk = 0;
-  in.read(magic, 8);
-  in.read(reinterpret_cast<char*>(&version), 4);
-  in.read(reinterpret_cast<char*>(&keylen), 4);
-  if (!in || std::memcmp(magic, kBasisMagic, 8) != 0 || version != kBasisVersion || keylen > 4096) return false;
-  std::string stored(keylen, '\0');
-  in.read(stored.data(), keylen);
-  in.read(reinterpret_cast<char*>(&n), 8);
-  in.read(reinterpret_cast<char*>(&kk), 8);
-  if (!in || stored != key || n != nv || kk != k) return false;
-  out.evals.resize(k);
-  out.evecs.resize(nv, k);
-  in.read(reinterpret_cast<char*>(out.evals.data()), sizeof(double) * k);
-  in.read(reinterpret_cast<char*>(out.evecs.data()), sizeof(double) * static_cast<std::size_t>(nv) * k);
-  return static_cast<bool>(in) && out.evals.allFinite() && out.evecs.allFinite();
+CacheRead read_cached_basis(const std::string& file, const std::string& key, int nv, int k, Basis& out,
+                            std::string& problem) {
+  std::error_code ec;
+  if (!fs::exists(file, ec)) return CacheRead::absent;
+  try {
+    const std::string bytes = read_file_bytes(file);
+    BinaryReader in(bytes, file);
+    if (std::memcmp(in.bytes(8, "the magic number"), kBasisMagic, 8) != 0) in.fail("not a basis cache entry (bad magic)");
+    const std::uint32_t version = in.u32("the header");
+    const std::uint32_t keylen = in.u32("the header");
+    const std::string stored(in.bytes(keylen, "the key"), keylen);
+    const std::int64_t n = in.i64("the header"), kk = in.i64("the header");
+    check_sealed_entry(in);
+    // The header is intact from here on: a mismatch is a stale entry under this name.
+    if (version != kBasisVersion)
+      in.fail("version " + std::to_string(version) + ", expected " + std::to_string(kBasisVersion));
+    if (stored != key) in.fail("holds the basis of another key (" + stored + ")");
+    if (n != nv || kk != k)
+      in.fail("holds " + std::to_string(kk) + " eigenpairs of " + std::to_string(n) + " vertices, expected " +
+              std::to_string(k) + " of " + std::to_string(nv));
+    if (in.remaining() != 8 * static_cast<std::size_t>(k) * (1 + static_cast<std::size_t>(nv)))
+      in.fail("payload of " + std::to_string(in.remaining()) + " bytes, expected " +
+              std::to_string(8 * static_cast<std::size_t>(k) * (1 + static_cast<std::size_t>(nv))));
+    Basis b;
+    b.evals.resize(k);
+    b.evecs.resize(nv, k);
+    in.f64s(b.evals.data(), static_cast<std::size_t>(k), "the eigenvalues");
+    in.f64s(b.evecs.data(), static_cast<std::size_t>(nv) * static_cast<std::size_t>(k), "the eigenvectors");
+    if (!b.evals.allFinite() || !b.evecs.allFinite()) in.fail("non-finite values in the basis");
+    out = std::move(b);
+    return CacheRead::hit;
+  } catch (const InputError& e) {
+    problem = e.what();
+    return CacheRead::damaged;
+  }
 }
 
 void write_cached_basis(const std::string& file, const std::string& key, const Basis& b) {
-  std::ostringstream out(std::ios::binary);
-  const std::uint32_t keylen = static_cast<std::uint32_t>(key.size());
-  const std::int64_t n = b.evecs.rows(), k = b.evecs.cols();
-  out.write(kBasisMagic, 8);
-  out.write(reinterpret_cast<const char*>(&kBasisVersion), 4);
-  out.write(reinterpret_cast<const char*>(&keylen), 4);
-  out.write(key.data(), keylen);
-  out.write(reinterpret_cast<const char*>(&n), 8);
-  out.write(reinterpret_cast<const char*>(&k), 8);
-  out.write(reinterpret_cast<const char*>(b.evals.data()), sizeof(double) * k);
-  out.write(reinterpret_cast<const char*>(b.evecs.data()), sizeof(double) * n * k);
-  atomic_write_string(file, out.str(), Durability::cache);
+  BinaryWriter header, payload;
+  header.bytes(kBasisMagic, 8);
+  header.u32(kBasisVersion);
+  header.u32(static_cast<std::uint32_t>(key.size()));
+  header.bytes(key);
+  header.i64(b.evecs.rows());
+  header.i64(b.evecs.cols());
+  payload.f64s(b.evals.data(), static_cast<std::size_t>(b.evals.size()));
+  payload.f64s(b.evecs.data(), static_cast<std::size_t>(b.evecs.size()));
+  atomic_write_string(file, sealed_entry(header, payload), Durability::cache);
 }
 
 }  // namespace
 
 std::string basis_cache_key(const Mesh& m, const ShapeOptions& o) {
-  std::uint64_t h = hash_bytes(m.V.data(), sizeof(double) * m.V.size());
-  h = hash_bytes(m.F.data(), sizeof(int) * m.F.size(), h);
+  BinaryWriter mesh;
+  mesh.f64s(m.V.data(), static_cast<std::size_t>(m.V.size()));
+  mesh.i32s(m.F.data(), static_cast<std::size_t>(m.F.size()));
   std::ostringstream key;
-  key << "v" << kBasisVersion << "-" << hex(h) << "-n" << m.num_vertices() << "-k" << o.k << "-" << to_string(o.mass)
-      << "-s" << o.eigs.shift;
+  key << "v" << kBasisVersion << "-" << hex64(fnv1a64(mesh.str())) << "-n" << m.num_vertices() << "-k" << o.k << "-"
+      << to_string(o.mass) << "-s" << o.eigs.shift;
   return key.str();
 }
 
@@ -117,9 +116,17 @@ Shape make_shape(const Mesh& mesh, const ShapeOptions& options, const std::strin
     std::error_code ec;
     fs::create_directories(options.cache_dir, ec);
     file = (fs::path(options.cache_dir) / ("basis-" + key + ".bin")).string();
-    if (read_cached_basis(file, key, s.mesh.num_vertices(), options.k, s.basis)) {
-      s.basis_from_cache = true;
-      return s;
+    std::string problem;
+    switch (read_cached_basis(file, key, s.mesh.num_vertices(), options.k, s.basis, problem)) {
+      case CacheRead::hit:
+        s.basis_from_cache = true;
+        return s;
+      case CacheRead::damaged:
+        s.warnings.push_back(problem + "; the cached basis is ignored and recomputed");
+        std::cerr << "warning: " << s.warnings.back() << "\n";
+        break;
+      case CacheRead::absent:
+        break;
     }
   }
   const Eigen::SparseMatrix<double> W = cotangent_stiffness(s.mesh);

@@ -104,7 +104,9 @@ class HeatGeodesicSolver {
 // sqrt(area)) is therefore answered almost entirely by routes 4-5, and the far pairs of
 // maps into the same target share rows. Everything computed is written to
 // cache_dir/geodesic-<hash of the mesh>/ (rows: row-<v>.bin; local results: one
-// pairs-*.bin file per call), atomically, so a second run computes nothing.
+// pairs-*.bin file per call), atomically, so a second run computes nothing. Each file
+// carries checksums of its header and payload; a damaged one is never used (see
+// cache_warnings()).
 //
 // Heat mode: one heat-method row per distinct a (the ground-truth vertex in the
 // evaluation); approximate (on the pair above: 1.04 x100 against the exact 1.18, i.e. ~12%
@@ -173,6 +175,9 @@ class GeodesicOracle {
   const Mesh& mesh() const;
   // Cache folder of this mesh ("" when there is no cache).
   std::string cache_folder() const;
+  // The damaged cache entries met so far, one line each (also printed to stderr as
+  // "warning: ..."): each was ignored, removed, and what it held recomputed.
+  const std::vector<std::string>& cache_warnings() const;
 
  private:
   struct Impl;

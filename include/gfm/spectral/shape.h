@@ -1,10 +1,12 @@
 // A shape ready for spectral work: the unit-area mesh, its mass and its Laplacian basis,
-// with an on-disk cache of bases so that a dataset is decomposed once.
+// with an on-disk cache of bases so that a dataset is decomposed once. Every cache entry
+// carries checksums of its header and payload (util/binary.h); a damaged entry is never
+// used: the basis is recomputed, with a warning.
 #pragma once
 
 #include <Eigen/Core>
-#include <cstdint>
 #include <string>
+#include <vector>
 
 #include "gfm/spectral/eigs.h"
 #include "gfm/spectral/laplacian.h"
@@ -29,6 +31,9 @@ struct Shape {
   Eigen::VectorXd mass;   // diagonal of M (#V), sums to 1
   Basis basis;            // W Phi = M Phi Lambda, Phi^T M Phi = I
   bool basis_from_cache = false;
+  // Problems met on the way, e.g. a damaged cache entry that was ignored and recomputed
+  // (each is also printed to stderr as "warning: ...").
+  std::vector<std::string> warnings;
   int num_vertices() const { return mesh.num_vertices(); }
 };
 
@@ -47,9 +52,6 @@ Eigen::Matrix3d rotation_to_y_up(const std::string& axis);
 // Turns a shape whose up direction is `axis` so that it points along +y (mesh.V = V R^T).
 // Its mass and basis do not change: they do not depend on the orientation.
 void turn_up(Shape& shape, const std::string& axis);
-
-// 64-bit content hash (used for cache keys).
-std::uint64_t hash_bytes(const void* data, std::size_t size, std::uint64_t seed = 0x9e3779b97f4a7c15ull);
 
 // Cache key of a basis: the normalized mesh's content and every parameter that changes
 // the result.
