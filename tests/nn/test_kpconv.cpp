@@ -33,9 +33,9 @@ Matrix<Scalar> random_matrix(Eigen::Index rows, Eigen::Index cols, std::mt19937_
 
 // Support points within radius of each query, sorted by distance, cropped to H and padded
 // with the shadow index Ns.
-IndexMatrix radius_neighbours(const Eigen::MatrixXd& q, const Eigen::MatrixXd& s, double radius, Eigen::Index H) {
+NeighborMatrix radius_neighbours(const Eigen::MatrixXd& q, const Eigen::MatrixXd& s, double radius, Eigen::Index H) {
   const int ns = static_cast<int>(s.rows());
-  IndexMatrix nbr = IndexMatrix::Constant(q.rows(), H, ns);
+  NeighborMatrix nbr = NeighborMatrix::Constant(q.rows(), H, ns);
   for (Eigen::Index i = 0; i < q.rows(); ++i) {
     std::vector<std::pair<double, int>> c;
     for (int j = 0; j < ns; ++j) {
@@ -58,7 +58,7 @@ double rel_error(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b) {
 // beside them, sigma 0.2 (neighbour radius 2.5 sigma), K = 15 generated kernel points.
 struct Problem {
   Eigen::MatrixXd support, query;
-  IndexMatrix nbr;
+  NeighborMatrix nbr;
   double sigma = 0.2;
   Eigen::Index cin = 3, cout = 4;
   ParamLayout layout;
@@ -261,7 +261,7 @@ TEST(KPConv, AnalyticInfluences) {
     // One neighbour exactly on x + z_k: h = 1 for k, 0 for the others (1.5 sigma away or more).
     Eigen::MatrixXd support(1, 3);
     support.row(0) = x + conv.kernel.row(k);
-    conv.forward(out, query, support, IndexMatrix::Zero(1, 1), f, params.data());
+    conv.forward(out, query, support, NeighborMatrix::Zero(1, 1), f, params.data());
     const Matrix<double> expected = f * w.middleRows(k * cin, cin);
     EXPECT_LT(rel_error(out, expected), 1e-14) << "k=" << k;
   }
@@ -269,14 +269,14 @@ TEST(KPConv, AnalyticInfluences) {
     // Half a sigma from z_1 along x: h_1 = 0.5, and 1 sigma from z_0: h_0 = 0 (the kink).
     Eigen::MatrixXd support(1, 3);
     support.row(0) = x + Eigen::RowVector3d(sigma, 0, 0);
-    conv.forward(out, query, support, IndexMatrix::Zero(1, 1), f, params.data());
+    conv.forward(out, query, support, NeighborMatrix::Zero(1, 1), f, params.data());
     EXPECT_LT(rel_error(out, 0.5 * f * w.middleRows(1 * cin, cin)), 1e-12);
   }
   {
     // Farther than sigma from every kernel point: no contribution.
     Eigen::MatrixXd support(1, 3);
     support.row(0) = x + Eigen::RowVector3d(0, 0, 1.2 * sigma);
-    conv.forward(out, query, support, IndexMatrix::Zero(1, 1), f, params.data());
+    conv.forward(out, query, support, NeighborMatrix::Zero(1, 1), f, params.data());
     EXPECT_EQ(out.norm(), 0.0);
     EXPECT_TRUE(conv.influences.empty());
   }
@@ -298,7 +298,7 @@ TEST(KPConv, GeneratedKernelPointsActOneAtATime) {
   Matrix<double> out;
   for (int k = 0; k < 15; ++k) {
     Eigen::MatrixXd support = conv.kernel.row(k);
-    conv.forward(out, query, support, IndexMatrix::Zero(1, 1), f, params.data());
+    conv.forward(out, query, support, NeighborMatrix::Zero(1, 1), f, params.data());
     EXPECT_LT(rel_error(out, f * w.middleRows(k * cin, cin)), 1e-13) << "k=" << k;
   }
 }
@@ -314,7 +314,7 @@ TEST(KPConv, ShadowPaddingChangesNothing) {
 
   const Eigen::Index H = pb.nbr.cols(), ns = pb.support.rows();
   ASSERT_GT((pb.nbr.array() == ns).count(), 0) << "the problem should already hold some padding";
-  IndexMatrix padded = IndexMatrix::Constant(pb.nbr.rows(), H + 5, static_cast<int>(ns));
+  NeighborMatrix padded = NeighborMatrix::Constant(pb.nbr.rows(), H + 5, static_cast<int>(ns));
   padded.leftCols(H) = pb.nbr;
   pb.nbr = padded;
   const Matrix<double> out_p = pb.forward(pb.features, pb.params);
@@ -388,7 +388,7 @@ TEST(KPConv, BadArgumentsThrow) {
                std::invalid_argument);  // rows
   EXPECT_THROW(pb.conv.forward(out, pb.query, pb.support, pb.nbr.topRows(3), pb.features, p),
                std::invalid_argument);  // neighbour rows
-  IndexMatrix bad = pb.nbr;
+  NeighborMatrix bad = pb.nbr;
   bad(1, 0) = 41;
   EXPECT_THROW(pb.conv.forward(out, pb.query, pb.support, bad, pb.features, p), std::invalid_argument);
   bad(1, 0) = -1;

@@ -152,7 +152,7 @@ TEST(MaxPool, TakesTheMaximumOverRealNeighbours) {
   MaxPool<double> pool;
   Mat x(3, 2);
   x << 1, -5, 2, -7, -3, -6;
-  IndexMatrix nbr(2, 3);
+  NeighborMatrix nbr(2, 3);
   nbr << 0, 1, 3,  // 3 is the shadow index
       2, 3, 3;
   Mat y;
@@ -161,7 +161,7 @@ TEST(MaxPool, TakesTheMaximumOverRealNeighbours) {
   EXPECT_EQ(y(0, 1), -5);  // a negative maximum: the shadow's 0 is not a candidate
   EXPECT_EQ(y(1, 0), -3);
   EXPECT_EQ(y(1, 1), -6);
-  IndexMatrix only_shadow(1, 2);
+  NeighborMatrix only_shadow(1, 2);
   only_shadow << 3, 3;
   pool.forward(y, x, only_shadow);
   EXPECT_EQ(y(0, 0), 0);
@@ -169,7 +169,7 @@ TEST(MaxPool, TakesTheMaximumOverRealNeighbours) {
 
 TEST(MaxPool, Gradients) {
   MaxPool<double> pool;
-  IndexMatrix nbr(5, 4);
+  NeighborMatrix nbr(5, 4);
   nbr << 0, 1, 2, 9, 3, 4, 9, 9, 5, 6, 7, 8, 8, 0, 2, 4, 1, 9, 9, 9;
   check_layer(
       random_matrix<Mat>(9, 3, 6), {}, 5, 3,
@@ -214,7 +214,7 @@ TEST(Concat, Gradients) {
 TEST(MaxPool, AdjointOfTheSelectedGather) {
   // For a fixed selection (argmax), pooling is linear in x: check <P x, r> = <x, P^T r>.
   MaxPool<double> pool;
-  IndexMatrix nbr(4, 3);
+  NeighborMatrix nbr(4, 3);
   nbr << 0, 1, 2, 2, 3, 6, 4, 5, 6, 1, 6, 6;
   const Mat x = random_matrix<Mat>(6, 5, 10);
   const Mat r = random_matrix<Mat>(4, 5, 11);

@@ -20,6 +20,7 @@
 #include "gfm/nn/kpconv.h"
 #include "gfm/nn/layers.h"
 #include "gfm/nn/params.h"
+#include "gfm/pointcloud/neighbors.h"
 
 namespace gfm::nn {
 
@@ -28,7 +29,7 @@ namespace gfm::nn {
 struct ConvGeometry {
   const Eigen::MatrixXd* queries = nullptr;
   const Eigen::MatrixXd* support = nullptr;
-  const IndexMatrix* neighbors = nullptr;
+  const NeighborMatrix* neighbors = nullptr;
 };
 
 template <typename Scalar>

@@ -24,6 +24,7 @@
 
 #include "gfm/nn/layers.h"
 #include "gfm/nn/params.h"
+#include "gfm/pointcloud/neighbors.h"
 
 namespace gfm::nn {
 
@@ -82,7 +83,7 @@ struct KPConv {
   // (it does not keep pointers to the inputs). Throws std::invalid_argument on shapes that
   // disagree, an index outside [0, Ns], or no kernel set.
   void forward(Matrix<Scalar>& out, const Eigen::MatrixXd& query_points, const Eigen::MatrixXd& support_points,
-               const IndexMatrix& nbr, const Matrix<Scalar>& features, const Scalar* params) {
+               const NeighborMatrix& nbr, const Matrix<Scalar>& features, const Scalar* params) {
     const Eigen::Index nq = query_points.rows(), ns = support_points.rows(), H = nbr.cols();
     const Eigen::Index cin = in_channels(), kc = W.rows;
     if (K < 1) throw std::invalid_argument("KPConv: forward before declare");

@@ -24,6 +24,7 @@
 #endif
 
 #include "gfm/nn/params.h"
+#include "gfm/pointcloud/neighbors.h"
 
 namespace gfm::nn {
 
@@ -241,10 +242,10 @@ struct LeakyReLU {
 // blocks' shortcut (level l features pooled onto level l+1 points).
 template <typename Scalar>
 struct MaxPool {
-  IndexMatrix argmax;  // cached: for each output entry, the input row it came from (-1: none)
+  NeighborMatrix argmax;  // cached: for each output entry, the input row it came from (-1: none)
   Eigen::Index input_rows = 0;
 
-  void forward(Matrix<Scalar>& y, const Matrix<Scalar>& x, const IndexMatrix& nbr) {
+  void forward(Matrix<Scalar>& y, const Matrix<Scalar>& x, const NeighborMatrix& nbr) {
     const Eigen::Index nq = nbr.rows(), c = x.cols(), n = x.rows();
     input_rows = n;
     y.setZero(nq, c);

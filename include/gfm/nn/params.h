@@ -24,9 +24,6 @@ template <typename Scalar>
 using Matrix = Eigen::Matrix<Scalar, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 template <typename Scalar>
 using Vector = Eigen::Matrix<Scalar, Eigen::Dynamic, 1>;
-// Neighbour lists: one row per query, sorted by distance, padded with a shadow index
-// (= the number of support points, whose feature is taken as 0).
-using IndexMatrix = Eigen::Matrix<int, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
 // How a tensor is initialised.
 //  Zero, One: constants (batch-norm shift and scale).

@@ -9,7 +9,8 @@ namespace gfm {
 
 // Neighbour lists: one row per query, support indices sorted by distance (ties by lower
 // index), padded on the right with the shadow index (the support size, or the stacked
-// total in a batch). Row-major so that one query's list is contiguous.
+// total in a batch). Row-major so that one query's list is contiguous. The network's layers
+// (gfm::nn) take the shadow index's feature as 0.
 using NeighborMatrix = Eigen::Matrix<int, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
 // Distances are computed in double as d2 = dx*dx + dy*dy + dz*dz (in that order), and the
