@@ -17,6 +17,22 @@
 
 using namespace gfm;
 
+namespace {
+
+// --zoomout-samples: "auto" or a count >= 0.
+int parse_zoomout_samples(const std::string& text) {
+  if (text == "auto") return kZoomOutAutoSamples;
+  try {
+    size_t used = 0;
+    const long v = std::stol(text, &used);
+    if (used == text.size() && v >= 0 && v <= 100000000) return static_cast<int>(v);
+  } catch (const std::exception&) {
+  }
+  throw InputError("--zoomout-samples '" + text + "': expected auto, 0 (exact) or a sample count");
+}
+
+}  // namespace
+
 int main(int argc, char** argv) {
   return app::run_main("gfm-match", [&]() -> int {
     app::start_mpi(argc, argv, "gfm-match", true);
@@ -25,7 +41,7 @@ int main(int argc, char** argv) {
         "functional map -> ZoomOut).\nOUTPUT gets one line per source vertex: the 0-based index of the matching "
         "target vertex."};
     cli.get_formatter()->column_width(36);
-    std::string source, target, output, fmap_out, colors_prefix, zoom = "20:80:1", model_path;
+    std::string source, target, output, fmap_out, colors_prefix, zoom = "20:80:1", model_path, zoom_samples = "auto";
     std::string dataset_root, split, pairs_file, out_dir, up = "y", source_up, target_up;
     bool no_zoomout = false;
     int threads = 0;
@@ -68,6 +84,12 @@ int main(int argc, char** argv) {
     auto* zoom_opt = cli.add_option("--zoomout", zoom,
                                     "ZoomOut schedule k0:k1:step (with --model the default is K:100:1, K the model's k)")
                          ->capture_default_str();
+    cli.add_option("--zoomout-samples", zoom_samples,
+                   "ZoomOut's iterations on N farthest-point samples of each shape, then one full-resolution point "
+                   "map (docs/method.md); 0 = exact (every vertex at every step); auto = exact when both shapes have "
+                   "at most " + std::to_string(kZoomOutExactMaxVertices) + " vertices, else " +
+                       std::to_string(kZoomOutDefaultSamples))
+        ->capture_default_str();
     cli.add_flag("--no-zoomout", no_zoomout, "Skip ZoomOut (point map from the descriptor map)");
     cli.add_option("--fmap", fmap_out, "Also write the final functional map C21 (target -> source coefficients) as text");
     cli.add_option("--colors", colors_prefix,
@@ -119,6 +141,7 @@ int main(int argc, char** argv) {
     if (target_up.empty()) target_up = up;
     for (const std::string* axis : {&up, &source_up, &target_up}) rotation_to_y_up(*axis);  // reject bad axes early
     match.zoomout = !no_zoomout;
+    match.zoomout_samples = parse_zoomout_samples(zoom_samples);
     if (match.zoomout) {
       match.schedule = parse_zoomout_schedule(zoom);
       shape_opt.k = std::max(shape_opt.k, match.schedule.k1);
@@ -205,8 +228,11 @@ int main(int argc, char** argv) {
     log("target: %d vertices, basis of %d %s", s2.num_vertices(), s2.basis.size(), s2.basis_from_cache ? "(cached)" : "computed");
     const MatchResult r = model ? match_shapes_with_model(s1, s2, *model, match, progress)
                                 : match_shapes(s1, s2, match, progress);
-    log("%s %.2fs, functional map %.3fs, refinement %.2fs", model ? "learned features" : "descriptors",
-        r.seconds_descriptors, r.seconds_fmap, r.seconds_zoomout);
+    const std::string refinement = !match.zoomout             ? "no ZoomOut"
+                                   : r.zoomout_samples == 0 ? "ZoomOut exact"
+                                                            : "ZoomOut on " + std::to_string(r.zoomout_samples) + " samples";
+    log("%s %.2fs, functional map %.3fs, refinement %.2fs (%s)", model ? "learned features" : "descriptors",
+        r.seconds_descriptors, r.seconds_fmap, r.seconds_zoomout, refinement.c_str());
     if (r.faces_reoriented > 0)
       log("orientation term: %d face(s) wound against their neighbours or inwards were read reversed",
           r.faces_reoriented);

@@ -9,6 +9,7 @@
 #include "gfm/util/error.h"
 #include "gfm/fmaps/nearest_neighbors.h"
 #include "gfm/fmaps/pointmap.h"
+#include "gfm/pointcloud/farthest_point.h"
 
 namespace gfm {
 
@@ -74,11 +75,45 @@ Eigen::MatrixXd fmap_from_pointmap_k(const Eigen::VectorXi& T_ba, const Eigen::M
   return C;
 }
 
-}  // namespace
+// The iterations on the rows Phi_a_it (of a) and Phi_b_it (of b) with the weights w_b of
+// the rows of b, then the point map of the final C_ab for every vertex of b. Exact: the
+// full matrices and w_b = mass_b; sampled: the sampled rows and the cell masses.
+ZoomOutResult run_zoomout(const Eigen::MatrixXd& C_ab, const Eigen::MatrixXd& Phi_a_it, const Eigen::MatrixXd& Phi_b_it,
+                          const Eigen::VectorXd& w_b, const Eigen::MatrixXd& Phi_a, const Eigen::MatrixXd& Phi_b,
+                          const ZoomOutSchedule& schedule, const std::function<void(int, int)>& progress) {
+  const int k0 = schedule.k0, k1 = schedule.k1;
+  // The same steps as pointmap_from_fmap / fmap_from_pointmap, with the loop-invariant
+  // (W_b Phi_b)^T computed once and the products split over the threads.
+  const Eigen::MatrixXd MPhi_bT = (w_b.asDiagonal() * Phi_b_it.leftCols(k1)).transpose();
+  // One search object for all iterations: the embedding and the queries change little from
+  // one iteration to the next, and it starts from the previous clustering and answer.
+  Eigen::MatrixXd emb_a;
+  NearestNeighborSearch search;
+  auto induced_map = [&](const Eigen::MatrixXd& C, const Eigen::MatrixXd& on_a, const Eigen::MatrixXd& on_b) {
+    const Eigen::Index k = C.rows();
+    parallel_rows_product(on_a.leftCols(k), C.transpose(), emb_a);
+    return search.find(emb_a, on_b.leftCols(k));
+  };
+  ZoomOutResult r;
+  r.C = C_ab.topLeftCorner(k0, k0);
+  r.iterated_a = static_cast<int>(Phi_a_it.rows());
+  r.iterated_b = static_cast<int>(Phi_b_it.rows());
+  int k = k0;
+  const int total = schedule.iterations();
+  Eigen::VectorXi T;
+  for (int it = 0; k < k1; ++it) {
+    if (progress) progress(it, total);
+    T = induced_map(r.C, Phi_a_it, Phi_b_it);
+    k = std::min(k + schedule.step, k1);
+    r.C = fmap_from_pointmap_k(T, Phi_a_it, MPhi_bT, k);
+  }
+  r.T = induced_map(r.C, Phi_a, Phi_b);
+  if (progress) progress(total, total);
+  return r;
+}
 
-ZoomOutResult zoomout(const Eigen::MatrixXd& C_ab, const Eigen::MatrixXd& Phi_a, const Eigen::MatrixXd& Phi_b,
-                      const Eigen::VectorXd& mass_b, const ZoomOutSchedule& schedule,
-                      const std::function<void(int, int)>& progress) {
+void check_zoomout_arguments(const Eigen::MatrixXd& C_ab, const Eigen::MatrixXd& Phi_a, const Eigen::MatrixXd& Phi_b,
+                             const Eigen::VectorXd& mass_b, const ZoomOutSchedule& schedule) {
   const int k0 = schedule.k0, k1 = schedule.k1;
   if (C_ab.rows() < k0 || C_ab.cols() < k0)
     throw std::invalid_argument("zoomout: the initial map is smaller than k0 = " + std::to_string(k0));
@@ -86,31 +121,54 @@ ZoomOutResult zoomout(const Eigen::MatrixXd& C_ab, const Eigen::MatrixXd& Phi_a,
     throw std::invalid_argument("zoomout: k1 = " + std::to_string(k1) + " exceeds the basis size (" +
                                 std::to_string(std::min(Phi_a.cols(), Phi_b.cols())) + ")");
   if (mass_b.size() != Phi_b.rows()) throw std::invalid_argument("zoomout: mass_b needs one entry per vertex of b");
-  // The same steps as pointmap_from_fmap / fmap_from_pointmap, with the loop-invariant
-  // (M_b Phi_b)^T computed once and the products split over the threads.
-  const Eigen::MatrixXd MPhi_bT = (mass_b.asDiagonal() * Phi_b.leftCols(k1)).transpose();
-  // One search object for all iterations: the embedding and the queries change little from
-  // one iteration to the next, and it starts from the previous clustering and answer.
-  Eigen::MatrixXd emb_a;
-  NearestNeighborSearch search;
-  auto induced_map = [&](const Eigen::MatrixXd& C) {
-    const Eigen::Index k = C.rows();
-    parallel_rows_product(Phi_a.leftCols(k), C.transpose(), emb_a);
-    return search.find(emb_a, Phi_b.leftCols(k));
-  };
-  ZoomOutResult r;
-  r.C = C_ab.topLeftCorner(k0, k0);
-  int k = k0;
-  const int total = schedule.iterations();
-  for (int it = 0; k < k1; ++it) {
-    if (progress) progress(it, total);
-    r.T = induced_map(r.C);
-    k = std::min(k + schedule.step, k1);
-    r.C = fmap_from_pointmap_k(r.T, Phi_a, MPhi_bT, k);
+}
+
+}  // namespace
+
+ZoomOutResult zoomout(const Eigen::MatrixXd& C_ab, const Eigen::MatrixXd& Phi_a, const Eigen::MatrixXd& Phi_b,
+                      const Eigen::VectorXd& mass_b, const ZoomOutSchedule& schedule,
+                      const std::function<void(int, int)>& progress) {
+  check_zoomout_arguments(C_ab, Phi_a, Phi_b, mass_b, schedule);
+  return run_zoomout(C_ab, Phi_a, Phi_b, mass_b, Phi_a, Phi_b, schedule, progress);
+}
+
+ZoomOutResult zoomout(const Eigen::MatrixXd& C_ab, const Eigen::MatrixXd& Phi_a, const Eigen::MatrixXd& Phi_b,
+                      const Eigen::VectorXd& mass_b, const Eigen::MatrixXd& V_a, const Eigen::MatrixXd& V_b,
+                      const ZoomOutSchedule& schedule, int samples, const std::function<void(int, int)>& progress) {
+  check_zoomout_arguments(C_ab, Phi_a, Phi_b, mass_b, schedule);
+  if (samples < 0 || (samples > 0 && samples < schedule.k1))
+    throw std::invalid_argument("zoomout: " + std::to_string(samples) + " samples: need 0 (exact) or at least k1 = " +
+                                std::to_string(schedule.k1));
+  if (V_a.rows() != Phi_a.rows() || V_b.rows() != Phi_b.rows())
+    throw std::invalid_argument("zoomout: V_a and V_b need one row per vertex of a and of b");
+  const bool whole_a = samples == 0 || Phi_a.rows() <= samples, whole_b = samples == 0 || Phi_b.rows() <= samples;
+  if (whole_a && whole_b) return run_zoomout(C_ab, Phi_a, Phi_b, mass_b, Phi_a, Phi_b, schedule, progress);
+  const int k1 = schedule.k1;
+  // The sampled rows of Phi_a and Phi_b (only their first k1 columns are ever used) and the
+  // cell masses of b's samples; a shape used whole keeps its full matrices.
+  Eigen::VectorXi S_a;
+  Eigen::MatrixXd Phi_a_it;
+  if (!whole_a) {
+    S_a = farthest_point_sampling(V_a, samples).indices;
+    Phi_a_it.resize(S_a.size(), k1);
+    for (Eigen::Index i = 0; i < S_a.size(); ++i) Phi_a_it.row(i) = Phi_a.row(S_a(i)).head(k1);
   }
-  r.T = induced_map(r.C);
-  if (progress) progress(total, total);
-  return r;
+  Eigen::MatrixXd Phi_b_it;
+  Eigen::VectorXd w_b;
+  if (!whole_b) {
+    const FarthestPointSample s = farthest_point_sampling(V_b, samples);
+    Phi_b_it.resize(s.indices.size(), k1);
+    for (Eigen::Index i = 0; i < s.indices.size(); ++i) Phi_b_it.row(i) = Phi_b.row(s.indices(i)).head(k1);
+    w_b = Eigen::VectorXd::Zero(s.indices.size());
+    for (Eigen::Index j = 0; j < s.owner.size(); ++j) w_b(s.owner(j)) += mass_b(j);
+  }
+  return run_zoomout(C_ab, whole_a ? Phi_a : Phi_a_it, whole_b ? Phi_b : Phi_b_it, whole_b ? mass_b : w_b, Phi_a, Phi_b,
+                     schedule, progress);
+}
+
+int resolve_zoomout_samples(int samples, int num_vertices_a, int num_vertices_b) {
+  if (samples >= 0) return samples;
+  return std::max(num_vertices_a, num_vertices_b) <= kZoomOutExactMaxVertices ? 0 : kZoomOutDefaultSamples;
 }
 
 }  // namespace gfm

@@ -27,6 +27,10 @@ struct MatchOptions {
                                     // (evenly spaced over the descriptor columns; at most all)
   bool zoomout = true;
   ZoomOutSchedule schedule{20, 80, 1};  // the measured best accuracy per second (bench/zoomout_schedule.sh)
+  int zoomout_samples = kZoomOutAutoSamples;  // ZoomOut's iterations on this many farthest-point samples
+                                              // of each shape (zoomout.h); 0 = exact; kZoomOutAutoSamples:
+                                              // exact up to kZoomOutExactMaxVertices vertices on both shapes,
+                                              // else kZoomOutDefaultSamples (resolve_zoomout_samples)
 };
 
 struct MatchResult {
@@ -34,6 +38,7 @@ struct MatchResult {
   Eigen::MatrixXd C21_init;  // k by k descriptor map, target coefficients -> source coefficients
   Eigen::MatrixXd C21;       // final map (k1 by k1 after ZoomOut, else C21_init)
   double seconds_descriptors = 0, seconds_fmap = 0, seconds_zoomout = 0;  // descriptors: learned features with a model
+  int zoomout_samples = 0;   // the samples ZoomOut ran with (0: exact, or no ZoomOut)
   int faces_reoriented = 0;  // faces of either mesh whose winding the orientation term reversed (orient_faces)
 };
 
@@ -46,7 +51,8 @@ MatchResult match_shapes(const Shape& source, const Shape& target, const MatchOp
                          const ProgressFn& progress = nullptr);
 
 // The last stage of both pipelines: from r.C21_init, ZoomOut (options.zoomout, with
-// options.schedule) or the point map of C21_init; fills r.C21, r.T12 and r.seconds_zoomout.
+// options.schedule, options.zoomout_samples) or the point map of C21_init; fills r.C21, r.T12,
+// r.zoomout_samples and r.seconds_zoomout.
 void refine_match(MatchResult& r, const Shape& source, const Shape& target, const MatchOptions& options,
                   const ProgressFn& progress = nullptr);
 
