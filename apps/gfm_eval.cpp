@@ -3,6 +3,7 @@
 //   gfm-eval dataset --root FAUST_r --maps DIR [--split test] [...]
 // Errors are measured on the unit-area target: e_l = d(T12(vts1[l]), vts2[l]) / sqrt(area);
 // reported as mean x100, plus the symmetry-tolerant variant when .sym.vts is available.
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <functional>
@@ -77,6 +78,13 @@ void print_summary(const Evaluation& ev) {
 
 Eigen::VectorXi read_gt(const std::string& path, int nv) { return read_vts(path, nv); }
 
+std::string clock(double seconds) {
+  const long s = static_cast<long>(seconds + 0.5);
+  char buf[32];
+  std::snprintf(buf, sizeof(buf), "%ld:%02ld:%02ld", s / 3600, (s / 60) % 60, s % 60);
+  return buf;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -120,6 +128,10 @@ int main(int argc, char** argv) {
             const std::string f = eq == std::string::npos ? s : s.substr(eq + 1);
             return std::filesystem::is_regular_file(f) ? std::string() : "file does not exist: " + f;
           });
+      sub->add_option("--progress-seconds", gopt.progress_seconds,
+                      "Seconds between progress lines of a long geodesic computation (local groups, full rows)")
+          ->capture_default_str()
+          ->check(CLI::NonNegativeNumber);
       app::add_threads_option(*sub, threads);
       sub->add_flag("--quiet,-q", log.quiet, "No progress on stderr");
     };
@@ -162,6 +174,12 @@ int main(int argc, char** argv) {
     gopt.method = geodesic_method_from_string(geodesic);
     gopt.cache_dir = no_cache ? std::string() : cache_dir;
     gopt.threads = threads;
+    if (!log.quiet)
+      gopt.progress = [&log](const std::string& stage, long done, long total, double seconds) {
+        const double rate = done / std::max(seconds, 1e-9);
+        log("%s %ld/%ld  %.2f/s  ETA %s", stage.c_str(), done, total, rate,
+            clock(static_cast<double>(total - done) / std::max(rate, 1e-9)).c_str());
+      };
 
     Evaluation ev;
     if (pair->parsed()) {

@@ -97,11 +97,19 @@ Eigen::VectorXd ExactGeodesicSolver::distances(int source, const Eigen::VectorXi
   return exact_row(impl_->mesh, source, &targets);
 }
 
-Eigen::MatrixXd ExactGeodesicSolver::rows(const std::vector<int>& sources, int threads) const {
+Eigen::MatrixXd ExactGeodesicSolver::rows(const std::vector<int>& sources, int threads,
+                                          const std::function<void(int done)>& row_done) const {
   for (int s : sources) check_geodesic_vertex(s, num_vertices(), "source");
   Eigen::MatrixXd D(static_cast<Eigen::Index>(sources.size()), num_vertices());
-  parallel_for(static_cast<int>(sources.size()), threads,
-               [&](int i) { D.row(i) = exact_row(impl_->mesh, sources[static_cast<std::size_t>(i)], nullptr).transpose(); });
+  std::mutex mu;
+  int done = 0;
+  parallel_for(static_cast<int>(sources.size()), threads, [&](int i) {
+    D.row(i) = exact_row(impl_->mesh, sources[static_cast<std::size_t>(i)], nullptr).transpose();
+    if (row_done) {
+      std::lock_guard<std::mutex> lock(mu);
+      row_done(++done);
+    }
+  });
   return D;
 }
 

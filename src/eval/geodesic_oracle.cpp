@@ -8,6 +8,7 @@
 #include <limits>
 #include <map>
 #include <memory>
+#include <mutex>
 #include <queue>
 #include <stdexcept>
 #include <tuple>
@@ -20,6 +21,34 @@
 #include "util/threads.h"
 
 namespace gfm {
+namespace {
+
+// The progress of one stage of GeodesicOracle::distances (options.progress): tick() after
+// each item, from any thread; reports at most once per options.progress_seconds.
+class StageProgress {
+ public:
+  StageProgress(const GeodesicOracleOptions& o, const char* stage, long total)
+      : o_(o), stage_(stage), total_(total), start_(std::chrono::steady_clock::now()), last_(start_) {}
+  void tick() {
+    if (!o_.progress) return;
+    std::lock_guard<std::mutex> lock(mu_);
+    ++done_;
+    const auto now = std::chrono::steady_clock::now();
+    if (std::chrono::duration<double>(now - last_).count() < o_.progress_seconds) return;
+    last_ = now;
+    o_.progress(stage_, done_, total_, std::chrono::duration<double>(now - start_).count());
+  }
+
+ private:
+  const GeodesicOracleOptions& o_;
+  const char* stage_;
+  long total_, done_ = 0;
+  std::chrono::steady_clock::time_point start_, last_;
+  std::mutex mu_;
+};
+
+}  // namespace
+
 namespace {
 
 constexpr double kInf = kGeodesicInf;
@@ -175,7 +204,12 @@ Eigen::VectorXd GeodesicOracle::distances(const Eigen::VectorXi& a, const Eigen:
     std::vector<long> faces_used(static_cast<std::size_t>(ng), 0);
     const int nt = resolve_threads(I.opt.threads);
     std::vector<LocalScratch> scratch(static_cast<std::size_t>(nt));
+    StageProgress local_progress(I.opt, "local groups", ng);
     parallel_for(ng, nt, [&](int g) {
+      struct Tick {  // after the group, whichever way it ends
+        StageProgress& p;
+        ~Tick() { p.tick(); }
+      } tick{local_progress};
       LocalScratch& s = scratch[static_cast<std::size_t>(omp_get_thread_num())];
       const int x = groups[static_cast<std::size_t>(g)].first;
       const std::vector<int>& ys = groups[static_cast<std::size_t>(g)].second;
@@ -272,7 +306,8 @@ Eigen::VectorXd GeodesicOracle::distances(const Eigen::VectorXi& a, const Eigen:
       }
     }
     if (!I.exact) I.exact = std::make_unique<ExactGeodesicSolver>(I.mesh);
-    const Eigen::MatrixXd R = I.exact->rows(sources, I.opt.threads);
+    StageProgress row_progress(I.opt, "geodesic rows", static_cast<long>(sources.size()));
+    const Eigen::MatrixXd R = I.exact->rows(sources, I.opt.threads, [&](int) { row_progress.tick(); });
     for (std::size_t i = 0; i < sources.size(); ++i) {
       const Eigen::VectorXd r = R.row(static_cast<Eigen::Index>(i)).transpose();
       I.store_row(sources[i], std::vector<double>(r.data(), r.data() + r.size()));

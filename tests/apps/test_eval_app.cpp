@@ -81,3 +81,28 @@ TEST(EvalApp, PairJsonAndErrors) {
   EXPECT_EQ(run_eval("dataset --help", dir), 0);
   EXPECT_NE(slurp(dir.file("stdout.txt")).find("=exact"), std::string::npos) << slurp(dir.file("stdout.txt"));
 }
+
+TEST(EvalApp, LongGeodesicWorkPrintsProgress) {
+  if (!std::filesystem::exists(eval_binary())) GTEST_SKIP() << "gfm-eval not built at " << eval_binary();
+  TempDir dir;
+  // Every vertex mapped to its mirror image through the centre: apart from the centre and its
+  // neighbours no pair is trivial, with --local-radius 0 none is local, and the distinct pairs
+  // {v, n-1-v} need a full row each, every one reported with --progress-seconds 0.
+  const gfm::Mesh m = gfm::grid_rectangle(8, 8, 1.0, 1.0);
+  gfm::write_mesh(dir.file("g.off"), m);
+  const int n = m.num_vertices();
+  gfm::write_map(dir.file("g.map"), Eigen::VectorXi::LinSpaced(n, n - 1, 0));
+  std::string vts;
+  for (int v = 0; v < n; ++v) vts += std::to_string(v + 1) + "\n";
+  dir.write("g.vts", vts);
+  const std::string base = "pair --map " + dir.file("g.map") + " --source " + dir.file("g.off") + " --target " +
+                           dir.file("g.off") + " --source-vts " + dir.file("g.vts") + " --target-vts " +
+                           dir.file("g.vts") + " --no-cache --local-radius 0 --threads 1 --progress-seconds 0";
+  ASSERT_EQ(run_eval(base, dir), 0) << slurp(dir.file("stderr.txt"));
+  const std::string err = slurp(dir.file("stderr.txt"));
+  EXPECT_NE(err.find("geodesic rows 1/"), std::string::npos) << err;
+  EXPECT_NE(err.find("geodesic rows 20/"), std::string::npos) << err;
+  EXPECT_NE(err.find("/s  ETA 0:00:"), std::string::npos) << err;
+  ASSERT_EQ(run_eval(base + " -q", dir), 0);
+  EXPECT_EQ(slurp(dir.file("stderr.txt")).find("geodesic rows"), std::string::npos);
+}

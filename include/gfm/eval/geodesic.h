@@ -12,6 +12,7 @@
 
 #include <Eigen/Core>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -41,7 +42,9 @@ class ExactGeodesicSolver {
   // expensive part is the propagation from the source).
   Eigen::VectorXd distances(int source, const Eigen::VectorXi& targets) const;
   // Rows for many sources: sources.size() by #V, row i for sources[i]. threads <= 0: all.
-  Eigen::MatrixXd rows(const std::vector<int>& sources, int threads = 0) const;
+  // row_done (optional) is called after each row, one call at a time, with the rows done.
+  Eigen::MatrixXd rows(const std::vector<int>& sources, int threads = 0,
+                       const std::function<void(int done)>& row_done = nullptr) const;
 
  private:
   struct Impl;
@@ -122,6 +125,12 @@ struct GeodesicOracleOptions {
   double local_radius = 0.25;             // max Dijkstra bound (mesh units) for the local route
   double local_max_face_fraction = 0.25;  // a local group larger than this goes to full rows
   bool use_local = true;                  // false: full rows only (for measurements and tests)
+  // Progress of a long distances() call: progress(stage, done, total, seconds) with stage
+  // "local groups" or "geodesic rows", the items done of that stage's total and the seconds
+  // since the stage began; at most one call per progress_seconds (and none for a stage that
+  // ends sooner), from one thread at a time.
+  std::function<void(const std::string& stage, long done, long total, double seconds)> progress;
+  double progress_seconds = 5;
 };
 
 struct GeodesicOracleStats {
