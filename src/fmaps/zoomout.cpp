@@ -146,17 +146,29 @@ ZoomOutResult zoomout(const Eigen::MatrixXd& C_ab, const Eigen::MatrixXd& Phi_a,
   const int k1 = schedule.k1;
   // The sampled rows of Phi_a and Phi_b (only their first k1 columns are ever used) and the
   // cell masses of b's samples; a shape used whole keeps its full matrices.
-  Eigen::VectorXi S_a;
+  // The two samplings run side by side, one thread each.
+  FarthestPointSample sample_a, sample_b;
+#pragma omp parallel sections num_threads(2)
+  {
+#pragma omp section
+    {
+      if (!whole_a) sample_a = farthest_point_sampling(V_a, samples);
+    }
+#pragma omp section
+    {
+      if (!whole_b) sample_b = farthest_point_sampling(V_b, samples);
+    }
+  }
   Eigen::MatrixXd Phi_a_it;
   if (!whole_a) {
-    S_a = farthest_point_sampling(V_a, samples).indices;
+    const Eigen::VectorXi& S_a = sample_a.indices;
     Phi_a_it.resize(S_a.size(), k1);
     for (Eigen::Index i = 0; i < S_a.size(); ++i) Phi_a_it.row(i) = Phi_a.row(S_a(i)).head(k1);
   }
   Eigen::MatrixXd Phi_b_it;
   Eigen::VectorXd w_b;
   if (!whole_b) {
-    const FarthestPointSample s = farthest_point_sampling(V_b, samples);
+    const FarthestPointSample& s = sample_b;
     Phi_b_it.resize(s.indices.size(), k1);
     for (Eigen::Index i = 0; i < s.indices.size(); ++i) Phi_b_it.row(i) = Phi_b.row(s.indices(i)).head(k1);
     w_b = Eigen::VectorXd::Zero(s.indices.size());

@@ -1,7 +1,5 @@
 #include "gfm/pointcloud/farthest_point.h"
 
-#include <omp.h>
-
 #include <cmath>
 #include <limits>
 #include <stdexcept>
@@ -22,54 +20,41 @@ FarthestPointSample farthest_point_sampling(const Eigen::MatrixXd& points, int c
   s.indices.resize(n);
   s.radius.resize(n);
   s.owner = Eigen::VectorXi::Constant(N, -1);
-  // d2(j): squared distance of point j to its nearest chosen point so far.
+  // d2(j): squared distance of point j to its nearest chosen point so far. One thread: the
+  // loop over the points is short (~0.1 ms at 100k), and a parallel region per choice costs
+  // more than that on a loaded machine; callers sample several shapes side by side instead.
   Eigen::VectorXd d2 = Eigen::VectorXd::Constant(N, std::numeric_limits<double>::infinity());
   std::vector<char> chosen(static_cast<size_t>(N), 0);
-  const int threads = omp_get_max_threads();
-  // Per thread: the largest d2 over all points (the covering radius) and, among the points
-  // not chosen yet, the largest d2 and its lowest index (the next choice).
-  struct Best {
-    double cover = 0, far = -1;
-    Eigen::Index at = -1;
-  };
-  std::vector<Best> best(static_cast<size_t>(threads));
+  const Eigen::Index d = points.cols();
+  std::vector<const double*> col(static_cast<size_t>(d));
+  for (Eigen::Index c = 0; c < d; ++c) col[static_cast<size_t>(c)] = points.col(c).data();
+  std::vector<double> p(static_cast<size_t>(d));
   Eigen::Index next = first;
   for (int i = 0; i < n; ++i) {
     s.indices(i) = static_cast<int>(next);
     chosen[static_cast<size_t>(next)] = 1;
-    const Eigen::RowVectorXd p = points.row(next);
-#pragma omp parallel num_threads(threads)
-    {
-      const Eigen::Index nt = omp_get_num_threads(), t = omp_get_thread_num();
-      const Eigen::Index j0 = N * t / nt, j1 = N * (t + 1) / nt;
-      Best b;
-      for (Eigen::Index j = j0; j < j1; ++j) {
-        const double d = (points.row(j) - p).squaredNorm();
-        if (d < d2(j)) {
-          d2(j) = d;
-          s.owner(j) = i;
-        }
-        if (d2(j) > b.cover) b.cover = d2(j);
-        if (!chosen[static_cast<size_t>(j)] && d2(j) > b.far) {
-          b.far = d2(j);
-          b.at = j;
-        }
-      }
-      best[static_cast<size_t>(t)] = b;
-    }
-    // Threads hold consecutive index ranges in order, so the first strict maximum over
-    // the threads is the lowest index among the maxima.
+    for (Eigen::Index c = 0; c < d; ++c) p[static_cast<size_t>(c)] = points(next, c);
+    // The covering radius (largest d2 over all points) and the next choice (largest d2 among
+    // the points not chosen yet, lowest index on ties).
     double cover = 0, far = -1;
     next = -1;
-    for (const Best& b : best) {
-      cover = std::max(cover, b.cover);
-      if (b.at >= 0 && b.far > far) {
-        far = b.far;
-        next = b.at;
+    for (Eigen::Index j = 0; j < N; ++j) {
+      double dj = 0;
+      for (Eigen::Index c = 0; c < d; ++c) {
+        const double t = col[static_cast<size_t>(c)][j] - p[static_cast<size_t>(c)];
+        dj += t * t;
+      }
+      if (dj < d2(j)) {
+        d2(j) = dj;
+        s.owner(j) = i;
+      }
+      if (d2(j) > cover) cover = d2(j);
+      if (!chosen[static_cast<size_t>(j)] && d2(j) > far) {
+        far = d2(j);
+        next = j;
       }
     }
     s.radius(i) = std::sqrt(cover);
-    for (Best& b : best) b = Best{};
   }
   return s;
 }
