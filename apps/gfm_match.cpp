@@ -157,6 +157,7 @@ int main(int argc, char** argv) {
       }
       log("model %s: k = %d, widths %zu levels", model_path.c_str(), model->k(), model->config().network.widths.size());
     }
+    validate_zoomout_samples(match);
     int last_pct = -1;
     auto progress = [&](const std::string& stage, int done, int total) {
       if (stage != "zoomout") {

@@ -17,16 +17,16 @@ namespace {
 double seconds_since(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 }
+}  // namespace
 
-// Both pipelines: the sample count of sampled ZoomOut against the schedule.
-void check_zoomout_samples(const MatchOptions& o) {
+void validate_zoomout_samples(const MatchOptions& o) {
+  if (!o.zoomout) return;
   if (o.zoomout_samples < kZoomOutAutoSamples)
     throw InputError("--zoomout-samples " + std::to_string(o.zoomout_samples) + ": expected auto, 0 or a positive count");
   if (o.zoomout_samples > 0 && o.zoomout_samples < o.schedule.k1)
     throw InputError("--zoomout-samples " + std::to_string(o.zoomout_samples) + " is below ZoomOut's k1 = " +
                      std::to_string(o.schedule.k1) + ": the fit needs at least one sample per basis function");
 }
-}  // namespace
 
 void validate_match_options(const MatchOptions& o, int basis_size) {
   if (o.k < 2) throw InputError("--k must be at least 2 (got " + std::to_string(o.k) + ")");
@@ -46,7 +46,7 @@ void validate_match_options(const MatchOptions& o, int basis_size) {
     if (o.schedule.k1 > basis_size)
       throw InputError("ZoomOut ends at k1 = " + std::to_string(o.schedule.k1) + " but only " +
                        std::to_string(basis_size) + " eigenpairs are stored (raise --k-store)");
-    check_zoomout_samples(o);
+    validate_zoomout_samples(o);
   }
 }
 
@@ -111,7 +111,7 @@ void refine_match(MatchResult& r, const Shape& s1, const Shape& s2, const MatchO
   require_finite(r.C21_init, "the functional map");
   const auto t0 = std::chrono::steady_clock::now();
   if (o.zoomout) {
-    check_zoomout_samples(o);
+    validate_zoomout_samples(o);
     r.zoomout_samples = resolve_zoomout_samples(o.zoomout_samples, s2.num_vertices(), s1.num_vertices());
     if (std::max(s1.num_vertices(), s2.num_vertices()) <= r.zoomout_samples) r.zoomout_samples = 0;  // both whole: exact
     const ZoomOutResult z = zoomout(r.C21_init, s2.basis.evecs, s1.basis.evecs, s1.mass, s2.mesh.V, s1.mesh.V,

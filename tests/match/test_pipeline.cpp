@@ -200,3 +200,35 @@ TEST(Pipeline, TheOrientationTermTellsLeftFromRight) {
   EXPECT_EQ(ri.faces_reoriented, m.num_faces());
   EXPECT_GT(fraction_close(s2_inward, ri.T12, truth, 0.05), 0.95);
 }
+
+TEST(MatchApp, ZoomOutSamplesOption) {
+  TempDir dir;
+  const Mesh m = test::bumpy_sphere(3);  // 642 vertices
+  write_mesh(dir.file("a.off"), m);
+  write_mesh(dir.file("b.off"), permute_vertices(m, test::random_permutation(m.num_vertices(), 4)));
+  const std::string app = std::string(GFM_APP_DIR) + "/gfm-match";
+  const std::string base = app + " " + dir.file("a.off") + " " + dir.file("b.off") + " ";
+  const std::string tail = " --k 20 --zoomout 20:40:4 --k-store 40 --cache-dir " + dir.file("cache");
+  auto run = [&](const std::string& out, const std::string& opts, const std::string& err) {
+    const std::string cmd = base + dir.file(out) + tail + opts + " 2> " + dir.file(err);
+    return WEXITSTATUS(std::system(cmd.c_str()));
+  };
+  // auto is exact for shapes this small, and the same map as an explicit 0.
+  ASSERT_EQ(run("auto.map", "", "auto.txt"), 0) << read_file_bytes(dir.file("auto.txt"));
+  ASSERT_EQ(run("exact.map", " --zoomout-samples 0", "exact.txt"), 0);
+  EXPECT_EQ(read_file_bytes(dir.file("auto.map")), read_file_bytes(dir.file("exact.map")));
+  EXPECT_NE(read_file_bytes(dir.file("auto.txt")).find("(ZoomOut exact)"), std::string::npos);
+  // Sampled: the log says so, and the map has a line per source vertex.
+  ASSERT_EQ(run("s.map", " --zoomout-samples 200", "s.txt"), 0) << read_file_bytes(dir.file("s.txt"));
+  EXPECT_NE(read_file_bytes(dir.file("s.txt")).find("(ZoomOut on 200 samples)"), std::string::npos);
+  EXPECT_EQ(read_map(dir.file("s.map"), m.num_vertices(), m.num_vertices()).size(), m.num_vertices());
+  // A count below k1 or not a count: refused by name, nothing written.
+  for (const char* bad : {"10", "abc", "-3"}) {
+    EXPECT_EQ(run("bad.map", std::string(" --zoomout-samples ") + bad, "bad.txt"), 2) << bad;
+    EXPECT_NE(read_file_bytes(dir.file("bad.txt")).find("--zoomout-samples"), std::string::npos) << bad;
+    EXPECT_FALSE(std::filesystem::exists(dir.file("bad.map"))) << bad;
+  }
+  const std::string help = app + " --help > " + dir.file("help.txt");
+  ASSERT_EQ(std::system(help.c_str()), 0);
+  EXPECT_NE(read_file_bytes(dir.file("help.txt")).find("--zoomout-samples TEXT=auto"), std::string::npos);
+}

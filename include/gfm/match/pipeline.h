@@ -69,4 +69,8 @@ std::vector<Eigen::MatrixXd> pipeline_orientation_operators(const Shape& shape, 
 // Throws InputError when the options are inconsistent with each other or with the shapes' bases.
 void validate_match_options(const MatchOptions& options, int basis_size);
 
+// Throws InputError when options.zoomout_samples is neither kZoomOutAutoSamples, 0 nor at
+// least the schedule's k1 (both pipelines check it; the tools before reading any shape).
+void validate_zoomout_samples(const MatchOptions& options);
+
 }  // namespace gfm
