@@ -29,7 +29,8 @@ struct ZoomOutResult {
 // T_ba = pointmap_from_fmap(C_ab) and C_ab = fmap_from_pointmap(T_ba) at growing sizes
 // k0, k0+step, ..., k1; returns the final C_ab (k1 by k1) and the point map it induces.
 // progress (optional) is called with (iteration, total). This is the exact variant: every
-// iteration maps every vertex of b, at a cost of about #V_a * #V_b * k per iteration.
+// iteration searches all of a's vertices for every vertex of b, a cost that grows with
+// #V_a * #V_b (bench/README.md, "Large meshes": 123.5 s for 20:80:1 at 110k vertices).
 ZoomOutResult zoomout(const Eigen::MatrixXd& C_ab, const Eigen::MatrixXd& Phi_a, const Eigen::MatrixXd& Phi_b,
                       const Eigen::VectorXd& mass_b, const ZoomOutSchedule& schedule,
                       const std::function<void(int, int)>& progress = nullptr);
@@ -47,8 +48,8 @@ ZoomOutResult zoomout(const Eigen::MatrixXd& C_ab, const Eigen::MatrixXd& Phi_a,
 //     stands for the patch of surface around it, and a whole shape gets W = M_b exactly.
 //   - At the end: T_ba for every vertex of b, from the final C_ab (k1 by k1), as in the
 //     exact variant's last step.
-// With both shapes whole the result is that of the exact variant, bit for bit. Each
-// iteration costs about samples^2 * k; the final point map, #V_a * #V_b * k1 once.
+// With both shapes whole the result is that of the exact variant, bit for bit. The
+// iterations search samples by samples; only the final point map searches the full shapes.
 // samples must be 0 or at least k1 (the fit needs as many samples as basis functions);
 // throws std::invalid_argument otherwise or when V_a, V_b do not have a row per vertex.
 ZoomOutResult zoomout(const Eigen::MatrixXd& C_ab, const Eigen::MatrixXd& Phi_a, const Eigen::MatrixXd& Phi_b,
@@ -58,7 +59,9 @@ ZoomOutResult zoomout(const Eigen::MatrixXd& C_ab, const Eigen::MatrixXd& Phi_a,
 
 // The automatic choice between the variants: samples < 0 ("auto") gives 0 (exact) when
 // both shapes have at most kZoomOutExactMaxVertices vertices, else kZoomOutDefaultSamples;
-// samples >= 0 is returned as given.
+// samples >= 0 is returned as given. The threshold keeps shapes of FAUST_r's size (5000
+// vertices, and 20k once subdivided) exact, where the exact variant takes seconds; at 110k it
+// takes minutes (measured in bench/README.md, "Large meshes").
 constexpr int kZoomOutAutoSamples = -1;
 constexpr int kZoomOutExactMaxVertices = 20000;
 constexpr int kZoomOutDefaultSamples = 3000;
