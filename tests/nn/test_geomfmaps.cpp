@@ -13,6 +13,7 @@
 #include "gfm/fmaps/pointmap.h"
 #include "gfm/data/synth.h"
 #include "gradcheck.h"
+#include "two_processes.h"
 #include "test_util.h"
 
 namespace gfm::nn {
@@ -72,6 +73,15 @@ std::vector<Scalar> initial_params(const GeomFmaps<Scalar>& model, std::uint64_t
   init_params(model.layout(), p.data(), rng);
   return p;
 }
+
+// One OpenMP thread for the calling thread while it lives.
+struct OneThread {
+#ifdef _OPENMP
+  int saved = omp_get_max_threads();
+  OneThread() { omp_set_num_threads(1); }
+  ~OneThread() { omp_set_num_threads(saved); }
+#endif
+};
 
 // The relative gap between the gradient g of the batch loss along a random direction of all
 // weights and the central difference of the loss along it, on one thread.
@@ -259,6 +269,77 @@ TEST(GeomFmaps, BatchLossGradientWithTheOrientationTerm) {
   EXPECT_GT(std::abs(plain.loss(shapes, pairs, p.data()) - l), 1e-8 * l);
   const std::vector<const PreparedShape*> unprepared = {&f.prepared[0], &f.prepared[1], &f.prepared[2]};
   EXPECT_THROW(model.loss(unprepared, pairs, p.data()), std::invalid_argument);
+}
+
+// A data-parallel step over two processes (two threads here): rank r runs the batch's shapes
+// of its parity through the network, batch norm and the coefficients are summed across, and
+// every rank solves every pair. Each rank's loss must be the whole batch's, the ranks'
+// gradients must sum to the whole batch's, and that sum must match central differences of
+// the two-process loss itself (double, one thread per rank).
+TEST(GeomFmaps, DataParallelOverTwoProcessesIsTheWholeBatch) {
+  const Family& f = family();
+  const GeomFmapsConfig config = tiny_config();
+  GeomFmaps<double> whole(config), model0(config), model1(config);
+  GeomFmaps<double>* rank_model[2] = {&model0, &model1};
+  const std::vector<double> p = initial_params(whole, 3);
+  const Eigen::MatrixXd C01 = ground_truth(0, 1, 8), C21 = ground_truth(2, 1, 8), C12 = ground_truth(1, 2, 8);
+  const std::vector<const PreparedShape*> shapes = {&f.prepared[0], &f.prepared[1], &f.prepared[2], &f.prepared[0]};
+  std::vector<GeomFmaps<double>::Pair> pairs(3);
+  pairs[0].source = 0, pairs[0].target = 1, pairs[0].C_gt = &C01;
+  pairs[1].source = 2, pairs[1].target = 1, pairs[1].C_gt = &C21;
+  pairs[2].source = 1, pairs[2].target = 2, pairs[2].C_gt = &C12;
+  const Eigen::Matrix3d R = Eigen::AngleAxisd(0.7, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  const std::vector<Eigen::Matrix3d> rot = {R, Eigen::Matrix3d::Identity(), R.transpose(), R};
+
+  test::TwoProcesses procs;
+  GeomFmaps<double>::DataParallel dp[2];
+  for (int r = 0; r < 2; ++r) {
+    dp[r].sum = procs.sum(r);
+    for (size_t s = 0; s < shapes.size(); ++s) dp[r].owned.push_back(static_cast<char>(s % 2 == static_cast<size_t>(r)));
+  }
+  // Both ranks' losses, and the sum of their gradients if g is given (the trainer's all-reduce).
+  const auto two_rank_loss = [&](const std::vector<double>& params, std::vector<double>* g, double* other_loss) {
+    double losses[2];
+    std::vector<double> grads[2];
+    procs.run([&](int r) {
+      const OneThread one;  // rank 0 runs on the test's own thread
+      if (g) grads[r].assign(params.size(), 0.0);
+      losses[r] = rank_model[r]->loss(shapes, pairs, params.data(), g ? grads[r].data() : nullptr, &rot, &dp[r]);
+    });
+    if (g)
+      for (size_t i = 0; i < params.size(); ++i) (*g)[i] = grads[0][i] + grads[1][i];
+    if (other_loss) *other_loss = losses[1];
+    return losses[0];
+  };
+
+  std::vector<double> g_whole(p.size(), 0.0), g_parts(p.size(), 0.0);
+  const double l_whole = whole.loss(shapes, pairs, p.data(), g_whole.data(), &rot);
+  double l_rank1 = 0;
+  const double l_rank0 = two_rank_loss(p, &g_parts, &l_rank1);
+  EXPECT_EQ(l_rank0, l_rank1);  // every rank solves every pair from the same summed inputs
+  EXPECT_LT(std::abs(l_rank0 - l_whole), 1e-12 * l_whole);
+  const Eigen::Map<const Eigen::VectorXd> a(g_whole.data(), static_cast<Eigen::Index>(g_whole.size())),
+      b(g_parts.data(), static_cast<Eigen::Index>(g_parts.size()));
+  ASSERT_GT(a.norm(), 0.0);
+  EXPECT_LT((a - b).norm() / a.norm(), 1e-10);
+
+  // The directional derivative of the two-process loss along a random direction.
+  std::mt19937_64 rng(29);
+  std::normal_distribution<double> nd;
+  std::vector<double> v(p.size()), pp = p, pm = p;
+  double gv = 0;
+  const double h = 1e-8;  // see directional_gradient_gap
+  for (size_t i = 0; i < p.size(); ++i) {
+    gv += g_parts[i] * (v[i] = nd(rng));
+    pp[i] += h * v[i];
+    pm[i] -= h * v[i];
+  }
+  const double num = (two_rank_loss(pp, nullptr, nullptr) - two_rank_loss(pm, nullptr, nullptr)) / (2 * h);
+  EXPECT_LT(std::abs(num - gv) / std::abs(gv), 1e-6);
+
+  // A shape owned by both ranks or by neither is refused, on both.
+  dp[1].owned[0] = 1;
+  EXPECT_THROW(two_rank_loss(p, nullptr, nullptr), std::logic_error);
 }
 
 // Shapes and pairs are spread over threads; a shape that takes part in several pairs

@@ -6,6 +6,7 @@
 
 #include "gfm/nn/layers.h"
 #include "gradcheck.h"
+#include "two_processes.h"
 
 namespace gfm::nn {
 namespace {
@@ -132,6 +133,54 @@ TEST(BatchNorm, Gradients) {
       random_matrix<Mat>(9, 4, 2) * 2.0, p, 9, 4,
       [&](Mat& y, const Mat& x, const double* pp) { bn.forward(y, x, pp); },
       [&](Mat* dx, const Mat& dy, const double* pp, double* g) { bn.backward(dx, dy, pp, g); });
+}
+
+// Batch norm with its statistics summed over two processes (two threads here), each holding
+// some of the rows: the backward pass is checked by central differences of the two-process
+// forward, and both directions must give what one call over all the rows gives.
+TEST(BatchNorm, AcrossTwoProcessesIsTheWholeBatch) {
+  ParamLayout layout;
+  BatchNorm<double> whole, part[2];
+  whole.declare(layout, "bn", 4);
+  part[0].gamma = part[1].gamma = whole.gamma;
+  part[0].beta = part[1].beta = whole.beta;
+  std::vector<double> p = init(layout, 1);
+  for (size_t i = 0; i < p.size(); ++i) p[i] += 0.3 * std::sin(1.7 * static_cast<double>(i) + 0.2);
+  const Eigen::Index np = static_cast<Eigen::Index>(p.size());
+  test::TwoProcesses procs;
+  const AcrossProcesses sum0 = procs.sum(0), sum1 = procs.sum(1);
+  part[0].across = &sum0;
+  part[1].across = &sum1;
+  const Eigen::Index rows[2] = {5, 4}, first[2] = {0, 5};  // rank r holds rows first[r] ..
+  const auto forward = [&](Mat& y, const Mat& x, const double* pp) {
+    Mat out[2];
+    procs.run([&](int r) { part[r].forward(out[r], x.middleRows(first[r], rows[r]), pp); });
+    y.resize(x.rows(), x.cols());
+    y << out[0], out[1];
+  };
+  const auto backward = [&](Mat* dx, const Mat& dy, const double* pp, double* g) {
+    Mat out[2];
+    Eigen::VectorXd grads[2] = {Eigen::VectorXd::Zero(np), Eigen::VectorXd::Zero(np)};
+    procs.run([&](int r) { part[r].backward(&out[r], dy.middleRows(first[r], rows[r]), pp, grads[r].data()); });
+    dx->resize(dy.rows(), dy.cols());
+    *dx << out[0], out[1];
+    Eigen::Map<Eigen::VectorXd>(g, np) += grads[0] + grads[1];  // the trainer's all-reduce
+  };
+  const Mat x = random_matrix<Mat>(9, 4, 2) * 2.0 + Mat::Constant(9, 4, 0.5);
+  check_layer(x, p, 9, 4, forward, backward);
+
+  Mat y_whole, y_parts, dx_whole, dx_parts;
+  whole.forward(y_whole, x, p.data());
+  forward(y_parts, x, p.data());
+  EXPECT_LT((y_parts - y_whole).norm(), 1e-13 * y_whole.norm());
+  const Mat dy = random_matrix<Mat>(9, 4, 3);
+  Eigen::VectorXd g_whole = Eigen::VectorXd::Zero(np), g_parts = Eigen::VectorXd::Zero(np);
+  whole.backward(&dx_whole, dy, p.data(), g_whole.data());
+  backward(&dx_parts, dy, p.data(), g_parts.data());
+  EXPECT_LT((dx_parts - dx_whole).norm(), 1e-13 * dx_whole.norm());
+  EXPECT_LT((g_parts - g_whole).norm(), 1e-13 * g_whole.norm());
+  // Per process: forward sums x and (x - mean)^2, backward dy and dy * xhat.
+  EXPECT_GT(procs.rendezvous(), 0);
 }
 
 TEST(LeakyReLU, ValuesAndGradients) {

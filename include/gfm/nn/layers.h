@@ -151,33 +151,8 @@ struct BatchNorm {
   void forward(Matrix<Scalar>& y, const Matrix<Scalar>& x, const Scalar* params) {
     const Eigen::Index n = x.rows(), c = x.cols();
     if (c != gamma.cols) throw std::invalid_argument("BatchNorm: input has the wrong number of channels");
-    if (across && *across) {
-      std::vector<double> sums(static_cast<size_t>(c) + 1);
-      for (Eigen::Index j = 0; j < c; ++j) sums[static_cast<size_t>(j)] = x.col(j).template cast<double>().sum();
-      sums[static_cast<size_t>(c)] = static_cast<double>(n);
-      (*across)(sums);
-      count = sums[static_cast<size_t>(c)];
-      if (count < 1) throw std::invalid_argument("BatchNorm: no points");
-      Eigen::Matrix<Scalar, 1, Eigen::Dynamic> mean(c), var(c);
-      for (Eigen::Index j = 0; j < c; ++j) mean(j) = static_cast<Scalar>(sums[static_cast<size_t>(j)] / count);
-      xhat = x.rowwise() - mean;
-      std::vector<double> squares(static_cast<size_t>(c));
-      for (Eigen::Index j = 0; j < c; ++j) squares[static_cast<size_t>(j)] = xhat.col(j).template cast<double>().squaredNorm();
-      (*across)(squares);
-      for (Eigen::Index j = 0; j < c; ++j) var(j) = static_cast<Scalar>(squares[static_cast<size_t>(j)] / count);
-      inv_std = (var.array() + eps).rsqrt().transpose();
-      xhat.array().rowwise() *= inv_std.transpose().array();
-      const auto g = view(params, gamma);
-      const auto b = view(params, beta);
-      y.resize(n, c);
-      y.array() = (xhat.array().rowwise() * g.array().row(0)).rowwise() + b.array().row(0);
-      return;
-    }
-    if (n < 1) throw std::invalid_argument("BatchNorm: no points");
-    count = static_cast<double>(n);
-    const Eigen::Matrix<Scalar, 1, Eigen::Dynamic> mean = x.colwise().mean();
-    xhat = x.rowwise() - mean;
-    const Eigen::Matrix<Scalar, 1, Eigen::Dynamic> var = xhat.colwise().squaredNorm() / Scalar(n);
+    // xhat = x - mean, then var: over this call's points, or over every process's.
+    const Eigen::Matrix<Scalar, 1, Eigen::Dynamic> var = across && *across ? centre_across(x) : centre_local(x);
     inv_std = (var.array() + eps).rsqrt().transpose();
     xhat.array().rowwise() *= inv_std.transpose().array();
     const auto g = view(params, gamma);
@@ -213,6 +188,35 @@ struct BatchNorm {
     }
     dx->array() +=
         ((dy.array().rowwise() - m_dy) - xhat.array().rowwise() * m_dyx).rowwise() * scale;
+  }
+
+ private:
+  // Both set count and xhat = x - mean and return the biased variance per channel.
+  Eigen::Matrix<Scalar, 1, Eigen::Dynamic> centre_local(const Matrix<Scalar>& x) {
+    const Eigen::Index n = x.rows();
+    if (n < 1) throw std::invalid_argument("BatchNorm: no points");
+    count = static_cast<double>(n);
+    const Eigen::Matrix<Scalar, 1, Eigen::Dynamic> mean = x.colwise().mean();
+    xhat = x.rowwise() - mean;
+    return xhat.colwise().squaredNorm() / Scalar(n);
+  }
+  // The sums of x, then of (x - mean)^2, in double over every process.
+  Eigen::Matrix<Scalar, 1, Eigen::Dynamic> centre_across(const Matrix<Scalar>& x) {
+    const Eigen::Index n = x.rows(), c = x.cols();
+    std::vector<double> sums(static_cast<size_t>(c) + 1);
+    for (Eigen::Index j = 0; j < c; ++j) sums[static_cast<size_t>(j)] = x.col(j).template cast<double>().sum();
+    sums[static_cast<size_t>(c)] = static_cast<double>(n);
+    (*across)(sums);
+    count = sums[static_cast<size_t>(c)];
+    if (count < 1) throw std::invalid_argument("BatchNorm: no points");
+    Eigen::Matrix<Scalar, 1, Eigen::Dynamic> mean(c), var(c);
+    for (Eigen::Index j = 0; j < c; ++j) mean(j) = static_cast<Scalar>(sums[static_cast<size_t>(j)] / count);
+    xhat = x.rowwise() - mean;
+    std::vector<double> squares(static_cast<size_t>(c));
+    for (Eigen::Index j = 0; j < c; ++j) squares[static_cast<size_t>(j)] = xhat.col(j).template cast<double>().squaredNorm();
+    (*across)(squares);
+    for (Eigen::Index j = 0; j < c; ++j) var(j) = static_cast<Scalar>(squares[static_cast<size_t>(j)] / count);
+    return var;
   }
 };
 
