@@ -1,15 +1,21 @@
 #!/usr/bin/env bash
-# Training throughput of gfm-train binaries side by side (for example this tree's and an
-# older commit's): each runs STEPS steps on the same dataset and options, in interleaved
-# rounds, and the steps per second after the first 20 steps are read from its log.jsonl
-# (STEPS > 20).
+# Training throughput of gfm-train commands side by side (for example this tree's and an
+# older commit's, or one process against several MPI ranks): each runs STEPS steps on the same
+# dataset and options, in interleaved rounds, and the steps per second after the first 20
+# steps are read from its log.jsonl (STEPS > 20). A command is split at spaces, so it may
+# carry a launcher and options of its own. The load average is printed before and after.
 #
-#   bench/train_throughput.sh DATASET STEPS LABEL=GFM_TRAIN [LABEL=GFM_TRAIN ...] [-- gfm-train options]
+#   bench/train_throughput.sh DATASET STEPS LABEL=COMMAND [LABEL=COMMAND ...] [-- gfm-train options]
 #
 # Example (augmented training, this tree against commit 838b022 built in /tmp/old):
 #   bench/train_throughput.sh FAUST_r 300 new=build/gfm-train old=/tmp/old/build/gfm-train \
 #     -- --scale-jitter 0.1 --noise 0.005
+# Example (one process with 1 and 2 threads against 2 MPI ranks of 1 thread):
+#   bench/train_throughput.sh FAUST_r 120 "t1=build/gfm-train --threads 1" "t2=build/gfm-train --threads 2" \
+#     "r2=mpirun --oversubscribe -np 2 build/gfm-train --threads 1"
 set -euo pipefail
+# mpirun refuses root without these (README, "Several processes").
+export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
 export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-passive}"
 DATASET=${1:?usage: bench/train_throughput.sh DATASET STEPS LABEL=BIN... [-- options]}
 STEPS=${2:?steps}
@@ -25,14 +31,16 @@ if [ -z "${OUT:-}" ]; then
 fi
 CACHE=${GFM_CACHE_DIR:-$OUT/cache}
 # One untimed step fills the basis cache that all the binaries then read.
-first=${bins[0]}
-"${first#*=}" --dataset "$DATASET" --output "$OUT/warm" --cache-dir "$CACHE" --val-pairs 0 --stop-after 1 -q "$@"
+read -r -a first <<<"${bins[0]#*=}"
+echo "load average before: $(cut -d' ' -f1-3 /proc/loadavg)"
+"${first[@]}" --dataset "$DATASET" --output "$OUT/warm" --cache-dir "$CACHE" --val-pairs 0 --stop-after 1 -q "$@"
 rm -rf "$OUT/warm"
 for r in $(seq "$ROUNDS"); do
   for b in "${bins[@]}"; do
     label=${b%%=*}
     run="$OUT/$label-$r"
-    "${b#*=}" --dataset "$DATASET" --output "$run" --cache-dir "$CACHE" --val-pairs 0 --stop-after "$STEPS" -q "$@"
+    read -r -a cmd <<<"${b#*=}"
+    "${cmd[@]}" --dataset "$DATASET" --output "$run" --cache-dir "$CACHE" --val-pairs 0 --stop-after "$STEPS" -q "$@"
     python3 - "$label" "$r" "$run/log.jsonl" <<'EOF'
 import json, sys
 label, r, path = sys.argv[1:]
@@ -44,3 +52,4 @@ EOF
     rm -rf "$run"
   done
 done
+echo "load average after: $(cut -d' ' -f1-3 /proc/loadavg)"

@@ -8,6 +8,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <algorithm>
 #include <cmath>
 #include <random>
@@ -35,6 +36,18 @@ struct TempDir {
     return file(name);
   }
 };
+
+// Damages a file in place: flips bit `bit` of its byte at `offset` (a cache entry's test).
+inline void flip_bit(const std::string& path, std::size_t offset, int bit) {
+  std::string bytes;
+  {
+    std::ifstream in(path, std::ios::binary);
+    bytes.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  }
+  ASSERT_LT(offset, bytes.size()) << path;
+  bytes[offset] = static_cast<char>(bytes[offset] ^ (1 << bit));
+  std::ofstream(path, std::ios::binary | std::ios::trunc) << bytes;
+}
 
 #ifdef GFM_APP_DIR
 // The tools as a user runs them. app(name): the path of a built tool. run(cmd, dir): runs a

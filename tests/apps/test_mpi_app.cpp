@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <chrono>
+#include <functional>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -11,12 +12,18 @@
 #include <filesystem>
 #include <fstream>
 #include <string>
+#include <thread>
+#include <vector>
+
+#include <signal.h>
+#include <sys/types.h>
 
 #include <nlohmann/json.hpp>
 
 #include "gfm/data/synth.h"
 #include "gfm/nn/model_file.h"
 #include "gfm/util/mpi.h"
+#include "synth_data.h"
 #include "test_util.h"
 
 using gfm::test::app;
@@ -34,17 +41,10 @@ std::string mpirun(int ranks) {
 
 bool have_mpirun() { return gfm::mpi::built_with_mpi() && std::system("command -v mpirun >/dev/null 2>&1") == 0; }
 
-// Six small shapes, four of them in the test split (six pairs).
-std::string small_dataset(const TempDir& dir) {
-  gfm::SynthOptions so;
-  so.num_shapes = 6;
-  so.num_test = 4;
-  so.base_levels = 3;
-  so.edge_length = 0.08;
-  so.num_samples = 200;
-  const std::string r = dir.file("data");
-  gfm::write_synth_dataset(r, gfm::make_synth_family(so), so.num_test);
-  return r;
+// Six small shapes, num_test of them in the test split (four: six test pairs, for matching;
+// two: four training shapes, for training).
+std::string small_dataset(const TempDir& dir, int num_test = 4) {
+  return gfm::test::write_small_dataset(dir.file("data"), 6, num_test);
 }
 
 std::vector<std::string> files_in(const std::string& folder) {
@@ -111,6 +111,32 @@ namespace {
 
 std::vector<float> model_weights(const std::string& path) { return gfm::nn::load_model(path).weights; }
 
+// gfm-train's arguments for a tiny model on small_dataset(dir, 2), up to --output.
+std::string training_args(const TempDir& dir, int epochs) {
+  const std::string data = small_dataset(dir, 2);
+  return " --dataset " + data + " --cache-dir " + dir.file("cache") + " --batch-pairs 4 --epochs " +
+         std::to_string(epochs) + " --widths 8,16,32 --out-features 16 --k 8 --dl 0.08 --threads 1 --val-pairs 0 -q --output ";
+}
+
+std::size_t lines_in(const std::string& path) {
+  const std::string text = slurp(path);
+  return static_cast<std::size_t>(std::count(text.begin(), text.end(), '\n'));
+}
+
+// The processes whose command line mentions `needle` and whose environment has `variable`.
+std::vector<pid_t> processes_with(const std::string& needle, const std::string& variable) {
+  std::vector<pid_t> found;
+  for (const auto& e : std::filesystem::directory_iterator("/proc")) {
+    const std::string name = e.path().filename().string();
+    if (name.empty() || !std::all_of(name.begin(), name.end(), [](char c) { return c >= '0' && c <= '9'; })) continue;
+    const std::string cmdline = slurp(e.path().string() + "/cmdline"), environ = slurp(e.path().string() + "/environ");
+    if (cmdline.find(needle) == std::string::npos) continue;
+    if (('\0' + environ).find('\0' + variable + '\0') == std::string::npos) continue;
+    found.push_back(static_cast<pid_t>(std::stol(name)));
+  }
+  return found;
+}
+
 double relative_difference(const std::vector<float>& a, const std::vector<float>& b) {
   double d = 0, n = 0;
   for (size_t i = 0; i < a.size(); ++i) {
@@ -129,17 +155,7 @@ double relative_difference(const std::vector<float>& a, const std::vector<float>
 TEST(MpiApp, DataParallelTrainingMatchesOneProcess) {
   if (!have_mpirun()) GTEST_SKIP() << "no MPI in this build, or no mpirun";
   TempDir dir;
-  gfm::SynthOptions so;
-  so.num_shapes = 6;
-  so.num_test = 2;
-  so.base_levels = 3;
-  so.edge_length = 0.08;
-  so.num_samples = 200;
-  const std::string data = dir.file("data");
-  gfm::write_synth_dataset(data, gfm::make_synth_family(so), so.num_test);
-  const std::string args = " --dataset " + data + " --cache-dir " + dir.file("cache") +
-                           " --batch-pairs 4 --epochs 2 --widths 8,16,32 --out-features 16 --k 8 --dl 0.08 --threads 1"
-                           " --val-pairs 0 -q --output ";
+  const std::string args = training_args(dir, 2);
   ASSERT_EQ(run(app("gfm-train") + args + dir.file("one"), dir), 0) << slurp(dir.file("stderr.txt"));
   ASSERT_EQ(run(mpirun(2) + app("gfm-train") + args + dir.file("two"), dir), 0) << slurp(dir.file("stderr.txt"));
   EXPECT_EQ(files_in(dir.file("one")), files_in(dir.file("two")));
@@ -164,4 +180,44 @@ TEST(MpiApp, DataParallelTrainingMatchesOneProcess) {
   ASSERT_EQ(run(mpirun(2) + app("gfm-train") + args + dir.file("three") + " --resume", dir), 0)
       << slurp(dir.file("stderr.txt"));
   EXPECT_EQ(model_weights(dir.file("three/model.gfm")), w2);
+}
+
+// Rank 1 killed with SIGKILL in the middle of a training run: the whole run stops with an
+// error within seconds (no rank is left waiting for it), the folder keeps a checkpoint that
+// --resume on two ranks continues from, and the resumed run ends with the weights of the run
+// that was never interrupted, bit for bit.
+TEST(MpiApp, TrainingWithARankKilledResumesFromItsLastCheckpoint) {
+  if (!have_mpirun()) GTEST_SKIP() << "no MPI in this build, or no mpirun";
+  TempDir dir;
+  const std::string args = training_args(dir, 40) + " --checkpoint-every 1 --output ";
+  ASSERT_EQ(run(mpirun(2) + app("gfm-train") + args + dir.file("whole"), dir), 0) << slurp(dir.file("stderr.txt"));
+  const std::string out = dir.file("killed");
+  const std::string launch = "(" + mpirun(2) + app("gfm-train") + args + out + " >" + dir.file("killed.log") +
+                             " 2>&1; echo $? >" + dir.file("killed.rc") + ") &";
+  ASSERT_EQ(std::system(launch.c_str()), 0);
+  // Wait until a few steps are done and checkpointed, then kill rank 1.
+  const auto wait_for = [](const std::function<bool()>& done, double seconds) {
+    const auto t0 = std::chrono::steady_clock::now();
+    while (!done()) {
+      if (std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() > seconds) return false;
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    return true;
+  };
+  ASSERT_TRUE(wait_for([&] { return std::filesystem::exists(out + "/checkpoint.gfm") && lines_in(out + "/log.jsonl") >= 5; }, 120))
+      << slurp(dir.file("killed.log"));
+  const std::vector<pid_t> rank1 = processes_with(out, "OMPI_COMM_WORLD_RANK=1");
+  ASSERT_EQ(rank1.size(), 1u) << "rank 1 not found (the run may have ended): " << slurp(dir.file("killed.log"));
+  ASSERT_EQ(kill(rank1[0], SIGKILL), 0);
+  const auto t_kill = std::chrono::steady_clock::now();
+  ASSERT_TRUE(wait_for([&] { return !slurp(dir.file("killed.rc")).empty(); }, 60)) << "mpirun did not end";
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_kill).count();
+  EXPECT_LT(seconds, 30.0);
+  EXPECT_NE(std::stoi(slurp(dir.file("killed.rc"))), 0) << slurp(dir.file("killed.log"));
+  EXPECT_TRUE(processes_with(out, "OMPI_COMM_WORLD_RANK=0").empty()) << "rank 0 outlived the run";
+  const std::size_t steps_done = lines_in(out + "/log.jsonl");
+  EXPECT_LT(steps_done, 120u) << "the run finished before rank 1 was killed";  // 40 epochs of 3 steps
+  std::printf("rank 1 killed after %zu of 120 steps; mpirun ended %.2f s later\n", steps_done, seconds);
+  ASSERT_EQ(run(mpirun(2) + app("gfm-train") + args + out + " --resume", dir), 0) << slurp(dir.file("stderr.txt"));
+  EXPECT_EQ(model_weights(out + "/model.gfm"), model_weights(dir.file("whole/model.gfm")));
 }

@@ -21,6 +21,7 @@
 #include "gfm/nn/model_file.h"
 #include "gfm/spectral/shape.h"
 #include "gfm/data/synth.h"
+#include "synth_data.h"
 #include "test_util.h"
 
 using gfm::test::app;
@@ -30,22 +31,10 @@ using gfm::test::TempDir;
 
 namespace {
 
-
-
 // Five small shapes (three for training, two for validation), once for all tests.
 const std::string& tiny_dataset() {
   static TempDir* dir = new TempDir();  // lives until exit
-  static const std::string root = [] {
-    gfm::SynthOptions so;
-    so.num_shapes = 5;
-    so.num_test = 2;
-    so.base_levels = 3;
-    so.edge_length = 0.08;
-    so.num_samples = 200;
-    const std::string r = dir->file("tiny");
-    gfm::write_synth_dataset(r, gfm::make_synth_family(so), so.num_test);
-    return r;
-  }();
+  static const std::string root = gfm::test::write_small_dataset(dir->file("tiny"), 5, 2);
   return root;
 }
 

@@ -14,16 +14,10 @@
 #include "test_util.h"
 
 using namespace gfm;
+using gfm::test::flip_bit;
 using gfm::test::TempDir;
 
 namespace {
-
-void flip_bit(const std::string& path, std::size_t offset, int bit) {
-  std::string bytes = read_file_bytes(path);
-  ASSERT_LT(offset, bytes.size());
-  bytes[offset] = static_cast<char>(bytes[offset] ^ (1 << bit));
-  std::ofstream(path, std::ios::binary | std::ios::trunc) << bytes;
-}
 
 std::size_t file_size(const std::string& path) { return static_cast<std::size_t>(std::filesystem::file_size(path)); }
 

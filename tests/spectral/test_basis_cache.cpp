@@ -12,17 +12,10 @@
 #include "test_util.h"
 
 using namespace gfm;
+using gfm::test::flip_bit;
 using gfm::test::TempDir;
 
 namespace {
-
-// Flips bit `bit` of the byte at `offset` of a file.
-void flip_bit(const std::string& path, std::size_t offset, int bit) {
-  std::string bytes = read_file_bytes(path);
-  ASSERT_LT(offset, bytes.size());
-  bytes[offset] = static_cast<char>(bytes[offset] ^ (1 << bit));
-  std::ofstream(path, std::ios::binary | std::ios::trunc) << bytes;
-}
 
 struct BasisCache : ::testing::Test {
   TempDir dir;
