@@ -14,6 +14,7 @@
 #include "gfm/match/learned.h"
 #include "gfm/nn/geomfmaps.h"
 #include "gfm/match/pipeline.h"
+#include "gfm/match/refine.h"
 
 using namespace gfm;
 

@@ -4,9 +4,11 @@
 
 #include "gfm/fmaps/fmap.h"
 #include "gfm/fmaps/orientation.h"
+#include "gfm/match/refine.h"
 #include "gfm/util/error.h"
 #include "gfm/nn/geomfmaps.h"
 #include "gfm/nn/model_file.h"
+#include "util/clock.h"
 #include "util/finite.h"
 
 namespace gfm {
@@ -53,12 +55,6 @@ Eigen::MatrixXd LearnedModel::fmap21(const Shape& source, const Eigen::MatrixXd&
   }
   return regularized_fmap(A2, A1, target.basis.evals.head(k), source.basis.evals.head(k), c.lambda);
 }
-
-namespace {
-double seconds_since(std::chrono::steady_clock::time_point t0) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-}
-}  // namespace
 
 MatchResult match_shapes_with_model(const Shape& s1, const Shape& s2, const LearnedModel& model,
                                     const MatchOptions& o, const ProgressFn& progress) {

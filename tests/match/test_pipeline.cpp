@@ -1,4 +1,5 @@
 #include "gfm/match/pipeline.h"
+#include "gfm/match/refine.h"
 
 #include <gtest/gtest.h>
 

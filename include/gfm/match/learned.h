@@ -7,7 +7,7 @@
 #include <memory>
 #include <string>
 
-#include "gfm/match/pipeline.h"
+#include "gfm/match/options.h"
 #include "gfm/spectral/shape.h"
 
 namespace gfm {
