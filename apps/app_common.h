@@ -20,6 +20,7 @@
 #include "gfm/spectral/shape.h"
 #include "gfm/util/fileio.h"
 #include "gfm/util/mpi.h"
+#include "gfm/util/names.h"
 
 namespace gfm::app {
 
@@ -97,16 +98,17 @@ struct Log {
 
 // Options for reading meshes and computing bases, bound into a ShapeOptions.
 struct ShapeCli {
-  std::string mass = "lumped";
   std::string cache_dir = default_cache_dir();
   bool no_cache = false;
   void add(CLI::App& app, ShapeOptions& o) {
     app.add_option("--k-store", o.k, "Eigenpairs computed and stored per shape (ZoomOut needs up to k1)")
         ->capture_default_str()
         ->check(CLI::Range(2, 5000));
-    app.add_option("--mass", mass, "Mass matrix: lumped or voronoi")
-        ->capture_default_str()
-        ->check(CLI::IsMember({"lumped", "voronoi"}));
+    app.add_option_function<std::string>(
+           "--mass", [&o](const std::string& name) { o.mass = mass_type_from_string(name); },
+           "Mass matrix: lumped or voronoi")
+        ->default_str(to_string(o.mass))
+        ->check(CLI::IsMember(enum_names<MassType>()));
     app.add_option("--cache-dir", cache_dir, "Folder for cached Laplacian bases ($GFM_CACHE_DIR)")->capture_default_str();
     app.add_flag("--no-cache", no_cache, "Do not read or write cached bases");
     app.add_flag("--triangulate,!--no-triangulate", o.policy.triangulate,
@@ -118,7 +120,6 @@ struct ShapeCli {
     // cotangent weights, the second no mass, so no Laplacian basis exists for them.
   }
   void finish(ShapeOptions& o) const {
-    o.mass = mass_type_from_string(mass);
     o.cache_dir = no_cache ? std::string() : cache_dir;
   }
 };

@@ -6,10 +6,12 @@
 #include <cstdio>
 #include <functional>
 #include <sstream>
+#include <type_traits>
 
 #include "app_common.h"
 #include "gfm/util/fileio.h"
 #include "gfm/nn/trainer.h"
+#include "gfm/util/names.h"
 
 using namespace gfm;
 
@@ -65,6 +67,20 @@ int main(int argc, char** argv) {
       });
       return opt;
     };
+    // The same for a field that holds a named enum (gfm/util/names.h): the option takes the
+    // enum's names and shows the default by its name.
+    auto bind_choice = [&](const std::string& name, auto field, const std::string& help) {
+      using E = std::decay_t<decltype(field(cfg))>;
+      CLI::Option* opt =
+          cli.add_option_function<std::string>(
+                 name, [field, &cfg](const std::string& value) { field(cfg) = enum_parse<E>(value); }, help)
+              ->default_str(enum_name(field(cfg)))
+              ->check(CLI::IsMember(enum_names<E>()));
+      overrides.push_back([opt, field, &cfg](nn::TrainConfig& to) {
+        if (opt->count() > 0) field(to) = field(cfg);
+      });
+      return opt;
+    };
     cli.add_option("--config", config_file, "JSON configuration (fields left out keep their defaults)")
         ->check(CLI::ExistingFile);
     cli.add_flag("--print-config", print_config, "Print the configuration (defaults, file, options) and exit");
@@ -72,9 +88,8 @@ int main(int argc, char** argv) {
     cli.add_flag("--overwrite", overwrite, "Start afresh in an OUTPUT that holds a run, replacing it")->excludes("--resume");
     bind("--dataset", [](auto& c) -> auto& { return c.dataset; }, "Dataset folder (FAUST_r layout)");
     bind("--output", [](auto& c) -> auto& { return c.output; }, "Output folder");
-    bind("--ground-truth", [](auto& c) -> auto& { return c.ground_truth; },
-         "vts (corres/NAME.vts) or identity (shapes sharing one connectivity)")
-        ->check(CLI::IsMember({"vts", "identity"}));
+    bind_choice("--ground-truth", [](auto& c) -> auto& { return c.ground_truth; },
+                "vts (corres/NAME.vts) or identity (shapes sharing one connectivity)");
     bind("--epochs", [](auto& c) -> auto& { return c.epochs; }, "Epochs over all ordered training pairs")
         ->check(app::positive);
     bind("--batch-pairs", [](auto& c) -> auto& { return c.batch_pairs; }, "Pairs per step")->check(app::positive);
@@ -95,8 +110,7 @@ int main(int argc, char** argv) {
         ->check(app::positive);
     bind("--dl", [](auto& c) -> auto& { return c.model.network.dl; }, "Level-0 grid cell (unit-area shapes)")
         ->check(app::positive);
-    bind("--optimizer", [](auto& c) -> auto& { return c.optimizer; }, "adam or sgd")
-        ->check(CLI::IsMember({"adam", "sgd"}));
+    bind_choice("--optimizer", [](auto& c) -> auto& { return c.optimizer; }, "adam or sgd");
     bind("--lr-start", [](auto& c) -> auto& { return c.lr_start; }, "Initial learning rate")->check(app::positive);
     bind("--lr-end", [](auto& c) -> auto& { return c.lr_end; }, "Final learning rate (exponential decay)")
         ->check(app::positive);

@@ -32,6 +32,11 @@ namespace gfm::nn {
 // ---------------------------------------------------------------------------------------
 // Configuration <-> JSON
 
+const char* to_string(GroundTruthType type) { return enum_name(type); }
+GroundTruthType ground_truth_type_from_string(const std::string& name) { return enum_parse<GroundTruthType>(name); }
+const char* to_string(OptimizerType type) { return enum_name(type); }
+OptimizerType optimizer_type_from_string(const std::string& name) { return enum_parse<OptimizerType>(name); }
+
 namespace {
 
 using json = nlohmann::json;
@@ -43,13 +48,13 @@ json train_json(const TrainConfig& c) {
   j["val_holdout"] = c.val_holdout;
   j["val_split"] = c.val_split;
   j["val_pairs"] = c.val_pairs;
-  j["ground_truth"] = c.ground_truth;
+  j["ground_truth"] = to_string(c.ground_truth);
   j["k_store"] = c.k_store;
-  j["mass"] = c.mass;
+  j["mass"] = to_string(c.mass);
   j["cache_dir"] = c.cache_dir;
   j["neighbor_percentile"] = c.neighbor_percentile;
   j["model"] = json::parse(config_to_json(c.model));
-  j["optimizer"] = c.optimizer;
+  j["optimizer"] = to_string(c.optimizer);
   j["lr_start"] = c.lr_start;
   j["lr_end"] = c.lr_end;
   j["momentum"] = c.momentum;
@@ -130,10 +135,7 @@ void validate_train_config(const TrainConfig& c, const std::string& where) {
     bad("'val_holdout' takes shapes out of training for validation, but 'val_pairs' is 0");
   if (c.val_holdout == 1) bad("'val_holdout' must be at least 2 (validation needs pairs)");
   if (c.k_store < c.model.k) bad("'k_store' must be at least model.k");
-  if (c.ground_truth != "vts" && c.ground_truth != "identity") bad("'ground_truth' must be \"vts\" or \"identity\"");
-  if (c.mass != "lumped" && c.mass != "voronoi") bad("'mass' must be \"lumped\" or \"voronoi\"");
   if (!(c.neighbor_percentile > 0 && c.neighbor_percentile <= 1)) bad("'neighbor_percentile' must be in (0, 1]");
-  if (c.optimizer != "adam" && c.optimizer != "sgd") bad("'optimizer' must be \"adam\" or \"sgd\"");
   if (!(c.lr_start > 0) || !(c.lr_end > 0)) bad("learning rates must be positive");
   if (!(c.momentum >= 0 && c.momentum < 1)) bad("'momentum' must be in [0, 1)");
   if (!(c.clip_norm >= 0)) bad("'clip_norm' must be >= 0");
@@ -194,7 +196,7 @@ std::vector<DataShape> load_split(const Dataset& ds, const std::vector<std::stri
                                   const std::function<void(const std::string&)>& log) {
   ShapeOptions so;
   so.k = cfg.k_store;
-  so.mass = mass_type_from_string(cfg.mass);
+  so.mass = cfg.mass;
   so.cache_dir = cfg.cache_dir;
   if (mpi::size() > 1 && !so.cache_dir.empty()) {
     // Over MPI ranks the bases are computed first, shape i on rank i % R only, into the
@@ -206,7 +208,7 @@ std::vector<DataShape> load_split(const Dataset& ds, const std::vector<std::stri
   std::vector<DataShape> out(names.size());
   for (size_t i = 0; i < names.size(); ++i) {
     out[i].shape = load_shape(ds.mesh_path(names[i]), so);
-    if (cfg.ground_truth == "identity") {
+    if (cfg.ground_truth == GroundTruthType::Identity) {
       // Vertex v of every shape corresponds to vertex v of every other one.
       out[i].vts = Eigen::VectorXi::LinSpaced(out[i].shape.num_vertices(), 0, out[i].shape.num_vertices() - 1);
     } else {
@@ -230,7 +232,7 @@ Eigen::MatrixXd ground_truth(const DataShape& a, const DataShape& b, int k) {
 
 std::unique_ptr<Optimizer<float>> make_optimizer(const TrainConfig& cfg, const ParamLayout& layout, long total) {
   const LrSchedule sched = LrSchedule::exponential(cfg.lr_start, cfg.lr_end, static_cast<std::uint64_t>(total));
-  if (cfg.optimizer == "adam") {
+  if (cfg.optimizer == OptimizerType::Adam) {
     AdamOptions o;
     o.schedule = sched;
     return std::make_unique<Adam<float>>(layout, o);

@@ -65,12 +65,8 @@ Eigen::VectorXd mass_diagonal(const Mesh& mesh, MassType type) {
   return m;
 }
 
-const char* to_string(MassType type) { return type == MassType::Lumped ? "lumped" : "voronoi"; }
+const char* to_string(MassType type) { return enum_name(type); }
 
-MassType mass_type_from_string(const std::string& name) {
-  if (name == "lumped") return MassType::Lumped;
-  if (name == "voronoi" || name == "mixed-voronoi") return MassType::MixedVoronoi;
-  throw InputError("unknown mass matrix type '" + name + "' (expected lumped or voronoi)");
-}
+MassType mass_type_from_string(const std::string& name) { return enum_parse<MassType>(name); }
 
 }  // namespace gfm

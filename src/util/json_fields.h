@@ -1,17 +1,20 @@
 // Reading the fields of a JSON configuration (private to the library): one checked read per
 // field, shared by every configuration object, so that a value of the wrong type or out of
 // range is refused with the field's name instead of being converted. nlohmann's own get<int>
-// would narrow 99999999999 to 1215752191 and 1.7 to 1.
+// would narrow 99999999999 to 1215752191 and 1.7 to 1. A named enum (gfm/util/names.h) is
+// read from its name and written as to_string(value), so the files hold the same strings.
 #pragma once
 
 #include <cstdint>
 #include <limits>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <type_traits>
 #include <vector>
 
 #include "gfm/util/error.h"
+#include "gfm/util/names.h"
 
 namespace gfm {
 
@@ -43,6 +46,14 @@ void convert(const nlohmann::json& v, T& out, const std::string& what) {
   } else if constexpr (std::is_floating_point_v<T>) {
     if (!v.is_number()) throw InputError(what + " must be a number (got " + v.dump() + ")");
     out = v.get<T>();
+  } else if constexpr (std::is_enum_v<T>) {
+    // A named enum (gfm/util/names.h) is read from one of its names, and refused with them.
+    if (v.is_string())
+      if (const std::optional<T> e = enum_from_name<T>(v.get<std::string>())) {
+        out = *e;
+        return;
+      }
+    throw InputError(what + " must be " + enum_name_list<T>("\"") + " (got " + v.dump() + ")");
   } else if constexpr (is_vector<T>::value) {
     if (!v.is_array()) throw InputError(what + " must be a list");
     T list(v.size());

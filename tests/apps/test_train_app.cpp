@@ -317,8 +317,23 @@ TEST(TrainApp, ConfigurationFilesAndErrors) {
   ASSERT_EQ(run(app("gfm-train") + " --help", dir), 0);
   const std::string help = slurp(dir.file("stdout.txt"));
   for (const char* shown : {"--epochs INT:POSITIVE=6", "--lambda FLOAT:NONNEGATIVE=0.001", "--optimizer TEXT:{adam,sgd}=adam",
-                            "--widths TEXT=32,64,128,256,512", "--seed UINT=1"})
+                            "--ground-truth TEXT:{vts,identity}=vts", "--widths TEXT=32,64,128,256,512", "--seed UINT=1"})
     EXPECT_NE(help.find(shown), std::string::npos) << shown << " in\n" << help;
+  // The named choices: the option's name overrides the file's, the file keeps the names, and a
+  // name that is not a choice is refused by the option and by the file.
+  dir.write("choices.json", R"({"optimizer": "sgd", "mass": "voronoi", "ground_truth": "identity"})");
+  ASSERT_EQ(run(app("gfm-train") + " --config " + dir.file("choices.json") + " --optimizer adam --print-config", dir), 0);
+  const std::string chosen = slurp(dir.file("stdout.txt"));
+  EXPECT_NE(chosen.find("\"optimizer\": \"adam\""), std::string::npos) << chosen;
+  EXPECT_NE(chosen.find("\"mass\": \"voronoi\""), std::string::npos) << chosen;
+  EXPECT_NE(chosen.find("\"ground_truth\": \"identity\""), std::string::npos) << chosen;
+  EXPECT_EQ(run(app("gfm-train") + " --optimizer rmsprop --print-config", dir), 2);
+  EXPECT_NE(slurp(dir.file("stderr.txt")).find("--optimizer: rmsprop not in {adam,sgd}"), std::string::npos)
+      << slurp(dir.file("stderr.txt"));
+  dir.write("badchoice.json", R"({"optimizer": "rmsprop"})");
+  EXPECT_EQ(run(app("gfm-train") + " --config " + dir.file("badchoice.json") + " --print-config", dir), 2);
+  EXPECT_NE(slurp(dir.file("stderr.txt")).find(R"(field 'optimizer' must be "adam" or "sgd")"), std::string::npos)
+      << slurp(dir.file("stderr.txt"));
   dir.write("bad.json", R"({"epoch": 7})");
   EXPECT_EQ(run(app("gfm-train") + " --config " + dir.file("bad.json") + " --print-config", dir), 2);
   EXPECT_NE(slurp(dir.file("stderr.txt")).find("unknown field 'epoch'"), std::string::npos);

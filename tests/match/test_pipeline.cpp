@@ -139,6 +139,7 @@ TEST(MatchApp, WritesMapFmapAndColours) {
   const std::string h = read_file_bytes(dir.file("help.txt"));
   EXPECT_NE(h.find("20:80:1"), std::string::npos);
   EXPECT_NE(h.find("0.001"), std::string::npos);
+  EXPECT_NE(h.find("--mass TEXT:{lumped,voronoi}=lumped"), std::string::npos) << h;
 }
 
 TEST(Pipeline, TheOrientationTermTellsLeftFromRight) {

@@ -14,8 +14,47 @@
 #include <vector>
 
 #include "gfm/nn/geomfmaps.h"
+#include "gfm/spectral/laplacian.h"
+#include "gfm/util/names.h"
 
 namespace gfm::nn {
+
+// Where the training pairs' correspondences come from.
+enum class GroundTruthType {
+  Vts,       // "vts": corres/NAME.vts of each shape
+  Identity,  // "identity": vertex v of every shape is vertex v of every other (one connectivity, e.g. FAUST_orig)
+};
+// The optimizer of a training run.
+enum class OptimizerType {
+  Adam,  // "adam"
+  Sgd,   // "sgd": momentum, per-tensor clipping
+};
+
+}  // namespace gfm::nn
+
+namespace gfm {
+
+template <>
+struct EnumNames<nn::GroundTruthType> {
+  static constexpr const char* what = "ground truth";
+  static constexpr EnumName<nn::GroundTruthType> values[] = {{nn::GroundTruthType::Vts, "vts"},
+                                                             {nn::GroundTruthType::Identity, "identity"}};
+};
+template <>
+struct EnumNames<nn::OptimizerType> {
+  static constexpr const char* what = "optimizer";
+  static constexpr EnumName<nn::OptimizerType> values[] = {{nn::OptimizerType::Adam, "adam"},
+                                                           {nn::OptimizerType::Sgd, "sgd"}};
+};
+
+}  // namespace gfm
+
+namespace gfm::nn {
+
+const char* to_string(GroundTruthType type);                         // "vts" | "identity"
+GroundTruthType ground_truth_type_from_string(const std::string& name);  // throws InputError for another name
+const char* to_string(OptimizerType type);                           // "adam" | "sgd"
+OptimizerType optimizer_type_from_string(const std::string& name);   // throws InputError for another name
 
 struct TrainConfig {
   // Data.
@@ -30,15 +69,15 @@ struct TrainConfig {
   std::string val_split;
   int val_pairs = 10;                 // up to N unordered pairs of the validation shapes, spread
                                       // over them: (i, i+1) first, then (i, i+2), ... (0: none)
-  std::string ground_truth = "vts";   // "vts" (corres/NAME.vts) or "identity" (one connectivity, e.g. FAUST_orig)
+  GroundTruthType ground_truth = GroundTruthType::Vts;  // "vts" (corres/NAME.vts) or "identity" (one connectivity, e.g. FAUST_orig)
   int k_store = 100;                  // eigenpairs per shape (cached; gfm-match's default)
-  std::string mass = "lumped";        // "lumped" or "voronoi"
+  MassType mass = MassType::Lumped;   // "lumped" or "voronoi"
   std::string cache_dir;              // basis cache ("" = none)
   double neighbor_percentile = 0.8;   // neighbour limits calibrated on the training shapes
   // Model.
   GeomFmapsConfig model;
   // Optimization.
-  std::string optimizer = "adam";     // "adam" or "sgd" (momentum, per-tensor clipping)
+  OptimizerType optimizer = OptimizerType::Adam;  // "adam" or "sgd" (momentum, per-tensor clipping)
   double lr_start = 1e-3, lr_end = 1e-4;  // exponential decay over the whole run
   double momentum = 0.98;
   double clip_norm = 100;

@@ -3,12 +3,20 @@
 
 #include <Eigen/Core>
 #include <Eigen/SparseCore>
+#include <string>
 
 #include "gfm/mesh/mesh.h"
+#include "gfm/util/names.h"
 
 namespace gfm {
 
 enum class MassType { Lumped, MixedVoronoi };
+
+template <>
+struct EnumNames<MassType> {
+  static constexpr const char* what = "mass matrix type";
+  static constexpr EnumName<MassType> values[] = {{MassType::Lumped, "lumped"}, {MassType::MixedVoronoi, "voronoi"}};
+};
 
 // Stiffness W (#V by #V, symmetric positive semi-definite, W * 1 = 0):
 // W_ij = -0.5 (cot a_ij + cot b_ij) for an edge ij with opposite angles a_ij, b_ij,
@@ -21,7 +29,7 @@ Eigen::SparseMatrix<double> cotangent_stiffness(const Mesh& mesh);
 // Both sum to the total surface area.
 Eigen::VectorXd mass_diagonal(const Mesh& mesh, MassType type = MassType::Lumped);
 
-const char* to_string(MassType type);
-MassType mass_type_from_string(const std::string& name);  // "lumped" | "voronoi"
+const char* to_string(MassType type);                      // "lumped" | "voronoi"
+MassType mass_type_from_string(const std::string& name);  // throws InputError for another name
 
 }  // namespace gfm
