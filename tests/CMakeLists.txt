@@ -10,7 +10,9 @@ target_compile_definitions(gfm_tests PRIVATE
   GFM_SHARED_DATA="${PROJECT_SOURCE_DIR}/../shared/data"
   GFM_APP_DIR="$<TARGET_FILE_DIR:gfm-match>")
 # Tests named Slow* (long runs, real datasets) get the label "slow"; the rest "fast" (the default suite).
-gtest_discover_tests(gfm_tests TEST_FILTER "-Slow*" PROPERTIES LABELS fast DISCOVERY_TIMEOUT 60)
-gtest_discover_tests(gfm_tests TEST_FILTER "Slow*" PROPERTIES LABELS slow DISCOVERY_TIMEOUT 60)
+# A parameterized test's case is named by its name generator (Meshes/LaplacianOnMesh.MassSumsToArea/
+# bumpy_sphere), without gtest's print of the value after it.
+gtest_discover_tests(gfm_tests TEST_FILTER "-Slow*" NO_PRETTY_VALUES PROPERTIES LABELS fast DISCOVERY_TIMEOUT 60)
+gtest_discover_tests(gfm_tests TEST_FILTER "Slow*" NO_PRETTY_VALUES PROPERTIES LABELS slow DISCOVERY_TIMEOUT 60)
 # The app tests run the executables: build them before the tests.
 add_dependencies(gfm_tests gfm-match gfm-eval gfm-synth gfm-train)

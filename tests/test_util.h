@@ -84,6 +84,16 @@ template <class A, class B>
   return ::testing::AssertionSuccess();
 }
 
+// A number as a part of a parameterized test's name, which takes letters, digits and '_'
+// only: 0.001 -> "0p001", -2 -> "m2", 1e-08 -> "1em08".
+inline std::string param_name(double v) {
+  std::ostringstream s;
+  s << v;
+  std::string out;
+  for (char c : s.str()) out += c == '.' ? "p" : c == '-' ? "m" : c == '+' ? "" : std::string(1, c);
+  return out;
+}
+
 #define GFM_REQUIRE_FAUST_R(root)                                                        \
   const std::string root = ::gfm::test::faust_r_root();                                  \
   if (root.empty()) GTEST_SKIP() << "FAUST_r not found (set GFM_FAUST_R to its folder)"

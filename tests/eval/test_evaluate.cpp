@@ -7,6 +7,7 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <sstream>
+#include <string>
 
 #include "gfm/data/correspondence.h"
 #include "gfm/util/error.h"
@@ -57,21 +58,28 @@ TEST(Evaluate, IdentityMapScoresZero) {
   EXPECT_EQ(oracle.stats().computed(), 0);
 }
 
-TEST(Evaluate, DisplacedGridMapErrorIsSpacing) {
+// A map that moves every vertex of a grid by `shift` columns, each shift a case of its own.
+namespace {
+class EvaluateDisplacedGrid : public ::testing::TestWithParam<int> {};
+}  // namespace
+
+TEST_P(EvaluateDisplacedGrid, MapErrorIsSpacing) {
   const int nx = 10, ny = 6;
   const double w = 2.0, h = 1.2, spacing = w / nx, area = w * h;
   const Mesh m = normalize_unit_area(grid_rectangle(nx, ny, w, h));
   GeodesicOracle oracle(m);
-  for (int shift : {1, 3}) {
-    Eigen::VectorXi T = iota(m.num_vertices());
-    const Eigen::VectorXi gt = columns_below(nx, ny, nx + 1 - shift);
-    for (Eigen::Index l = 0; l < gt.size(); ++l) T(gt(l)) = gt(l) + shift;  // one column over
-    const PairErrors r = evaluate_map(T, gt, gt, oracle);
-    for (Eigen::Index l = 0; l < gt.size(); ++l) EXPECT_NEAR(r.errors(l), shift * spacing / std::sqrt(area), 1e-9);
-    EXPECT_NEAR(r.mean, shift * spacing / std::sqrt(area), 1e-9);
-    EXPECT_FALSE(r.has_sym());
-  }
+  const int shift = GetParam();
+  Eigen::VectorXi T = iota(m.num_vertices());
+  const Eigen::VectorXi gt = columns_below(nx, ny, nx + 1 - shift);
+  for (Eigen::Index l = 0; l < gt.size(); ++l) T(gt(l)) = gt(l) + shift;  // one column over
+  const PairErrors r = evaluate_map(T, gt, gt, oracle);
+  for (Eigen::Index l = 0; l < gt.size(); ++l) EXPECT_NEAR(r.errors(l), shift * spacing / std::sqrt(area), 1e-9);
+  EXPECT_NEAR(r.mean, shift * spacing / std::sqrt(area), 1e-9);
+  EXPECT_FALSE(r.has_sym());
 }
+
+INSTANTIATE_TEST_SUITE_P(Shifts, EvaluateDisplacedGrid, ::testing::Values(1, 3),
+                         [](const ::testing::TestParamInfo<int>& c) { return "shift_" + std::to_string(c.param); });
 
 TEST(Evaluate, AntipodalMapOnSphere) {
   const double R = 2.0;

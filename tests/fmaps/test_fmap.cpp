@@ -4,6 +4,10 @@
 
 #include <Eigen/Dense>
 #include <random>
+#include <string>
+#include <tuple>
+
+#include "test_util.h"
 
 using namespace gfm;
 using Mat = Eigen::MatrixXd;
@@ -54,25 +58,37 @@ double objective(const Problem& p, const Mat& C, double lambda) {
 
 }  // namespace
 
-TEST(RegularizedFmap, MatchesTheUnsplitObjective) {
-  for (double lambda : {0.0, 1e-3, 0.1}) {
-    const Problem p = random_problem(6, 5, 9, 1);
-    RegularizedFmap<double> layer;
-    layer.lambda = lambda;
-    const Mat C = layer.forward(p.A, p.B, p.mu1, p.mu2);
-    ASSERT_EQ(C.rows(), 5);
-    ASSERT_EQ(C.cols(), 6);
-    EXPECT_LT((C - solve_by_kronecker(p, lambda)).cwiseAbs().maxCoeff(), 1e-10) << lambda;
-    // And it is a minimum: random perturbations only increase the objective.
-    std::mt19937 rng(3);
-    std::normal_distribution<double> g;
-    const double f0 = objective(p, C, lambda);
-    for (int t = 0; t < 20; ++t) {
-      const Mat dC = 1e-3 * Mat::NullaryExpr(5, 6, [&] { return g(rng); });
-      EXPECT_GT(objective(p, C + dC, lambda), f0);
-    }
+namespace {
+
+// Each lambda a case of its own (named lambda_0, lambda_0p001, ...).
+class RegularizedFmapAtLambda : public ::testing::TestWithParam<double> {};
+class RegularizedFmapBackwardAtLambda : public ::testing::TestWithParam<double> {};
+std::string lambda_name(const ::testing::TestParamInfo<double>& info) {
+  return "lambda_" + test::param_name(info.param);
+}
+
+}  // namespace
+
+TEST_P(RegularizedFmapAtLambda, MatchesTheUnsplitObjective) {
+  const double lambda = GetParam();
+  const Problem p = random_problem(6, 5, 9, 1);
+  RegularizedFmap<double> layer;
+  layer.lambda = lambda;
+  const Mat C = layer.forward(p.A, p.B, p.mu1, p.mu2);
+  ASSERT_EQ(C.rows(), 5);
+  ASSERT_EQ(C.cols(), 6);
+  EXPECT_LT((C - solve_by_kronecker(p, lambda)).cwiseAbs().maxCoeff(), 1e-10) << lambda;
+  // And it is a minimum: random perturbations only increase the objective.
+  std::mt19937 rng(3);
+  std::normal_distribution<double> g;
+  const double f0 = objective(p, C, lambda);
+  for (int t = 0; t < 20; ++t) {
+    const Mat dC = 1e-3 * Mat::NullaryExpr(5, 6, [&] { return g(rng); });
+    EXPECT_GT(objective(p, C + dC, lambda), f0);
   }
 }
+
+INSTANTIATE_TEST_SUITE_P(Lambdas, RegularizedFmapAtLambda, ::testing::Values(0.0, 1e-3, 0.1), lambda_name);
 
 TEST(RegularizedFmap, LambdaZeroIsLeastSquares) {
   const Problem p = random_problem(7, 7, 20, 2);
@@ -108,44 +124,45 @@ TEST(RegularizedFmap, SingularSystemsUseTheRidgeInFloat) {
   EXPECT_LT((C.cast<double>() * p.A - p.B).norm(), 1e-2 * p.B.norm());
 }
 
-TEST(RegularizedFmap, BackwardMatchesCentralDifferences) {
-  for (double lambda : {0.0, 1e-2}) {
-    const Problem p = random_problem(5, 4, 8, 5);
-    std::mt19937 rng(9);
-    std::normal_distribution<double> g;
-    const Mat G = Mat::NullaryExpr(4, 5, [&] { return g(rng); });  // L = <G, C>
-    RegularizedFmap<double> layer;
-    layer.lambda = lambda;
-    layer.forward(p.A, p.B, p.mu1, p.mu2);
-    Mat dA, dB;
-    layer.backward(G, dA, dB);
-    auto loss = [&](const Mat& A, const Mat& B) {
-      RegularizedFmap<double> l2;
-      l2.lambda = lambda;
-      return (G.array() * l2.forward(A, B, p.mu1, p.mu2).array()).sum();
-    };
-    const double h = 1e-6;
-    double worst = 0;
-    for (int which = 0; which < 2; ++which) {
-      const Mat& X = which == 0 ? p.A : p.B;
-      const Mat& dX = which == 0 ? dA : dB;
-      for (int i = 0; i < X.rows(); ++i)
-        for (int j = 0; j < X.cols(); ++j) {
-          Mat Xp = X, Xm = X;
-          Xp(i, j) += h;
-          Xm(i, j) -= h;
-          const double num = which == 0 ? (loss(Xp, p.B) - loss(Xm, p.B)) / (2 * h)
-                                        : (loss(p.A, Xp) - loss(p.A, Xm)) / (2 * h);
-          worst = std::max(worst, std::abs(num - dX(i, j)) / std::max(1.0, std::abs(num)));
-        }
-    }
-    EXPECT_LT(worst, 1e-6) << "lambda " << lambda;
-    // Gradients accumulate.
-    Mat dA2 = dA, dB2 = dB;
-    layer.backward(G, dA2, dB2);
-    EXPECT_LT((dA2 - 2 * dA).cwiseAbs().maxCoeff(), 1e-12);
+TEST_P(RegularizedFmapBackwardAtLambda, BackwardMatchesCentralDifferences) {
+  const double lambda = GetParam();
+  const Problem p = random_problem(5, 4, 8, 5);
+  std::mt19937 rng(9);
+  std::normal_distribution<double> g;
+  const Mat G = Mat::NullaryExpr(4, 5, [&] { return g(rng); });  // L = <G, C>
+  RegularizedFmap<double> layer;
+  layer.lambda = lambda;
+  layer.forward(p.A, p.B, p.mu1, p.mu2);
+  Mat dA, dB;
+  layer.backward(G, dA, dB);
+  auto loss = [&](const Mat& A, const Mat& B) {
+    RegularizedFmap<double> l2;
+    l2.lambda = lambda;
+    return (G.array() * l2.forward(A, B, p.mu1, p.mu2).array()).sum();
+  };
+  const double h = 1e-6;
+  double worst = 0;
+  for (int which = 0; which < 2; ++which) {
+    const Mat& X = which == 0 ? p.A : p.B;
+    const Mat& dX = which == 0 ? dA : dB;
+    for (int i = 0; i < X.rows(); ++i)
+      for (int j = 0; j < X.cols(); ++j) {
+        Mat Xp = X, Xm = X;
+        Xp(i, j) += h;
+        Xm(i, j) -= h;
+        const double num = which == 0 ? (loss(Xp, p.B) - loss(Xm, p.B)) / (2 * h)
+                                      : (loss(p.A, Xp) - loss(p.A, Xm)) / (2 * h);
+        worst = std::max(worst, std::abs(num - dX(i, j)) / std::max(1.0, std::abs(num)));
+      }
   }
+  EXPECT_LT(worst, 1e-6) << "lambda " << lambda;
+  // Gradients accumulate.
+  Mat dA2 = dA, dB2 = dB;
+  layer.backward(G, dA2, dB2);
+  EXPECT_LT((dA2 - 2 * dA).cwiseAbs().maxCoeff(), 1e-12);
 }
+
+INSTANTIATE_TEST_SUITE_P(Lambdas, RegularizedFmapBackwardAtLambda, ::testing::Values(0.0, 1e-2), lambda_name);
 
 TEST(RegularizedFmap, FloatAgreesWithDouble) {
   const Problem p = random_problem(10, 10, 30, 6);
@@ -209,21 +226,33 @@ std::vector<Mat> random_operators(int k, int count, unsigned seed) {
 
 }  // namespace
 
-TEST(OrientedFmap, MatchesTheStackedLeastSquaresProblem) {
+namespace {
+
+// Each (lambda, weight) a case of its own (named lambda_0_weight_0p1, ...).
+class OrientedFmapAt : public ::testing::TestWithParam<std::tuple<double, double>> {};
+class OrientedFmapBackwardAtWeight : public ::testing::TestWithParam<double> {};
+
+}  // namespace
+
+TEST_P(OrientedFmapAt, MatchesTheStackedLeastSquaresProblem) {
+  const double lambda = std::get<0>(GetParam()), weight = std::get<1>(GetParam());
   const Problem p = random_problem(6, 5, 9, 4);
   const auto P = random_operators(6, 3, 5), Q = random_operators(5, 3, 6);
-  for (double lambda : {0.0, 1e-3}) {
-    for (double weight : {0.1, 2.0}) {
-      // oriented_fmap's weight is relative to the descriptors' scale; the reference takes w itself.
-      const Mat C = oriented_fmap(p.A, p.B, p.mu1, p.mu2, lambda, P, Q, weight / orientation_weight_scale(p.A, p.B, P, Q));
-      ASSERT_EQ(C.rows(), 5);
-      ASSERT_EQ(C.cols(), 6);
-      const Mat ref = solve_oriented_by_stacking(p, lambda, P, Q, weight);
-      EXPECT_LT((C - ref).cwiseAbs().maxCoeff(), 1e-9 * std::max(1.0, ref.cwiseAbs().maxCoeff()))
-          << "lambda " << lambda << " weight " << weight;
-    }
-  }
+  // oriented_fmap's weight is relative to the descriptors' scale; the reference takes w itself.
+  const Mat C = oriented_fmap(p.A, p.B, p.mu1, p.mu2, lambda, P, Q, weight / orientation_weight_scale(p.A, p.B, P, Q));
+  ASSERT_EQ(C.rows(), 5);
+  ASSERT_EQ(C.cols(), 6);
+  const Mat ref = solve_oriented_by_stacking(p, lambda, P, Q, weight);
+  EXPECT_LT((C - ref).cwiseAbs().maxCoeff(), 1e-9 * std::max(1.0, ref.cwiseAbs().maxCoeff()))
+      << "lambda " << lambda << " weight " << weight;
 }
+
+INSTANTIATE_TEST_SUITE_P(LambdasAndWeights, OrientedFmapAt,
+                         ::testing::Combine(::testing::Values(0.0, 1e-3), ::testing::Values(0.1, 2.0)),
+                         [](const ::testing::TestParamInfo<std::tuple<double, double>>& c) {
+                           return "lambda_" + test::param_name(std::get<0>(c.param)) + "_weight_" +
+                                  test::param_name(std::get<1>(c.param));
+                         });
 
 TEST(OrientedFmap, WeightZeroIsThePerRowSolve) {
   const Problem p = random_problem(7, 6, 12, 7);
@@ -264,52 +293,54 @@ TEST(OrientedFmap, WeightScaleMatchesNorms) {
   EXPECT_EQ(orientation_weight_scale(p.A, p.B, {Mat::Zero(4, 4)}, {Mat::Zero(4, 4)}), 0.0);
 }
 
-TEST(OrientedFmap, BackwardMatchesCentralDifferences) {
+TEST_P(OrientedFmapBackwardAtWeight, BackwardMatchesCentralDifferences) {
   // L = <W, C> for a fixed random W; every input perturbed in turn, central differences in double.
   const Problem p = random_problem(5, 4, 7, 21);
   const auto P = random_operators(5, 3, 22), Q = random_operators(4, 3, 23);
   std::mt19937 rng(24);
   std::normal_distribution<double> g;
   const Mat W = Mat::NullaryExpr(4, 5, [&] { return g(rng); });
-  for (double weight : {0.3, 3.0}) {
-    OrientedFmap layer;
-    layer.lambda = 1e-3;
-    layer.weight = weight;
-    layer.forward(p.A, p.B, p.mu1, p.mu2, P, Q);
-    Mat dA, dB;
-    std::vector<Mat> dP, dQ;
-    layer.backward(W, dA, dB, dP, dQ);
-    auto loss = [&](const Mat& A, const Mat& B, const std::vector<Mat>& Pp, const std::vector<Mat>& Qq) {
-      OrientedFmap l2;
-      l2.lambda = 1e-3;
-      l2.weight = weight;
-      return (W.array() * l2.forward(A, B, p.mu1, p.mu2, Pp, Qq).array()).sum();
+  const double weight = GetParam();
+  OrientedFmap layer;
+  layer.lambda = 1e-3;
+  layer.weight = weight;
+  layer.forward(p.A, p.B, p.mu1, p.mu2, P, Q);
+  Mat dA, dB;
+  std::vector<Mat> dP, dQ;
+  layer.backward(W, dA, dB, dP, dQ);
+  auto loss = [&](const Mat& A, const Mat& B, const std::vector<Mat>& Pp, const std::vector<Mat>& Qq) {
+    OrientedFmap l2;
+    l2.lambda = 1e-3;
+    l2.weight = weight;
+    return (W.array() * l2.forward(A, B, p.mu1, p.mu2, Pp, Qq).array()).sum();
+  };
+  const double h = 1e-6;
+  // Input `which` (0 A, 1 B, 2 P_f, 3 Q_f), entry e, moved by +-h.
+  auto fd = [&](int which, size_t f, Eigen::Index e) {
+    auto at = [&](double delta) {
+      Mat A2 = p.A, B2 = p.B;
+      std::vector<Mat> P2 = P, Q2 = Q;
+      if (which == 0) A2(e) += delta;
+      if (which == 1) B2(e) += delta;
+      if (which == 2) P2[f](e) += delta;
+      if (which == 3) Q2[f](e) += delta;
+      return loss(A2, B2, P2, Q2);
     };
-    const double h = 1e-6;
-    // Input `which` (0 A, 1 B, 2 P_f, 3 Q_f), entry e, moved by +-h.
-    auto fd = [&](int which, size_t f, Eigen::Index e) {
-      auto at = [&](double delta) {
-        Mat A2 = p.A, B2 = p.B;
-        std::vector<Mat> P2 = P, Q2 = Q;
-        if (which == 0) A2(e) += delta;
-        if (which == 1) B2(e) += delta;
-        if (which == 2) P2[f](e) += delta;
-        if (which == 3) Q2[f](e) += delta;
-        return loss(A2, B2, P2, Q2);
-      };
-      return (at(h) - at(-h)) / (2 * h);
-    };
-    auto compare = [&](int which, size_t f, const Mat& analytic, const char* what) {
-      for (Eigen::Index e = 0; e < analytic.size(); ++e) {
-        const double num = fd(which, f, e);
-        EXPECT_NEAR(analytic(e), num, 1e-6 * std::max(1.0, std::abs(num))) << what << " entry " << e << " weight " << weight;
-      }
-    };
-    compare(0, 0, dA, "dA");
-    compare(1, 0, dB, "dB");
-    for (size_t f = 0; f < P.size(); ++f) {
-      compare(2, f, dP[f], "dP");
-      compare(3, f, dQ[f], "dQ");
+    return (at(h) - at(-h)) / (2 * h);
+  };
+  auto compare = [&](int which, size_t f, const Mat& analytic, const char* what) {
+    for (Eigen::Index e = 0; e < analytic.size(); ++e) {
+      const double num = fd(which, f, e);
+      EXPECT_NEAR(analytic(e), num, 1e-6 * std::max(1.0, std::abs(num))) << what << " entry " << e << " weight " << weight;
     }
+  };
+  compare(0, 0, dA, "dA");
+  compare(1, 0, dB, "dB");
+  for (size_t f = 0; f < P.size(); ++f) {
+    compare(2, f, dP[f], "dP");
+    compare(3, f, dQ[f], "dQ");
   }
 }
+
+INSTANTIATE_TEST_SUITE_P(Weights, OrientedFmapBackwardAtWeight, ::testing::Values(0.3, 3.0),
+                         [](const ::testing::TestParamInfo<double>& c) { return "weight_" + test::param_name(c.param); });

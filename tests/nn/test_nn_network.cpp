@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <random>
+#include <string>
 #ifdef _OPENMP
 #include <omp.h>
 #endif
@@ -95,15 +96,20 @@ ConvGeometry strided_geometry(const Pyramid& pyr, int l) {
   return g;
 }
 
-TEST(Blocks, UnaryGradients) {
-  for (bool act : {true, false}) {
-    ParamLayout layout;
-    UnaryBlock<double> b;
-    b.declare(layout, "u", 5, 6, act);
-    check_block(b, layout, random_matrix<Mat>(13, 5, 1), 13,
-                [](UnaryBlock<double>& bb, const Mat& x, const double* p) -> const Mat& { return bb.forward(x, p); });
-  }
+// The unary block with and without its activation, each a case of its own.
+class UnaryBlockActivation : public ::testing::TestWithParam<bool> {};
+
+TEST_P(UnaryBlockActivation, Gradients) {
+  const bool act = GetParam();
+  ParamLayout layout;
+  UnaryBlock<double> b;
+  b.declare(layout, "u", 5, 6, act);
+  check_block(b, layout, random_matrix<Mat>(13, 5, 1), 13,
+              [](UnaryBlock<double>& bb, const Mat& x, const double* p) -> const Mat& { return bb.forward(x, p); });
 }
+
+INSTANTIATE_TEST_SUITE_P(Blocks, UnaryBlockActivation, ::testing::Bool(),
+                         [](const ::testing::TestParamInfo<bool>& c) { return std::string(c.param ? "activation" : "no_activation"); });
 
 TEST(Blocks, SimpleGradients) {
   const Pyramid pyr = small_pyramid(120, 1, 0.2, 2);

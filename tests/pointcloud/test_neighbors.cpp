@@ -7,6 +7,7 @@
 #include <cmath>
 #include <limits>
 #include <random>
+#include <string>
 #include <utility>
 #include <vector>
 
@@ -78,17 +79,24 @@ void expect_matches(const NeighborMatrix& N, const std::vector<std::vector<int>>
 
 }  // namespace
 
-TEST(RadiusNeighbors, EqualsBruteForceSetsAndOrder) {
+// Each radius a case of its own (named r_0p04, ...).
+namespace {
+class RadiusNeighborsAtRadius : public ::testing::TestWithParam<double> {};
+}  // namespace
+
+TEST_P(RadiusNeighborsAtRadius, EqualsBruteForceSetsAndOrder) {
   const Eigen::MatrixXd S = uniform(2000, 1);
   Eigen::MatrixXd Q(2100, 3);  // more than the threshold of the parallel loop
   Q.topRows(600) = S.topRows(600);  // queries on support points: the point itself comes first
   Q.bottomRows(1500) = uniform(1500, 2, -0.1, 1.1);
-  for (double r : {0.04, 0.15}) {
-    const NeighborMatrix N = radius_neighbors(Q, S, r);
-    expect_matches(N, brute_radius(Q, S, r), 2000);
-    for (int q = 0; q < 600; ++q) EXPECT_EQ(N(q, 0), q);
-  }
+  const double r = GetParam();
+  const NeighborMatrix N = radius_neighbors(Q, S, r);
+  expect_matches(N, brute_radius(Q, S, r), 2000);
+  for (int q = 0; q < 600; ++q) EXPECT_EQ(N(q, 0), q);
 }
+
+INSTANTIATE_TEST_SUITE_P(Radii, RadiusNeighborsAtRadius, ::testing::Values(0.04, 0.15),
+                         [](const ::testing::TestParamInfo<double>& c) { return "r_" + test::param_name(c.param); });
 
 TEST(RadiusNeighbors, TiesOrderedByIndexAndStrictRadius) {
   const Eigen::MatrixXd S = shuffled_lattice(6, 3);

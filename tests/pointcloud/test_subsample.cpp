@@ -6,6 +6,8 @@
 #include <cmath>
 #include <limits>
 #include <random>
+#include <string>
+#include <utility>
 #include <vector>
 
 #include "gfm/util/error.h"
@@ -41,30 +43,41 @@ Eigen::MatrixXd uniform(int n, int c, unsigned seed, double lo = -1, double hi =
 
 }  // namespace
 
-TEST(GridSubsample, LatticeVoxelCountsBarycentresAndOrder) {
+// The lattice at the origin and shifted, each a case of its own.
+namespace {
+class GridSubsampleLattice : public ::testing::TestWithParam<std::pair<std::string, Eigen::Vector3d>> {};
+}  // namespace
+
+TEST_P(GridSubsampleLattice, VoxelCountsBarycentresAndOrder) {
   // 7 x 8 x 5 points with cell 0.1: per-axis members (2,2,2,1), (2,2,2,2), (2,2,1).
   const int per_x[] = {2, 2, 2, 1}, per_y[] = {2, 2, 2, 2}, per_z[] = {2, 2, 1};
-  for (const Eigen::Vector3d& shift : {Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(-1.0, 0.3, -0.7)}) {
-    const Eigen::MatrixXd P = lattice(7, 8, 5, shift);
-    const GridSubsample g = grid_subsample(P, 0.1);
-    ASSERT_EQ(g.points.rows(), 4 * 4 * 3);
-    ASSERT_EQ(g.counts.size(), 48);
-    int v = 0;
-    for (int a = 0; a < 4; ++a)
-      for (int b = 0; b < 4; ++b)
-        for (int c = 0; c < 3; ++c, ++v) {  // lexicographic (ix, iy, iz)
-          EXPECT_EQ(g.counts(v), per_x[a] * per_y[b] * per_z[c]);
-          // Barycentre: the cell centre, or the single point of a partial cell.
-          const double bx = per_x[a] == 2 ? 0.1 * a + 0.05 : 0.1 * a + 0.025;
-          const double by = 0.1 * b + 0.05;
-          const double bz = per_z[c] == 2 ? 0.1 * c + 0.05 : 0.1 * c + 0.025;
-          EXPECT_NEAR(g.points(v, 0), bx + shift.x(), 1e-12);
-          EXPECT_NEAR(g.points(v, 1), by + shift.y(), 1e-12);
-          EXPECT_NEAR(g.points(v, 2), bz + shift.z(), 1e-12);
-        }
-    EXPECT_EQ(g.counts.sum(), P.rows());
-  }
+  const Eigen::Vector3d shift = GetParam().second;
+  const Eigen::MatrixXd P = lattice(7, 8, 5, shift);
+  const GridSubsample g = grid_subsample(P, 0.1);
+  ASSERT_EQ(g.points.rows(), 4 * 4 * 3);
+  ASSERT_EQ(g.counts.size(), 48);
+  int v = 0;
+  for (int a = 0; a < 4; ++a)
+    for (int b = 0; b < 4; ++b)
+      for (int c = 0; c < 3; ++c, ++v) {  // lexicographic (ix, iy, iz)
+        EXPECT_EQ(g.counts(v), per_x[a] * per_y[b] * per_z[c]);
+        // Barycentre: the cell centre, or the single point of a partial cell.
+        const double bx = per_x[a] == 2 ? 0.1 * a + 0.05 : 0.1 * a + 0.025;
+        const double by = 0.1 * b + 0.05;
+        const double bz = per_z[c] == 2 ? 0.1 * c + 0.05 : 0.1 * c + 0.025;
+        EXPECT_NEAR(g.points(v, 0), bx + shift.x(), 1e-12);
+        EXPECT_NEAR(g.points(v, 1), by + shift.y(), 1e-12);
+        EXPECT_NEAR(g.points(v, 2), bz + shift.z(), 1e-12);
+      }
+  EXPECT_EQ(g.counts.sum(), P.rows());
 }
+
+INSTANTIATE_TEST_SUITE_P(Shifts, GridSubsampleLattice,
+                         ::testing::Values(std::make_pair(std::string("at_origin"), Eigen::Vector3d(0, 0, 0)),
+                                           std::make_pair(std::string("shifted"), Eigen::Vector3d(-1.0, 0.3, -0.7))),
+                         [](const ::testing::TestParamInfo<std::pair<std::string, Eigen::Vector3d>>& c) {
+                           return c.param.first;
+                         });
 
 TEST(GridSubsample, CarriedRowsMeanAndSumByHand) {
   // Cell 1. Voxels: (0,0,-1) holds points 3, 4; (0,0,0) holds 0, 1; (1,0,0) holds 2.

@@ -5,6 +5,9 @@
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
+#include <random>
+#include <stdexcept>
+#include <string>
 #include <vector>
 
 #include "gfm/spectral/eigs.h"
@@ -16,14 +19,29 @@ using namespace gfm;
 
 namespace {
 
-std::vector<Mesh> test_meshes() {
-  Mesh noisy = icosphere(2);
-  std::mt19937 rng(7);
-  std::uniform_real_distribution<double> u(-0.08, 0.08);
-  for (int i = 0; i < noisy.num_vertices(); ++i)
-    for (int c = 0; c < 3; ++c) noisy.V(i, c) += u(rng);  // obtuse triangles, negative cotangent weights
-  return {icosphere(2), grid_rectangle(7, 5, 1.0, 0.6), noisy, test::bumpy_sphere(2)};
+// The meshes that the properties below hold on, by name: a sphere, a flat rectangle with a
+// boundary, the sphere with noisy vertices and a bumpy sphere.
+const std::vector<std::string> kTestMeshes = {"icosphere", "grid_rectangle", "noisy_icosphere", "bumpy_sphere"};
+
+Mesh test_mesh(const std::string& name) {
+  if (name == "icosphere") return icosphere(2);
+  if (name == "grid_rectangle") return grid_rectangle(7, 5, 1.0, 0.6);
+  if (name == "noisy_icosphere") {
+    Mesh noisy = icosphere(2);
+    std::mt19937 rng(7);
+    std::uniform_real_distribution<double> u(-0.08, 0.08);
+    for (int i = 0; i < noisy.num_vertices(); ++i)
+      for (int c = 0; c < 3; ++c) noisy.V(i, c) += u(rng);  // obtuse triangles, negative cotangent weights
+    return noisy;
+  }
+  if (name == "bumpy_sphere") return test::bumpy_sphere(2);
+  throw std::invalid_argument("no test mesh " + name);
 }
+
+// A test for each of kTestMeshes, named by the mesh.
+class LaplacianOnMesh : public ::testing::TestWithParam<std::string> {};
+class EigsOnMesh : public ::testing::TestWithParam<std::string> {};
+std::string mesh_name(const ::testing::TestParamInfo<std::string>& info) { return info.param; }
 
 // Eigenvalues of a cotangent Laplacian, computed densely (small meshes only).
 Eigen::VectorXd dense_generalized_eigs(const Mesh& m, MassType type) {
@@ -35,21 +53,20 @@ Eigen::VectorXd dense_generalized_eigs(const Mesh& m, MassType type) {
 
 }  // namespace
 
-TEST(Laplacian, SymmetricRowsSumToZeroPositiveSemiDefinite) {
-  for (const Mesh& m : test_meshes()) {
-    const Eigen::SparseMatrix<double> W = cotangent_stiffness(m);
-    const Eigen::MatrixXd D = Eigen::MatrixXd(W);
-    EXPECT_LT((D - D.transpose()).cwiseAbs().maxCoeff(), 1e-12);
-    EXPECT_LT((W * Eigen::VectorXd::Ones(m.num_vertices())).cwiseAbs().maxCoeff(), 1e-10);
-    Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(D);
-    EXPECT_GT(es.eigenvalues().minCoeff(), -1e-10 * es.eigenvalues().maxCoeff());
-    EXPECT_LT(std::abs(es.eigenvalues()(0)), 1e-10 * es.eigenvalues().maxCoeff());  // the constants
-    EXPECT_GT(es.eigenvalues()(1), 1e-6);  // one component: a single zero eigenvalue
-  }
+TEST_P(LaplacianOnMesh, SymmetricRowsSumToZeroPositiveSemiDefinite) {
+  const Mesh m = test_mesh(GetParam());
+  const Eigen::SparseMatrix<double> W = cotangent_stiffness(m);
+  const Eigen::MatrixXd D = Eigen::MatrixXd(W);
+  EXPECT_LT((D - D.transpose()).cwiseAbs().maxCoeff(), 1e-12);
+  EXPECT_LT((W * Eigen::VectorXd::Ones(m.num_vertices())).cwiseAbs().maxCoeff(), 1e-10);
+  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(D);
+  EXPECT_GT(es.eigenvalues().minCoeff(), -1e-10 * es.eigenvalues().maxCoeff());
+  EXPECT_LT(std::abs(es.eigenvalues()(0)), 1e-10 * es.eigenvalues().maxCoeff());  // the constants
+  EXPECT_GT(es.eigenvalues()(1), 1e-6);  // one component: a single zero eigenvalue
 }
 
 TEST(Laplacian, NegativeWeightsOnObtuseMeshesKeepPsd) {
-  Mesh m = test_meshes()[2];
+  Mesh m = test_mesh("noisy_icosphere");
   const Eigen::MatrixXd D = Eigen::MatrixXd(cotangent_stiffness(m));
   int positive_offdiag = 0;  // W_ij > 0 means a negative cotangent weight
   for (int i = 0; i < D.rows(); ++i)
@@ -66,16 +83,17 @@ TEST(Laplacian, DirichletEnergyOfLinearFunctionIsArea) {
   EXPECT_NEAR(f.dot(W * f), (0.7 * 0.7 + 1.3 * 1.3) * 3.0, 1e-10);
 }
 
-TEST(Laplacian, MassSumsToArea) {
-  for (const Mesh& m : test_meshes()) {
-    const double area = surface_area(m);
-    for (MassType t : {MassType::Lumped, MassType::MixedVoronoi}) {
-      const Eigen::VectorXd mass = mass_diagonal(m, t);
-      EXPECT_NEAR(mass.sum(), area, 1e-12 * area) << to_string(t);
-      EXPECT_GT(mass.minCoeff(), 0.0) << to_string(t);
-    }
+TEST_P(LaplacianOnMesh, MassSumsToArea) {
+  const Mesh m = test_mesh(GetParam());
+  const double area = surface_area(m);
+  for (MassType t : {MassType::Lumped, MassType::MixedVoronoi}) {
+    const Eigen::VectorXd mass = mass_diagonal(m, t);
+    EXPECT_NEAR(mass.sum(), area, 1e-12 * area) << to_string(t);
+    EXPECT_GT(mass.minCoeff(), 0.0) << to_string(t);
   }
 }
+
+INSTANTIATE_TEST_SUITE_P(Meshes, LaplacianOnMesh, ::testing::ValuesIn(kTestMeshes), mesh_name);
 
 TEST(Laplacian, VoronoiMassOnRightTriangleGrid) {
   // On a regular grid of right isosceles triangles every interior vertex's Voronoi area is
@@ -132,43 +150,45 @@ TEST(Laplacian, FlatRectangleNeumannSpectrum) {
   }
 }
 
-TEST(Eigs, MatchesDenseGeneralizedSolve) {
-  for (const Mesh& m : test_meshes()) {
-    for (MassType t : {MassType::Lumped, MassType::MixedVoronoi}) {
-      const Eigen::VectorXd dense = dense_generalized_eigs(m, t);
-      const Eigen::VectorXd mass = mass_diagonal(m, t);
-      const Eigen::SparseMatrix<double> W = cotangent_stiffness(m);
-      const Basis b = laplacian_eigs(W, mass, 20);
-      for (int j = 0; j < 20; ++j) EXPECT_NEAR(b.evals(j), dense(j), 1e-8 * std::max(1.0, dense(j)));
-      EXPECT_LT(orthonormality_error(b, mass), 1e-10);
-      EXPECT_LT(residual_error(b, W, mass), 1e-7);
-      for (int j = 1; j < 20; ++j) EXPECT_GE(b.evals(j), b.evals(j - 1));
-    }
+TEST_P(EigsOnMesh, MatchesDenseGeneralizedSolve) {
+  const Mesh m = test_mesh(GetParam());
+  for (MassType t : {MassType::Lumped, MassType::MixedVoronoi}) {
+    SCOPED_TRACE(to_string(t));
+    const Eigen::VectorXd dense = dense_generalized_eigs(m, t);
+    const Eigen::VectorXd mass = mass_diagonal(m, t);
+    const Eigen::SparseMatrix<double> W = cotangent_stiffness(m);
+    const Basis b = laplacian_eigs(W, mass, 20);
+    for (int j = 0; j < 20; ++j) EXPECT_NEAR(b.evals(j), dense(j), 1e-8 * std::max(1.0, dense(j)));
+    EXPECT_LT(orthonormality_error(b, mass), 1e-10);
+    EXPECT_LT(residual_error(b, W, mass), 1e-7);
+    for (int j = 1; j < 20; ++j) EXPECT_GE(b.evals(j), b.evals(j - 1));
   }
 }
 
-TEST(Eigs, SlicedSolveMatchesDenseGeneralizedSolve) {
+TEST_P(EigsOnMesh, SlicedSolveMatchesDenseGeneralizedSolve) {
   // Spectrum slicing (several pieces, each from its own shift) against the dense solve,
   // with every piece count from 2 to 5; small meshes put Weyl's cuts far from where the
   // eigenvalues are, so the inertia counts decide everything.
-  for (const Mesh& m : test_meshes()) {
-    const Eigen::VectorXd dense = dense_generalized_eigs(m, MassType::Lumped);
-    const Eigen::VectorXd mass = mass_diagonal(m);
-    const Eigen::SparseMatrix<double> W = cotangent_stiffness(m);
-    for (int slices : {2, 3, 5}) {
-      EigsOptions o;
-      o.slices = slices;
-      EigsInfo info;
-      const Basis b = laplacian_eigs(W, mass, 20, o, &info);
-      ASSERT_GE(info.slices, 2) << "the sliced solve fell back:" << info.log;
-      EXPECT_LE(info.slices, slices);
-      EXPECT_EQ(info.attempts, 1);
-      for (int j = 0; j < 20; ++j) EXPECT_NEAR(b.evals(j), dense(j), 1e-8 * std::max(1.0, dense(j))) << j;
-      EXPECT_LT(orthonormality_error(b, mass), 1e-10);
-      EXPECT_LT(residual_error(b, W, mass), 1e-7);
-    }
+  const Mesh m = test_mesh(GetParam());
+  const Eigen::VectorXd dense = dense_generalized_eigs(m, MassType::Lumped);
+  const Eigen::VectorXd mass = mass_diagonal(m);
+  const Eigen::SparseMatrix<double> W = cotangent_stiffness(m);
+  for (int slices : {2, 3, 5}) {
+    SCOPED_TRACE(std::to_string(slices) + " slices");
+    EigsOptions o;
+    o.slices = slices;
+    EigsInfo info;
+    const Basis b = laplacian_eigs(W, mass, 20, o, &info);
+    ASSERT_GE(info.slices, 2) << "the sliced solve fell back:" << info.log;
+    EXPECT_LE(info.slices, slices);
+    EXPECT_EQ(info.attempts, 1);
+    for (int j = 0; j < 20; ++j) EXPECT_NEAR(b.evals(j), dense(j), 1e-8 * std::max(1.0, dense(j))) << j;
+    EXPECT_LT(orthonormality_error(b, mass), 1e-10);
+    EXPECT_LT(residual_error(b, W, mass), 1e-7);
   }
 }
+
+INSTANTIATE_TEST_SUITE_P(Meshes, EigsOnMesh, ::testing::ValuesIn(kTestMeshes), mesh_name);
 
 TEST(Eigs, SlicedSolveOnSphereClusters) {
   // Unit sphere, l = 0..7: 64 eigenvalues in clusters of 2l+1 that the cuts fall into.
