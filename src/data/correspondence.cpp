@@ -1,6 +1,8 @@
 #include "gfm/data/correspondence.h"
 
 #include <cerrno>
+#include <cmath>
+#include <climits>
 #include <cstdio>
 #include <cstdlib>
 #include <sstream>
@@ -28,15 +30,17 @@ Eigen::VectorXi read_index_lines(const std::string& path, int base, int limit, c
     const std::string tok = line.substr(a, b - a + 1);
     char* end = nullptr;
     errno = 0;
-    const long v = std::strtol(tok.c_str(), &end, 10);
-    if (*end != '\0' || errno != 0)
+    const long long v = std::strtoll(tok.c_str(), &end, 10);
+    // The whole token (a NUL byte inside it ends strtoll's reading, not the token).
+    if (end != tok.c_str() + tok.size() || errno != 0)
       throw InputError(path + ":" + std::to_string(lineno) + ": '" + tok.substr(0, 40) + "' is not an integer " + what);
-    const long idx = v - base;
-    if (idx < 0 || (limit > 0 && idx >= limit))
-      throw InputError(path + ":" + std::to_string(lineno) + ": " + what + " " + std::to_string(v) +
-                       " is out of range (" + (base == 1 ? "1-based, " : "0-based, ") + "the mesh has " +
-                       std::to_string(limit) + " vertices)");
-    out.push_back(static_cast<int>(idx));
+    // Compared before any arithmetic: v - base cannot wrap, and an index beyond int is
+    // refused, not narrowed, also when no vertex count is given.
+    const std::string range = std::string("(") + (base == 1 ? "1-based, " : "0-based, ") +
+                              (limit > 0 ? "the mesh has " + std::to_string(limit) + " vertices)" : "at most 2^31 - 1)");
+    if (v < base || v - base > INT_MAX || (limit > 0 && v - base >= limit))
+      throw InputError(path + ":" + std::to_string(lineno) + ": " + what + " " + std::to_string(v) + " is out of range " + range);
+    out.push_back(static_cast<int>(v - base));
   }
   if (out.empty()) throw InputError(path + ": empty file (expected one " + std::string(what) + " per line)");
   return Eigen::Map<Eigen::VectorXi>(out.data(), static_cast<Eigen::Index>(out.size()));
@@ -94,7 +98,10 @@ Eigen::MatrixXd read_matrix(const std::string& path) {
     while (ls >> tok) {
       char* end = nullptr;
       const double v = std::strtod(tok.c_str(), &end);
-      if (*end != '\0') throw InputError(path + ":" + std::to_string(lineno) + ": '" + tok + "' is not a number");
+      if (end != tok.c_str() + tok.size())
+        throw InputError(path + ":" + std::to_string(lineno) + ": '" + tok.substr(0, 40) + "' is not a number");
+      if (!std::isfinite(v))
+        throw InputError(path + ":" + std::to_string(lineno) + ": '" + tok.substr(0, 40) + "' is not finite (NaN, Inf or beyond double range)");
       row.push_back(v);
     }
     if (row.empty()) continue;

@@ -35,6 +35,25 @@ TEST(Correspondence, VtsIsOneBased) {
   expect_input_error([&] { read_vts(dir.file("missing.vts"), 4); }, {"missing.vts", "no such file"});
 }
 
+TEST(Correspondence, IndicesBeyondIntAndBytesAfterANulAreRefused) {
+  TempDir dir;
+  // -2^63: subtracting the base wrapped around (undefined behaviour) to an index.
+  expect_input_error([&] { read_vts(dir.write("min.vts", "-9223372036854775808\n")); }, {"min.vts:1", "out of range"});
+  // Beyond int with no vertex count to check against: narrowed to 0 before.
+  expect_input_error([&] { read_vts(dir.write("big.vts", "1\n4294967297\n")); }, {"big.vts:2", "out of range", "2^31"});
+  expect_input_error([&] { read_map(dir.write("big.map", "4294967296\n")); }, {"big.map:1", "out of range"});
+  EXPECT_EQ(read_map(dir.write("max.map", "2147483647\n"))(0), 2147483647);
+  // A NUL byte ended strtol's reading and "5" was taken.
+  expect_input_error([&] { read_vts(dir.write("nul.vts", std::string("5\0x\n", 4))); }, {"nul.vts:1", "not an integer"});
+}
+
+TEST(Correspondence, MatrixEntriesAreWholeFiniteNumbers) {
+  TempDir dir;
+  expect_input_error([&] { read_matrix(dir.write("nan.txt", "1 2\n3 nan\n")); }, {"nan.txt:2", "not finite"});
+  expect_input_error([&] { read_matrix(dir.write("huge.txt", "1e999\n")); }, {"huge.txt:1", "not finite"});
+  expect_input_error([&] { read_matrix(dir.write("nul.txt", std::string("1\0x 2\n", 7))); }, {"nul.txt:1", "not a number"});
+}
+
 TEST(Correspondence, MapRoundTripAndChecks) {
   TempDir dir;
   Eigen::VectorXi m(4);
