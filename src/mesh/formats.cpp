@@ -256,12 +256,48 @@ MeshSoup read_off(const std::string& path, const std::string& bytes) {
   return soup;
 }
 
+MeshSoup read_obj(const std::string& path, const std::string& bytes) {
+  TextLines lines(bytes);
+  std::vector<double> coords;  // 3 per vertex
+  MeshSoup soup;
+  while (lines.next()) {
+    const auto& t = lines.tokens();
+    const std::string at = path + ":" + std::to_string(lines.lineno());
+    if (t[0] == "v") {
+      const long long v = static_cast<long long>(coords.size() / 3);
+      if (t.size() < 4)
+        throw InputError(at + ": vertex " + std::to_string(v) + " has " + std::to_string(t.size() - 1) + " coordinate(s), 3 expected");
+      if (v >= INT_MAX) throw InputError(at + ": more than 2^31 - 1 vertices");
+      // Anything after x y z (a weight, a colour) is not used.
+      for (int c = 1; c <= 3; ++c) coords.push_back(parse_coordinate(path, lines.lineno(), v, t[static_cast<size_t>(c)]));
+    } else if (t[0] == "f") {
+      const long long nv = static_cast<long long>(coords.size() / 3);
+      std::vector<int> face;
+      face.reserve(t.size() - 1);
+      for (size_t c = 1; c < t.size(); ++c) {
+        // v, v/vt, v/vt/vn or v//vn: the vertex is the part before the first slash.
+        const std::string& corner = t[c];
+        long long idx = 0;
+        if (!parse_int(corner.substr(0, corner.find('/')), idx))
+          throw InputError(at + ": face corner " + quoted(corner) + " does not start with a vertex index");
+        // 1-based, or negative: relative to the vertices read so far (-1 is the last one).
+        const long long v = idx > 0 ? idx - 1 : nv + idx;
+        if (idx == 0 || v < 0 || v > INT_MAX)
+          throw InputError(at + ": face corner " + quoted(corner) + " is not a vertex (" + std::to_string(nv) +
+                           " read so far; indices are 1-based, negative ones count back from the last)");
+        face.push_back(static_cast<int>(v));
+      }
+      soup.faces.push_back(std::move(face));
+    }
+    // Other statements (vt, vn, o, g, s, usemtl, mtllib, l, p, ...) do not shape the mesh.
+  }
+  const Eigen::Index n = static_cast<Eigen::Index>(coords.size() / 3);
+  soup.V = Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>>(coords.data(), n, 3);
+  return soup;
+}
+
 void check_ply_counts(const std::string& path, const std::string& bytes) {
-  const size_t header_end = bytes.find("end_header");
-  if (bytes.compare(0, 3, "ply") != 0 || header_end == std::string::npos) return;  // OpenMesh reports it
-  const size_t body = bytes.find('\n', header_end);
-  const size_t body_bytes = body == std::string::npos ? 0 : bytes.size() - body - 1;
-  std::istringstream in(bytes.substr(0, header_end));
+  if (bytes.compare(0, 3, "ply") != 0) return;  // OpenMesh reports it
   std::string line, format;
   struct Element {
     std::string name;
@@ -276,12 +312,36 @@ void check_ply_counts(const std::string& path, const std::string& bytes) {
     if (t == "double" || t == "float64") return 8;
     throw InputError(path + ": PLY header: unknown property type " + quoted(t));
   };
-  while (std::getline(in, line)) {
+  // The header: the lines up to the one whose first word is end_header, as OpenMesh reads it.
+  int lineno = 0;
+  size_t pos = 0, body = std::string::npos;
+  while (pos < bytes.size()) {
+    const size_t end = std::min(bytes.find('\n', pos), bytes.size());
+    line = bytes.substr(pos, end - pos);
+    pos = end + 1;
+    ++lineno;
     std::istringstream ls(line);
     std::string word;
-    ls >> word;
+    if (!(ls >> word)) continue;  // a blank line
+    if (word == "end_header") {
+      body = end;
+      break;
+    }
+    const std::string at = path + ":" + std::to_string(lineno) + ": PLY header: ";
+    // OpenMesh's header parser writes through the last element of a property line, so a
+    // property before any element crashes it: every line is checked here first.
+    if (word == "ply" || word == "comment" || word == "obj_info") continue;
+    if (word != "format" && word != "element" && word != "property")
+      throw InputError(at + "unknown keyword " + quoted(word) + " (expected format, element, property or comment)");
+    if (word == "property" && elements.empty()) throw InputError(at + "a property before any element");
+    // OpenMesh loops without end on a format it does not know, and a line that lacks a
+    // field makes it take the next line's first word for it.
     if (word == "format") {
-      ls >> format;
+      std::string version;
+      ls >> format >> version;
+      if (format != "ascii" && format != "binary_little_endian" && format != "binary_big_endian")
+        throw InputError(at + "unknown format " + quoted(format) + " (ascii, binary_little_endian or binary_big_endian)");
+      if (version != "1.0") throw InputError(at + "unsupported version " + quoted(version) + " (1.0 expected)");
     } else if (word == "element") {
       Element e;
       std::string count;
@@ -289,19 +349,24 @@ void check_ply_counts(const std::string& path, const std::string& bytes) {
       if (!parse_int(count, e.count) || e.count < 0 || e.count > INT_MAX)
         throw InputError(path + ": PLY header: bad count " + quoted(count) + " for element " + quoted(e.name));
       elements.push_back(e);
-    } else if (word == "property" && !elements.empty()) {
-      std::string type;
+    } else {
+      std::string type, name;
       ls >> type;
       if (type == "list") {
         std::string count_type, item_type;
-        ls >> count_type >> item_type;
+        ls >> count_type >> item_type >> name;
+        const int count_size = type_size(count_type), item_size = type_size(item_type);
         // A face lists at least three corners.
-        elements.back().min_bytes += type_size(count_type) + (elements.back().name == "face" ? 3 * type_size(item_type) : 0);
+        elements.back().min_bytes += count_size + (elements.back().name == "face" ? 3 * item_size : 0);
       } else {
+        ls >> name;
         elements.back().min_bytes += type_size(type);
       }
+      if (name.empty()) throw InputError(at + "a property without a name");
     }
   }
+  if (body == std::string::npos) throw InputError(path + ": PLY header has no end_header line");
+  const size_t body_bytes = body >= bytes.size() ? 0 : bytes.size() - body - 1;
   long long total = 0, need = 0;
   std::string declared;
   for (const auto& e : elements) {
@@ -314,7 +379,7 @@ void check_ply_counts(const std::string& path, const std::string& bytes) {
                      " bytes after the header can hold (truncated file?)");
   if (format == "ascii") {
     long long lines = 0;
-    std::istringstream b(body == std::string::npos ? std::string() : bytes.substr(body + 1));
+    std::istringstream b(body + 1 >= bytes.size() ? std::string() : bytes.substr(body + 1));
     while (std::getline(b, line))
       if (line.find_first_not_of(" \t\r") != std::string::npos) ++lines;
     if (lines < total)

@@ -2,7 +2,8 @@
 //
 // OFF is read here entirely, ASCII and binary: OpenMesh's OFF reader trusts header counts
 // for allocation, stops at comments it does not expect, reads coordinates as float and
-// takes per-face colours for corners. PLY and STL are parsed by OpenMesh, after the counts
+// takes per-face colours for corners; OBJ is read here too (OpenMesh's reader stops the
+// program on some malformed faces). PLY and STL are parsed by OpenMesh, after the counts
 // their headers declare have been checked against the file's size here, so that a corrupt
 // header cannot allocate without bound.
 #pragma once
@@ -27,6 +28,12 @@ struct MeshSoup {
 // OFF ("OFF BINARY": big-endian 32-bit integers and floats). Throws InputError naming the
 // file, the element and the problem; no count is trusted before the file's size is.
 MeshSoup read_off(const std::string& path, const std::string& bytes);
+
+// Reads an OBJ file's bytes: "v x y z" vertices (anything after z ignored) and "f" faces of
+// any length whose corners are v, v/vt, v/vt/vn or v//vn, 1-based or negative (counted back
+// from the last vertex read); '#' comments; every other statement is ignored. OpenMesh's
+// OBJ reader aborts on a face without a readable corner. Throws InputError naming the line.
+MeshSoup read_obj(const std::string& path, const std::string& bytes);
 
 // The element counts of a PLY header against the bytes after it (ASCII: one line per
 // element at least; binary: each element's fixed part). Throws InputError on a header

@@ -78,7 +78,6 @@ void check_nonfinite_tokens(const std::string& path, const std::string& bytes, c
       body = line.rfind("end_header", 0) == 0;
       continue;
     }
-    if (ext == ".obj" && line.rfind("v ", 0) != 0) continue;
     std::istringstream ls(line);
     std::string tok;
     while (ls >> tok) {
@@ -104,6 +103,8 @@ Mesh read_mesh(const std::string& path, const MeshCheckPolicy& policy, MeshRepor
   MeshSoup soup;
   if (ext == ".off") {
     soup = read_off(path, bytes);
+  } else if (ext == ".obj") {
+    soup = read_obj(path, bytes);
   } else {
     check_nonfinite_tokens(path, bytes, ext);
     if (ext == ".ply") check_ply_counts(path, bytes);

@@ -175,6 +175,44 @@ TEST(MeshFormats, PlyAndStlCountsAgainstTheFileSize) {
   EXPECT_NE(error_of(s).find("triangles"), std::string::npos) << error_of(s);
 }
 
+// PLY headers that OpenMesh's parser crashes or loops on, refused by name first.
+TEST(MeshFormats, PlyHeadersAreCheckedLineByLine) {
+  TempDir dir;
+  const std::string tail = "element face 4\nproperty list uchar int vertex_indices\nend_header\n" + std::string(kTetraBody) + kTetraFaces;
+  const std::string xyz = "element vertex 4\nproperty float x\nproperty float y\nproperty float z\n";
+  EXPECT_EQ(error_of(dir.write("ok.ply", "ply\nformat ascii 1.0\ncomment c\nobj_info o\n" + xyz + tail)), "(no error)");
+  const std::string early = error_of(dir.write("early.ply", "ply\nformat ascii 1.0\nproperty float w\n" + xyz + tail));
+  EXPECT_NE(early.find("early.ply:3: PLY header: a property before any element"), std::string::npos) << early;
+  const std::string word = error_of(dir.write("word.ply", "ply\nformat ascii 1.0\nelemnt vertex 4\n" + tail));
+  EXPECT_NE(word.find("word.ply:3: PLY header: unknown keyword 'elemnt'"), std::string::npos) << word;
+  const std::string format = error_of(dir.write("format.ply", "ply\nformat utf8 1.0\n" + xyz + tail));
+  EXPECT_NE(format.find("unknown format 'utf8'"), std::string::npos) << format;
+  const std::string version = error_of(dir.write("version.ply", "ply\nformat ascii 2.0\n" + xyz + tail));
+  EXPECT_NE(version.find("unsupported version '2.0'"), std::string::npos) << version;
+  const std::string unnamed = error_of(dir.write("unnamed.ply", "ply\nformat ascii 1.0\nelement vertex 4\nproperty float\n" + tail));
+  EXPECT_NE(unnamed.find("unnamed.ply:4: PLY header: a property without a name"), std::string::npos) << unnamed;
+  const std::string open = error_of(dir.write("open.ply", "ply\nformat ascii 1.0\n" + xyz));
+  EXPECT_NE(open.find("no end_header"), std::string::npos) << open;
+  // end_header must begin its line: inside a comment it does not end the header.
+  const std::string comment = error_of(dir.write("comment.ply", "ply\nformat ascii 1.0\ncomment end_header\nproperty float x\n" + xyz + tail));
+  EXPECT_NE(comment.find("comment.ply:4: PLY header: a property before any element"), std::string::npos) << comment;
+}
+
+// OBJ, read by the toolkit: corner forms, negative indices, errors by line.
+TEST(MeshFormats, ObjCornersAndErrors) {
+  TempDir dir;
+  const std::string v = "v 0 0 0\nv 1 0 0 1\nv 0 1 0 0.5 0.5 0.5\nv 0 0 1\nvt 0 0\nvn 0 0 1\n";
+  expect_tetra(read_mesh(dir.write("t.obj", v + "f 1 3 2\nf 1/1 2/1 4/1 # comment\ng part\nf -4/1/1 -1/1/1 -2/1/1\nf 2//1 3//1 4//1\n")));
+  const std::string zero = error_of(dir.write("zero.obj", v + "f 1 3 2\nf 0 2 4\n"));
+  EXPECT_NE(zero.find("zero.obj:8: face corner '0' is not a vertex"), std::string::npos) << zero;
+  const std::string back = error_of(dir.write("back.obj", v + "f 1 3 -5\n"));
+  EXPECT_NE(back.find("back.obj:7: face corner '-5' is not a vertex"), std::string::npos) << back;
+  const std::string slash = error_of(dir.write("slash.obj", v + "f /1 2 3\n"));
+  EXPECT_NE(slash.find("slash.obj:7: face corner '/1' does not start with a vertex index"), std::string::npos) << slash;
+  const std::string few = error_of(dir.write("few.obj", "v 0 0\n"));
+  EXPECT_NE(few.find("few.obj:1: vertex 0 has 2 coordinate(s)"), std::string::npos) << few;
+}
+
 // The headers that used to allocate gigabytes, read by gfm-match under a 1.5 GB address-space
 // cap: each must exit 2 with an error naming the file.
 TEST(MeshFormats, HugeCountsFailUnderAMemoryCap) {
