@@ -166,7 +166,7 @@ void save_model(const std::string& path, const ModelFile& m) {
   json config;
   try {
     config = m.config_json.empty() ? json::object() : json::parse(m.config_json);
-  } catch (const json::parse_error& e) {
+  } catch (const json::exception& e) {
     throw std::invalid_argument(path + ": cannot save model: config is not valid JSON (" + e.what() + ")");
   }
   if (!config.is_object()) throw std::invalid_argument(path + ": cannot save model: config is not a JSON object");
@@ -266,7 +266,7 @@ ModelFile load_model(const std::string& path) {
   json manifest;
   try {
     manifest = json::parse(manifest_text, manifest_text + manifest_bytes);
-  } catch (const json::parse_error& e) {
+  } catch (const json::exception& e) {
     throw InputError(path + ": manifest is not valid JSON (" + e.what() + ")");
   }
   const ManifestReader rd{path};
