@@ -15,6 +15,15 @@ namespace gfm {
 
 namespace {
 
+// A token for an error message: at most 40 bytes, control bytes (a NUL would end the
+// message) shown as '?'.
+std::string shown(const std::string& tok) {
+  std::string s = tok.substr(0, 40);
+  for (char& c : s)
+    if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f) c = '?';
+  return s;
+}
+
 // Integers, one per non-empty line; `base` is subtracted; range check against [0, limit) when limit > 0.
 Eigen::VectorXi read_index_lines(const std::string& path, int base, int limit, const char* what) {
   const std::string bytes = read_file_bytes(path);
@@ -33,7 +42,7 @@ Eigen::VectorXi read_index_lines(const std::string& path, int base, int limit, c
     const long long v = std::strtoll(tok.c_str(), &end, 10);
     // The whole token (a NUL byte inside it ends strtoll's reading, not the token).
     if (end != tok.c_str() + tok.size() || errno != 0)
-      throw InputError(path + ":" + std::to_string(lineno) + ": '" + tok.substr(0, 40) + "' is not an integer " + what);
+      throw InputError(path + ":" + std::to_string(lineno) + ": '" + shown(tok) + "' is not an integer " + what);
     // Compared before any arithmetic: v - base cannot wrap, and an index beyond int is
     // refused, not narrowed, also when no vertex count is given.
     const std::string range = std::string("(") + (base == 1 ? "1-based, " : "0-based, ") +
@@ -99,9 +108,9 @@ Eigen::MatrixXd read_matrix(const std::string& path) {
       char* end = nullptr;
       const double v = std::strtod(tok.c_str(), &end);
       if (end != tok.c_str() + tok.size())
-        throw InputError(path + ":" + std::to_string(lineno) + ": '" + tok.substr(0, 40) + "' is not a number");
+        throw InputError(path + ":" + std::to_string(lineno) + ": '" + shown(tok) + "' is not a number");
       if (!std::isfinite(v))
-        throw InputError(path + ":" + std::to_string(lineno) + ": '" + tok.substr(0, 40) + "' is not finite (NaN, Inf or beyond double range)");
+        throw InputError(path + ":" + std::to_string(lineno) + ": '" + shown(tok) + "' is not finite (NaN, Inf or beyond double range)");
       row.push_back(v);
     }
     if (row.empty()) continue;

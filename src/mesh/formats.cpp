@@ -14,7 +14,14 @@ namespace gfm {
 
 namespace {
 
-std::string quoted(const std::string& t) { return "'" + (t.size() > 30 ? t.substr(0, 30) + "..." : t) + "'"; }
+// A token for an error message: at most 30 bytes, control bytes (a NUL would end the
+// message) shown as '?'.
+std::string quoted(const std::string& t) {
+  std::string s = t.size() > 30 ? t.substr(0, 30) + "..." : t;
+  for (char& c : s)
+    if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f) c = '?';
+  return "'" + s + "'";
+}
 
 // The lines of a text, one at a time, with '#' comments cut and blank lines skipped; the
 // tokens of the current line are split on whitespace.
@@ -320,6 +327,14 @@ void check_ply_counts(const std::string& path, const std::string& bytes) {
     line = bytes.substr(pos, end - pos);
     pos = end + 1;
     ++lineno;
+    const std::string at = path + ":" + std::to_string(lineno) + ": PLY header: ";
+    // OpenMesh's header parser writes through the last element of a property line, so a
+    // property before any element crashes it, and it splits lines otherwise than here on
+    // control characters: every line is checked here first.
+    for (const char ch : line)
+      if (static_cast<unsigned char>(ch) < 0x20 && ch != '\t' && ch != '\r')
+        throw InputError(at + "control character " + std::to_string(static_cast<int>(static_cast<unsigned char>(ch))) +
+                         " in a header line");
     std::istringstream ls(line);
     std::string word;
     if (!(ls >> word)) continue;  // a blank line
@@ -327,16 +342,15 @@ void check_ply_counts(const std::string& path, const std::string& bytes) {
       body = end;
       break;
     }
-    const std::string at = path + ":" + std::to_string(lineno) + ": PLY header: ";
-    // OpenMesh's header parser writes through the last element of a property line, so a
-    // property before any element crashes it: every line is checked here first.
-    if (word == "ply" || word == "comment" || word == "obj_info") continue;
-    if (word != "format" && word != "element" && word != "property")
+    if (word == "comment" || word == "obj_info") continue;
+    if (word != "ply" && word != "format" && word != "element" && word != "property")
       throw InputError(at + "unknown keyword " + quoted(word) + " (expected format, element, property or comment)");
     if (word == "property" && elements.empty()) throw InputError(at + "a property before any element");
     // OpenMesh loops without end on a format it does not know, and a line that lacks a
     // field makes it take the next line's first word for it.
-    if (word == "format") {
+    if (word == "ply") {
+      // the magic word, alone on its line
+    } else if (word == "format") {
       std::string version;
       ls >> format >> version;
       if (format != "ascii" && format != "binary_little_endian" && format != "binary_big_endian")
@@ -364,6 +378,9 @@ void check_ply_counts(const std::string& path, const std::string& bytes) {
       }
       if (name.empty()) throw InputError(at + "a property without a name");
     }
+    // OpenMesh reads these lines by fields, not by line: whatever follows would be taken for
+    // the next keyword.
+    if (std::string extra; ls >> extra) throw InputError(at + "unexpected " + quoted(extra) + " after the " + word + " line's fields");
   }
   if (body == std::string::npos) throw InputError(path + ": PLY header has no end_header line");
   const size_t body_bytes = body >= bytes.size() ? 0 : bytes.size() - body - 1;
