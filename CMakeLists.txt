@@ -54,7 +54,22 @@ if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_L
   target_compile_options(gfm_flags INTERFACE "SHELL:-include ${PROJECT_SOURCE_DIR}/cmake/gcc12_intrinsics.h")
 endif()
 if(GFM_SANITIZE)
-  target_compile_options(gfm_flags INTERFACE -fsanitize=address,undefined -fno-omit-frame-pointer)
+  # -fno-sanitize-recover: undefined behaviour stops the program (and fails its test) instead
+  # of printing a line and going on.
+  target_compile_options(gfm_flags INTERFACE -fsanitize=address,undefined -fno-sanitize-recover=undefined
+                                             -fno-omit-frame-pointer)
+  target_link_options(gfm_flags INTERFACE -fsanitize=address,undefined)
+endif()
+# libFuzzer harnesses (tests/fuzz/README.md): the library is compiled with libFuzzer's coverage
+# instrumentation and ASan+UBSan (any UB stops the run), the harnesses are linked with
+# libFuzzer. clang only; build only the fuzz_* targets (scripts/fuzz.sh).
+option(GFM_FUZZ "Build the libFuzzer harnesses of tests/fuzz (clang)" OFF)
+if(GFM_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "GFM_FUZZ needs clang and libFuzzer (-DCMAKE_CXX_COMPILER=clang++)")
+  endif()
+  target_compile_options(gfm_flags INTERFACE -fsanitize=fuzzer-no-link,address,undefined
+                                             -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
   target_link_options(gfm_flags INTERFACE -fsanitize=address,undefined)
 endif()
 
@@ -102,4 +117,8 @@ endif()
 
 if(GFM_BUILD_BENCH)
   add_subdirectory(bench)
+endif()
+
+if(GFM_FUZZ)
+  add_subdirectory(tests/fuzz)
 endif()
