@@ -304,7 +304,14 @@ MeshSoup read_obj(const std::string& path, const std::string& bytes) {
 }
 
 void check_ply_counts(const std::string& path, const std::string& bytes) {
-  if (bytes.compare(0, 3, "ply") != 0) return;  // OpenMesh reports it
+  // OpenMesh takes "PLY" and a magic word after blank space too: every .ply header is
+  // checked here, and the first word must be exactly "ply".
+  {
+    std::istringstream first(bytes.substr(0, 64));
+    std::string magic;
+    first >> magic;
+    if (magic != "ply") throw InputError(path + ": not a PLY file (first word is " + quoted(magic) + ", expected ply)");
+  }
   std::string line, format;
   struct Element {
     std::string name;

@@ -45,6 +45,8 @@ const std::map<std::string, std::string> kFindings = {
     {"mesh/ply_unknown_format_hangs", "input.ply:2: PLY header: control character 30"},
     // ... and on a header line that a form feed splits otherwise than OpenMesh does.
     {"mesh/ply_form_feed_in_header_hangs", "input.ply:3: PLY header: control character 12"},
+    // ... and through a missing element behind an upper-case magic word, which OpenMesh takes.
+    {"mesh/ply_upper_case_magic", "not a PLY file (first word is 'PLY', expected ply)"},
     // OpenMesh's OBJ reader aborted (assertion) on a face without a readable corner.
     {"mesh/obj_face_without_vertex", "input.obj:2: vertex 0: '0BBBBBBB' is not a number"},
     // nlohmann's out_of_range (a number beyond double) escaped load_model.

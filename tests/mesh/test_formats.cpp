@@ -191,6 +191,8 @@ TEST(MeshFormats, PlyHeadersAreCheckedLineByLine) {
   EXPECT_NE(version.find("unsupported version '2.0'"), std::string::npos) << version;
   const std::string unnamed = error_of(dir.write("unnamed.ply", "ply\nformat ascii 1.0\nelement vertex 4\nproperty float\n" + tail));
   EXPECT_NE(unnamed.find("unnamed.ply:4: PLY header: a property without a name"), std::string::npos) << unnamed;
+  const std::string upper = error_of(dir.write("upper.ply", "PLY\nformat ascii 1.0\n" + xyz + tail));
+  EXPECT_NE(upper.find("not a PLY file (first word is 'PLY'"), std::string::npos) << upper;
   const std::string open = error_of(dir.write("open.ply", "ply\nformat ascii 1.0\n" + xyz));
   EXPECT_NE(open.find("no end_header"), std::string::npos) << open;
   // end_header must begin its line: inside a comment it does not end the header.
