@@ -303,6 +303,80 @@ MeshSoup read_obj(const std::string& path, const std::string& bytes) {
   return soup;
 }
 
+namespace {
+
+// Every list of a PLY body against what follows it (OpenMesh reserves and reads a list's
+// declared count of items whatever the file holds): ASCII, the values on the list's line;
+// binary, the bytes left. Elements is check_ply_counts's list (name, count, properties).
+template <typename Elements>
+void check_ply_lists(const std::string& path, const std::string& bytes, size_t start, const std::string& format,
+                     const Elements& elements) {
+  size_t pos = start;
+  long long element_index = 0;
+  auto fail = [&](const std::string& what) {
+    throw InputError(path + ": PLY element " + std::to_string(element_index) + ": " + what);
+  };
+  if (format == "ascii") {
+    int lineno = 0;
+    auto next_line = [&]() {
+      std::vector<std::string> t;
+      while (t.empty() && pos < bytes.size()) {
+        const size_t end = std::min(bytes.find('\n', pos), bytes.size());
+        std::istringstream ls(bytes.substr(pos, end - pos));
+        pos = end + 1;
+        ++lineno;
+        for (std::string w; ls >> w;) t.push_back(w);
+      }
+      return t;
+    };
+    for (const auto& e : elements) {
+      if (e.properties.empty()) continue;
+      for (long long i = 0; i < e.count; ++i, ++element_index) {
+        const std::vector<std::string> t = next_line();
+        size_t k = 0;
+        for (const auto& p : e.properties) {
+          if (!p.list) {
+            ++k;
+            continue;
+          }
+          long long n = 0;
+          if (k >= t.size() || !parse_int(t[k], n) || n < 0 || n > static_cast<long long>(t.size() - k - 1))
+            fail("a list whose count " + (k < t.size() ? quoted(t[k]) : std::string("(missing)")) +
+                 " its line does not hold (" + std::to_string(t.size()) + " values on the line)");
+          k += 1 + static_cast<size_t>(n);
+        }
+      }
+    }
+    return;
+  }
+  const bool big = format == "binary_big_endian";
+  for (const auto& e : elements) {
+    if (e.properties.empty()) continue;
+    for (long long i = 0; i < e.count; ++i, ++element_index) {
+      for (const auto& p : e.properties) {
+        if (pos > bytes.size() || bytes.size() - pos < static_cast<size_t>(p.size)) fail("truncated");
+        if (!p.list) {
+          pos += static_cast<size_t>(p.size);
+          continue;
+        }
+        std::uint64_t u = 0;
+        for (int b = 0; b < p.size; ++b) {
+          const auto byte = static_cast<unsigned char>(bytes[pos + static_cast<size_t>(big ? b : p.size - 1 - b)]);
+          u = (u << 8) | byte;
+        }
+        pos += static_cast<size_t>(p.size);
+        const bool negative = p.count_signed && (u >> (8 * p.size - 1)) != 0;
+        if (negative || u > (bytes.size() - pos) / static_cast<std::uint64_t>(p.item_size))
+          fail("a list of " + (negative ? std::string("a negative count") : std::to_string(u) + " items") + ", more than the " +
+               std::to_string(bytes.size() - pos) + " bytes left hold");
+        pos += static_cast<size_t>(u) * static_cast<size_t>(p.item_size);
+      }
+    }
+  }
+}
+
+}  // namespace
+
 void check_ply_counts(const std::string& path, const std::string& bytes) {
   // OpenMesh takes "PLY" and a magic word after blank space too: every .ply header is
   // checked here, and the first word must be exactly "ply".
@@ -317,6 +391,13 @@ void check_ply_counts(const std::string& path, const std::string& bytes) {
     std::string name;
     long long count = 0;
     long long min_bytes = 0;  // binary: the fixed part of one element
+    struct Property {
+      bool list = false;
+      int size = 0;        // a scalar's, or a list's count
+      int item_size = 0;   // a list's items
+      bool count_signed = false;
+    };
+    std::vector<Property> properties;
   };
   std::vector<Element> elements;
   auto type_size = [&](const std::string& t) -> int {
@@ -377,11 +458,15 @@ void check_ply_counts(const std::string& path, const std::string& bytes) {
         std::string count_type, item_type;
         ls >> count_type >> item_type >> name;
         const int count_size = type_size(count_type), item_size = type_size(item_type);
+        if (count_type.find("float") != std::string::npos || count_type == "double")
+          throw InputError(at + "a list counted by " + quoted(count_type) + " (an integer type expected)");
         // A face lists at least three corners.
         elements.back().min_bytes += count_size + (elements.back().name == "face" ? 3 * item_size : 0);
+        elements.back().properties.push_back({true, count_size, item_size, count_type[0] != 'u'});
       } else {
         ls >> name;
         elements.back().min_bytes += type_size(type);
+        elements.back().properties.push_back({false, type_size(type), 0, false});
       }
       if (name.empty()) throw InputError(at + "a property without a name");
     }
@@ -410,6 +495,7 @@ void check_ply_counts(const std::string& path, const std::string& bytes) {
       throw InputError(path + ": truncated: the PLY header declares " + declared + " elements (" + std::to_string(total) +
                        " lines), the file holds " + std::to_string(lines) + " lines");
   }
+  check_ply_lists(path, bytes, body + 1, format, elements);
 }
 
 void check_stl_counts(const std::string& path, const std::string& bytes) {

@@ -47,6 +47,8 @@ const std::map<std::string, std::string> kFindings = {
     {"mesh/ply_form_feed_in_header_hangs", "input.ply:3: PLY header: control character 12"},
     // ... and through a missing element behind an upper-case magic word, which OpenMesh takes.
     {"mesh/ply_upper_case_magic", "not a PLY file (first word is 'PLY', expected ply)"},
+    // OpenMesh grew a list to its declared count (2 GB) whatever the line held.
+    {"mesh/ply_list_count_beyond_line", "its line does not hold"},
     // OpenMesh's OBJ reader aborted (assertion) on a face without a readable corner.
     {"mesh/obj_face_without_vertex", "input.obj:2: vertex 0: '0BBBBBBB' is not a number"},
     // nlohmann's out_of_range (a number beyond double) escaped load_model.

@@ -193,6 +193,15 @@ TEST(MeshFormats, PlyHeadersAreCheckedLineByLine) {
   EXPECT_NE(unnamed.find("unnamed.ply:4: PLY header: a property without a name"), std::string::npos) << unnamed;
   const std::string upper = error_of(dir.write("upper.ply", "PLY\nformat ascii 1.0\n" + xyz + tail));
   EXPECT_NE(upper.find("not a PLY file (first word is 'PLY'"), std::string::npos) << upper;
+  // A list longer than its line (ASCII) or than the bytes left (binary).
+  const std::string list = error_of(dir.write("list.ply", "ply\nformat ascii 1.0\n" + xyz +
+                                              "element face 1\nproperty list uchar int vertex_indices\nend_header\n" +
+                                              kTetraBody + "200 0 1 2\n"));
+  EXPECT_NE(list.find("PLY element 4: a list whose count '200' its line does not hold"), std::string::npos) << list;
+  std::string bin = "ply\nformat binary_little_endian 1.0\nelement face 2\nproperty list uint int vertex_indices\nend_header\n";
+  bin += std::string("\x03\0\0\0", 4) + std::string(12, '\0') + std::string("\xff\xff\xff\x7f", 4) + std::string(12, '\0');
+  const std::string blist = error_of(dir.write("blist.ply", bin));
+  EXPECT_NE(blist.find("PLY element 1: a list of 2147483647 items, more than the 12 bytes left hold"), std::string::npos) << blist;
   const std::string open = error_of(dir.write("open.ply", "ply\nformat ascii 1.0\n" + xyz));
   EXPECT_NE(open.find("no end_header"), std::string::npos) << open;
   // end_header must begin its line: inside a comment it does not end the header.
