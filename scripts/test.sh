@@ -4,7 +4,9 @@
 # machine at hand may lack: x86-64-v2 (SSE4.2, no AVX), which runs on every x86-64 CPU in
 # use and whose test suite is run too, and x86-64-v3 (AVX2) and x86-64-v4 (AVX-512), whole
 # trees compiled with -Werror but not run (the CPU may not have them).
-# A warning that only one instruction set shows thus fails CI on every machine.
+# A warning that only one instruction set shows thus fails CI on every machine. Then the
+# default suite runs once more in an ASan+UBSan build (build-sanitize/), and every libFuzzer
+# harness of tests/fuzz for 30 s (scripts/fuzz.sh, clang, build-fuzz/; GFM_CI_FUZZ_SECONDS).
 set -euo pipefail
 # Spinning OpenMP threads collapse on a shared or loaded machine (bench/README.md).
 export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-passive}"
@@ -23,4 +25,18 @@ if [ "${CI:-}" = "true" ]; then
   done
   echo "== -march=x86-64-v2: the default test suite =="
   (cd build-x86-64-v2 && ctest --output-on-failure -L fast -j 2 --timeout 600)
+  # The default suite under AddressSanitizer and UndefinedBehaviorSanitizer (GFM_SANITIZE=ON:
+  # any report fails its test), less the two learned-quality tests: they train for about
+  # 190 s each in the native build and a multiple of that under the sanitizers (not
+  # measured), more than CI's 45 minutes can hold; the training code they run is covered by the GeomFmaps.* and
+  # TrainApp.* tests, which stay in. The sanitizer build's compile and suite times are not
+  # measured yet (README, Layout).
+  sanitize_exclude='^TwoSeeds/LearnedQuality\.'
+  echo "== ASan+UBSan build (GFM_SANITIZE=ON): the default test suite =="
+  cmake -S . -B build-sanitize -G Ninja -DCMAKE_BUILD_TYPE=Release -DGFM_WERROR=ON -DGFM_SANITIZE=ON >/dev/null
+  cmake --build build-sanitize >/dev/null || { cmake --build build-sanitize; exit 1; }
+  (cd build-sanitize && ctest --output-on-failure -L fast -E "$sanitize_exclude" -j 2 --timeout 1200)
+  # Every libFuzzer harness of tests/fuzz for a short run (clang; build-fuzz/).
+  echo "== libFuzzer harnesses: ${GFM_CI_FUZZ_SECONDS:-30} s each, two at a time =="
+  bash scripts/fuzz.sh "${GFM_CI_FUZZ_SECONDS:-30}"
 fi
