@@ -1,12 +1,12 @@
 #!/usr/bin/env bash
 # Installs the dependencies, builds, and runs the default test suite (ctest label "fast").
-# In CI (CI=true) warnings are errors, and three more builds guard the instruction sets the
-# machine at hand may lack: x86-64-v2 (SSE4.2, no AVX), which runs on every x86-64 CPU in
-# use and whose test suite is run too, and x86-64-v3 (AVX2) and x86-64-v4 (AVX-512), whole
-# trees compiled with -Werror but not run (the CPU may not have them).
-# A warning that only one instruction set shows thus fails CI on every machine. Then the
-# default suite runs once more in an ASan+UBSan build (build-sanitize/), and every libFuzzer
-# harness of tests/fuzz for 30 s (scripts/fuzz.sh, clang, build-fuzz/; GFM_CI_FUZZ_SECONDS).
+# In CI (CI=true) warnings are errors, and more builds guard the instruction sets: x86-64-v2
+# (SSE4.2, no AVX), which runs on every x86-64 CPU in use and whose test suite is run too,
+# and whichever of x86-64-v3 (AVX2) and x86-64-v4 (AVX-512) the native build does not stand
+# for, compiled with -Werror but not run (the CPU may not have it). A warning that only one
+# instruction set shows thus fails CI on every machine. Then the default suite runs once more
+# in an ASan+UBSan build (build-sanitize/), and every libFuzzer harness of tests/fuzz for
+# 30 s (scripts/fuzz.sh, clang, build-fuzz/; GFM_CI_FUZZ_SECONDS).
 set -euo pipefail
 # Spinning OpenMP threads collapse on a shared or loaded machine (bench/README.md).
 export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-passive}"
@@ -16,7 +16,15 @@ if [ "${CI:-}" = "true" ]; then extra+=(-DGFM_WERROR=ON); fi
 bash scripts/build.sh "${extra[@]}"
 (cd build && ctest --output-on-failure -L fast -j 2 --timeout 600)
 if [ "${CI:-}" = "true" ]; then
-  for level in x86-64-v2 x86-64-v3 x86-64-v4; do
+  # The native build stands for the machine's own level: an AVX-512 machine's native code
+  # has the x86-64-v4 instructions, any other x86-64 machine of today's has x86-64-v3's. The
+  # level the native build does not stand for is compiled here (both on an older machine), so
+  # that v2, v3 and v4 are all compiled on every machine.
+  native="$(echo | c++ -march=native -dM -E - 2>/dev/null || true)"
+  if grep -q '__AVX512F__' <<<"$native"; then levels=(x86-64-v2 x86-64-v3)
+  elif grep -q '__AVX2__' <<<"$native"; then levels=(x86-64-v2 x86-64-v4)
+  else levels=(x86-64-v2 x86-64-v3 x86-64-v4); fi
+  for level in "${levels[@]}"; do
     echo "== -march=$level: compiling the whole tree with -Werror =="
     # Tests are listed when ctest runs, not after linking: a v4 test binary cannot run here.
     cmake -S . -B "build-$level" -G Ninja -DCMAKE_BUILD_TYPE=Release -DGFM_WERROR=ON -DGFM_MARCH="$level" \
@@ -26,14 +34,14 @@ if [ "${CI:-}" = "true" ]; then
   echo "== -march=x86-64-v2: the default test suite =="
   (cd build-x86-64-v2 && ctest --output-on-failure -L fast -j 2 --timeout 600)
   # The default suite under AddressSanitizer and UndefinedBehaviorSanitizer (GFM_SANITIZE=ON:
-  # any report fails its test), less the two learned-quality tests: they train for about
-  # 190 s each in the native build and a multiple of that under the sanitizers (not
-  # measured), more than CI's 45 minutes can hold; the training code they run is covered by the GeomFmaps.* and
-  # TrainApp.* tests, which stay in. The sanitizer build's compile and suite times are not
-  # measured yet (README, Layout).
+  # any report fails its test), at -O1 (ASan's usual level; -O3 takes several times longer to
+  # compile). Left out: the two learned-quality tests, which train for about a minute each in
+  # the native build; the training code they run stays covered by the GeomFmaps.* and
+  # TrainApp.* tests. Times: README, "Tests".
   sanitize_exclude='^TwoSeeds/LearnedQuality\.'
-  echo "== ASan+UBSan build (GFM_SANITIZE=ON): the default test suite =="
-  cmake -S . -B build-sanitize -G Ninja -DCMAKE_BUILD_TYPE=Release -DGFM_WERROR=ON -DGFM_SANITIZE=ON >/dev/null
+  echo "== ASan+UBSan build (GFM_SANITIZE=ON, -O1): the default test suite =="
+  cmake -S . -B build-sanitize -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo "-DCMAKE_CXX_FLAGS_RELWITHDEBINFO=-O1 -g1 -DNDEBUG" \
+    -DGFM_WERROR=ON -DGFM_SANITIZE=ON >/dev/null
   cmake --build build-sanitize >/dev/null || { cmake --build build-sanitize; exit 1; }
   (cd build-sanitize && ctest --output-on-failure -L fast -E "$sanitize_exclude" -j 2 --timeout 1200)
   # Every libFuzzer harness of tests/fuzz for a short run (clang; build-fuzz/).
