@@ -12,15 +12,17 @@ set -euo pipefail
 export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-passive}"
 cd "$(dirname "$0")/.."
 extra=()
-if [ "${CI:-}" = "true" ]; then extra+=(-DGFM_WERROR=ON); fi
+if [ "${CI:-}" = "true" ]; then extra+=(-DGFM_WERROR=ON -DGFM_BUILD_BENCH=ON); fi
 bash scripts/build.sh "${extra[@]}"
 (cd build && ctest --output-on-failure -L fast -j 2 --timeout 600)
 if [ "${CI:-}" = "true" ]; then
-  # The native build stands for the machine's own level: an AVX-512 machine's native code
-  # has the x86-64-v4 instructions, any other x86-64 machine of today's has x86-64-v3's. The
-  # level the native build does not stand for is compiled here (both on an older machine), so
-  # that v2, v3 and v4 are all compiled on every machine.
-  native="$(echo | c++ -march=native -dM -E - 2>/dev/null || true)"
+  # The native build (benchmarks included) stands for the machine's own level: an AVX-512
+  # machine's native code has the x86-64-v4 instructions (and more), any other x86-64 machine
+  # of today's has x86-64-v3's. Eigen picks its kernels by those instruction sets, which is
+  # where the level-only warnings come from. The level the native build does not stand for is
+  # compiled here (both on a machine without AVX2), so that every level's kernels are
+  # compiled on every machine.
+  native="$(echo | "${CXX:-c++}" -march=native -dM -E - 2>/dev/null || true)"
   if grep -q '__AVX512F__' <<<"$native"; then levels=(x86-64-v2 x86-64-v3)
   elif grep -q '__AVX2__' <<<"$native"; then levels=(x86-64-v2 x86-64-v4)
   else levels=(x86-64-v2 x86-64-v3 x86-64-v4); fi
@@ -43,7 +45,8 @@ if [ "${CI:-}" = "true" ]; then
   cmake -S . -B build-sanitize -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo "-DCMAKE_CXX_FLAGS_RELWITHDEBINFO=-O1 -g1 -DNDEBUG" \
     -DGFM_WERROR=ON -DGFM_SANITIZE=ON >/dev/null
   cmake --build build-sanitize >/dev/null || { cmake --build build-sanitize; exit 1; }
-  (cd build-sanitize && ctest --output-on-failure -L fast -E "$sanitize_exclude" -j 2 --timeout 1200)
+  (cd build-sanitize && LSAN_OPTIONS="suppressions=$PWD/../tests/sanitize/lsan.supp:print_suppressions=0" \
+    ctest --output-on-failure -L fast -E "$sanitize_exclude" -j 2 --timeout 1200)
   # Every libFuzzer harness of tests/fuzz for a short run (clang; build-fuzz/).
   echo "== libFuzzer harnesses: ${GFM_CI_FUZZ_SECONDS:-30} s each, two at a time =="
   bash scripts/fuzz.sh "${GFM_CI_FUZZ_SECONDS:-30}"

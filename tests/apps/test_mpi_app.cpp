@@ -111,11 +111,22 @@ namespace {
 
 std::vector<float> model_weights(const std::string& path) { return gfm::nn::load_model(path).weights; }
 
-// gfm-train's arguments for a tiny model on small_dataset(dir, 2), up to --output.
+// gfm-train's arguments for a tiny model on small_dataset(dir, 2), all but --output.
 std::string training_args(const TempDir& dir, int epochs) {
   const std::string data = small_dataset(dir, 2);
   return " --dataset " + data + " --cache-dir " + dir.file("cache") + " --batch-pairs 4 --epochs " +
-         std::to_string(epochs) + " --widths 8,16,32 --out-features 16 --k 8 --dl 0.08 --threads 1 --val-pairs 0 -q --output ";
+         std::to_string(epochs) + " --widths 8,16,32 --out-features 16 --k 8 --dl 0.08 --threads 1 --val-pairs 0 -q";
+}
+
+// The standard output of a shell command.
+std::string slurp_command(const std::string& cmd) {
+  std::string out;
+  if (FILE* p = popen((cmd + " 2>/dev/null").c_str(), "r")) {
+    char buf[256];
+    while (std::fgets(buf, sizeof buf, p)) out += buf;
+    pclose(p);
+  }
+  return out;
 }
 
 std::size_t lines_in(const std::string& path) {
@@ -155,7 +166,7 @@ double relative_difference(const std::vector<float>& a, const std::vector<float>
 TEST(MpiApp, DataParallelTrainingMatchesOneProcess) {
   if (!have_mpirun()) GTEST_SKIP() << "no MPI in this build, or no mpirun";
   TempDir dir;
-  const std::string args = training_args(dir, 2);
+  const std::string args = training_args(dir, 2) + " --output ";
   ASSERT_EQ(run(app("gfm-train") + args + dir.file("one"), dir), 0) << slurp(dir.file("stderr.txt"));
   ASSERT_EQ(run(mpirun(2) + app("gfm-train") + args + dir.file("two"), dir), 0) << slurp(dir.file("stderr.txt"));
   EXPECT_EQ(files_in(dir.file("one")), files_in(dir.file("two")));
@@ -190,11 +201,20 @@ TEST(MpiApp, TrainingWithARankKilledResumesFromItsLastCheckpoint) {
   if (!have_mpirun()) GTEST_SKIP() << "no MPI in this build, or no mpirun";
   TempDir dir;
   const std::string args = training_args(dir, 40) + " --checkpoint-every 1 --output ";
+  if (slurp_command("mpirun --version").find("Open MPI") == std::string::npos)
+    GTEST_SKIP() << "rank 1 is found by Open MPI's OMPI_COMM_WORLD_RANK";
   ASSERT_EQ(run(mpirun(2) + app("gfm-train") + args + dir.file("whole"), dir), 0) << slurp(dir.file("stderr.txt"));
   const std::string out = dir.file("killed");
   const std::string launch = "(" + mpirun(2) + app("gfm-train") + args + out + " >" + dir.file("killed.log") +
                              " 2>&1; echo $? >" + dir.file("killed.rc") + ") &";
   ASSERT_EQ(std::system(launch.c_str()), 0);
+  struct Reaper {  // whatever fails below, no run is left training in a removed folder
+    std::string out;
+    ~Reaper() {
+      for (const char* rank : {"OMPI_COMM_WORLD_RANK=0", "OMPI_COMM_WORLD_RANK=1"})
+        for (pid_t p : processes_with(out, rank)) kill(p, SIGKILL);
+    }
+  } reaper{out};
   // Wait until a few steps are done and checkpointed, then kill rank 1.
   const auto wait_for = [](const std::function<bool()>& done, double seconds) {
     const auto t0 = std::chrono::steady_clock::now();

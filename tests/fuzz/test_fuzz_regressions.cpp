@@ -38,6 +38,10 @@ std::string run(const std::string& harness, const std::string& bytes) {
 }
 
 // The kept findings: harness/file -> a fragment of the error it must now end in.
+// Each input now stops at the first check it fails, which may come before the check written
+// for it (a control byte, say, before the unknown format); those checks have targeted cases
+// of their own in tests/mesh/test_formats.cpp (MeshFormats.PlyHeadersAreCheckedLineByLine,
+// MeshFormats.ObjCornersAndErrors).
 const std::map<std::string, std::string> kFindings = {
     // OpenMesh's PLY header parser wrote through a missing element (SEGV).
     {"mesh/ply_property_before_element", "PLY header: unknown keyword"},

@@ -13,6 +13,7 @@
 #include "gfm/fmaps/pointmap.h"
 #include "gfm/data/synth.h"
 #include "gradcheck.h"
+#include "single_thread.h"
 #include "two_processes.h"
 #include "test_util.h"
 
@@ -74,14 +75,7 @@ std::vector<Scalar> initial_params(const GeomFmaps<Scalar>& model, std::uint64_t
   return p;
 }
 
-// One OpenMP thread for the calling thread while it lives.
-struct OneThread {
-#ifdef _OPENMP
-  int saved = omp_get_max_threads();
-  OneThread() { omp_set_num_threads(1); }
-  ~OneThread() { omp_set_num_threads(saved); }
-#endif
-};
+using test::SingleThread;
 
 // The relative gap between the gradient g of the batch loss along a random direction of all
 // weights and the central difference of the loss along it, on one thread.
@@ -89,10 +83,7 @@ double directional_gradient_gap(GeomFmaps<double>& model, const std::vector<cons
                                 const std::vector<GeomFmaps<double>::Pair>& pairs, const std::vector<double>& p,
                                 const std::vector<double>& g, std::uint64_t seed,
                                 const std::vector<Eigen::Matrix3d>* rot = nullptr) {
-#ifdef _OPENMP
-  const int saved = omp_get_max_threads();
-  omp_set_num_threads(1);
-#endif
+  const SingleThread one;
   std::mt19937_64 rng(seed);
   std::normal_distribution<double> nd;
   std::vector<double> v(p.size());
@@ -109,9 +100,6 @@ double directional_gradient_gap(GeomFmaps<double>& model, const std::vector<cons
     pm[i] -= h * v[i];
   }
   const double num = (model.loss(shapes, pairs, pp.data(), nullptr, rot) - model.loss(shapes, pairs, pm.data(), nullptr, rot)) / (2 * h);
-#ifdef _OPENMP
-  omp_set_num_threads(saved);
-#endif
   return std::abs(num - gv) / std::abs(gv);
 }
 
@@ -302,7 +290,7 @@ TEST(GeomFmaps, DataParallelOverTwoProcessesIsTheWholeBatch) {
     double losses[2];
     std::vector<double> grads[2];
     procs.run([&](int r) {
-      const OneThread one;  // rank 0 runs on the test's own thread
+      const SingleThread one;  // rank 0 runs on the test's own thread
       if (g) grads[r].assign(params.size(), 0.0);
       losses[r] = rank_model[r]->loss(shapes, pairs, params.data(), g ? grads[r].data() : nullptr, &rot, &dp[r]);
     });

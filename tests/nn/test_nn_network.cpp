@@ -18,6 +18,7 @@
 #include "gfm/data/synth.h"
 #include "fmap_head.h"
 #include "gradcheck.h"
+#include "single_thread.h"
 
 namespace gfm::nn {
 namespace {
@@ -29,15 +30,8 @@ using test::relative_error;
 
 using test::dot;
 
-// Gradient checks run thousands of tiny forward passes: on one thread, so that a busy
-// machine's thread wake-ups do not dominate. (ThreadCount below checks the threaded path.)
-struct SingleThread {
-  int saved = 1;
-#ifdef _OPENMP
-  SingleThread() : saved(omp_get_max_threads()) { omp_set_num_threads(1); }
-  ~SingleThread() { omp_set_num_threads(saved); }
-#endif
-};
+// Gradient checks run on one thread (test::SingleThread); ThreadCount below checks the threaded path.
+using test::SingleThread;
 
 std::vector<double> init(const ParamLayout& layout, std::uint64_t seed) {
   std::vector<double> p(layout.size());
