@@ -36,7 +36,7 @@ if [ "${CI:-}" = "true" ]; then
   echo "== -march=x86-64-v2: the default test suite =="
   (cd build-x86-64-v2 && ctest --output-on-failure -L fast -j 2 --timeout 600)
   # The default suite under AddressSanitizer and UndefinedBehaviorSanitizer (GFM_SANITIZE=ON)
-  # is not a CI step yet: run by hand, it fails 24 of its 269 tests (README, "Tests").
+  # is not a CI step yet: run by hand, some of its tests still fail (README, "Layout").
   # Every libFuzzer harness of tests/fuzz for a short run (clang; build-fuzz/).
   echo "== libFuzzer harnesses: ${GFM_CI_FUZZ_SECONDS:-30} s each, two at a time =="
   bash scripts/fuzz.sh "${GFM_CI_FUZZ_SECONDS:-30}"

@@ -56,7 +56,9 @@ struct RegularizedFmap {
     // Ridge fallback for singular systems, relative to the scale of A A^T.
     const Scalar ridge = std::max(G.trace() / Scalar(k1), Scalar(1)) * kRidge;
     C.resize(k2, k1);
-    systems.assign(static_cast<size_t>(k2), Eigen::LDLT<Mat>());
+    // Fresh factorizations, built in place: a copy of an uncomputed LDLT reads its unset status.
+    systems.clear();
+    systems.resize(static_cast<size_t>(k2));
     ridged_rows = 0;
     for (Eigen::Index i = 0; i < k2; ++i) {
       Mat Mi = G;
