@@ -226,7 +226,18 @@ TEST(MeshFormats, ObjCornersAndErrors) {
 
 // The headers that used to allocate gigabytes, read by gfm-match under a 1.5 GB address-space
 // cap: each must exit 2 with an error naming the file.
+#if defined(__SANITIZE_ADDRESS__)
+#define GFM_TEST_UNDER_ASAN 1
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+#define GFM_TEST_UNDER_ASAN 1
+#endif
+#endif
+
 TEST(MeshFormats, HugeCountsFailUnderAMemoryCap) {
+#ifdef GFM_TEST_UNDER_ASAN
+  GTEST_SKIP() << "AddressSanitizer reserves more address space than the cap leaves";
+#endif
   TempDir dir;
   const std::string good = dir.write("good.off", std::string("OFF\n4 4 0\n") + kTetraBody + kTetraFaces);
   std::string binary = "OFF BINARY\n";
