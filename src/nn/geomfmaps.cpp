@@ -8,20 +8,30 @@
 
 namespace gfm::nn {
 
+namespace {
+
+// The configuration's fields, in one list for both directions (util/json_fields.h).
+template <typename Config, typename Field>
+void for_each_field(Config& c, Field&& f) {
+  f("widths", c.network.widths);
+  f("in_features", c.network.in_features);
+  f("out_features", c.network.out_features);
+  f("kernel_size", c.network.kernel_size);
+  f("kernel_seed", c.network.kernel_seed);
+  f("dl", c.network.dl);
+  f("k", c.k);
+  f("lambda", c.lambda);
+  f("orient", c.orient);
+  f("orient_features", c.orient_features);
+  f("conv_limits", c.limits.conv);
+  f("pool_limits", c.limits.pool);
+}
+
+}  // namespace
+
 std::string config_to_json(const GeomFmapsConfig& c) {
   nlohmann::json j;
-  j["widths"] = c.network.widths;
-  j["in_features"] = c.network.in_features;
-  j["out_features"] = c.network.out_features;
-  j["kernel_size"] = c.network.kernel_size;
-  j["kernel_seed"] = c.network.kernel_seed;
-  j["dl"] = c.network.dl;
-  j["k"] = c.k;
-  j["lambda"] = c.lambda;
-  j["orient"] = c.orient;
-  j["orient_features"] = c.orient_features;
-  j["conv_limits"] = c.limits.conv;
-  j["pool_limits"] = c.limits.pool;
+  for_each_field(c, [&](const char* key, const auto& value) { j[key] = json_field_value(value); });
   return j.dump();
 }
 
@@ -34,18 +44,7 @@ GeomFmapsConfig config_from_json(const std::string& text, const std::string& whe
   }
   if (!j.is_object()) throw InputError(where + ": the configuration must be a JSON object");
   GeomFmapsConfig c;
-  read_json_field(j, "widths", c.network.widths, where);
-  read_json_field(j, "in_features", c.network.in_features, where);
-  read_json_field(j, "out_features", c.network.out_features, where);
-  read_json_field(j, "kernel_size", c.network.kernel_size, where);
-  read_json_field(j, "kernel_seed", c.network.kernel_seed, where);
-  read_json_field(j, "dl", c.network.dl, where);
-  read_json_field(j, "k", c.k, where);
-  read_json_field(j, "lambda", c.lambda, where);
-  read_json_field(j, "orient", c.orient, where);
-  read_json_field(j, "orient_features", c.orient_features, where);
-  read_json_field(j, "conv_limits", c.limits.conv, where);
-  read_json_field(j, "pool_limits", c.limits.pool, where);
+  for_each_field(c, [&](const char* key, auto& value) { read_json_field(j, key, value, where); });
   // Upper bounds well above any sensible model, so that a damaged or hostile configuration
   // is refused by name before the network allocates its weights.
   if (c.network.widths.empty()) throw InputError(where + ": 'widths' must list at least one level");

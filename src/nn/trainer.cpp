@@ -30,128 +30,11 @@
 namespace gfm::nn {
 
 // ---------------------------------------------------------------------------------------
-// Configuration <-> JSON
-
-const char* to_string(GroundTruthType type) { return enum_name(type); }
-GroundTruthType ground_truth_type_from_string(const std::string& name) { return enum_parse<GroundTruthType>(name); }
-const char* to_string(OptimizerType type) { return enum_name(type); }
-OptimizerType optimizer_type_from_string(const std::string& name) { return enum_parse<OptimizerType>(name); }
+// Training
 
 namespace {
 
 using json = nlohmann::json;
-
-json train_json(const TrainConfig& c) {
-  json j;
-  j["dataset"] = c.dataset;
-  j["train_split"] = c.train_split;
-  j["val_holdout"] = c.val_holdout;
-  j["val_split"] = c.val_split;
-  j["val_pairs"] = c.val_pairs;
-  j["ground_truth"] = to_string(c.ground_truth);
-  j["k_store"] = c.k_store;
-  j["mass"] = to_string(c.mass);
-  j["cache_dir"] = c.cache_dir;
-  j["neighbor_percentile"] = c.neighbor_percentile;
-  j["model"] = json::parse(config_to_json(c.model));
-  j["optimizer"] = to_string(c.optimizer);
-  j["lr_start"] = c.lr_start;
-  j["lr_end"] = c.lr_end;
-  j["momentum"] = c.momentum;
-  j["clip_norm"] = c.clip_norm;
-  j["epochs"] = c.epochs;
-  j["batch_pairs"] = c.batch_pairs;
-  j["rotate_up"] = c.rotate_up;
-  j["scale_jitter"] = c.scale_jitter;
-  j["noise"] = c.noise;
-  j["seed"] = c.seed;
-  j["threads"] = c.threads;
-  j["checkpoint_every"] = c.checkpoint_every;
-  j["validate_every"] = c.validate_every;
-  j["output"] = c.output;
-  return j;
-}
-
-}  // namespace
-
-std::string train_config_to_json(const TrainConfig& config, int indent) { return train_json(config).dump(indent); }
-
-TrainConfig train_config_from_json(const std::string& text, const std::string& where) {
-  json j;
-  try {
-    j = json::parse(text);
-  } catch (const json::exception& e) {
-    throw InputError(where + ": not valid JSON (" + e.what() + ")");
-  }
-  if (!j.is_object()) throw InputError(where + ": the configuration must be a JSON object");
-  const json known = train_json(TrainConfig());
-  for (auto it = j.begin(); it != j.end(); ++it)
-    if (!known.contains(it.key())) throw InputError(where + ": unknown field '" + it.key() + "'");
-  TrainConfig c;
-  read_json_field(j, "dataset", c.dataset, where);
-  read_json_field(j, "train_split", c.train_split, where);
-  read_json_field(j, "val_holdout", c.val_holdout, where);
-  read_json_field(j, "val_split", c.val_split, where);
-  read_json_field(j, "val_pairs", c.val_pairs, where);
-  read_json_field(j, "ground_truth", c.ground_truth, where);
-  read_json_field(j, "k_store", c.k_store, where);
-  read_json_field(j, "mass", c.mass, where);
-  read_json_field(j, "cache_dir", c.cache_dir, where);
-  read_json_field(j, "neighbor_percentile", c.neighbor_percentile, where);
-  if (j.contains("model")) {
-    if (!j["model"].is_object()) throw InputError(where + ": field 'model' must be an object");
-    const json km = json::parse(config_to_json(GeomFmapsConfig()));
-    for (auto it = j["model"].begin(); it != j["model"].end(); ++it)
-      if (!km.contains(it.key())) throw InputError(where + ": unknown field 'model." + it.key() + "'");
-    c.model = config_from_json(j["model"].dump(), where + " (model)");
-  }
-  read_json_field(j, "optimizer", c.optimizer, where);
-  read_json_field(j, "lr_start", c.lr_start, where);
-  read_json_field(j, "lr_end", c.lr_end, where);
-  read_json_field(j, "momentum", c.momentum, where);
-  read_json_field(j, "clip_norm", c.clip_norm, where);
-  read_json_field(j, "epochs", c.epochs, where);
-  read_json_field(j, "batch_pairs", c.batch_pairs, where);
-  read_json_field(j, "rotate_up", c.rotate_up, where);
-  read_json_field(j, "scale_jitter", c.scale_jitter, where);
-  read_json_field(j, "noise", c.noise, where);
-  read_json_field(j, "seed", c.seed, where);
-  read_json_field(j, "threads", c.threads, where);
-  read_json_field(j, "checkpoint_every", c.checkpoint_every, where);
-  read_json_field(j, "validate_every", c.validate_every, where);
-  read_json_field(j, "output", c.output, where);
-  return c;
-}
-
-void validate_train_config(const TrainConfig& c, const std::string& where) {
-  auto bad = [&](const std::string& what) { throw InputError(where + ": " + what); };
-  if (c.dataset.empty()) bad("'dataset' (the dataset folder) is required");
-  if (c.output.empty()) bad("'output' (the output folder) is required");
-  if (c.val_pairs < 0) bad("'val_pairs' must be >= 0");
-  if (c.val_holdout < 0) bad("'val_holdout' must be >= 0");
-  if (c.val_holdout > 0 && !c.val_split.empty())
-    bad("'val_holdout' and 'val_split' are two ways to choose validation shapes: give one");
-  if (c.val_holdout > 0 && c.val_pairs == 0)
-    bad("'val_holdout' takes shapes out of training for validation, but 'val_pairs' is 0");
-  if (c.val_holdout == 1) bad("'val_holdout' must be at least 2 (validation needs pairs)");
-  if (c.k_store < c.model.k) bad("'k_store' must be at least model.k");
-  if (!(c.neighbor_percentile > 0 && c.neighbor_percentile <= 1)) bad("'neighbor_percentile' must be in (0, 1]");
-  if (!(c.lr_start > 0) || !(c.lr_end > 0)) bad("learning rates must be positive");
-  if (!(c.momentum >= 0 && c.momentum < 1)) bad("'momentum' must be in [0, 1)");
-  if (!(c.clip_norm >= 0)) bad("'clip_norm' must be >= 0");
-  if (c.epochs < 1) bad("'epochs' must be >= 1");
-  if (c.batch_pairs < 1) bad("'batch_pairs' must be >= 1");
-  if (!(c.scale_jitter >= 0 && c.scale_jitter < 1)) bad("'scale_jitter' must be in [0, 1)");
-  if (!(c.noise >= 0)) bad("'noise' must be >= 0");
-  if (c.threads < 0) bad("'threads' must be >= 0");
-  if (c.checkpoint_every < 1) bad("'checkpoint_every' must be >= 1");
-  if (c.validate_every < 0) bad("'validate_every' must be >= 0");
-}
-
-// ---------------------------------------------------------------------------------------
-// Training
-
-namespace {
 
 // Uniform double in [0, 1) from raw 64-bit draws (the same on every platform).
 double uniform01(std::mt19937_64& rng) { return static_cast<double>(rng() >> 11) * (1.0 / 9007199254740992.0); }
@@ -246,7 +129,7 @@ std::unique_ptr<Optimizer<float>> make_optimizer(const TrainConfig& cfg, const P
 
 // The part of the configuration that a resumed run must share with the checkpoint.
 json resume_key(const TrainConfig& c) {
-  json j = train_json(c);
+  json j = json::parse(train_config_to_json(c));
   for (const char* k : {"threads", "output", "checkpoint_every", "validate_every", "cache_dir", "dataset"}) j.erase(k);
   j["model"].erase("conv_limits");  // calibrated at the start of the run
   j["model"].erase("pool_limits");
@@ -255,7 +138,7 @@ json resume_key(const TrainConfig& c) {
 
 std::string file_config(const TrainConfig& cfg, const GeomFmapsConfig& model) {
   json j = json::parse(config_to_json(model));
-  j["training"] = train_json(cfg);
+  j["training"] = json::parse(train_config_to_json(cfg));
   return j.dump();
 }
 

@@ -1,5 +1,7 @@
-// Reading the fields of a JSON configuration (private to the library): one checked read per
-// field, shared by every configuration object, so that a value of the wrong type or out of
+// The fields of a JSON configuration (private to the library). A configuration lists its
+// fields once, in a function for_each_field(config, f) that calls f(name, member) for each
+// (config const when writing); writing sets j[name] = json_field_value(member), reading
+// calls read_json_field. Reading is one checked read per field, shared by every object, so that a value of the wrong type or out of
 // range is refused with the field's name instead of being converted. nlohmann's own get<int>
 // would narrow 99999999999 to 1215752191 and 1.7 to 1. A named enum (gfm/util/names.h) is
 // read from its name and written as to_string(value), so the files hold the same strings.
@@ -67,6 +69,15 @@ void convert(const nlohmann::json& v, T& out, const std::string& what) {
 }
 
 }  // namespace json_detail
+
+// The JSON value of a field: a named enum by its name, anything else as nlohmann writes it.
+template <typename T>
+nlohmann::json json_field_value(const T& value) {
+  if constexpr (std::is_enum_v<T>)
+    return enum_name(value);
+  else
+    return value;
+}
 
 // Sets `out` from j[key] when the field is present; throws InputError naming `where` and the
 // field when its value has the wrong type or does not fit `out`.
