@@ -89,7 +89,7 @@ std::string clock(double seconds) {
 
 int main(int argc, char** argv) {
   return app::run_main("gfm-eval", [&]() -> int {
-    app::start_mpi(argc, argv, "gfm-eval", false);
+    app::start_mpi(argc, argv, "gfm-eval", true);
     CLI::App cli{
         "Geodesic error of point maps (Kim et al. 2011 protocol): for each ground-truth line l, "
         "d(T12(vts1[l]), vts2[l]) on the unit-area target (so already divided by sqrt(area)); mean x100 as in the "
@@ -165,6 +165,11 @@ int main(int argc, char** argv) {
       return app::cli_exit(cli, e);
     }
     app::apply_threads(threads);
+    // Over MPI ranks only the dataset mode splits its work (by target shape); rank 0 alone
+    // prints and writes the results.
+    if (pair->parsed() && mpi::size() > 1)
+      throw InputError("gfm-eval pair does not split its work over MPI ranks: run it as one process");
+    const bool lead = mpi::rank() == 0;
     {
       const std::vector<std::string> inputs = {map_path, source, target, source_vts, target_vts, source_sym};
       for (const auto& [file, what] : std::vector<std::pair<std::string, const char*>>{
@@ -231,9 +236,12 @@ int main(int argc, char** argv) {
         log("%d/%d maps: %s", done, total, msg.c_str());
       });
       const GeodesicOracleStats& s = ev.oracle;
-      log("oracle: %.2f s (local %.2f s, rows %.2f s); %ld rows computed, %ld loaded, %ld local groups (%ld pairs), %ld trivial, %ld cached local, %ld heat rows",
-          s.seconds, s.seconds_local, s.seconds_rows, s.rows_computed, s.rows_loaded, s.local_groups, s.local_pairs, s.trivial, s.from_local_cache, s.heat_rows);
+      if (lead)
+        log("oracle%s: %.2f s (local %.2f s, rows %.2f s); %ld rows computed, %ld loaded, %ld local groups (%ld pairs), %ld trivial, %ld cached local, %ld heat rows",
+            mpi::size() > 1 ? " (summed over the ranks)" : "", s.seconds, s.seconds_local, s.seconds_rows, s.rows_computed,
+            s.rows_loaded, s.local_groups, s.local_pairs, s.trivial, s.from_local_cache, s.heat_rows);
     }
+    if (!lead) return 0;
     for (const auto& p : ev.pairs) print_pair(p);
     write_outputs(out, ev, log);
     print_summary(ev);

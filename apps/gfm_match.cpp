@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <map>
 #include <memory>
+#include <set>
 
 #include "app_common.h"
 #include "gfm/data/correspondence.h"
@@ -196,12 +197,21 @@ int main(int argc, char** argv) {
       if (mpi::size() > 1 && !shape_opt.cache_dir.empty()) {
         // The bases first, each shape's on one rank only, into the shared cache: no two ranks
         // compute or write the same entry. The pairs then read them from the cache.
+        // A shape that one of this rank's pairs uses is kept, not read back from the cache.
         std::vector<std::string> names;
-        for (const auto& [a, b] : pairs)
-          for (const std::string& n : {a, b})
+        std::set<std::string> used_here;
+        for (size_t i = 0; i < pairs.size(); ++i)
+          for (const std::string& n : {pairs[i].first, pairs[i].second}) {
             if (std::find(names.begin(), names.end(), n) == names.end()) names.push_back(n);
-        for (size_t j = 0; j < names.size(); ++j)
-          if (mpi::owns(static_cast<long>(j))) (void)load_shape(ds.mesh_path(names[j]), shape_opt);
+            if (mpi::owns(static_cast<long>(i))) used_here.insert(n);
+          }
+        for (size_t j = 0; j < names.size(); ++j) {
+          if (!mpi::owns(static_cast<long>(j))) continue;
+          if (used_here.count(names[j]))
+            (void)get(names[j]);
+          else
+            (void)load_shape(ds.mesh_path(names[j]), shape_opt);
+        }
         mpi::barrier();
       }
       // Pair i is matched on rank i % R; each map is the one a single process writes.

@@ -46,8 +46,16 @@ import json, sys
 label, r, path = sys.argv[1:]
 rows = [json.loads(l) for l in open(path) if '"loss"' in l]
 a, b = rows[19], rows[-1]
-print(f"{label:>10} round {r}: {(b['step'] - a['step']) / (b['seconds'] - a['seconds']):.2f} steps/s "
-      f"(steps {a['step']}-{b['step']})")
+line = (f"{label:>10} round {r}: {(b['step'] - a['step']) / (b['seconds'] - a['seconds']):.2f} steps/s "
+        f"(steps {a['step']}-{b['step']})")
+timed = [x for x in rows[20:] if 'allreduce_seconds' in x]
+if timed:  # several ranks: the all-reduces of a step (waits for the slowest rank included)
+    n = len(timed)
+    sec = sorted(x['allreduce_seconds'] for x in timed)
+    line += (f"; all-reduce per step: {sum(x['allreduce_calls'] for x in timed) / n:.0f} calls, "
+             f"{sum(x['allreduce_bytes'] for x in timed) / n / 1e6:.3f} MB, "
+             f"median {1e3 * sec[n // 2]:.1f} ms, mean {1e3 * sum(sec) / n:.1f} ms")
+print(line)
 EOF
     rm -rf "$run"
   done

@@ -17,7 +17,9 @@
 #include "gfm/data/correspondence.h"
 #include "gfm/data/dataset.h"
 #include "gfm/util/error.h"
+#include "gfm/util/binary.h"
 #include "gfm/util/fileio.h"
+#include "gfm/util/mpi.h"
 #include "util/finite.h"
 #include "util/text.h"
 #include "gfm/mesh/mesh.h"
@@ -35,6 +37,58 @@ void check_indices(const Eigen::VectorXi& v, int n, const char* what) {
 }
 
 double mean_of(const Eigen::VectorXd& e) { return e.size() ? e.mean() : 0.0; }
+
+void put_vector(BinaryWriter& w, const Eigen::VectorXd& v) {
+  w.u64(static_cast<std::uint64_t>(v.size()));
+  w.f64s(v.data(), static_cast<std::size_t>(v.size()));
+}
+Eigen::VectorXd get_vector(BinaryReader& r) {
+  const std::uint64_t n = r.u64("vector length");
+  if (n > r.remaining() / sizeof(double)) throw std::runtime_error(r.name() + ": vector longer than the message");
+  Eigen::VectorXd v(static_cast<Eigen::Index>(n));
+  r.f64s(v.data(), static_cast<std::size_t>(n), "vector");
+  return v;
+}
+
+// Every rank's pairs (mine[i] != 0) and oracle counts, on every rank: afterwards `errors`
+// holds every pair's and `stats` the sums over the ranks (every rank must call it).
+void exchange_errors(std::vector<PairErrors>& errors, const std::vector<char>& mine, GeodesicOracleStats& stats) {
+  BinaryWriter w;
+  const GeodesicOracleStats& s = stats;
+  for (long v : {s.pairs, s.trivial, s.from_rows, s.from_local_cache, s.local_pairs, s.local_groups, s.local_faces,
+                 s.rows_computed, s.rows_loaded, s.heat_rows})
+    w.i64(v);
+  for (double v : {s.seconds, s.seconds_local, s.seconds_rows}) w.f64(v);
+  for (std::size_t i = 0; i < errors.size(); ++i) {
+    if (!mine[i]) continue;
+    w.u64(i);
+    put_vector(w, errors[i].errors);
+    put_vector(w, errors[i].errors_sym);
+    w.f64(errors[i].mean);
+    w.f64(errors[i].mean_sym);
+  }
+  const std::vector<std::string> all = mpi::all_gather(w.str());
+  GeodesicOracleStats sum;
+  for (int rank = 0; rank < static_cast<int>(all.size()); ++rank) {
+    BinaryReader r(all[static_cast<std::size_t>(rank)], "rank " + std::to_string(rank) + "'s evaluation");
+    GeodesicOracleStats o;
+    for (long* v : {&o.pairs, &o.trivial, &o.from_rows, &o.from_local_cache, &o.local_pairs, &o.local_groups,
+                    &o.local_faces, &o.rows_computed, &o.rows_loaded, &o.heat_rows})
+      *v = static_cast<long>(r.i64("oracle count"));
+    for (double* v : {&o.seconds, &o.seconds_local, &o.seconds_rows}) *v = r.f64("oracle time");
+    sum += o;
+    while (r.remaining() > 0) {
+      const std::uint64_t i = r.u64("pair index");
+      if (i >= errors.size()) throw std::runtime_error(r.name() + ": pair index out of range");
+      PairErrors& e = errors[static_cast<std::size_t>(i)];
+      e.errors = get_vector(r);
+      e.errors_sym = get_vector(r);
+      e.mean = r.f64("mean");
+      e.mean_sym = r.f64("symmetric mean");
+    }
+  }
+  stats = sum;
+}
 
 
 }  // namespace
@@ -229,9 +283,16 @@ Evaluation evaluate_dataset(const DatasetEvalOptions& options, const EvalProgres
     return read_vts(p, nv);
   };
 
+  // Over MPI ranks, the targets are shared out (target group g on rank g % R, whose oracle,
+  // and so whose geodesic cache entries, no other rank touches); the ranks then exchange
+  // their pairs' errors.
   std::vector<PairErrors> errors(ev.pairs.size());
+  std::vector<char> mine(ev.pairs.size(), 0);
   int done = 0;
+  long group = -1;
   for (const auto& [target, idx] : by_target) {
+    if (!mpi::owns(++group)) continue;
+    for (std::size_t i : idx) mine[i] = 1;
     const Mesh m2 = normalize_unit_area(read_mesh(ds.mesh_path(target)));
     num_vertices[target] = m2.num_vertices();
     const Eigen::VectorXi vts2 = read_gt(target, false, m2.num_vertices());
@@ -261,22 +322,23 @@ Evaluation evaluate_dataset(const DatasetEvalOptions& options, const EvalProgres
     }
     GeodesicOracle& oracle = *oracle_ptr;
     const std::vector<PairErrors> r = evaluate_maps(batch, oracle);
-    for (std::size_t j = 0; j < idx.size(); ++j) {
-      EvaluatedPair& p = ev.pairs[idx[j]];
-      errors[idx[j]] = r[j];
-      p.lines = static_cast<int>(r[j].errors.size());
-      p.mean = r[j].mean;
-      p.has_sym = r[j].has_sym();
-      p.mean_sym = r[j].mean_sym;
-    }
+    for (std::size_t j = 0; j < idx.size(); ++j) errors[idx[j]] = r[j];
     const GeodesicOracleStats& s = oracle.stats();
     ev.oracle += s;
     done += static_cast<int>(idx.size());
     if (progress)
       progress(done, static_cast<int>(ev.pairs.size()),
-               target + ": " + std::to_string(idx.size()) + " maps, " + std::to_string(s.rows_computed) + " rows computed, " +
+               mpi::where() + (mpi::size() > 1 ? ": " : "") + target + ": " + std::to_string(idx.size()) + " maps, " + std::to_string(s.rows_computed) + " rows computed, " +
                    std::to_string(s.rows_loaded) + " loaded, " + std::to_string(s.local_groups) + " local groups, " +
                    format_number(s.seconds, "%.2f") + " s");
+  }
+  if (mpi::size() > 1) exchange_errors(errors, mine, ev.oracle);
+  for (std::size_t i = 0; i < ev.pairs.size(); ++i) {
+    EvaluatedPair& p = ev.pairs[i];
+    p.lines = static_cast<int>(errors[i].errors.size());
+    p.mean = errors[i].mean;
+    p.has_sym = errors[i].has_sym();
+    p.mean_sym = errors[i].mean_sym;
   }
   summarize(ev, errors);
   ev.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

@@ -19,6 +19,7 @@
 #include "gfm/data/dataset.h"
 #include "gfm/util/error.h"
 #include "gfm/util/mpi.h"
+#include "util/clock.h"
 #include "util/json_fields.h"
 #include "gfm/eval/evaluate.h"
 #include "gfm/util/fileio.h"
@@ -68,6 +69,22 @@ std::vector<std::pair<std::string, std::string>> spread_pairs(const std::vector<
     for (size_t i = 0; i + gap < names.size() && out.size() < max; ++i) out.emplace_back(names[i], names[i + gap]);
   return out;
 }
+
+// The all-reduces of one step over several ranks: how many, their payload (bytes each rank
+// contributes) and their wall time, waits for the other ranks included.
+struct SyncCost {
+  long calls = 0;
+  long bytes = 0;
+  double seconds = 0;
+  template <typename F>
+  void time(std::size_t payload, F&& reduce) {
+    const auto t0 = std::chrono::steady_clock::now();
+    reduce();
+    seconds += seconds_since(t0);
+    ++calls;
+    bytes += static_cast<long>(payload);
+  }
+};
 
 struct DataShape {
   Shape shape;
@@ -441,12 +458,16 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
 
     std::fill(grads.begin(), grads.end(), 0.0f);
     double loss = 0;
+    // Over several ranks, the step's all-reduces are counted and timed for the log (the time
+    // includes the wait for the slowest rank; bench/README.md, "Several processes").
+    SyncCost sync;
     if (mpi::size() > 1) {
       GeomFmaps<float>::DataParallel dp;
       for (size_t q = 0; q < shapes.size(); ++q) dp.owned.push_back(mpi::owns(static_cast<long>(q)) ? 1 : 0);
-      dp.sum = [](std::vector<double>& v) { mpi::sum_in_place(v); };
+      dp.sum = [&sync](std::vector<double>& v) { sync.time(v.size() * sizeof(double), [&] { mpi::sum_in_place(v); }); };
       loss = model.loss(shapes, pairs, params.data(), grads.data(), &rotations, &dp);
-      mpi::sum_in_place(grads.data(), grads.size());  // the whole batch's gradient on every rank
+      // the whole batch's gradient on every rank
+      sync.time(grads.size() * sizeof(float), [&] { mpi::sum_in_place(grads.data(), grads.size()); });
     } else {
       loss = model.loss(shapes, pairs, params.data(), grads.data(), &rotations);
     }
@@ -461,10 +482,15 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
     ++epoch_count;
 
     const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    if (lead)
-      std::ofstream(log_path, std::ios::app)
-        << json{{"step", step}, {"epoch", epoch}, {"loss", loss}, {"lr", opt->current_lr()}, {"seconds", elapsed}}.dump()
-        << "\n";
+    if (lead) {
+      json row{{"step", step}, {"epoch", epoch}, {"loss", loss}, {"lr", opt->current_lr()}, {"seconds", elapsed}};
+      if (sync.calls > 0) {
+        row["allreduce_calls"] = sync.calls;
+        row["allreduce_bytes"] = sync.bytes;
+        row["allreduce_seconds"] = sync.seconds;
+      }
+      std::ofstream(log_path, std::ios::app) << row.dump() << "\n";
+    }
     if (hooks.progress && lead) {
       TrainProgress p;
       p.step = step;

@@ -11,6 +11,7 @@
 #include <algorithm>
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
@@ -21,6 +22,7 @@
 #include <nlohmann/json.hpp>
 
 #include "gfm/data/synth.h"
+#include "gfm/mesh/mesh.h"
 #include "gfm/nn/model_file.h"
 #include "gfm/util/mpi.h"
 #include "synth_data.h"
@@ -34,8 +36,16 @@ using gfm::test::TempDir;
 namespace {
 
 // mpirun as the scripts call it: root and more ranks than cores are allowed, one thread each.
+// Under AddressSanitizer the ranks run without its leak check: Open MPI unloads its plugins
+// before exit, and the blocks they keep are then reported with stacks that cannot be told apart
+// from the toolkit's. The same tools keep the check in this suite's one-process runs.
 std::string mpirun(int ranks) {
-  return "OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMP_NUM_THREADS=1 mpirun --oversubscribe -np " +
+#if defined(__SANITIZE_ADDRESS__)
+  const std::string leaks = "ASAN_OPTIONS=\"${ASAN_OPTIONS:+$ASAN_OPTIONS:}detect_leaks=0\" ";
+#else
+  const std::string leaks;
+#endif
+  return leaks + "OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMP_NUM_THREADS=1 mpirun --oversubscribe -np " +
          std::to_string(ranks) + " ";
 }
 
@@ -99,12 +109,62 @@ TEST(MpiApp, AFailingRankEndsEveryRank) {
 TEST(MpiApp, ToolsThatDoNotSplitRefuseSeveralRanks) {
   if (!have_mpirun()) GTEST_SKIP() << "no MPI in this build, or no mpirun";
   TempDir dir;
-  EXPECT_NE(run(mpirun(2) + app("gfm-eval") + " --help", dir), 0);
+  const std::string refusal = "does not split its work over MPI ranks";
   EXPECT_NE(run(mpirun(2) + app("gfm-synth") + " " + dir.file("x"), dir), 0);
-  EXPECT_NE(slurp(dir.file("stderr.txt")).find("does not split its work over MPI ranks"), std::string::npos)
-      << slurp(dir.file("stderr.txt"));
+  EXPECT_NE(slurp(dir.file("stderr.txt")).find(refusal), std::string::npos) << slurp(dir.file("stderr.txt"));
+  // gfm-eval splits its dataset mode, not one pair.
+  const std::string data = small_dataset(dir);
+  const std::string mesh = data + "/off/synth_000.off", vts = data + "/corres/synth_000.vts";
+  const std::string map = dir.write("identity.map", [&] {
+    std::string text;
+    for (int v = 0; v < gfm::read_mesh(mesh).num_vertices(); ++v) text += std::to_string(v) + "\n";
+    return text;
+  }());
+  const std::string pair = " pair --map " + map + " --source " + mesh + " --target " + mesh + " --source-vts " + vts +
+                           " --target-vts " + vts + " --no-cache -q";
+  EXPECT_NE(run(mpirun(2) + app("gfm-eval") + pair, dir), 0);
+  EXPECT_NE(slurp(dir.file("stderr.txt")).find(refusal), std::string::npos) << slurp(dir.file("stderr.txt"));
   // One rank under mpirun is a single process.
-  EXPECT_EQ(run(mpirun(1) + app("gfm-eval") + " --help", dir), 0) << slurp(dir.file("stderr.txt"));
+  EXPECT_EQ(run(mpirun(1) + app("gfm-eval") + pair, dir), 0) << slurp(dir.file("stderr.txt"));
+}
+
+// gfm-eval's dataset mode over two ranks (each target shape's maps on one rank, with its own
+// geodesics): the same printed rows and summary, and the same files, as one process.
+TEST(MpiApp, DatasetEvaluationOverTwoRanksWritesTheOneRankResults) {
+  if (!have_mpirun()) GTEST_SKIP() << "no MPI in this build, or no mpirun";
+  TempDir dir;
+  const std::string data = small_dataset(dir);
+  std::filesystem::create_directories(dir.file("maps"));
+  ASSERT_EQ(run(app("gfm-match") + " --dataset " + data + " --split test --k-store 60 --zoomout 20:40:1 --threads 1 -q" +
+                    " --out-dir " + dir.file("maps") + " --cache-dir " + dir.file("cache"),
+                dir),
+            0)
+      << slurp(dir.file("stderr.txt"));
+  const auto eval = [&](const std::string& launcher, const std::string& name) {
+    const std::string cmd = launcher + app("gfm-eval") + " dataset --root " + data + " --maps " + dir.file("maps") +
+                            " --split test --cache-dir " + dir.file("geo-" + name) + " --threads 1 -q --csv " +
+                            dir.file(name + ".csv") + " --pairs-csv " + dir.file(name + "-pairs.csv") + " --json " +
+                            dir.file(name + ".json");
+    EXPECT_EQ(run(cmd, dir), 0) << slurp(dir.file("stderr.txt"));
+    std::filesystem::rename(dir.file("stdout.txt"), dir.file(name + ".txt"));
+  };
+  eval("", "one");
+  eval(mpirun(2), "two");
+  EXPECT_EQ(slurp(dir.file("two.txt")), slurp(dir.file("one.txt")));
+  EXPECT_NE(slurp(dir.file("one.txt")).find("synth_"), std::string::npos) << slurp(dir.file("one.txt"));
+  EXPECT_EQ(slurp(dir.file("two.csv")), slurp(dir.file("one.csv")));
+  EXPECT_EQ(slurp(dir.file("two-pairs.csv")), slurp(dir.file("one-pairs.csv")));
+  // The JSON summaries agree but for the wall times.
+  auto untimed = [](nlohmann::json j) {
+    j.erase("seconds");
+    if (j.contains("oracle"))
+      for (const char* k : {"seconds", "seconds_local", "seconds_rows"}) j["oracle"].erase(k);
+    return j;
+  };
+  const auto j1 = nlohmann::json::parse(slurp(dir.file("one.json"))), j2 = nlohmann::json::parse(slurp(dir.file("two.json")));
+  EXPECT_EQ(untimed(j2), untimed(j1));
+  // Each target's geodesics were cached by the one rank that evaluated it.
+  EXPECT_EQ(files_in(dir.file("geo-two")), files_in(dir.file("geo-one")));
 }
 
 namespace {
@@ -181,6 +241,26 @@ TEST(MpiApp, DataParallelTrainingMatchesOneProcess) {
   };
   const double l1 = first_loss(slurp(dir.file("one/log.jsonl"))), l2 = first_loss(slurp(dir.file("two/log.jsonl")));
   EXPECT_NEAR(l1, l2, 1e-5 * l1);
+  // The two-rank log counts each step's all-reduces: the float gradient (4 bytes per weight)
+  // and batch norm's double sums, the same volume every step; one process logs none.
+  const std::string log1 = slurp(dir.file("one/log.jsonl"));
+  EXPECT_EQ(nlohmann::json::parse(log1.substr(0, log1.find('\n'))).count("allreduce_bytes"), 0u);
+  long volume = -1;
+  std::istringstream rows(slurp(dir.file("two/log.jsonl")));
+  for (std::string line; std::getline(rows, line);) {
+    const nlohmann::json row = nlohmann::json::parse(line);
+    if (!row.contains("loss")) continue;
+    ASSERT_TRUE(row.contains("allreduce_bytes")) << line;
+    const long bytes = row["allreduce_bytes"].get<long>();
+    EXPECT_GT(bytes, static_cast<long>(4 * w2.size())) << line;
+    EXPECT_GT(row["allreduce_calls"].get<long>(), 1) << line;
+    EXPECT_GE(row["allreduce_seconds"].get<double>(), 0.0) << line;
+    if (volume >= 0) {
+      EXPECT_EQ(bytes, volume) << line;
+    }
+    volume = bytes;
+  }
+  EXPECT_GT(volume, 0);
   nlohmann::json c1 = nlohmann::json::parse(slurp(dir.file("one/config.json")));
   nlohmann::json c2 = nlohmann::json::parse(slurp(dir.file("two/config.json")));
   c1.erase("output"), c2.erase("output");
