@@ -100,6 +100,14 @@ if(MPI_CXX_FOUND)
   target_link_libraries(gfm PRIVATE MPI::MPI_CXX)
 endif()
 
+# CGAL's default-constructed Eigen_sparse_matrix leaves its is-symmetric flag unset, and the
+# heat method swaps a new matrix with such a member (Surface_mesh_geodesic_distances_3::build):
+# UBSan reports the load of that unset bool, which nothing reads afterwards. Under the
+# sanitizers that one check is off for the one file that includes the heat method.
+if(GFM_SANITIZE OR GFM_FUZZ)
+  set_source_files_properties(src/eval/geodesic.cpp PROPERTIES COMPILE_OPTIONS -fno-sanitize=bool)
+endif()
+
 # GCC 12 reports a false -Wmaybe-uninitialized inside std::vector code that OpenMesh's
 # importer instantiates; it is silenced for that file only.
 set_source_files_properties(src/mesh/mesh.cpp PROPERTIES COMPILE_OPTIONS -Wno-maybe-uninitialized)
