@@ -33,8 +33,8 @@ namespace {
 
 // Five small shapes (three for training, two for validation), once for all tests.
 const std::string& tiny_dataset() {
-  static TempDir* dir = new TempDir();  // lives until exit
-  static const std::string root = gfm::test::write_small_dataset(dir->file("tiny"), 5, 2);
+  static const TempDir dir;  // removed at exit
+  static const std::string root = gfm::test::write_small_dataset(dir.file("tiny"), 5, 2);
   return root;
 }
 
