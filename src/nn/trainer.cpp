@@ -318,13 +318,41 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
   log(std::to_string(model.num_params()) + " parameters, " + std::to_string(num_pairs) + " ordered pairs, " +
       std::to_string(per_epoch) + " steps per epoch, " + std::to_string(total) + " steps");
 
-  std::map<long, Eigen::MatrixXd> gt_cache;  // C_gt per ordered pair (a * n + b)
-  auto gt = [&](int a, int b) -> const Eigen::MatrixXd& {
-    const long key = static_cast<long>(a) * n + b;
-    auto it = gt_cache.find(key);
-    if (it == gt_cache.end())
-      it = gt_cache.emplace(key, ground_truth(train_shapes[static_cast<size_t>(a)], train_shapes[static_cast<size_t>(b)], cfg.model.k)).first;
-    return it->second;
+  // C_gt per ordered pair (key a * n + b), computed when a batch first needs it. A step's new
+  // ones are shared out over the threads and, over MPI ranks, the j-th on rank j % R only,
+  // the results then summed into every rank (a least-squares fit per pair is no small part of
+  // a step in the first epoch, and every rank needs every pair's).
+  std::map<long, Eigen::MatrixXd> gt_cache;
+  auto fill_gt = [&](const std::vector<std::pair<int, int>>& pairs_ab, SyncCost& sync) {
+    std::vector<long> fresh;
+    for (const auto& [a, b] : pairs_ab) {
+      const long key = static_cast<long>(a) * n + b;
+      if (!gt_cache.count(key) && std::find(fresh.begin(), fresh.end(), key) == fresh.end()) fresh.push_back(key);
+    }
+    if (fresh.empty()) return;
+    const int k = cfg.model.k;
+    std::vector<Eigen::MatrixXd> C(fresh.size(), Eigen::MatrixXd::Zero(k, k));
+    std::vector<std::exception_ptr> failed(fresh.size());
+#pragma omp parallel for schedule(dynamic, 1)
+    for (int j = 0; j < static_cast<int>(fresh.size()); ++j) {
+      if (!mpi::owns(j)) continue;
+      const size_t ju = static_cast<size_t>(j);
+      try {
+        C[ju] = ground_truth(train_shapes[static_cast<size_t>(fresh[ju] / n)], train_shapes[static_cast<size_t>(fresh[ju] % n)], k);
+      } catch (...) {
+        failed[ju] = std::current_exception();
+      }
+    }
+    for (const std::exception_ptr& e : failed)
+      if (e) std::rethrow_exception(e);
+    if (mpi::size() > 1) {
+      const size_t kk = static_cast<size_t>(k) * static_cast<size_t>(k);
+      std::vector<double> all(fresh.size() * kk);
+      for (size_t j = 0; j < fresh.size(); ++j) std::copy(C[j].data(), C[j].data() + kk, all.begin() + static_cast<long>(j * kk));
+      sync.time(all.size() * sizeof(double), [&] { mpi::sum_in_place(all); });
+      for (size_t j = 0; j < fresh.size(); ++j) std::copy(all.begin() + static_cast<long>(j * kk), all.begin() + static_cast<long>((j + 1) * kk), C[j].data());
+    }
+    for (size_t j = 0; j < fresh.size(); ++j) gt_cache.emplace(fresh[j], std::move(C[j]));
   };
 
   auto save_checkpoint = [&] {
@@ -449,18 +477,19 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
     } else {
       for (int s : shape_ids) shapes.push_back(&train_shapes[static_cast<size_t>(s)].prepared);
     }
+    // Over several ranks, the step's all-reduces are counted and timed for the log (the time
+    // includes the wait for the slowest rank; bench/README.md, "Several processes").
+    SyncCost sync;
+    fill_gt(batch, sync);
     std::vector<GeomFmaps<float>::Pair> pairs(batch.size());
     for (size_t q = 0; q < batch.size(); ++q) {
       pairs[q].source = local(batch[q].first);
       pairs[q].target = local(batch[q].second);
-      pairs[q].C_gt = &gt(batch[q].first, batch[q].second);
+      pairs[q].C_gt = &gt_cache.at(static_cast<long>(batch[q].first) * n + batch[q].second);
     }
 
     std::fill(grads.begin(), grads.end(), 0.0f);
     double loss = 0;
-    // Over several ranks, the step's all-reduces are counted and timed for the log (the time
-    // includes the wait for the slowest rank; bench/README.md, "Several processes").
-    SyncCost sync;
     if (mpi::size() > 1) {
       GeomFmaps<float>::DataParallel dp;
       for (size_t q = 0; q < shapes.size(); ++q) dp.owned.push_back(mpi::owns(static_cast<long>(q)) ? 1 : 0);
