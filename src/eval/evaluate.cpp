@@ -288,8 +288,11 @@ Evaluation evaluate_dataset(const DatasetEvalOptions& options, const EvalProgres
   // their pairs' errors.
   std::vector<PairErrors> errors(ev.pairs.size());
   std::vector<char> mine(ev.pairs.size(), 0);
-  int done = 0;
+  int done = 0, mine_total = 0;  // progress counts this rank's pairs
   long group = -1;
+  for (const auto& entry : by_target)
+    if (mpi::owns(++group)) mine_total += static_cast<int>(entry.second.size());
+  group = -1;
   for (const auto& [target, idx] : by_target) {
     if (!mpi::owns(++group)) continue;
     for (std::size_t i : idx) mine[i] = 1;
@@ -327,7 +330,7 @@ Evaluation evaluate_dataset(const DatasetEvalOptions& options, const EvalProgres
     ev.oracle += s;
     done += static_cast<int>(idx.size());
     if (progress)
-      progress(done, static_cast<int>(ev.pairs.size()),
+      progress(done, mine_total,
                mpi::where() + (mpi::size() > 1 ? ": " : "") + target + ": " + std::to_string(idx.size()) + " maps, " + std::to_string(s.rows_computed) + " rows computed, " +
                    std::to_string(s.rows_loaded) + " loaded, " + std::to_string(s.local_groups) + " local groups, " +
                    format_number(s.seconds, "%.2f") + " s");

@@ -225,6 +225,14 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
   if (train_names.size() < 2) throw InputError(cfg.dataset + ": split '" + cfg.train_split + "' has fewer than 2 shapes");
   log("loading " + std::to_string(train_names.size()) + " training shapes");
   std::vector<DataShape> train_shapes = load_split(ds, train_names, cfg, log);
+  // Every pair's C_gt needs ground truths of one length: checked here, on every rank alike,
+  // rather than where one rank fits one pair's while the others wait for it.
+  for (const DataShape& s : train_shapes)
+    if (s.vts.size() != train_shapes.front().vts.size())
+      throw InputError(s.shape.name + " and " + train_shapes.front().shape.name +
+                       ": their ground truths have different lengths (" + std::to_string(s.vts.size()) + " and " +
+                       std::to_string(train_shapes.front().vts.size()) +
+                       " lines; with identity ground truth, every shape needs the same vertex count)");
 
   // Validation pairs.
   std::vector<DataShape> val_shapes;
@@ -514,6 +522,7 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
     if (lead) {
       json row{{"step", step}, {"epoch", epoch}, {"loss", loss}, {"lr", opt->current_lr()}, {"seconds", elapsed}};
       if (sync.calls > 0) {
+        row["batch_shapes"] = shapes.size();  // the coefficients' all-reduce grows with it
         row["allreduce_calls"] = sync.calls;
         row["allreduce_bytes"] = sync.bytes;
         row["allreduce_seconds"] = sync.seconds;

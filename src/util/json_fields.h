@@ -1,10 +1,11 @@
 // The fields of a JSON configuration (private to the library). A configuration lists its
 // fields once, in a function for_each_field(config, f) that calls f(name, member) for each
 // (config const when writing); writing sets j[name] = json_field_value(member), reading
-// calls read_json_field. Reading is one checked read per field, shared by every object, so that a value of the wrong type or out of
-// range is refused with the field's name instead of being converted. nlohmann's own get<int>
-// would narrow 99999999999 to 1215752191 and 1.7 to 1. A named enum (gfm/util/names.h) is
-// read from its name and written as to_string(value), so the files hold the same strings.
+// calls read_json_field. Reading is one checked read per field, shared by every object, so
+// that a value of the wrong type or out of range is refused with the field's name instead
+// of being converted: nlohmann's own get<int> would narrow 99999999999 to 1215752191 and 1.7
+// to 1. A named enum (gfm/util/names.h) is read from its name and written as its name, so
+// the files hold the same strings.
 #pragma once
 
 #include <cstdint>

@@ -242,26 +242,29 @@ TEST(MpiApp, DataParallelTrainingMatchesOneProcess) {
   const double l1 = first_loss(slurp(dir.file("one/log.jsonl"))), l2 = first_loss(slurp(dir.file("two/log.jsonl")));
   EXPECT_NEAR(l1, l2, 1e-5 * l1);
   // The two-rank log counts each step's all-reduces: the float gradient (4 bytes per weight),
-  // batch norm's double sums, and in the first epoch the new pairs' C_gt (k by k doubles,
-  // k = 8); one process logs none.
+  // batch norm's double sums, the batch's spectral coefficients (k * d + 2 doubles per shape,
+  // k = 8, d = 16) and, in the first epoch, the new pairs' C_gt (k by k doubles); one process
+  // logs none.
   const std::string log1 = slurp(dir.file("one/log.jsonl"));
   EXPECT_EQ(nlohmann::json::parse(log1.substr(0, log1.find('\n'))).count("allreduce_bytes"), 0u);
-  std::vector<long> volume;
+  std::vector<long> rest;  // each step's bytes but the coefficients'
   std::istringstream rows(slurp(dir.file("two/log.jsonl")));
   for (std::string line; std::getline(rows, line);) {
     const nlohmann::json row = nlohmann::json::parse(line);
     if (!row.contains("loss")) continue;
     ASSERT_TRUE(row.contains("allreduce_bytes")) << line;
-    volume.push_back(row["allreduce_bytes"].get<long>());
-    EXPECT_GT(volume.back(), static_cast<long>(4 * w2.size())) << line;
+    const long bytes = row["allreduce_bytes"].get<long>();
+    EXPECT_GT(bytes, static_cast<long>(4 * w2.size())) << line;
     EXPECT_GT(row["allreduce_calls"].get<long>(), 1) << line;
     EXPECT_GE(row["allreduce_seconds"].get<double>(), 0.0) << line;
+    rest.push_back(bytes - row["batch_shapes"].get<long>() * (8 * 16 + 2) * 8);
   }
-  // 6 steps of 4 pairs over 12 ordered pairs: the first step's 4 pairs are all new, the last
+  // 6 steps of 4 pairs over 12 ordered pairs: the first step's 4 pairs are all new, the second
   // epoch's are all known.
-  ASSERT_EQ(volume.size(), 6u);
-  EXPECT_EQ(volume.front(), volume.back() + 4 * 8 * 8 * 8);
-  EXPECT_EQ(volume[3], volume.back());
+  ASSERT_EQ(rest.size(), 6u);
+  EXPECT_EQ(rest[0], rest[5] + 4 * 8 * 8 * 8);
+  EXPECT_EQ(rest[3], rest[5]);
+  EXPECT_EQ(rest[4], rest[5]);
   nlohmann::json c1 = nlohmann::json::parse(slurp(dir.file("one/config.json")));
   nlohmann::json c2 = nlohmann::json::parse(slurp(dir.file("two/config.json")));
   c1.erase("output"), c2.erase("output");

@@ -295,6 +295,29 @@ TEST(TrainApp, StopsOnNonFiniteLossAndKeepsTheCheckpoint) {
   EXPECT_FALSE(std::filesystem::exists(dir.file("a/model.gfm")));
 }
 
+// Training shapes whose ground truths differ in length are refused when they are loaded,
+// before any step, with both shapes named (every pair's C_gt needs one length).
+TEST(TrainApp, GroundTruthsOfDifferentLengthsAreRefusedAtLoading) {
+  if (!std::filesystem::exists(app("gfm-train"))) GTEST_SKIP() << "gfm-train not built";
+  TempDir dir;
+  const std::string data = gfm::test::write_small_dataset(dir.file("d"), 5, 2);
+  std::string first;
+  std::getline(std::ifstream(data + "/splits/train.txt"), first);
+  const std::string vts = data + "/corres/" + first + ".vts";
+  std::string text = slurp(vts);
+  text.erase(text.rfind('\n', text.size() - 2) + 1);  // the last line dropped
+  std::ofstream(vts, std::ios::binary | std::ios::trunc) << text;
+  const int rc = run(app("gfm-train") + " --dataset " + data + " --output " + dir.file("out") + " --cache-dir " +
+                         dir.file("cache") + " --batch-pairs 2 --widths 8,16,32 --out-features 16 --k 8 --dl 0.08 --threads 1",
+                     dir);
+  const std::string err = slurp(dir.file("stderr.txt"));
+  EXPECT_EQ(rc, 2) << err;
+  EXPECT_NE(err.find("their ground truths have different lengths"), std::string::npos) << err;
+  EXPECT_NE(err.find(first), std::string::npos) << err;
+  EXPECT_NE(err.find(" lines; "), std::string::npos) << err;         // the two lengths
+  EXPECT_EQ(err.find(" parameters, "), std::string::npos) << err;  // before the model is built
+}
+
 TEST(TrainApp, ConfigurationFilesAndErrors) {
   if (!std::filesystem::exists(app("gfm-train"))) GTEST_SKIP() << "gfm-train not built";
   TempDir dir;

@@ -94,7 +94,9 @@ struct DatasetEvalOptions {
 std::vector<EvaluatedPair> find_dataset_maps(const DatasetEvalOptions& options, std::vector<std::string>* missing = nullptr);
 
 // Evaluates every map, grouped by target shape (one oracle per target). progress(done,
-// total, message) after each target.
+// total, message) after each target. Under MPI every rank must call it: the targets are
+// shared out (the g-th on rank g % R), the pairs' errors exchanged, and every rank returns
+// the whole evaluation; progress then counts the calling rank's pairs.
 using EvalProgress = std::function<void(int done, int total, const std::string& message)>;
 Evaluation evaluate_dataset(const DatasetEvalOptions& options, const EvalProgress& progress = {});
 
