@@ -109,8 +109,10 @@ if(GFM_SANITIZE OR GFM_FUZZ)
 endif()
 
 # GCC 12 reports a false -Wmaybe-uninitialized inside std::vector code that OpenMesh's
-# importer instantiates; it is silenced for that file only.
-set_source_files_properties(src/mesh/mesh.cpp PROPERTIES COMPILE_OPTIONS -Wno-maybe-uninitialized)
+# importer instantiates; it is silenced for that file only (clang has no such warning).
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  set_source_files_properties(src/mesh/mesh.cpp PROPERTIES COMPILE_OPTIONS -Wno-maybe-uninitialized)
+endif()
 
 foreach(app ${GFM_APPS})
   string(REPLACE "-" "_" src ${app})
