@@ -2,12 +2,12 @@
 // options that every tool takes.
 #pragma once
 
-#include <CLI/CLI.hpp>
 #include <omp.h>
+#include <CLI/CLI.hpp>
 
 #include <chrono>
-#include <cstdlib>
 #include <cstdio>
+#include <cstdlib>
 #include <exception>
 #include <filesystem>
 #include <functional>
@@ -15,9 +15,9 @@
 #include <string>
 #include <vector>
 
-#include "gfm/util/error.h"
 #include "gfm/mesh/mesh.h"
 #include "gfm/spectral/shape.h"
+#include "gfm/util/error.h"
 #include "gfm/util/fileio.h"
 #include "gfm/util/mpi.h"
 #include "gfm/util/names.h"
@@ -70,7 +70,8 @@ inline CLI::Validator sign_check(bool strict) {
         char* end = nullptr;
         const double v = std::strtod(text.c_str(), &end);
         if (end == text.c_str() || *end != '\0') return "'" + text + "' is not a number";
-        if (strict ? !(v > 0) : !(v >= 0)) return std::string("must be ") + (strict ? "positive" : "at least 0") + " (got " + text + ")";
+        if (strict ? !(v > 0) : !(v >= 0))
+          return std::string("must be ") + (strict ? "positive" : "at least 0") + " (got " + text + ")";
         return "";
       },
       strict ? "POSITIVE" : "NONNEGATIVE");
@@ -109,7 +110,8 @@ struct ShapeCli {
            "Mass matrix: lumped or voronoi")
         ->default_str(to_string(o.mass))
         ->check(CLI::IsMember(enum_names<MassType>()));
-    app.add_option("--cache-dir", cache_dir, "Folder for cached Laplacian bases ($GFM_CACHE_DIR)")->capture_default_str();
+    app.add_option("--cache-dir", cache_dir, "Folder for cached Laplacian bases ($GFM_CACHE_DIR)")
+        ->capture_default_str();
     app.add_flag("--no-cache", no_cache, "Do not read or write cached bases");
     app.add_flag("--triangulate,!--no-triangulate", o.policy.triangulate,
                  "Fan-triangulate polygons (--no-triangulate refuses them)")
@@ -119,9 +121,7 @@ struct ShapeCli {
     // Zero-area triangles and unreferenced vertices stay errors here: the first have no
     // cotangent weights, the second no mass, so no Laplacian basis exists for them.
   }
-  void finish(ShapeOptions& o) const {
-    o.cache_dir = no_cache ? std::string() : cache_dir;
-  }
+  void finish(ShapeOptions& o) const { o.cache_dir = no_cache ? std::string() : cache_dir; }
 };
 
 // Throws InputError if the folder that would hold `path` does not exist (checked before
@@ -154,7 +154,9 @@ inline void require_not_an_input(const std::string& output, const char* what, co
 }
 
 inline void add_threads_option(CLI::App& app, int& threads) {
-  app.add_option("--threads", threads, "Worker threads (0 = all cores)")->capture_default_str()->check(CLI::Range(0, 1024));
+  app.add_option("--threads", threads, "Worker threads (0 = all cores)")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 1024));
 }
 inline void apply_threads(int threads) {
   if (threads > 0) omp_set_num_threads(threads);

@@ -59,9 +59,11 @@ void write_outputs(const Outputs& o, const Evaluation& ev, const app::Log& log) 
   std::vector<Curve> csv_curves = curves, svg_curves = curves;
   for (const Curve& c : extra) {
     svg_curves.push_back(c);
-    if (c.thresholds == curves[0].thresholds) csv_curves.push_back(c);
+    if (c.thresholds == curves[0].thresholds)
+      csv_curves.push_back(c);
     else if (!o.csv.empty())
-      log("note: --compare curve '%s' has other thresholds; it is drawn in the SVG but not written to the CSV", c.label.c_str());
+      log("note: --compare curve '%s' has other thresholds; it is drawn in the SVG but not written to the CSV",
+          c.label.c_str());
   }
   stage(o.csv, [&](const std::string& tmp) { write_curves_csv(tmp, csv_curves); });
   stage(o.svg, [&](const std::string& tmp) { write_curves_svg(tmp, svg_curves, o.title); });
@@ -108,7 +110,8 @@ int main(int argc, char** argv) {
       sub->add_option("--geodesic", geodesic, "Geodesic distances: exact (CGAL shortest paths) or heat (approximate)")
           ->capture_default_str()
           ->check(CLI::IsMember({"exact", "heat"}));
-      sub->add_option("--cache-dir", cache_dir, "Folder for cached exact geodesics ($GFM_CACHE_DIR)")->capture_default_str();
+      sub->add_option("--cache-dir", cache_dir, "Folder for cached exact geodesics ($GFM_CACHE_DIR)")
+          ->capture_default_str();
       sub->add_flag("--no-cache", no_cache, "Do not read or write cached geodesics");
       sub->add_option("--local-radius", gopt.local_radius,
                       "Pairs whose edge-path bound is below this (unit-area units) are solved on a local submesh")
@@ -142,19 +145,31 @@ int main(int argc, char** argv) {
         ->required()
         ->check(CLI::ExistingFile);
     pair->add_option("--source", source, "Source mesh")->required()->check(CLI::ExistingFile);
-    pair->add_option("--target", target, "Target mesh (errors are measured on it)")->required()->check(CLI::ExistingFile);
-    pair->add_option("--source-vts", source_vts, "Ground truth on the source (.vts, 1-based)")->required()->check(CLI::ExistingFile);
-    pair->add_option("--target-vts", target_vts, "Ground truth on the target (.vts, 1-based)")->required()->check(CLI::ExistingFile);
-    pair->add_option("--source-sym-vts", source_sym, "Mirrored ground truth on the source (.sym.vts): adds the symmetric score")
+    pair->add_option("--target", target, "Target mesh (errors are measured on it)")
+        ->required()
+        ->check(CLI::ExistingFile);
+    pair->add_option("--source-vts", source_vts, "Ground truth on the source (.vts, 1-based)")
+        ->required()
+        ->check(CLI::ExistingFile);
+    pair->add_option("--target-vts", target_vts, "Ground truth on the target (.vts, 1-based)")
+        ->required()
+        ->check(CLI::ExistingFile);
+    pair->add_option("--source-sym-vts", source_sym,
+                     "Mirrored ground truth on the source (.sym.vts): adds the symmetric score")
         ->check(CLI::ExistingFile);
     add_common(pair);
 
     DatasetEvalOptions dopt;
     CLI::App* dataset = cli.add_subcommand("dataset", "Evaluate a folder of maps SOURCE_TARGET.map against a dataset");
-    dataset->add_option("--root", dopt.root, "Dataset root (off/, corres/, splits/)")->required()->check(CLI::ExistingDirectory);
-    dataset->add_option("--maps", dopt.maps_dir, "Folder of maps named SOURCE_TARGET.map")->required()->check(CLI::ExistingDirectory);
-    dataset->add_option("--split", dopt.split,
-                        "Evaluate the split's unordered pairs (A_B.map or B_A.map must exist); default: every .map found")
+    dataset->add_option("--root", dopt.root, "Dataset root (off/, corres/, splits/)")
+        ->required()
+        ->check(CLI::ExistingDirectory);
+    dataset->add_option("--maps", dopt.maps_dir, "Folder of maps named SOURCE_TARGET.map")
+        ->required()
+        ->check(CLI::ExistingDirectory);
+    dataset
+        ->add_option("--split", dopt.split,
+                     "Evaluate the split's unordered pairs (A_B.map or B_A.map must exist); default: every .map found")
         ->check(CLI::IsMember({"train", "test", "all"}));
     dataset->add_flag("--allow-missing", dopt.allow_missing, "With --split: skip pairs that have no map");
     add_common(dataset);
@@ -172,8 +187,10 @@ int main(int argc, char** argv) {
     const bool lead = mpi::rank() == 0;
     {
       const std::vector<std::string> inputs = {map_path, source, target, source_vts, target_vts, source_sym};
-      for (const auto& [file, what] : std::vector<std::pair<std::string, const char*>>{
-               {out.json, "JSON summary"}, {out.csv, "curve CSV"}, {out.svg, "SVG plot"}, {out.pairs_csv, "per-pair CSV"}})
+      for (const auto& [file, what] : std::vector<std::pair<std::string, const char*>>{{out.json, "JSON summary"},
+                                                                                       {out.csv, "curve CSV"},
+                                                                                       {out.svg, "SVG plot"},
+                                                                                       {out.pairs_csv, "per-pair CSV"}})
         app::require_not_an_input(file, what, inputs);
     }
     gopt.method = geodesic_method_from_string(geodesic);
@@ -192,7 +209,8 @@ int main(int argc, char** argv) {
       log("reading %s", target.c_str());
       const Mesh m2 = normalize_unit_area(read_mesh(target));
       const Eigen::VectorXi T12 = read_map(map_path, m1.num_vertices(), m2.num_vertices());
-      const Eigen::VectorXi vts1 = read_gt(source_vts, m1.num_vertices()), vts2 = read_gt(target_vts, m2.num_vertices());
+      const Eigen::VectorXi vts1 = read_gt(source_vts, m1.num_vertices()),
+                            vts2 = read_gt(target_vts, m2.num_vertices());
       if (vts1.size() != vts2.size())
         throw InputError(source_vts + ": has " + std::to_string(vts1.size()) + " lines but " + target_vts + " has " +
                          std::to_string(vts2.size()));
@@ -210,11 +228,14 @@ int main(int argc, char** argv) {
         throw InputError(target + ": " + e.what());
       }
       GeodesicOracle& oracle = *oracle_ptr;
-      log("%s geodesics for %d lines%s", geodesic.c_str(), static_cast<int>(vts1.size()), sym1.size() ? " (+ symmetric)" : "");
+      log("%s geodesics for %d lines%s", geodesic.c_str(), static_cast<int>(vts1.size()),
+          sym1.size() ? " (+ symmetric)" : "");
       const PairErrors r = evaluate_map(T12, vts1, vts2, oracle, sym1);
       const GeodesicOracleStats& s = oracle.stats();
-      log("oracle: %.2f s (local %.2f s, rows %.2f s); %ld rows computed, %ld loaded, %ld local groups (%ld pairs), %ld trivial, %ld cached local, %ld heat rows",
-          s.seconds, s.seconds_local, s.seconds_rows, s.rows_computed, s.rows_loaded, s.local_groups, s.local_pairs, s.trivial, s.from_local_cache, s.heat_rows);
+      log("oracle: %.2f s (local %.2f s, rows %.2f s); %ld rows computed, %ld loaded, %ld local groups (%ld pairs), "
+          "%ld trivial, %ld cached local, %ld heat rows",
+          s.seconds, s.seconds_local, s.seconds_rows, s.rows_computed, s.rows_loaded, s.local_groups, s.local_pairs,
+          s.trivial, s.from_local_cache, s.heat_rows);
       ev.label = out.label;
       ev.geodesic = geodesic;
       ev.oracle = s;
@@ -232,14 +253,14 @@ int main(int argc, char** argv) {
     } else {
       dopt.label = out.label;
       dopt.geodesic = gopt;
-      ev = evaluate_dataset(dopt, [&](int done, int total, const std::string& msg) {
-        log("%d/%d maps: %s", done, total, msg.c_str());
-      });
+      ev = evaluate_dataset(
+          dopt, [&](int done, int total, const std::string& msg) { log("%d/%d maps: %s", done, total, msg.c_str()); });
       const GeodesicOracleStats& s = ev.oracle;
       if (lead)
-        log("oracle%s: %.2f s (local %.2f s, rows %.2f s); %ld rows computed, %ld loaded, %ld local groups (%ld pairs), %ld trivial, %ld cached local, %ld heat rows",
-            mpi::size() > 1 ? " (summed over the ranks)" : "", s.seconds, s.seconds_local, s.seconds_rows, s.rows_computed,
-            s.rows_loaded, s.local_groups, s.local_pairs, s.trivial, s.from_local_cache, s.heat_rows);
+        log("oracle%s: %.2f s (local %.2f s, rows %.2f s); %ld rows computed, %ld loaded, %ld local groups (%ld "
+            "pairs), %ld trivial, %ld cached local, %ld heat rows",
+            mpi::size() > 1 ? " (summed over the ranks)" : "", s.seconds, s.seconds_local, s.seconds_rows,
+            s.rows_computed, s.rows_loaded, s.local_groups, s.local_pairs, s.trivial, s.from_local_cache, s.heat_rows);
     }
     if (!lead) return 0;
     for (const auto& p : ev.pairs) print_pair(p);

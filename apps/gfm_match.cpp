@@ -13,9 +13,9 @@
 #include "gfm/data/correspondence.h"
 #include "gfm/data/dataset.h"
 #include "gfm/match/learned.h"
-#include "gfm/nn/geomfmaps.h"
 #include "gfm/match/pipeline.h"
 #include "gfm/match/refine.h"
+#include "gfm/nn/geomfmaps.h"
 
 using namespace gfm;
 
@@ -54,46 +54,56 @@ int main(int argc, char** argv) {
     cli.add_option("SOURCE", source, "Source mesh (.off, .obj, .ply, .stl)")->check(CLI::ExistingFile);
     cli.add_option("TARGET", target, "Target mesh")->check(CLI::ExistingFile);
     cli.add_option("OUTPUT", output, "Point map to write (one target index per source vertex)");
-    cli.add_option("--model", model_path, "Trained model (gfm-train's model.gfm): learned functional map instead of descriptors")
+    cli.add_option("--model", model_path,
+                   "Trained model (gfm-train's model.gfm): learned functional map instead of descriptors")
         ->check(CLI::ExistingFile);
-    cli.add_option("--dataset", dataset_root, "Batch mode: dataset folder (FAUST_r layout)")->check(CLI::ExistingDirectory);
+    cli.add_option("--dataset", dataset_root, "Batch mode: dataset folder (FAUST_r layout)")
+        ->check(CLI::ExistingDirectory);
     cli.add_option("--split", split, "Batch mode: all unordered pairs of this split (train, test, all)");
     cli.add_option("--pairs", pairs_file, "Batch mode: file of 'SOURCE TARGET' shape names, one pair per line")
         ->check(CLI::ExistingFile);
-    cli.add_option("--out-dir", out_dir, "Batch mode: folder for the maps SOURCE_TARGET.map")->check(CLI::ExistingDirectory);
-    cli.add_option("--k", match.k, "Size of the descriptor functional map")->capture_default_str()->check(CLI::Range(2, 1000));
+    cli.add_option("--out-dir", out_dir, "Batch mode: folder for the maps SOURCE_TARGET.map")
+        ->check(CLI::ExistingDirectory);
+    cli.add_option("--k", match.k, "Size of the descriptor functional map")
+        ->capture_default_str()
+        ->check(CLI::Range(2, 1000));
     cli.add_option("--descriptors", match.descriptors, "Descriptors: wks, hks or wks+hks")
         ->capture_default_str()
         ->check(CLI::IsMember({"wks", "hks", "wks+hks"}));
     cli.add_option("--num-descriptors", match.num_descriptors, "Descriptors of each kind")
         ->capture_default_str()
         ->check(CLI::Range(1, 10000));
-    cli.add_option("--descriptor-eigs", match.descriptor_eigs, "Eigenpairs the descriptors use (at most the stored ones)")
+    cli.add_option("--descriptor-eigs", match.descriptor_eigs,
+                   "Eigenpairs the descriptors use (at most the stored ones)")
         ->capture_default_str()
         ->check(CLI::Range(2, 5000));
     cli.add_option("--lambda", match.lambda, "Weight of the Laplacian-commutativity term")
         ->capture_default_str()
         ->check(app::non_negative);
-    cli.add_option("--orient", match.orient,
-                   "Automatic pipeline: weight of the orientation-preserving term (0 = off), relative to the descriptors' "
-                   "(docs/method.md)")
+    cli.add_option(
+           "--orient", match.orient,
+           "Automatic pipeline: weight of the orientation-preserving term (0 = off), relative to the descriptors' "
+           "(docs/method.md)")
         ->capture_default_str()
         ->check(app::non_negative);
     cli.add_option("--orient-descriptors", match.orient_descriptors,
                    "Descriptors whose orientation operators enter the term (evenly spaced)")
         ->capture_default_str()
         ->check(CLI::Range(1, 10000));
-    auto* zoom_opt = cli.add_option("--zoomout", zoom,
-                                    "ZoomOut schedule k0:k1:step (with --model the default is K:100:1, K the model's k)")
-                         ->capture_default_str();
+    auto* zoom_opt =
+        cli.add_option("--zoomout", zoom,
+                       "ZoomOut schedule k0:k1:step (with --model the default is K:100:1, K the model's k)")
+            ->capture_default_str();
     cli.add_option("--zoomout-samples", zoom_samples,
                    "ZoomOut's iterations on N farthest-point samples of each shape, then one full-resolution point "
                    "map (docs/method.md); 0 = exact (every vertex at every step); auto = exact when both shapes have "
-                   "at most " + std::to_string(kZoomOutExactMaxVertices) + " vertices, else " +
+                   "at most " +
+                       std::to_string(kZoomOutExactMaxVertices) + " vertices, else " +
                        std::to_string(kZoomOutDefaultSamples))
         ->capture_default_str();
     cli.add_flag("--no-zoomout", no_zoomout, "Skip ZoomOut (point map from the descriptor map)");
-    cli.add_option("--fmap", fmap_out, "Also write the final functional map C21 (target -> source coefficients) as text");
+    cli.add_option("--fmap", fmap_out,
+                   "Also write the final functional map C21 (target -> source coefficients) as text");
     cli.add_option("--colors", colors_prefix,
                    "Also write PREFIX.source.ply and PREFIX.target.ply: the target coloured by position, the source "
                    "by the colour of its match");
@@ -118,7 +128,8 @@ int main(int argc, char** argv) {
       if (split.empty() == pairs_file.empty()) throw InputError("batch mode needs exactly one of --split and --pairs");
       if (out_dir.empty()) throw InputError("batch mode needs --out-dir");
       if (!fmap_out.empty() || !colors_prefix.empty()) throw InputError("--fmap and --colors are for a single pair");
-      if (!source_up.empty() || !target_up.empty()) throw InputError("--source-up and --target-up are for a single pair; use --up");
+      if (!source_up.empty() || !target_up.empty())
+        throw InputError("--source-up and --target-up are for a single pair; use --up");
     } else if (source.empty() || target.empty() || output.empty()) {
       throw InputError("SOURCE, TARGET and OUTPUT are required (or --dataset for batch mode); see --help");
     } else if (mpi::size() > 1) {
@@ -178,7 +189,8 @@ int main(int argc, char** argv) {
       const Dataset ds = open_dataset(dataset_root);
       const auto pairs = split.empty() ? read_pair_list(pairs_file) : unordered_pairs(ds.split(split));
       if (pairs.empty()) throw InputError("batch mode: no pairs to match");
-      for (const auto& [a, b] : pairs) (void)ds.mesh_path(a), (void)ds.mesh_path(b);  // every mesh exists, before any work
+      for (const auto& [a, b] : pairs)
+        (void)ds.mesh_path(a), (void)ds.mesh_path(b);  // every mesh exists, before any work
       std::map<std::string, Shape> shapes;
       std::map<std::string, Eigen::MatrixXd> coeffs;
       auto get = [&](const std::string& name) -> const Shape& {
@@ -233,16 +245,19 @@ int main(int argc, char** argv) {
     log("reading %s", source.c_str());
     Shape s1 = load_shape(source, shape_opt);
     turn_up(s1, source_up);
-    log("source: %d vertices, basis of %d %s", s1.num_vertices(), s1.basis.size(), s1.basis_from_cache ? "(cached)" : "computed");
+    log("source: %d vertices, basis of %d %s", s1.num_vertices(), s1.basis.size(),
+        s1.basis_from_cache ? "(cached)" : "computed");
     log("reading %s", target.c_str());
     Shape s2 = load_shape(target, shape_opt);
     turn_up(s2, target_up);
-    log("target: %d vertices, basis of %d %s", s2.num_vertices(), s2.basis.size(), s2.basis_from_cache ? "(cached)" : "computed");
-    const MatchResult r = model ? match_shapes_with_model(s1, s2, *model, match, progress)
-                                : match_shapes(s1, s2, match, progress);
-    const std::string refinement = !match.zoomout             ? "no ZoomOut"
-                                   : r.zoomout_samples == 0 ? "ZoomOut exact"
-                                                            : "ZoomOut on " + std::to_string(r.zoomout_samples) + " samples";
+    log("target: %d vertices, basis of %d %s", s2.num_vertices(), s2.basis.size(),
+        s2.basis_from_cache ? "(cached)" : "computed");
+    const MatchResult r =
+        model ? match_shapes_with_model(s1, s2, *model, match, progress) : match_shapes(s1, s2, match, progress);
+    const std::string refinement = !match.zoomout ? "no ZoomOut"
+                                   : r.zoomout_samples == 0
+                                       ? "ZoomOut exact"
+                                       : "ZoomOut on " + std::to_string(r.zoomout_samples) + " samples";
     log("%s %.2fs, functional map %.3fs, refinement %.2fs (%s)", model ? "learned features" : "descriptors",
         r.seconds_descriptors, r.seconds_fmap, r.seconds_zoomout, refinement.c_str());
     if (r.faces_reoriented > 0)
@@ -266,7 +281,8 @@ int main(int argc, char** argv) {
     outputs.commit();
     if (!fmap_out.empty())
       log("wrote %s (%dx%d)", fmap_out.c_str(), static_cast<int>(r.C21.rows()), static_cast<int>(r.C21.cols()));
-    if (!colors_prefix.empty()) log("wrote %s.source.ply and %s.target.ply", colors_prefix.c_str(), colors_prefix.c_str());
+    if (!colors_prefix.empty())
+      log("wrote %s.source.ply and %s.target.ply", colors_prefix.c_str(), colors_prefix.c_str());
     log("wrote %s (%d lines)", output.c_str(), static_cast<int>(r.T12.size()));
     return 0;
   });

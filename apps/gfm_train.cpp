@@ -9,8 +9,8 @@
 #include <type_traits>
 
 #include "app_common.h"
-#include "gfm/util/fileio.h"
 #include "gfm/nn/trainer.h"
+#include "gfm/util/fileio.h"
 #include "gfm/util/names.h"
 
 using namespace gfm;
@@ -85,58 +85,87 @@ int main(int argc, char** argv) {
         ->check(CLI::ExistingFile);
     cli.add_flag("--print-config", print_config, "Print the configuration (defaults, file, options) and exit");
     cli.add_flag("--resume", resume, "Continue from OUTPUT/checkpoint.gfm exactly where it stopped");
-    cli.add_flag("--overwrite", overwrite, "Start afresh in an OUTPUT that holds a run, replacing it")->excludes("--resume");
-    bind("--dataset", [](auto& c) -> auto& { return c.dataset; }, "Dataset folder (FAUST_r layout)");
-    bind("--output", [](auto& c) -> auto& { return c.output; }, "Output folder");
-    bind_choice("--ground-truth", [](auto& c) -> auto& { return c.ground_truth; },
-                "vts (corres/NAME.vts) or identity (shapes sharing one connectivity)");
-    bind("--epochs", [](auto& c) -> auto& { return c.epochs; }, "Epochs over all ordered training pairs")
+    cli.add_flag("--overwrite", overwrite, "Start afresh in an OUTPUT that holds a run, replacing it")
+        ->excludes("--resume");
+    bind(
+        "--dataset", [](auto& c) -> auto& { return c.dataset; }, "Dataset folder (FAUST_r layout)");
+    bind(
+        "--output", [](auto& c) -> auto& { return c.output; }, "Output folder");
+    bind_choice(
+        "--ground-truth", [](auto& c) -> auto& { return c.ground_truth; },
+        "vts (corres/NAME.vts) or identity (shapes sharing one connectivity)");
+    bind(
+        "--epochs", [](auto& c) -> auto& { return c.epochs; }, "Epochs over all ordered training pairs")
         ->check(app::positive);
-    bind("--batch-pairs", [](auto& c) -> auto& { return c.batch_pairs; }, "Pairs per step")->check(app::positive);
+    bind(
+        "--batch-pairs", [](auto& c) -> auto& { return c.batch_pairs; }, "Pairs per step")
+        ->check(app::positive);
     std::string default_widths;
     for (int w : cfg.model.network.widths) default_widths += (default_widths.empty() ? "" : ",") + std::to_string(w);
     cli.add_option("--widths", widths, "Network widths per pyramid level")->default_str(default_widths);
-    bind("--out-features", [](auto& c) -> auto& { return c.model.network.out_features; }, "Features per point")
+    bind(
+        "--out-features", [](auto& c) -> auto& { return c.model.network.out_features; }, "Features per point")
         ->check(app::positive);
-    bind("--k", [](auto& c) -> auto& { return c.model.k; }, "Size of the functional map")->check(app::positive);
-    bind("--lambda", [](auto& c) -> auto& { return c.model.lambda; },
-         "Laplacian regularization of the fmap layer (0: the old layer)")
+    bind(
+        "--k", [](auto& c) -> auto& { return c.model.k; }, "Size of the functional map")
+        ->check(app::positive);
+    bind(
+        "--lambda", [](auto& c) -> auto& { return c.model.lambda; },
+        "Laplacian regularization of the fmap layer (0: the old layer)")
         ->check(app::non_negative);
-    bind("--orient", [](auto& c) -> auto& { return c.model.orient; },
-         "Weight of the orientation-preserving term in the fmap layer, relative to the features' (0: off)")
+    bind(
+        "--orient", [](auto& c) -> auto& { return c.model.orient; },
+        "Weight of the orientation-preserving term in the fmap layer, relative to the features' (0: off)")
         ->check(app::non_negative);
-    bind("--orient-features", [](auto& c) -> auto& { return c.model.orient_features; },
-         "Learned features whose orientation operators enter the term (evenly spaced)")
+    bind(
+        "--orient-features", [](auto& c) -> auto& { return c.model.orient_features; },
+        "Learned features whose orientation operators enter the term (evenly spaced)")
         ->check(app::positive);
-    bind("--dl", [](auto& c) -> auto& { return c.model.network.dl; }, "Level-0 grid cell (unit-area shapes)")
+    bind(
+        "--dl", [](auto& c) -> auto& { return c.model.network.dl; }, "Level-0 grid cell (unit-area shapes)")
         ->check(app::positive);
-    bind_choice("--optimizer", [](auto& c) -> auto& { return c.optimizer; }, "adam or sgd");
-    bind("--lr-start", [](auto& c) -> auto& { return c.lr_start; }, "Initial learning rate")->check(app::positive);
-    bind("--lr-end", [](auto& c) -> auto& { return c.lr_end; }, "Final learning rate (exponential decay)")
+    bind_choice(
+        "--optimizer", [](auto& c) -> auto& { return c.optimizer; }, "adam or sgd");
+    bind(
+        "--lr-start", [](auto& c) -> auto& { return c.lr_start; }, "Initial learning rate")
+        ->check(app::positive);
+    bind(
+        "--lr-end", [](auto& c) -> auto& { return c.lr_end; }, "Final learning rate (exponential decay)")
         ->check(app::positive);
     cli.add_flag("--no-rotate", no_rotate, "No random rotation about the up axis");
-    bind("--scale-jitter", [](auto& c) -> auto& { return c.scale_jitter; }, "Anisotropic scaling in [1-s, 1+s]")
+    bind(
+        "--scale-jitter", [](auto& c) -> auto& { return c.scale_jitter; }, "Anisotropic scaling in [1-s, 1+s]")
         ->check(CLI::Range(0.0, 0.99));
-    bind("--noise", [](auto& c) -> auto& { return c.noise; }, "Gaussian vertex noise sigma")
+    bind(
+        "--noise", [](auto& c) -> auto& { return c.noise; }, "Gaussian vertex noise sigma")
         ->check(app::non_negative);
-    bind("--val-holdout", [](auto& c) -> auto& { return c.val_holdout; },
-         "Hold the last N training shapes out of training and validate on their pairs")
+    bind(
+        "--val-holdout", [](auto& c) -> auto& { return c.val_holdout; },
+        "Hold the last N training shapes out of training and validate on their pairs")
         ->check(app::non_negative);
-    bind("--val-split", [](auto& c) -> auto& { return c.val_split; },
-         "Validate on the pairs of this split instead (e.g. test, to watch a run; \"\" for none)");
-    bind("--val-pairs", [](auto& c) -> auto& { return c.val_pairs; }, "Validation pairs at most (0: none)")
+    bind(
+        "--val-split", [](auto& c) -> auto& { return c.val_split; },
+        "Validate on the pairs of this split instead (e.g. test, to watch a run; \"\" for none)");
+    bind(
+        "--val-pairs", [](auto& c) -> auto& { return c.val_pairs; }, "Validation pairs at most (0: none)")
         ->check(app::non_negative);
-    bind("--validate-every", [](auto& c) -> auto& { return c.validate_every; },
-         "Validate every N epochs (0: at the end only)")
+    bind(
+        "--validate-every", [](auto& c) -> auto& { return c.validate_every; },
+        "Validate every N epochs (0: at the end only)")
         ->check(app::non_negative);
-    bind("--checkpoint-every", [](auto& c) -> auto& { return c.checkpoint_every; }, "Checkpoint every N steps")
+    bind(
+        "--checkpoint-every", [](auto& c) -> auto& { return c.checkpoint_every; }, "Checkpoint every N steps")
         ->check(app::positive);
-    bind("--seed", [](auto& c) -> auto& { return c.seed; }, "Seed of the weights, pair order and augmentation");
-    bind("--cache-dir", [](auto& c) -> auto& { return c.cache_dir; }, "Folder for cached bases and geodesics");
-    cli.add_option("--stop-after", stop_after, "Stop after this many steps (with a checkpoint; --resume continues; 0: no stop)")
+    bind(
+        "--seed", [](auto& c) -> auto& { return c.seed; }, "Seed of the weights, pair order and augmentation");
+    bind(
+        "--cache-dir", [](auto& c) -> auto& { return c.cache_dir; }, "Folder for cached bases and geodesics");
+    cli.add_option("--stop-after", stop_after,
+                   "Stop after this many steps (with a checkpoint; --resume continues; 0: no stop)")
         ->capture_default_str()
         ->check(app::non_negative);
-    bind("--threads", [](auto& c) -> auto& { return c.threads; }, "Worker threads (0 = all cores)")
+    bind(
+        "--threads", [](auto& c) -> auto& { return c.threads; }, "Worker threads (0 = all cores)")
         ->check(CLI::Range(0, 1024));
     cli.add_flag("--quiet,-q", log.quiet, "No progress on stderr");
     try {
@@ -189,7 +218,11 @@ int main(int argc, char** argv) {
     };
     nn::TrainResult r;
     try {
-      r = nn::train(cfg, resume ? nn::RunStart::resume : overwrite ? nn::RunStart::overwrite : nn::RunStart::fresh, hooks);
+      r = nn::train(cfg,
+                    resume      ? nn::RunStart::resume
+                    : overwrite ? nn::RunStart::overwrite
+                                : nn::RunStart::fresh,
+                    hooks);
     } catch (...) {
       if (bar_open) std::fputc('\n', stderr);
       throw;

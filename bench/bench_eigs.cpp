@@ -16,9 +16,9 @@
 //   --breakdown    also run an instrumented copy of the solve (same operator, same Spectra
 //                  call as src/spectral/eigs.cpp's first attempt) and report where the time goes:
 //                  factorization of W - sigma M, the triangular solves, and the Lanczos rest.
-#include <Eigen/SparseCholesky>
 #include <Spectra/SymEigsSolver.h>
 #include <omp.h>
+#include <Eigen/SparseCholesky>
 
 #include <algorithm>
 #include <chrono>
@@ -32,16 +32,14 @@
 #include <utility>
 #include <vector>
 
-#include "gfm/spectral/eigs.h"
-#include "gfm/util/fileio.h"
-#include "gfm/spectral/laplacian.h"
 #include "gfm/mesh/mesh.h"
+#include "gfm/spectral/eigs.h"
+#include "gfm/spectral/laplacian.h"
+#include "gfm/util/fileio.h"
 
 namespace {
 
-double now() {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
-}
+double now() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
 
 std::vector<int> parse_int_list(const std::string& text) {
   std::vector<int> out;
@@ -90,8 +88,8 @@ void write_market(const std::string& path, const Eigen::SparseMatrix<double>& W)
     for (int j = 0; j < W.outerSize(); ++j)
       for (Eigen::SparseMatrix<double>::InnerIterator it(W, j); it; ++it)
         if (it.row() >= j) ++nnz_lower;
-    std::fprintf(f, "%%%%MatrixMarket matrix coordinate real symmetric\n%ld %ld %ld\n",
-                 static_cast<long>(W.rows()), static_cast<long>(W.cols()), nnz_lower);
+    std::fprintf(f, "%%%%MatrixMarket matrix coordinate real symmetric\n%ld %ld %ld\n", static_cast<long>(W.rows()),
+                 static_cast<long>(W.cols()), nnz_lower);
     for (int j = 0; j < W.outerSize(); ++j)
       for (Eigen::SparseMatrix<double>::InnerIterator it(W, j); it; ++it)
         if (it.row() >= j) std::fprintf(f, "%ld %d %.17g\n", static_cast<long>(it.row()) + 1, j + 1, it.value());
@@ -163,21 +161,35 @@ int main(int argc, char** argv) {
         if (i + 1 >= argc) throw std::invalid_argument(a + " needs a value");
         return argv[++i];
       };
-      if (a == "--k") ks = parse_int_list(next());
-      else if (a == "--reps") reps = std::max(0, std::stoi(next()));  // 0: --breakdown only
-      else if (a == "--out") out_dir = next();
-      else if (a == "--export") do_export = true;
-      else if (a == "--subdivide") subdivisions = std::stoi(next());
-      else if (a == "--write-mesh") write_mesh_path = next();
-      else if (a == "--ncv") eopt.ncv = std::stoi(next());
-      else if (a == "--shift") eopt.shift = std::stod(next());
-      else if (a == "--slices") eopt.slices = std::stoi(next());
-      else if (a == "--verbose") eopt.verbose = true;
-      else if (a == "--breakdown") breakdown = true;
-      else if (!a.empty() && a[0] == '-') throw std::invalid_argument("unknown option " + a);
-      else mesh_path = a;
+      if (a == "--k")
+        ks = parse_int_list(next());
+      else if (a == "--reps")
+        reps = std::max(0, std::stoi(next()));  // 0: --breakdown only
+      else if (a == "--out")
+        out_dir = next();
+      else if (a == "--export")
+        do_export = true;
+      else if (a == "--subdivide")
+        subdivisions = std::stoi(next());
+      else if (a == "--write-mesh")
+        write_mesh_path = next();
+      else if (a == "--ncv")
+        eopt.ncv = std::stoi(next());
+      else if (a == "--shift")
+        eopt.shift = std::stod(next());
+      else if (a == "--slices")
+        eopt.slices = std::stoi(next());
+      else if (a == "--verbose")
+        eopt.verbose = true;
+      else if (a == "--breakdown")
+        breakdown = true;
+      else if (!a.empty() && a[0] == '-')
+        throw std::invalid_argument("unknown option " + a);
+      else
+        mesh_path = a;
     }
-    if (mesh_path.empty()) throw std::invalid_argument("usage: bench_eigs MESH [--k 30,100,200] [--reps R] [--out DIR] ...");
+    if (mesh_path.empty())
+      throw std::invalid_argument("usage: bench_eigs MESH [--k 30,100,200] [--reps R] [--out DIR] ...");
 
     gfm::MeshCheckPolicy policy;
     gfm::Mesh mesh = gfm::read_mesh(mesh_path, policy);
@@ -214,8 +226,8 @@ int main(int argc, char** argv) {
             "{\"bench\":\"eigs\",\"impl\":\"gfm\",\"mesh\":\"%s\",\"n\":%d,\"k\":%d,\"ncv\":%d,\"shift\":%g,"
             "\"slices\":%d,\"attempts\":%d,\"threads\":%d,\"seconds\":%.6f,\"assembly_seconds\":%.6f,"
             "\"lambda_max\":%.10g}\n",
-            name.c_str(), n, k, eopt.ncv, eopt.shift, info.slices, info.attempts, omp_get_max_threads(), secs,
-            assembly, b.evals(k - 1));
+            name.c_str(), n, k, eopt.ncv, eopt.shift, info.slices, info.attempts, omp_get_max_threads(), secs, assembly,
+            b.evals(k - 1));
         std::fflush(stdout);
         if (!out_dir.empty() && r == 0) write_vector(out_dir + "/evals_gfm_k" + std::to_string(k) + ".txt", b.evals);
       }
@@ -242,8 +254,8 @@ int main(int argc, char** argv) {
             "\"shift\":%g,\"seconds\":%.6f,\"analyze_seconds\":%.6f,\"factor_seconds\":%.6f,\"factor_nnz\":%ld,"
             "\"solves\":%ld,\"solve_seconds\":%.6f,\"lanczos_other_seconds\":%.6f,\"restarts\":%ld,"
             "\"converged\":%d,\"checks_seconds\":%.6f,\"ortho_error\":%.3g,\"residual\":%.3g}\n",
-            name.c_str(), n, k, ncv, eopt.shift, total, op.analyze_seconds, op.factor_seconds, op.factor_nnz,
-            op.solves, op.solve_seconds, lanczos - op.solve_seconds, static_cast<long>(solver.num_iterations()),
+            name.c_str(), n, k, ncv, eopt.shift, total, op.analyze_seconds, op.factor_seconds, op.factor_nnz, op.solves,
+            op.solve_seconds, lanczos - op.solve_seconds, static_cast<long>(solver.num_iterations()),
             solver.info() == Spectra::CompInfo::Successful ? 1 : 0, checks, ortho, resid);
         std::fflush(stdout);
       }

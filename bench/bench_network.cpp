@@ -58,12 +58,12 @@
 #endif
 
 #include "gfm/data/correspondence.h"
+#include "gfm/fmaps/pointmap.h"
 #include "gfm/nn/blocks.h"
 #include "gfm/nn/geomfmaps.h"
 #include "gfm/nn/kpfcnn.h"
 #include "gfm/nn/optim.h"
 #include "gfm/nn/params.h"
-#include "gfm/fmaps/pointmap.h"
 #include "gfm/pointcloud/pyramid.h"
 #include "gfm/spectral/shape.h"
 
@@ -443,8 +443,8 @@ void run_time(const Options& o) {
 // ---------------------------------------------------------------------------------------------
 // breakdown: the network driven layer by layer.
 struct Cost {
-  double fwd = 0, bwd = 0;    // seconds (summed over reps)
-  double ffl = 0, bfl = 0;    // GEMM FLOPs (summed over reps)
+  double fwd = 0, bwd = 0;  // seconds (summed over reps)
+  double ffl = 0, bfl = 0;  // GEMM FLOPs (summed over reps)
   std::string kind;
   Eigen::Index rows = 0, cin = 0, cout = 0;
 };
@@ -462,7 +462,8 @@ class Instrumented {
     enc_.resize(static_cast<size_t>(2 * L - 1));
     Eigen::Index in = cfg.widths[0] / 2;
     for (int l = 0; l < L; ++l) {
-      if (l > 0) enc_[static_cast<size_t>(2 * l - 1)].declare(layout_, "enc" + std::to_string(l) + "/strided", K, in, in, true);
+      if (l > 0)
+        enc_[static_cast<size_t>(2 * l - 1)].declare(layout_, "enc" + std::to_string(l) + "/strided", K, in, in, true);
       enc_[static_cast<size_t>(2 * l)].declare(layout_, "enc" + std::to_string(l) + "/resnetb", K, in,
                                                cfg.widths[static_cast<size_t>(l)], false);
       in = cfg.widths[static_cast<size_t>(l)];
@@ -540,8 +541,10 @@ class Instrumented {
         gfm::nn::concat_backward(&dup, &dskip[u], dcat, upo_[u].cols());
         up_[u].backward(&dcoarse, dup);
       });
-      if (l == L - 2) dskip[static_cast<size_t>(L - 1)] = std::move(dcoarse);
-      else dcur = std::move(dcoarse);
+      if (l == L - 2)
+        dskip[static_cast<size_t>(L - 1)] = std::move(dcoarse);
+      else
+        dcur = std::move(dcoarse);
     }
     M dnext;
     for (int l = L - 1; l >= 0; --l) {
@@ -662,8 +665,10 @@ class Instrumented {
       ds = &ds_proj;
     }
     if (!dx) return;
-    if (b.strided) tick(n + "/maxpool", "maxpool", true, 0, [&] { b.pool.backward(dx, *ds); });
-    else tick(n + "/add", "add", true, 0, [&] { *dx += *ds; });
+    if (b.strided)
+      tick(n + "/maxpool", "maxpool", true, 0, [&] { b.pool.backward(dx, *ds); });
+    else
+      tick(n + "/add", "add", true, 0, [&] { *dx += *ds; });
   }
 
   static gfm::nn::ConvGeometry same_level(const gfm::Pyramid& pyr, int l) {
@@ -780,9 +785,14 @@ void run_breakdown(const Options& o) {
     k.bwd += c.bwd / reps;
     k.fl += (c.ffl + c.bfl) / reps;
     total += (c.fwd + c.bwd) / reps;
-    nlohmann::json l = {{"name", name},         {"kind", c.kind},        {"fwd_s", c.fwd / reps},
-                        {"bwd_s", c.bwd / reps}, {"gflop", (c.ffl + c.bfl) / reps / 1e9}, {"rows", c.rows},
-                        {"cin", c.cin},          {"cout", c.cout}};
+    nlohmann::json l = {{"name", name},
+                        {"kind", c.kind},
+                        {"fwd_s", c.fwd / reps},
+                        {"bwd_s", c.bwd / reps},
+                        {"gflop", (c.ffl + c.bfl) / reps / 1e9},
+                        {"rows", c.rows},
+                        {"cin", c.cin},
+                        {"cout", c.cout}};
     if (c.kind == "kpconv") {
       const std::string cname = name;  // "enc1/strided/kpconv"
       const auto it = gemm_alone.find(cname);
@@ -796,18 +806,26 @@ void run_breakdown(const Options& o) {
   }
   nlohmann::json kj = nlohmann::json::object();
   for (const auto& [name, k] : kinds) {
-    kj[name] = {{"fwd_s", k.fwd}, {"bwd_s", k.bwd}, {"gflop", k.fl / 1e9},
+    kj[name] = {{"fwd_s", k.fwd},
+                {"bwd_s", k.bwd},
+                {"gflop", k.fl / 1e9},
                 {"gflops", k.fl > 0 ? k.fl / (k.fwd + k.bwd) / 1e9 : 0.0}};
     if (name == "kpconv") kj[name]["gemm_alone_s"] = k.gemm_alone;
   }
-  nlohmann::json res = {{"bench", "breakdown"},     {"impl", "gfm"},
-                        {"widths", join(o.widths)}, {"points", s.points()},
-                        {"threads", threads()},     {"reps", o.reps},
+  nlohmann::json res = {{"bench", "breakdown"},
+                        {"impl", "gfm"},
+                        {"widths", join(o.widths)},
+                        {"points", s.points()},
+                        {"threads", threads()},
+                        {"reps", o.reps},
                         {"omp_wait_policy", std::getenv("OMP_WAIT_POLICY") ? std::getenv("OMP_WAIT_POLICY") : ""},
                         {"load", load_average()},
-                        {"whole_fwdbwd_s", median(whole)}, {"replica_fwdbwd_s", median(replica)},
-                        {"sum_of_layers_s", total}, {"replica_out_rel_diff", out_diff},
-                        {"replica_grad_rel_diff", grad_diff}, {"kinds", kj},
+                        {"whole_fwdbwd_s", median(whole)},
+                        {"replica_fwdbwd_s", median(replica)},
+                        {"sum_of_layers_s", total},
+                        {"replica_out_rel_diff", out_diff},
+                        {"replica_grad_rel_diff", grad_diff},
+                        {"kinds", kj},
                         {"layers", layers}};
   std::printf("%s\n", res.dump().c_str());
 
@@ -914,8 +932,11 @@ void run_export(const Options& o) {
                         {"params", layout_json(model.layout())},
                         {"num_params", params.size()}};
   std::ofstream(d + "manifest.json") << man.dump(1) << "\n";
-  std::printf("%s\n", nlohmann::json({{"bench", "export"}, {"dir", o.out}, {"widths", join(o.widths)},
-                                      {"points", s.points()}, {"params", params.size()}})
+  std::printf("%s\n", nlohmann::json({{"bench", "export"},
+                                      {"dir", o.out},
+                                      {"widths", join(o.widths)},
+                                      {"points", s.points()},
+                                      {"params", params.size()}})
                           .dump()
                           .c_str());
 }
@@ -966,7 +987,8 @@ void run_double(const std::string& dir) {
   auto convs = net.convolutions();
   for (size_t i = 0; i < convs.size(); ++i) {
     const int K = man["convs"][i]["K"];
-    const std::vector<double> k = read_raw<double>(d + "kernel" + std::to_string(i) + ".f64", static_cast<size_t>(3 * K));
+    const std::vector<double> k =
+        read_raw<double>(d + "kernel" + std::to_string(i) + ".f64", static_cast<size_t>(3 * K));
     convs[i]->kernel = Eigen::Map<const Eigen::MatrixXd>(k.data(), K, 3);
     convs[i]->sigma = man["convs"][i]["sigma"];
   }
@@ -985,10 +1007,11 @@ void run_double(const std::string& dir) {
   const double secs = now() - t0;
   write_raw(d + "out64.f64", out.data(), static_cast<size_t>(out.size()));
   write_raw(d + "grads64.f64", grads.data(), grads.size());
-  std::printf("%s\n", nlohmann::json({{"bench", "double"}, {"dir", dir}, {"fwdbwd_s", secs},
-                                      {"loss", (out.array() * R.array()).sum()}})
-                          .dump()
-                          .c_str());
+  std::printf(
+      "%s\n",
+      nlohmann::json({{"bench", "double"}, {"dir", dir}, {"fwdbwd_s", secs}, {"loss", (out.array() * R.array()).sum()}})
+          .dump()
+          .c_str());
 }
 
 }  // namespace
@@ -1003,16 +1026,26 @@ int main(int argc, char** argv) {
         if (i + 1 >= argc) throw std::invalid_argument(a + " needs a value");
         return argv[++i];
       };
-      if (a == "--widths") o.widths = parse_ints(next());
-      else if (a == "--reps") o.reps = std::max(1, std::stoi(next()));
-      else if (a == "--k") o.k = std::stoi(next());
-      else if (a == "--cache") o.cache = next();
-      else if (a == "--calib") o.calib = parse_list(next());
-      else if (a == "--out") o.out = next();
-      else if (a == "--md") o.md = next();
-      else if (a == "--threads") o.nthreads = std::stoi(next());
-      else if (!a.empty() && a[0] == '-') throw std::invalid_argument("unknown option " + a);
-      else pos.push_back(a);
+      if (a == "--widths")
+        o.widths = parse_ints(next());
+      else if (a == "--reps")
+        o.reps = std::max(1, std::stoi(next()));
+      else if (a == "--k")
+        o.k = std::stoi(next());
+      else if (a == "--cache")
+        o.cache = next();
+      else if (a == "--calib")
+        o.calib = parse_list(next());
+      else if (a == "--out")
+        o.out = next();
+      else if (a == "--md")
+        o.md = next();
+      else if (a == "--threads")
+        o.nthreads = std::stoi(next());
+      else if (!a.empty() && a[0] == '-')
+        throw std::invalid_argument("unknown option " + a);
+      else
+        pos.push_back(a);
     }
     if (pos.empty()) throw std::invalid_argument("usage: bench_network gemm|time|breakdown|export|double ...");
     o.mode = pos[0];
@@ -1028,10 +1061,14 @@ int main(int argc, char** argv) {
       if (pos.size() != 3) throw std::invalid_argument("usage: bench_network " + o.mode + " SOURCE TARGET [options]");
       o.source = pos[1];
       o.target = pos[2];
-      if (o.mode == "time") run_time(o);
-      else if (o.mode == "breakdown") run_breakdown(o);
-      else if (o.mode == "export") run_export(o);
-      else throw std::invalid_argument("unknown mode " + o.mode);
+      if (o.mode == "time")
+        run_time(o);
+      else if (o.mode == "breakdown")
+        run_breakdown(o);
+      else if (o.mode == "export")
+        run_export(o);
+      else
+        throw std::invalid_argument("unknown mode " + o.mode);
     }
     return 0;
   } catch (const std::exception& e) {

@@ -29,19 +29,17 @@
 #include <flann/flann.hpp>
 #endif
 
-#include "gfm/match/pipeline.h"
 #include "gfm/fmaps/nearest_neighbors.h"
 #include "gfm/fmaps/pointmap.h"
-#include "gfm/spectral/shape.h"
 #include "gfm/fmaps/zoomout.h"
+#include "gfm/match/pipeline.h"
+#include "gfm/spectral/shape.h"
 
 namespace {
 
 double cpu_now() { return static_cast<double>(std::clock()) / CLOCKS_PER_SEC; }  // all threads
 
-double now() {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
-}
+double now() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
 
 // The implementation before this benchmark was written (kept verbatim for comparison).
 Eigen::VectorXi legacy_nn(const Eigen::MatrixXd& points, const Eigen::MatrixXd& queries) {
@@ -178,11 +176,16 @@ int main(int argc, char** argv) {
   std::vector<std::string> pos;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
-    if (a == "--cache" && i + 1 < argc) cache = argv[++i];
-    else if (a == "--reps" && i + 1 < argc) reps = std::max(1, std::atoi(argv[++i]));
-    else if (a == "--no-legacy") legacy = false;
-    else if (a == "--no-flann") use_flann = false;
-    else pos.push_back(a);
+    if (a == "--cache" && i + 1 < argc)
+      cache = argv[++i];
+    else if (a == "--reps" && i + 1 < argc)
+      reps = std::max(1, std::atoi(argv[++i]));
+    else if (a == "--no-legacy")
+      legacy = false;
+    else if (a == "--no-flann")
+      use_flann = false;
+    else
+      pos.push_back(a);
   }
   if (pos.size() == 2) fa = pos[0], fb = pos[1];
   int threads = 1;
@@ -228,8 +231,8 @@ int main(int argc, char** argv) {
   std::printf("zoomout %d->%d step 1 (best of runs): current %.3f s wall (%.3f s cpu)", k0, k1, t_new, c_new);
   if (legacy)
     std::printf(", legacy %.3f s wall (%.3f s cpu), speed-up %.1fx; final maps differ at %d of %d vertices", t_old,
-                c_old, t_old / t_new,
-                static_cast<int>((T_new.array() != T_old.array()).count()), static_cast<int>(T_new.size()));
+                c_old, t_old / t_new, static_cast<int>((T_new.array() != T_old.array()).count()),
+                static_cast<int>(T_new.size()));
   std::printf("\n");
   {  // where the time of the current ZoomOut goes, with and without the state between searches
     gfm::NearestNeighborSearch search;
@@ -251,15 +254,15 @@ int main(int argc, char** argv) {
     const double t_all = now() - t0;
     const Eigen::VectorXi T_fresh = zoomout_with(timed_fresh, mr.C21_init, Phi_a, Phi_b, s1.mass, k0, k1);
     std::printf("zoomout breakdown (current): total %.3f s, NearestNeighborSearch %.3f s, rest %.3f s%s\n", t_all,
-                t_search, t_all - t_search, (T.array() == T_new.array()).all() ? "" : " (map differs from gfm::zoomout!)");
+                t_search, t_all - t_search,
+                (T.array() == T_new.array()).all() ? "" : " (map differs from gfm::zoomout!)");
     std::printf("  the same searches with a fresh nearest_neighbors call each: %.3f s%s\n", t_fresh,
                 (T_fresh.array() == T.array()).all() ? "" : " (map differs!)");
   }
 
   // nearest_neighbors alone on the final map's embeddings.
-  std::printf("%5s %8s %8s %10s %10s %10s %10s %10s %10s  %s\n", "d", "n", "m", "current", "legacy", "cpu:cur", "cpu:leg",
-              "flann", "flannbuild",
-              "check (mismatches / exact ties vs double brute force)");
+  std::printf("%5s %8s %8s %10s %10s %10s %10s %10s %10s  %s\n", "d", "n", "m", "current", "legacy", "cpu:cur",
+              "cpu:leg", "flann", "flannbuild", "check (mismatches / exact ties vs double brute force)");
   int total_bad = 0;
   for (const int d : {30, 60, 100}) {
     if (d > mr.C21.rows()) continue;
@@ -289,8 +292,8 @@ int main(int argc, char** argv) {
     const int bad = count_mismatches(got, ref, ref_dist, P, Q, &ties);
     total_bad += bad;
     std::printf("%5d %8d %8d %9.1fms %9.1fms %9.1fms %9.1fms %9.1fms %9.1fms  current %d/%d", d,
-                static_cast<int>(P.rows()), static_cast<int>(Q.rows()), 1e3 * tc, 1e3 * tl, 1e3 * cc, 1e3 * cl, 1e3 * tf,
-                1e3 * tfb, bad, ties);
+                static_cast<int>(P.rows()), static_cast<int>(Q.rows()), 1e3 * tc, 1e3 * tl, 1e3 * cc, 1e3 * cl,
+                1e3 * tf, 1e3 * tfb, bad, ties);
     if (legacy) std::printf(", legacy %d", count_mismatches(old, ref, ref_dist, P, Q));
     if (fl.size()) std::printf(", flann %d", count_mismatches(fl, ref, ref_dist, P, Q));
     std::printf("\n");

@@ -19,16 +19,14 @@
 #include <string>
 
 #include "gfm/data/correspondence.h"
-#include "gfm/match/pipeline.h"
 #include "gfm/fmaps/pointmap.h"
-#include "gfm/spectral/shape.h"
 #include "gfm/fmaps/zoomout.h"
+#include "gfm/match/pipeline.h"
+#include "gfm/spectral/shape.h"
 
 namespace {
 
-double now() {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
-}
+double now() { return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count(); }
 
 }  // namespace
 
@@ -43,14 +41,22 @@ int main(int argc, char** argv) {
         if (i + 1 >= argc) throw std::invalid_argument(a + " needs a value");
         return argv[++i];
       };
-      if (a == "--out") out_dir = next();
-      else if (a == "--export") do_export = true;
-      else if (a == "--reps") reps = std::max(1, std::stoi(next()));
-      else if (a == "--cache") cache = next();
-      else if (a == "--zoomout") zoom = next();
-      else if (!a.empty() && a[0] == '-') throw std::invalid_argument("unknown option " + a);
-      else if (src.empty()) src = a;
-      else tgt = a;
+      if (a == "--out")
+        out_dir = next();
+      else if (a == "--export")
+        do_export = true;
+      else if (a == "--reps")
+        reps = std::max(1, std::stoi(next()));
+      else if (a == "--cache")
+        cache = next();
+      else if (a == "--zoomout")
+        zoom = next();
+      else if (!a.empty() && a[0] == '-')
+        throw std::invalid_argument("unknown option " + a);
+      else if (src.empty())
+        src = a;
+      else
+        tgt = a;
     }
     if (src.empty() || tgt.empty() || out_dir.empty())
       throw std::invalid_argument("usage: bench_zoomout SOURCE TARGET --out DIR [--export] [--reps R] [--cache DIR]");

@@ -21,10 +21,10 @@
 
 #include "gfm/data/correspondence.h"
 #include "gfm/data/dataset.h"
-#include "gfm/spectral/laplacian.h"
 #include "gfm/fmaps/pointmap.h"
-#include "gfm/spectral/shape.h"
 #include "gfm/fmaps/zoomout.h"
+#include "gfm/spectral/laplacian.h"
+#include "gfm/spectral/shape.h"
 
 int main(int argc, char** argv) {
   try {
@@ -36,16 +36,26 @@ int main(int argc, char** argv) {
         if (i + 1 >= argc) throw std::invalid_argument(a + " needs a value");
         return argv[++i];
       };
-      if (a == "--out") out_dir = next();
-      else if (a == "--zoomout") zoom = next();
-      else if (a == "--no-zoomout") refine = false;
-      else if (a == "--mass") mass = next();
-      else if (a == "--cache") cache = next();
-      else if (a == "--split") split = next();
-      else if (a == "--reverse") reverse = true;
-      else if (!a.empty() && a[0] == '-') throw std::invalid_argument("unknown option " + a);
-      else if (root.empty()) root = a;
-      else throw std::invalid_argument("unexpected argument " + a);
+      if (a == "--out")
+        out_dir = next();
+      else if (a == "--zoomout")
+        zoom = next();
+      else if (a == "--no-zoomout")
+        refine = false;
+      else if (a == "--mass")
+        mass = next();
+      else if (a == "--cache")
+        cache = next();
+      else if (a == "--split")
+        split = next();
+      else if (a == "--reverse")
+        reverse = true;
+      else if (!a.empty() && a[0] == '-')
+        throw std::invalid_argument("unknown option " + a);
+      else if (root.empty())
+        root = a;
+      else
+        throw std::invalid_argument("unexpected argument " + a);
     }
     if (root.empty() || out_dir.empty())
       throw std::invalid_argument(
@@ -65,7 +75,8 @@ int main(int argc, char** argv) {
     for (size_t i = 0; i < names.size(); ++i) {
       shapes[i] = gfm::load_shape(ds.mesh_path(names[i]), sopt);
       const std::string vts_file = ds.vts_path(names[i]);
-      if (vts_file.empty()) throw std::invalid_argument(names[i] + ": no ground truth (" + root + "/corres/" + names[i] + ".vts)");
+      if (vts_file.empty())
+        throw std::invalid_argument(names[i] + ": no ground truth (" + root + "/corres/" + names[i] + ".vts)");
       vts[i] = gfm::read_vts(vts_file, shapes[i].num_vertices());
     }
     const auto pairs = gfm::unordered_pairs(names);
@@ -78,7 +89,8 @@ int main(int argc, char** argv) {
       if (reverse) std::swap(i1, i2);
       const gfm::Shape &s1 = shapes[i1], &s2 = shapes[i2];
       // C21 carries target coefficients to source coefficients: C_ab with a = 2, b = 1.
-      const Eigen::MatrixXd C21 = gfm::fmap_from_correspondences(vts[i2], vts[i1], s2.basis.evecs, s1.basis.evecs, k0, k0);
+      const Eigen::MatrixXd C21 =
+          gfm::fmap_from_correspondences(vts[i2], vts[i1], s2.basis.evecs, s1.basis.evecs, k0, k0);
       const Eigen::VectorXi T12 = refine ? gfm::zoomout(C21, s2.basis.evecs, s1.basis.evecs, s1.mass, schedule).T
                                          : gfm::pointmap_from_fmap(C21, s2.basis.evecs, s1.basis.evecs);
       gfm::write_map(out_dir + "/" + s1.name + "_" + s2.name + ".map", T12);

@@ -5,16 +5,16 @@
 
 #include <Eigen/Core>
 
+#include <sys/wait.h>
+#include <algorithm>
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
-#include <algorithm>
-#include <cmath>
 #include <random>
 #include <sstream>
 #include <string>
-#include <sys/wait.h>
 
 namespace gfm::test {
 
@@ -70,8 +70,10 @@ inline int run(const std::string& cmd, const TempDir& dir) {
 // FAUST_r root: $GFM_FAUST_R, else ../shared/data/FAUST_r beside the repository; "" if absent.
 inline std::string faust_r_root() {
   std::string root;
-  if (const char* e = std::getenv("GFM_FAUST_R"); e && *e) root = e;
-  else root = std::string(GFM_SHARED_DATA) + "/FAUST_r";
+  if (const char* e = std::getenv("GFM_FAUST_R"); e && *e)
+    root = e;
+  else
+    root = std::string(GFM_SHARED_DATA) + "/FAUST_r";
   return std::filesystem::exists(root + "/off") ? root : std::string();
 }
 
@@ -94,8 +96,8 @@ inline std::string param_name(double v) {
   return out;
 }
 
-#define GFM_REQUIRE_FAUST_R(root)                                                        \
-  const std::string root = ::gfm::test::faust_r_root();                                  \
+#define GFM_REQUIRE_FAUST_R(root)                       \
+  const std::string root = ::gfm::test::faust_r_root(); \
   if (root.empty()) GTEST_SKIP() << "FAUST_r not found (set GFM_FAUST_R to its folder)"
 
 }  // namespace gfm::test

@@ -1,8 +1,8 @@
 #include "gfm/data/correspondence.h"
 
 #include <cerrno>
-#include <cmath>
 #include <climits>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <sstream>
@@ -45,10 +45,12 @@ Eigen::VectorXi read_index_lines(const std::string& path, int base, int limit, c
       throw InputError(path + ":" + std::to_string(lineno) + ": '" + shown(tok) + "' is not an integer " + what);
     // Compared before any arithmetic: v - base cannot wrap, and an index beyond int is
     // refused, not narrowed, also when no vertex count is given.
-    const std::string range = std::string("(") + (base == 1 ? "1-based, " : "0-based, ") +
-                              (limit > 0 ? "the mesh has " + std::to_string(limit) + " vertices)" : "at most 2^31 - 1)");
+    const std::string range =
+        std::string("(") + (base == 1 ? "1-based, " : "0-based, ") +
+        (limit > 0 ? "the mesh has " + std::to_string(limit) + " vertices)" : "at most 2^31 - 1)");
     if (v < base || v - base > INT_MAX || (limit > 0 && v - base >= limit))
-      throw InputError(path + ":" + std::to_string(lineno) + ": " + what + " " + std::to_string(v) + " is out of range " + range);
+      throw InputError(path + ":" + std::to_string(lineno) + ": " + what + " " + std::to_string(v) +
+                       " is out of range " + range);
     out.push_back(static_cast<int>(v - base));
   }
   if (out.empty()) throw InputError(path + ": empty file (expected one " + std::string(what) + " per line)");
@@ -110,7 +112,8 @@ Eigen::MatrixXd read_matrix(const std::string& path) {
       if (end != tok.c_str() + tok.size())
         throw InputError(path + ":" + std::to_string(lineno) + ": '" + shown(tok) + "' is not a number");
       if (!std::isfinite(v))
-        throw InputError(path + ":" + std::to_string(lineno) + ": '" + shown(tok) + "' is not finite (NaN, Inf or beyond double range)");
+        throw InputError(path + ":" + std::to_string(lineno) + ": '" + shown(tok) +
+                         "' is not finite (NaN, Inf or beyond double range)");
       row.push_back(v);
     }
     if (row.empty()) continue;
@@ -122,7 +125,8 @@ Eigen::MatrixXd read_matrix(const std::string& path) {
   if (rows.empty()) throw InputError(path + ": empty matrix file");
   Eigen::MatrixXd M(rows.size(), rows[0].size());
   for (size_t i = 0; i < rows.size(); ++i)
-    for (size_t j = 0; j < rows[i].size(); ++j) M(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j)) = rows[i][j];
+    for (size_t j = 0; j < rows[i].size(); ++j)
+      M(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j)) = rows[i][j];
   return M;
 }
 

@@ -17,7 +17,8 @@ namespace {
 // so that neither a mesh read nor a map written (SOURCE_TARGET.map) can leave its folder.
 void check_shape_name(const std::string& name, const std::string& where) {
   if (name.empty() || name[0] == '.' || name.find_first_of("/\\") != std::string::npos)
-    throw InputError(where + ": '" + name + "' is not a shape name (a mesh's file name in off/ without its extension; no folders)");
+    throw InputError(where + ": '" + name +
+                     "' is not a shape name (a mesh's file name in off/ without its extension; no folders)");
 }
 
 std::vector<std::string> read_names(const std::string& path) {
@@ -47,7 +48,8 @@ std::string Dataset::vts_path(const std::string& name, bool symmetric) const {
 const std::vector<std::string>& Dataset::split(const std::string& which) const {
   if (which == "all") return shapes;
   const auto& s = which == "train" ? train : which == "test" ? test : shapes;
-  if (which != "train" && which != "test") throw InputError("unknown split '" + which + "' (expected train, test or all)");
+  if (which != "train" && which != "test")
+    throw InputError("unknown split '" + which + "' (expected train, test or all)");
   if (s.empty()) throw InputError(root + ": no split '" + which + "' (expected " + root + "/splits/" + which + ".txt)");
   return s;
 }

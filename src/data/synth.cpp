@@ -11,10 +11,10 @@
 #include <sstream>
 
 #include "gfm/data/correspondence.h"
-#include "gfm/util/error.h"
-#include "gfm/util/fileio.h"
 #include "gfm/fmaps/nearest_neighbors.h"
 #include "gfm/mesh/primitives.h"
+#include "gfm/util/error.h"
+#include "gfm/util/fileio.h"
 
 namespace gfm {
 
@@ -27,7 +27,8 @@ namespace PMP = CGAL::Polygon_mesh_processing;
 Mesh remesh(const Mesh& in, double edge_length, int iterations) {
   SurfaceMesh sm;
   std::vector<SurfaceMesh::Vertex_index> vh(in.num_vertices());
-  for (int i = 0; i < in.num_vertices(); ++i) vh[i] = sm.add_vertex(Kernel::Point_3(in.V(i, 0), in.V(i, 1), in.V(i, 2)));
+  for (int i = 0; i < in.num_vertices(); ++i)
+    vh[i] = sm.add_vertex(Kernel::Point_3(in.V(i, 0), in.V(i, 1), in.V(i, 2)));
   for (int f = 0; f < in.num_faces(); ++f)
     if (sm.add_face(vh[in.F(f, 0)], vh[in.F(f, 1)], vh[in.F(f, 2)]) == SurfaceMesh::null_face())
       throw InternalError("synth: base mesh is not manifold");

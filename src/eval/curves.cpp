@@ -17,11 +17,20 @@ std::string xml_escape(const std::string& s) {
   std::string o;
   for (char c : s) {
     switch (c) {
-      case '<': o += "&lt;"; break;
-      case '>': o += "&gt;"; break;
-      case '&': o += "&amp;"; break;
-      case '"': o += "&quot;"; break;
-      default: o += c;
+      case '<':
+        o += "&lt;";
+        break;
+      case '>':
+        o += "&gt;";
+        break;
+      case '&':
+        o += "&amp;";
+        break;
+      case '"':
+        o += "&quot;";
+        break;
+      default:
+        o += c;
     }
   }
   return o;
@@ -73,12 +82,18 @@ std::vector<Curve> read_curves_csv(const std::string& path) {
     for (std::size_t i = 0; i < s.size(); ++i) {
       const char c = s[i];
       if (quoted) {
-        if (c == '"' && i + 1 < s.size() && s[i + 1] == '"') cur += '"', ++i;
-        else if (c == '"') quoted = false;
-        else cur += c;
-      } else if (c == '"') quoted = true;
-      else if (c == ',') f.push_back(cur), cur.clear();
-      else if (c != '\r') cur += c;
+        if (c == '"' && i + 1 < s.size() && s[i + 1] == '"')
+          cur += '"', ++i;
+        else if (c == '"')
+          quoted = false;
+        else
+          cur += c;
+      } else if (c == '"')
+        quoted = true;
+      else if (c == ',')
+        f.push_back(cur), cur.clear();
+      else if (c != '\r')
+        cur += c;
     }
     f.push_back(cur);
     return f;
@@ -94,13 +109,14 @@ std::vector<Curve> read_curves_csv(const std::string& path) {
     if (line.empty() || line == "\r") continue;
     const auto f = split(line);
     if (f.size() != header.size())
-      throw InputError(path + ":" + std::to_string(lineno) + ": has " + std::to_string(f.size()) + " fields, expected " +
-                       std::to_string(header.size()));
+      throw InputError(path + ":" + std::to_string(lineno) + ": has " + std::to_string(f.size()) +
+                       " fields, expected " + std::to_string(header.size()));
     std::vector<double> v;
     for (const auto& s : f) {
       char* end = nullptr;
       const double x = std::strtod(s.c_str(), &end);
-      if (s.empty() || *end != '\0') throw InputError(path + ":" + std::to_string(lineno) + ": '" + s + "' is not a number");
+      if (s.empty() || *end != '\0')
+        throw InputError(path + ":" + std::to_string(lineno) + ": '" + s + "' is not a number");
       v.push_back(x);
     }
     for (std::size_t j = 1; j < v.size(); ++j) {
@@ -122,28 +138,30 @@ void write_curves_svg(const std::string& path, const std::vector<Curve>& curves,
   if (!(xmax > 0)) xmax = 0.25;
   auto X = [&](double t) { return left + pw * t / xmax; };
   auto Y = [&](double f) { return top + ph * (1 - f); };
-  static const char* colors[] = {"#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f"};
+  static const char* colors[] = {"#1f77b4", "#d62728", "#2ca02c", "#ff7f0e",
+                                 "#9467bd", "#8c564b", "#e377c2", "#7f7f7f"};
   std::ostringstream o;
   o << "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n"
     << "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" << W << "\" height=\"" << H << "\" viewBox=\"0 0 " << W
     << " " << H << "\" font-family=\"sans-serif\" font-size=\"12\">\n"
     << "<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n"
-    << "<text x=\"" << W / 2 << "\" y=\"24\" text-anchor=\"middle\" font-size=\"15\">" << xml_escape(title) << "</text>\n";
+    << "<text x=\"" << W / 2 << "\" y=\"24\" text-anchor=\"middle\" font-size=\"15\">" << xml_escape(title)
+    << "</text>\n";
   // Grid and ticks.
   const int nx = 5, ny = 5;
   for (int i = 0; i <= nx; ++i) {
     const double t = xmax * i / nx, x = X(t);
-    o << "<line x1=\"" << format_number(x) << "\" y1=\"" << top << "\" x2=\"" << format_number(x) << "\" y2=\"" << top + ph
-      << "\" stroke=\"#e0e0e0\"/>\n"
-      << "<text x=\"" << format_number(x) << "\" y=\"" << top + ph + 18 << "\" text-anchor=\"middle\">" << format_number(t, "%.3g")
-      << "</text>\n";
+    o << "<line x1=\"" << format_number(x) << "\" y1=\"" << top << "\" x2=\"" << format_number(x) << "\" y2=\""
+      << top + ph << "\" stroke=\"#e0e0e0\"/>\n"
+      << "<text x=\"" << format_number(x) << "\" y=\"" << top + ph + 18 << "\" text-anchor=\"middle\">"
+      << format_number(t, "%.3g") << "</text>\n";
   }
   for (int i = 0; i <= ny; ++i) {
     const double f = 1.0 * i / ny, y = Y(f);
-    o << "<line x1=\"" << left << "\" y1=\"" << format_number(y) << "\" x2=\"" << left + pw << "\" y2=\"" << format_number(y)
-      << "\" stroke=\"#e0e0e0\"/>\n"
-      << "<text x=\"" << left - 8 << "\" y=\"" << format_number(y + 4) << "\" text-anchor=\"end\">" << format_number(f, "%.1f")
-      << "</text>\n";
+    o << "<line x1=\"" << left << "\" y1=\"" << format_number(y) << "\" x2=\"" << left + pw << "\" y2=\""
+      << format_number(y) << "\" stroke=\"#e0e0e0\"/>\n"
+      << "<text x=\"" << left - 8 << "\" y=\"" << format_number(y + 4) << "\" text-anchor=\"end\">"
+      << format_number(f, "%.1f") << "</text>\n";
   }
   o << "<rect x=\"" << left << "\" y=\"" << top << "\" width=\"" << pw << "\" height=\"" << ph
     << "\" fill=\"none\" stroke=\"black\"/>\n"
@@ -154,7 +172,8 @@ void write_curves_svg(const std::string& path, const std::vector<Curve>& curves,
   for (std::size_t c = 0; c < curves.size(); ++c) {
     o << "<polyline fill=\"none\" stroke-width=\"2\" stroke=\"" << colors[c % 8] << "\" points=\"";
     for (std::size_t i = 0; i < curves[c].thresholds.size() && i < curves[c].fraction.size(); ++i)
-      o << (i ? " " : "") << format_number(X(curves[c].thresholds[i])) << "," << format_number(Y(curves[c].fraction[i]));
+      o << (i ? " " : "") << format_number(X(curves[c].thresholds[i])) << ","
+        << format_number(Y(curves[c].fraction[i]));
     o << "\"><title>" << xml_escape(curves[c].label) << "</title></polyline>\n";
   }
   // Legend, bottom right (the curves rise from the bottom left).

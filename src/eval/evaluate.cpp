@@ -16,13 +16,13 @@
 
 #include "gfm/data/correspondence.h"
 #include "gfm/data/dataset.h"
-#include "gfm/util/error.h"
+#include "gfm/mesh/mesh.h"
 #include "gfm/util/binary.h"
+#include "gfm/util/error.h"
 #include "gfm/util/fileio.h"
 #include "gfm/util/mpi.h"
 #include "util/finite.h"
 #include "util/text.h"
-#include "gfm/mesh/mesh.h"
 
 namespace gfm {
 namespace {
@@ -32,8 +32,8 @@ namespace fs = std::filesystem;
 void check_indices(const Eigen::VectorXi& v, int n, const char* what) {
   for (Eigen::Index i = 0; i < v.size(); ++i)
     if (v(i) < 0 || v(i) >= n)
-      throw std::invalid_argument(std::string("evaluate: ") + what + "[" + std::to_string(i) + "] = " +
-                                  std::to_string(v(i)) + " out of range [0, " + std::to_string(n) + ")");
+      throw std::invalid_argument(std::string("evaluate: ") + what + "[" + std::to_string(i) +
+                                  "] = " + std::to_string(v(i)) + " out of range [0, " + std::to_string(n) + ")");
 }
 
 double mean_of(const Eigen::VectorXd& e) { return e.size() ? e.mean() : 0.0; }
@@ -89,7 +89,6 @@ void exchange_errors(std::vector<PairErrors>& errors, const std::vector<char>& m
   }
   stats = sum;
 }
-
 
 }  // namespace
 
@@ -150,8 +149,9 @@ std::vector<PairErrors> evaluate_maps(const std::vector<MapToEvaluate>& maps, Ge
     }
   }
   if (!qa.empty()) {
-    const Eigen::VectorXd ds = target.distances(Eigen::Map<const Eigen::VectorXi>(qa.data(), static_cast<Eigen::Index>(qa.size())),
-                                                Eigen::Map<const Eigen::VectorXi>(qb.data(), static_cast<Eigen::Index>(qb.size())));
+    const Eigen::VectorXd ds =
+        target.distances(Eigen::Map<const Eigen::VectorXi>(qa.data(), static_cast<Eigen::Index>(qa.size())),
+                         Eigen::Map<const Eigen::VectorXi>(qb.data(), static_cast<Eigen::Index>(qb.size())));
     for (std::size_t q = 0; q < qa.size(); ++q) {
       double& e = out[map_of[q]].errors_sym(line_of[q]);
       e = std::min(e, ds(static_cast<Eigen::Index>(q)));
@@ -167,7 +167,6 @@ PairErrors evaluate_map(const Eigen::VectorXi& T12, const Eigen::VectorXi& vts1,
   MapToEvaluate m{&T12, &vts1, &vts2, sym1.size() > 0 ? &sym1 : nullptr};
   return evaluate_maps({m}, target).front();
 }
-
 
 void summarize(Evaluation& ev, const std::vector<PairErrors>& errors) {
   Eigen::Index n = 0, ns = 0;
@@ -232,7 +231,8 @@ std::vector<EvaluatedPair> find_dataset_maps(const DatasetEvalOptions& options, 
   }
   std::vector<std::string> miss;
   for (const auto& [a, b] : unordered_pairs(ds.split(options.split))) {
-    const fs::path ab = fs::path(options.maps_dir) / (a + "_" + b + ".map"), ba = fs::path(options.maps_dir) / (b + "_" + a + ".map");
+    const fs::path ab = fs::path(options.maps_dir) / (a + "_" + b + ".map"),
+                   ba = fs::path(options.maps_dir) / (b + "_" + a + ".map");
     EvaluatedPair e;
     if (fs::exists(ab)) {
       e.source = a, e.target = b, e.map_path = ab.string();
@@ -279,7 +279,8 @@ Evaluation evaluate_dataset(const DatasetEvalOptions& options, const EvalProgres
     const std::string p = ds.vts_path(name, sym);
     if (p.empty())
       throw InputError(options.root + ": no ground truth for '" + name + "' (" +
-                       (fs::path(options.root) / "corres" / (name + (sym ? ".sym.vts" : ".vts"))).string() + " is missing)");
+                       (fs::path(options.root) / "corres" / (name + (sym ? ".sym.vts" : ".vts"))).string() +
+                       " is missing)");
     return read_vts(p, nv);
   };
 
@@ -331,9 +332,9 @@ Evaluation evaluate_dataset(const DatasetEvalOptions& options, const EvalProgres
     done += static_cast<int>(idx.size());
     if (progress)
       progress(done, mine_total,
-               mpi::where() + (mpi::size() > 1 ? ": " : "") + target + ": " + std::to_string(idx.size()) + " maps, " + std::to_string(s.rows_computed) + " rows computed, " +
-                   std::to_string(s.rows_loaded) + " loaded, " + std::to_string(s.local_groups) + " local groups, " +
-                   format_number(s.seconds, "%.2f") + " s");
+               mpi::where() + (mpi::size() > 1 ? ": " : "") + target + ": " + std::to_string(idx.size()) + " maps, " +
+                   std::to_string(s.rows_computed) + " rows computed, " + std::to_string(s.rows_loaded) + " loaded, " +
+                   std::to_string(s.local_groups) + " local groups, " + format_number(s.seconds, "%.2f") + " s");
   }
   if (mpi::size() > 1) exchange_errors(errors, mine, ev.oracle);
   for (std::size_t i = 0; i < ev.pairs.size(); ++i) {
@@ -394,7 +395,8 @@ void write_pairs_csv(const std::string& path, const Evaluation& ev) {
   std::ostringstream o;
   o << "source,target,lines,mean_x100,mean_sym_x100,map\n";
   for (const auto& p : ev.pairs)
-    o << csv_field(p.source) << "," << csv_field(p.target) << "," << p.lines << "," << format_number(100 * p.mean, "%.10g") << ","
+    o << csv_field(p.source) << "," << csv_field(p.target) << "," << p.lines << ","
+      << format_number(100 * p.mean, "%.10g") << ","
       << (p.has_sym ? format_number(100 * p.mean_sym, "%.10g") : std::string()) << "," << csv_field(p.map_path) << "\n";
   atomic_write_string(path, o.str());
 }

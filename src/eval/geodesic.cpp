@@ -25,7 +25,8 @@ using SMesh = CGAL::Surface_mesh<Kernel::Point_3>;
 using VD = SMesh::Vertex_index;
 using SPTraits = CGAL::Surface_mesh_shortest_path_traits<Kernel, SMesh>;
 using ShortestPath = CGAL::Surface_mesh_shortest_path<SPTraits>;
-using HeatMethod = CGAL::Heat_method_3::Surface_mesh_geodesic_distances_3<SMesh, CGAL::Heat_method_3::Intrinsic_Delaunay>;
+using HeatMethod =
+    CGAL::Heat_method_3::Surface_mesh_geodesic_distances_3<SMesh, CGAL::Heat_method_3::Intrinsic_Delaunay>;
 constexpr double kInf = kGeodesicInf;
 
 // Builds a CGAL mesh; returns false if a face cannot be added (non-manifold input).
@@ -42,13 +43,11 @@ bool build_smesh(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F, SMesh& m) {
 
 SMesh build_smesh_or_throw(const Mesh& mesh) {
   SMesh m;
-  if (mesh.num_vertices() == 0 || mesh.num_faces() == 0)
-    throw std::invalid_argument("geodesic: empty mesh");
+  if (mesh.num_vertices() == 0 || mesh.num_faces() == 0) throw std::invalid_argument("geodesic: empty mesh");
   if (!build_smesh(mesh.V, mesh.F, m))
     throw InputError("geodesic: the mesh is not an oriented 2-manifold (a face could not be added)");
   return m;
 }
-
 
 // Exact distances from one source, for the listed vertices (all when `targets` is null).
 Eigen::VectorXd exact_row(const SMesh& m, int source, const Eigen::VectorXi* targets) {

@@ -96,13 +96,15 @@ void GeodesicCache::open(const std::string& cache_dir, const Mesh& mesh,
       const auto [nv, count] = read_header(in, kPairsMagic);
       if (nv != n) in.fail("made for " + std::to_string(nv) + " vertices, the mesh has " + std::to_string(n));
       if (count < 0 || static_cast<std::uint64_t>(count) != in.remaining() / 16 || in.remaining() % 16 != 0)
-        in.fail(std::to_string(count) + " pairs announced, the payload holds " + std::to_string(in.remaining()) + " bytes");
+        in.fail(std::to_string(count) + " pairs announced, the payload holds " + std::to_string(in.remaining()) +
+                " bytes");
       std::vector<std::pair<std::uint64_t, double>> entries;
       entries.reserve(static_cast<std::size_t>(count));
       for (std::int64_t i = 0; i < count; ++i) {
         const std::int32_t a = in.i32("a pair"), b = in.i32("a pair");
         const double d = in.f64("a pair");
-        if (a < 0 || a >= n || b < 0 || b >= n) in.fail("pair (" + std::to_string(a) + ", " + std::to_string(b) + ") out of range");
+        if (a < 0 || a >= n || b < 0 || b >= n)
+          in.fail("pair (" + std::to_string(a) + ", " + std::to_string(b) + ") out of range");
         entries.push_back({pair_key(a, b), d});
       }
       for (const auto& [k, d] : entries) local[k] = d;

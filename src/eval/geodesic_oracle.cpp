@@ -72,7 +72,7 @@ struct GeodesicOracle::Impl {
   std::unique_ptr<EdgeGraph> graph;
 
   std::unordered_map<int, std::vector<double>> rows;  // exact (or heat) rows in memory
-  std::unordered_map<std::uint64_t, double> local;  // exact local results, by pair_key
+  std::unordered_map<std::uint64_t, double> local;    // exact local results, by pair_key
   GeodesicCache cache;
   std::unique_ptr<ExactGeodesicSolver> exact;
   std::unique_ptr<HeatGeodesicSolver> heat;
@@ -157,7 +157,7 @@ Eigen::VectorXd GeodesicOracle::distances(const Eigen::VectorXi& a, const Eigen:
 
   // Routes 1-4; the rest become pending unordered pairs.
   std::unordered_map<std::uint64_t, std::vector<Eigen::Index>> pending;  // pair_key -> lines
-  std::vector<std::pair<int, int>> pending_pairs;                         // (a, b) as first asked
+  std::vector<std::pair<int, int>> pending_pairs;                        // (a, b) as first asked
   for (Eigen::Index i = 0; i < np; ++i) {
     const int x = a(i), y = b(i);
     if (x == y) {

@@ -368,8 +368,10 @@ void nn_clustered(const ConstRef& points, const Eigen::RowVectorXd& mu, FloatSco
       ord.resize(len);
       for (Index i = 0; i < len; ++i) ord[fill[key(i)]++] = i;
     };
-    sort_by(n, [&](Index j) { return cluster[j]; }, cl.start, cl.order);
-    sort_by(m, [&](Index q) { return cluster[near_point[q]]; }, cl.qstart, cl.qorder);
+    sort_by(
+        n, [&](Index j) { return cluster[j]; }, cl.start, cl.order);
+    sort_by(
+        m, [&](Index q) { return cluster[near_point[q]]; }, cl.qstart, cl.qorder);
     cl.Cf.resize(K, d + 1);
     cl.Cq.resize(K, d + 1);
     cl.cbase.resize(K);
@@ -470,7 +472,8 @@ void nn_clustered(const ConstRef& points, const Eigen::RowVectorXd& mu, FloatSco
 // Exact nearest neighbours: float scores (FloatScores) for speed, double decisions for
 // exactness (Decider), and for large inputs exact ball pruning (nn_clustered).
 Eigen::VectorXi NearestNeighborSearch::find(const Eigen::Ref<const Eigen::MatrixXd>& points,
-                                            const Eigen::Ref<const Eigen::MatrixXd>& queries, Eigen::VectorXd* sq_dist) {
+                                            const Eigen::Ref<const Eigen::MatrixXd>& queries,
+                                            Eigen::VectorXd* sq_dist) {
   if (points.cols() != queries.cols())
     throw std::invalid_argument("nearest_neighbors: points have " + std::to_string(points.cols()) +
                                 " columns, queries " + std::to_string(queries.cols()));

@@ -44,8 +44,7 @@ std::vector<Eigen::MatrixXd> OrientationOperators::of_columns(const Eigen::Matri
   return out;
 }
 
-SpectralOrientation::SpectralOrientation(const Mesh& mesh, const Eigen::MatrixXd& Phi,
-                                         const Eigen::VectorXi& face_sign)
+SpectralOrientation::SpectralOrientation(const Mesh& mesh, const Eigen::MatrixXd& Phi, const Eigen::VectorXi& face_sign)
     : k_(static_cast<int>(Phi.cols())) {
   const OrientationOperators ops(mesh, Phi, face_sign);
   stacked_.resize(Eigen::Index(k_) * k_, k_);
@@ -70,7 +69,8 @@ std::vector<int> orientation_columns(int d, int count) {
   const int m = std::max(0, std::min(count, d));
   std::vector<int> cols(static_cast<size_t>(m));
   for (int c = 0; c < m; ++c)
-    cols[static_cast<size_t>(c)] = m == 1 ? 0 : static_cast<int>((static_cast<long long>(c) * (d - 1) + (m - 1) / 2) / (m - 1));
+    cols[static_cast<size_t>(c)] =
+        m == 1 ? 0 : static_cast<int>((static_cast<long long>(c) * (d - 1) + (m - 1) / 2) / (m - 1));
   return cols;
 }
 

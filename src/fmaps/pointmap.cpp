@@ -21,7 +21,8 @@ Eigen::MatrixXd fmap_from_pointmap(const Eigen::VectorXi& T_ba, const Eigen::Mat
                                    const Eigen::MatrixXd& Phi_b, const Eigen::VectorXd& mass_b, int ka, int kb) {
   if (T_ba.size() != Phi_b.rows() || mass_b.size() != Phi_b.rows())
     throw std::invalid_argument("fmap_from_pointmap: the point map needs one entry per vertex of b");
-  if (Phi_a.cols() < ka || Phi_b.cols() < kb) throw std::invalid_argument("fmap_from_pointmap: k exceeds the basis size");
+  if (Phi_a.cols() < ka || Phi_b.cols() < kb)
+    throw std::invalid_argument("fmap_from_pointmap: k exceeds the basis size");
   Eigen::MatrixXd pulled(Phi_b.rows(), ka);  // Pi_ba Phi_a[:, :ka]
   for (Eigen::Index y = 0; y < Phi_b.rows(); ++y) {
     const int x = T_ba(y);

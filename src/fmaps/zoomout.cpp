@@ -6,10 +6,10 @@
 #include <stdexcept>
 #include <vector>
 
-#include "gfm/util/error.h"
 #include "gfm/fmaps/nearest_neighbors.h"
 #include "gfm/fmaps/pointmap.h"
 #include "gfm/pointcloud/farthest_point.h"
+#include "gfm/util/error.h"
 
 namespace gfm {
 
@@ -137,8 +137,8 @@ ZoomOutResult zoomout(const Eigen::MatrixXd& C_ab, const Eigen::MatrixXd& Phi_a,
                       const ZoomOutSchedule& schedule, int samples, const std::function<void(int, int)>& progress) {
   check_zoomout_arguments(C_ab, Phi_a, Phi_b, mass_b, schedule);
   if (samples < 0 || (samples > 0 && samples < schedule.k1))
-    throw std::invalid_argument("zoomout: " + std::to_string(samples) + " samples: need 0 (exact) or at least k1 = " +
-                                std::to_string(schedule.k1));
+    throw std::invalid_argument("zoomout: " + std::to_string(samples) +
+                                " samples: need 0 (exact) or at least k1 = " + std::to_string(schedule.k1));
   if (V_a.rows() != Phi_a.rows() || V_b.rows() != Phi_b.rows())
     throw std::invalid_argument("zoomout: V_a and V_b need one row per vertex of a and of b");
   const bool whole_a = samples == 0 || Phi_a.rows() <= samples, whole_b = samples == 0 || Phi_b.rows() <= samples;

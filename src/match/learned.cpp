@@ -5,9 +5,9 @@
 #include "gfm/fmaps/fmap.h"
 #include "gfm/fmaps/orientation.h"
 #include "gfm/match/refine.h"
-#include "gfm/util/error.h"
 #include "gfm/nn/geomfmaps.h"
 #include "gfm/nn/model_file.h"
+#include "gfm/util/error.h"
 #include "util/clock.h"
 #include "util/finite.h"
 
@@ -56,8 +56,8 @@ Eigen::MatrixXd LearnedModel::fmap21(const Shape& source, const Eigen::MatrixXd&
   return regularized_fmap(A2, A1, target.basis.evals.head(k), source.basis.evals.head(k), c.lambda);
 }
 
-MatchResult match_shapes_with_model(const Shape& s1, const Shape& s2, const LearnedModel& model,
-                                    const MatchOptions& o, const ProgressFn& progress) {
+MatchResult match_shapes_with_model(const Shape& s1, const Shape& s2, const LearnedModel& model, const MatchOptions& o,
+                                    const ProgressFn& progress) {
   if (progress) progress("learned features", 0, 1);
   const int k = model.k();
   if (s1.basis.size() < k || s2.basis.size() < k)
@@ -80,7 +80,8 @@ MatchResult match_shapes_with_model(const Shape& s1, const Eigen::MatrixXd& A1, 
     throw InputError("ZoomOut must start at most at the model's k = " + std::to_string(k) + " (schedule " +
                      o.schedule.to_string() + ")");
   if (o.zoomout && (s1.basis.size() < o.schedule.k1 || s2.basis.size() < o.schedule.k1))
-    throw InputError("ZoomOut up to " + std::to_string(o.schedule.k1) + " needs that many stored eigenpairs (--k-store)");
+    throw InputError("ZoomOut up to " + std::to_string(o.schedule.k1) +
+                     " needs that many stored eigenpairs (--k-store)");
   require_finite(A1, s1.name + ": learned feature coefficients");
   require_finite(A2, s2.name + ": learned feature coefficients");
   MatchResult r;

@@ -3,12 +3,12 @@
 #include <algorithm>
 #include <chrono>
 
-#include "gfm/spectral/descriptors.h"
-#include "gfm/util/error.h"
 #include "gfm/fmaps/fmap.h"
 #include "gfm/fmaps/orientation.h"
 #include "gfm/match/refine.h"
 #include "gfm/mesh/orientation.h"
+#include "gfm/spectral/descriptors.h"
+#include "gfm/util/error.h"
 #include "util/clock.h"
 #include "util/finite.h"
 
@@ -27,8 +27,8 @@ void validate_match_options(const MatchOptions& o, int basis_size) {
   if (o.orient_descriptors < 1) throw InputError("--orient-descriptors must be positive");
   if (o.zoomout) {
     if (o.schedule.k0 > o.k)
-      throw InputError("ZoomOut starts at k0 = " + std::to_string(o.schedule.k0) + " but the initial map has k = " +
-                       std::to_string(o.k));
+      throw InputError("ZoomOut starts at k0 = " + std::to_string(o.schedule.k0) +
+                       " but the initial map has k = " + std::to_string(o.k));
     if (o.schedule.k1 > basis_size)
       throw InputError("ZoomOut ends at k1 = " + std::to_string(o.schedule.k1) + " but only " +
                        std::to_string(basis_size) + " eigenpairs are stored (raise --k-store)");

@@ -15,7 +15,8 @@ namespace gfm {
 void validate_zoomout_samples(const MatchOptions& o) {
   if (!o.zoomout) return;
   if (o.zoomout_samples < kZoomOutAutoSamples)
-    throw InputError("--zoomout-samples " + std::to_string(o.zoomout_samples) + ": expected auto, 0 or a positive count");
+    throw InputError("--zoomout-samples " + std::to_string(o.zoomout_samples) +
+                     ": expected auto, 0 or a positive count");
   if (o.zoomout_samples > 0 && o.zoomout_samples < o.schedule.k1)
     throw InputError("--zoomout-samples " + std::to_string(o.zoomout_samples) + " is below ZoomOut's k1 = " +
                      std::to_string(o.schedule.k1) + ": the fit needs at least one sample per basis function");
@@ -27,7 +28,8 @@ void refine_match(MatchResult& r, const Shape& s1, const Shape& s2, const MatchO
   if (o.zoomout) {
     validate_zoomout_samples(o);
     r.zoomout_samples = resolve_zoomout_samples(o.zoomout_samples, s2.num_vertices(), s1.num_vertices());
-    if (std::max(s1.num_vertices(), s2.num_vertices()) <= r.zoomout_samples) r.zoomout_samples = 0;  // both whole: exact
+    if (std::max(s1.num_vertices(), s2.num_vertices()) <= r.zoomout_samples)
+      r.zoomout_samples = 0;  // both whole: exact
     const ZoomOutResult z = zoomout(r.C21_init, s2.basis.evecs, s1.basis.evecs, s1.mass, s2.mesh.V, s1.mesh.V,
                                     o.schedule, r.zoomout_samples, [&](int it, int total) {
                                       if (progress) progress("zoomout", it, total);

@@ -72,7 +72,8 @@ double parse_coordinate(const std::string& path, int lineno, long long vertex, c
   const double x = std::strtod(t.c_str(), &end);
   const std::string where = path + ":" + std::to_string(lineno) + ": vertex " + std::to_string(vertex);
   if (end == t.c_str() || *end != '\0') throw InputError(where + ": " + quoted(t) + " is not a number");
-  if (!std::isfinite(x)) throw InputError(where + ": non-finite coordinate " + quoted(t) + " (NaN, Inf or beyond double range)");
+  if (!std::isfinite(x))
+    throw InputError(where + ": non-finite coordinate " + quoted(t) + " (NaN, Inf or beyond double range)");
   return x;
 }
 
@@ -103,7 +104,8 @@ OffKeyword parse_off_keyword(const std::string& path, const std::string& word) {
 // Big-endian 32-bit values of binary OFF, bounds-checked.
 class BigEndianReader {
  public:
-  BigEndianReader(const std::string& path, const std::string& bytes, size_t pos) : path_(path), bytes_(bytes), pos_(pos) {}
+  BigEndianReader(const std::string& path, const std::string& bytes, size_t pos)
+      : path_(path), bytes_(bytes), pos_(pos) {}
   std::uint32_t u32(const std::string& what) {
     if (pos_ > bytes_.size() || bytes_.size() - pos_ < 4)
       throw InputError(path_ + ": binary OFF truncated at " + what + " (offset " + std::to_string(pos_) + " of " +
@@ -141,11 +143,12 @@ MeshSoup read_binary_off(const std::string& path, const std::string& bytes, size
   if (nf < 0) throw InputError(path + ": binary OFF header declares " + std::to_string(nf) + " faces");
   const int per_vertex = (k.homogeneous ? 4 : 3) + (k.normals ? 3 : 0) + (k.colours ? 4 : 0) + (k.texture ? 2 : 0);
   // Each face holds at least its corner count, three corners and its colour count.
-  const unsigned long long need = 4ull * per_vertex * static_cast<unsigned long long>(nv) + 20ull * static_cast<unsigned long long>(nf);
+  const unsigned long long need =
+      4ull * per_vertex * static_cast<unsigned long long>(nv) + 20ull * static_cast<unsigned long long>(nf);
   if (need > in.remaining())
-    throw InputError(path + ": binary OFF header declares " + std::to_string(nv) + " vertices and " + std::to_string(nf) +
-                     " faces, at least " + std::to_string(need) + " bytes, but " + std::to_string(in.remaining()) +
-                     " follow the header (truncated file?)");
+    throw InputError(path + ": binary OFF header declares " + std::to_string(nv) + " vertices and " +
+                     std::to_string(nf) + " faces, at least " + std::to_string(need) + " bytes, but " +
+                     std::to_string(in.remaining()) + " follow the header (truncated file?)");
   MeshSoup soup;
   soup.V.resize(nv, 3);
   for (int v = 0; v < nv; ++v) {
@@ -170,7 +173,8 @@ MeshSoup read_binary_off(const std::string& path, const std::string& bytes, size
     for (auto& c : face) c = in.i32(what);
     const std::int32_t ncol = in.i32(what + "'s colour count");
     if (ncol < 0 || ncol > 4)
-      throw InputError(path + ": binary OFF: " + what + " declares " + std::to_string(ncol) + " colour values (0-4 expected)");
+      throw InputError(path + ": binary OFF: " + what + " declares " + std::to_string(ncol) +
+                       " colour values (0-4 expected)");
     for (int c = 0; c < ncol; ++c) in.f32(what + "'s colour");
     soup.faces.push_back(std::move(face));
   }
@@ -186,7 +190,9 @@ MeshSoup read_off(const std::string& path, const std::string& bytes) {
   const OffKeyword k = parse_off_keyword(path, tok[0]);
   tok.erase(tok.begin());
   if (!tok.empty() && tok[0] == "BINARY") {
-    if (tok.size() > 1) throw InputError(path + ":" + std::to_string(lines.lineno()) + ": unexpected " + quoted(tok[1]) + " after BINARY");
+    if (tok.size() > 1)
+      throw InputError(path + ":" + std::to_string(lines.lineno()) + ": unexpected " + quoted(tok[1]) +
+                       " after BINARY");
     return read_binary_off(path, bytes, lines.after_line(), k);
   }
 
@@ -219,7 +225,8 @@ MeshSoup read_off(const std::string& path, const std::string& bytes) {
   const long long size = static_cast<long long>(bytes.size()) + 16;
   if (nv > size / 6 || nf > size / 8 || nv * 6 + nf * 8 > size)
     throw InputError(path + ": OFF header declares " + std::to_string(nv) + " vertices and " + std::to_string(nf) +
-                     " faces, more than the file's " + std::to_string(bytes.size()) + " bytes can hold (truncated file?)");
+                     " faces, more than the file's " + std::to_string(bytes.size()) +
+                     " bytes can hold (truncated file?)");
   if (nv > INT_MAX || nf > INT_MAX) throw InputError(path + ": OFF header: more than 2^31 vertices or faces");
 
   MeshSoup soup;
@@ -227,7 +234,8 @@ MeshSoup read_off(const std::string& path, const std::string& bytes) {
   const int coords = k.homogeneous ? 4 : 3;
   for (long long v = 0; v < nv; ++v) {
     if (!lines.next())
-      throw InputError(path + ": truncated: the header declares " + std::to_string(nv) + " vertices, the file holds " + std::to_string(v));
+      throw InputError(path + ": truncated: the header declares " + std::to_string(nv) + " vertices, the file holds " +
+                       std::to_string(v));
     const auto& t = lines.tokens();
     if (static_cast<int>(t.size()) < coords)
       throw InputError(path + ":" + std::to_string(lines.lineno()) + ": vertex " + std::to_string(v) + " has " +
@@ -237,13 +245,15 @@ MeshSoup read_off(const std::string& path, const std::string& bytes) {
     for (int c = 0; c < 3; ++c) {
       soup.V(v, c) = p[c] / p[3];
       if (!std::isfinite(soup.V(v, c)))
-        throw InputError(path + ":" + std::to_string(lines.lineno()) + ": vertex " + std::to_string(v) + ": w = 0 gives a point at infinity");
+        throw InputError(path + ":" + std::to_string(lines.lineno()) + ": vertex " + std::to_string(v) +
+                         ": w = 0 gives a point at infinity");
     }
   }
   soup.faces.reserve(static_cast<size_t>(nf));
   for (long long f = 0; f < nf; ++f) {
     if (!lines.next())
-      throw InputError(path + ": truncated: the header declares " + std::to_string(nf) + " faces, the file holds " + std::to_string(f));
+      throw InputError(path + ": truncated: the header declares " + std::to_string(nf) + " faces, the file holds " +
+                       std::to_string(f));
     const auto& t = lines.tokens();
     const std::string where = path + ":" + std::to_string(lines.lineno()) + ": face " + std::to_string(f);
     long long n = 0;
@@ -273,10 +283,12 @@ MeshSoup read_obj(const std::string& path, const std::string& bytes) {
     if (t[0] == "v") {
       const long long v = static_cast<long long>(coords.size() / 3);
       if (t.size() < 4)
-        throw InputError(at + ": vertex " + std::to_string(v) + " has " + std::to_string(t.size() - 1) + " coordinate(s), 3 expected");
+        throw InputError(at + ": vertex " + std::to_string(v) + " has " + std::to_string(t.size() - 1) +
+                         " coordinate(s), 3 expected");
       if (v >= INT_MAX) throw InputError(at + ": more than 2^31 - 1 vertices");
       // Anything after x y z (a weight, a colour) is not used.
-      for (int c = 1; c <= 3; ++c) coords.push_back(parse_coordinate(path, lines.lineno(), v, t[static_cast<size_t>(c)]));
+      for (int c = 1; c <= 3; ++c)
+        coords.push_back(parse_coordinate(path, lines.lineno(), v, t[static_cast<size_t>(c)]));
     } else if (t[0] == "f") {
       const long long nv = static_cast<long long>(coords.size() / 3);
       std::vector<int> face;
@@ -367,8 +379,8 @@ void check_ply_lists(const std::string& path, const std::string& bytes, size_t s
         pos += static_cast<size_t>(p.size);
         const bool negative = p.count_signed && (u >> (8 * p.size - 1)) != 0;
         if (negative || u > (bytes.size() - pos) / static_cast<std::uint64_t>(p.item_size))
-          fail("a list of " + (negative ? std::string("a negative count") : std::to_string(u) + " items") + ", more than the " +
-               std::to_string(bytes.size() - pos) + " bytes left hold");
+          fail("a list of " + (negative ? std::string("a negative count") : std::to_string(u) + " items") +
+               ", more than the " + std::to_string(bytes.size() - pos) + " bytes left hold");
         pos += static_cast<size_t>(u) * static_cast<size_t>(p.item_size);
       }
     }
@@ -393,8 +405,8 @@ void check_ply_counts(const std::string& path, const std::string& bytes) {
     long long min_bytes = 0;  // binary: the fixed part of one element
     struct Property {
       bool list = false;
-      int size = 0;        // a scalar's, or a list's count
-      int item_size = 0;   // a list's items
+      int size = 0;       // a scalar's, or a list's count
+      int item_size = 0;  // a list's items
       bool count_signed = false;
     };
     std::vector<Property> properties;
@@ -442,7 +454,8 @@ void check_ply_counts(const std::string& path, const std::string& bytes) {
       std::string version;
       ls >> format >> version;
       if (format != "ascii" && format != "binary_little_endian" && format != "binary_big_endian")
-        throw InputError(at + "unknown format " + quoted(format) + " (ascii, binary_little_endian or binary_big_endian)");
+        throw InputError(at + "unknown format " + quoted(format) +
+                         " (ascii, binary_little_endian or binary_big_endian)");
       if (version != "1.0") throw InputError(at + "unsupported version " + quoted(version) + " (1.0 expected)");
     } else if (word == "element") {
       Element e;
@@ -472,7 +485,8 @@ void check_ply_counts(const std::string& path, const std::string& bytes) {
     }
     // OpenMesh reads these lines by fields, not by line: whatever follows would be taken for
     // the next keyword.
-    if (std::string extra; ls >> extra) throw InputError(at + "unexpected " + quoted(extra) + " after the " + word + " line's fields");
+    if (std::string extra; ls >> extra)
+      throw InputError(at + "unexpected " + quoted(extra) + " after the " + word + " line's fields");
   }
   if (body == std::string::npos) throw InputError(path + ": PLY header has no end_header line");
   const size_t body_bytes = body >= bytes.size() ? 0 : bytes.size() - body - 1;
@@ -484,16 +498,16 @@ void check_ply_counts(const std::string& path, const std::string& bytes) {
     declared += (declared.empty() ? "" : ", ") + std::to_string(e.count) + " " + e.name;
   }
   if (need > static_cast<long long>(body_bytes))
-    throw InputError(path + ": PLY header declares " + declared + " elements, more than the " + std::to_string(body_bytes) +
-                     " bytes after the header can hold (truncated file?)");
+    throw InputError(path + ": PLY header declares " + declared + " elements, more than the " +
+                     std::to_string(body_bytes) + " bytes after the header can hold (truncated file?)");
   if (format == "ascii") {
     long long lines = 0;
     std::istringstream b(body + 1 >= bytes.size() ? std::string() : bytes.substr(body + 1));
     while (std::getline(b, line))
       if (line.find_first_not_of(" \t\r") != std::string::npos) ++lines;
     if (lines < total)
-      throw InputError(path + ": truncated: the PLY header declares " + declared + " elements (" + std::to_string(total) +
-                       " lines), the file holds " + std::to_string(lines) + " lines");
+      throw InputError(path + ": truncated: the PLY header declares " + declared + " elements (" +
+                       std::to_string(total) + " lines), the file holds " + std::to_string(lines) + " lines");
   }
   check_ply_lists(path, bytes, body + 1, format, elements);
 }
@@ -501,14 +515,17 @@ void check_ply_counts(const std::string& path, const std::string& bytes) {
 void check_stl_counts(const std::string& path, const std::string& bytes) {
   const bool solid = bytes.compare(0, 5, "solid") == 0;
   if (bytes.size() < 84) {
-    if (!solid) throw InputError(path + ": binary STL shorter than its 84-byte header (" + std::to_string(bytes.size()) + " bytes)");
+    if (!solid)
+      throw InputError(path + ": binary STL shorter than its 84-byte header (" + std::to_string(bytes.size()) +
+                       " bytes)");
     return;
   }
   const auto* b = reinterpret_cast<const unsigned char*>(bytes.data() + 80);
-  const unsigned long long n = std::uint32_t(b[0]) | (std::uint32_t(b[1]) << 8) | (std::uint32_t(b[2]) << 16) | (std::uint32_t(b[3]) << 24);
+  const unsigned long long n =
+      std::uint32_t(b[0]) | (std::uint32_t(b[1]) << 8) | (std::uint32_t(b[2]) << 16) | (std::uint32_t(b[3]) << 24);
   if (84 + 50 * n == bytes.size() || solid) return;  // binary of the right size, or ASCII
-  throw InputError(path + ": binary STL header declares " + std::to_string(n) + " triangles (" + std::to_string(84 + 50 * n) +
-                   " bytes), the file has " + std::to_string(bytes.size()) + " bytes");
+  throw InputError(path + ": binary STL header declares " + std::to_string(n) + " triangles (" +
+                   std::to_string(84 + 50 * n) + " bytes), the file has " + std::to_string(bytes.size()) + " bytes");
 }
 
 }  // namespace gfm

@@ -10,8 +10,8 @@
 #include <OpenMesh/Core/System/omstream.hh>
 
 #include <algorithm>
-#include <cerrno>
 #include <array>
+#include <cerrno>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -228,8 +228,8 @@ MeshReport check_mesh(const Mesh& mesh, const MeshCheckPolicy& policy, const std
   const int unused = static_cast<int>(std::count(used.begin(), used.end(), 0));
   if (unused > 0) {
     const int first = static_cast<int>(std::find(used.begin(), used.end(), 0) - used.begin());
-    const std::string msg = name + ": " + std::to_string(unused) + " vertex(es) are not used by any face (first: vertex " +
-                            std::to_string(first) + ")";
+    const std::string msg = name + ": " + std::to_string(unused) +
+                            " vertex(es) are not used by any face (first: vertex " + std::to_string(first) + ")";
     if (!policy.allow_unreferenced) throw InputError(msg);
     report.warnings.push_back(msg);
   }
@@ -265,8 +265,8 @@ MeshReport check_mesh(const Mesh& mesh, const MeshCheckPolicy& policy, const std
     if (used[i] && sets.find(i) == i) ++components;
   report.components = components;
   if (components > 1) {
-    const std::string msg = name + ": mesh has " + std::to_string(components) +
-                            " connected components (the spectral pipeline expects one)";
+    const std::string msg =
+        name + ": mesh has " + std::to_string(components) + " connected components (the spectral pipeline expects one)";
     if (!policy.allow_components) throw InputError(msg);
     report.warnings.push_back(msg);
   }
@@ -297,8 +297,7 @@ void write_mesh(const std::string& path, const Mesh& mesh, const Eigen::MatrixXd
   OpenMesh::IO::Options opt;
   if (colors.size() != 0) opt += OpenMesh::IO::Options::VertexColor;
   atomic_write(path, [&](const std::string& tmp) {
-    if (!OpenMesh::IO::write_mesh(om, tmp, opt, 10))
-      throw InputError(path + ": writing the mesh failed");
+    if (!OpenMesh::IO::write_mesh(om, tmp, opt, 10)) throw InputError(path + ": writing the mesh failed");
   });
 }
 

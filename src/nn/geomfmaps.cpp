@@ -48,7 +48,8 @@ GeomFmapsConfig config_from_json(const std::string& text, const std::string& whe
   // Upper bounds well above any sensible model, so that a damaged or hostile configuration
   // is refused by name before the network allocates its weights.
   if (c.network.widths.empty()) throw InputError(where + ": 'widths' must list at least one level");
-  if (c.network.widths.size() > 12) throw InputError(where + ": 'widths' lists " + std::to_string(c.network.widths.size()) + " levels (at most 12)");
+  if (c.network.widths.size() > 12)
+    throw InputError(where + ": 'widths' lists " + std::to_string(c.network.widths.size()) + " levels (at most 12)");
   for (int w : c.network.widths)
     if (w < 8 || w > 8192 || w % 4 != 0)
       throw InputError(where + ": every width must be a multiple of 4 from 8 to 8192 (got " + std::to_string(w) + ")");
@@ -57,11 +58,13 @@ GeomFmapsConfig config_from_json(const std::string& text, const std::string& whe
   if (c.network.in_features != 4) throw InputError(where + ": 'in_features' must be 4 ([1, x, y, z])");
   if (c.network.kernel_size < 1 || c.network.kernel_size > 200)
     throw InputError(where + ": 'kernel_size' must be from 1 to 200 (KPConv uses 15)");
-  if (!(c.network.dl > 0 && c.network.dl <= 10)) throw InputError(where + ": 'dl' must be in (0, 10] (unit-area shapes)");
+  if (!(c.network.dl > 0 && c.network.dl <= 10))
+    throw InputError(where + ": 'dl' must be in (0, 10] (unit-area shapes)");
   if (c.k < 1 || c.k > 5000) throw InputError(where + ": 'k' must be from 1 to 5000");
   if (!(c.lambda >= 0 && c.lambda <= 1e6)) throw InputError(where + ": 'lambda' must be in [0, 1e6]");
   if (!(c.orient >= 0 && c.orient <= 1e6)) throw InputError(where + ": 'orient' must be in [0, 1e6]");
-  if (c.orient_features < 1 || c.orient_features > 4096) throw InputError(where + ": 'orient_features' must be from 1 to 4096");
+  if (c.orient_features < 1 || c.orient_features > 4096)
+    throw InputError(where + ": 'orient_features' must be from 1 to 4096");
   for (const auto* list : {&c.limits.conv, &c.limits.pool})
     for (int n : *list)
       if (n < 1 || n > 10000)

@@ -54,8 +54,8 @@ std::string model_problem(const ModelFile& m) {
     if (!names.insert(t.name).second) return "duplicate tensor name '" + t.name + "'";
     if (t.rows <= 0 || t.cols <= 0) return "tensor '" + t.name + "' has an empty shape " + shape(t.rows, t.cols);
     if (t.offset != next)
-      return "tensor '" + t.name + "' starts at offset " + std::to_string(t.offset) + ", expected " + std::to_string(next) +
-             " (tensors must tile the weight buffer in order)";
+      return "tensor '" + t.name + "' starts at offset " + std::to_string(t.offset) + ", expected " +
+             std::to_string(next) + " (tensors must tile the weight buffer in order)";
     next += static_cast<std::size_t>(t.rows) * static_cast<std::size_t>(t.cols);
     if (next > m.weights.size())
       return "tensor '" + t.name + "' (" + shape(t.rows, t.cols) + " at offset " + std::to_string(t.offset) +
@@ -77,8 +77,8 @@ std::string model_problem(const ModelFile& m) {
     for (Eigen::Index i = 0; i < c.rows(); ++i)
       for (Eigen::Index j = 0; j < c.cols(); ++j)
         if (!std::isfinite(c(i, j)))
-          return "constant '" + name + "' has a non-finite value (" + value_name(c(i, j)) + " at row " + std::to_string(i) +
-                 ", col " + std::to_string(j) + ")";
+          return "constant '" + name + "' has a non-finite value (" + value_name(c(i, j)) + " at row " +
+                 std::to_string(i) + ", col " + std::to_string(j) + ")";
   }
   if (m.optimizer) {
     const OptimizerState& s = *m.optimizer;
@@ -207,12 +207,14 @@ void save_model(const std::string& path, const ModelFile& m) {
     for (const auto& [name, a] : s.f32) {
       const std::uint64_t offset = payload.size();
       payload.f32s(a.data(), a.size());
-      arrays.push_back(json{{"name", name}, {"dtype", "float32"}, {"offset", offset}, {"bytes", payload.size() - offset}});
+      arrays.push_back(
+          json{{"name", name}, {"dtype", "float32"}, {"offset", offset}, {"bytes", payload.size() - offset}});
     }
     for (const auto& [name, a] : s.f64) {
       const std::uint64_t offset = payload.size();
       payload.f64s(a.data(), a.size());
-      arrays.push_back(json{{"name", name}, {"dtype", "float64"}, {"offset", offset}, {"bytes", payload.size() - offset}});
+      arrays.push_back(
+          json{{"name", name}, {"dtype", "float64"}, {"offset", offset}, {"bytes", payload.size() - offset}});
     }
     manifest["optimizer"] = json{{"kind", s.kind}, {"step", s.step}, {"arrays", arrays}};
   }
@@ -251,8 +253,8 @@ ModelFile load_model(const std::string& path) {
   header.seek(sizeof(kMagic), "the header");
   const std::uint32_t version = header.u32("the header");
   if (version != kVersion)
-    throw InputError(path + ": unsupported model format version " + std::to_string(version) + " (this build reads version " +
-                     std::to_string(kVersion) + ")");
+    throw InputError(path + ": unsupported model format version " + std::to_string(version) +
+                     " (this build reads version " + std::to_string(kVersion) + ")");
   const std::uint64_t manifest_bytes = header.u64("the header");
   const std::uint64_t manifest_hash = header.u64("the header");
 
@@ -330,8 +332,8 @@ ModelFile load_model(const std::string& path) {
       rd.fail(where + ": unsupported dtype '" + d + "' (expected float64)");
     c.s = read_section(cj[i], where, "constant '" + c.name + "'");
     if (c.s.bytes % 8 != 0 || c.s.bytes / 8 != static_cast<std::uint64_t>(c.rows) * static_cast<std::uint64_t>(c.cols))
-      rd.fail("constant '" + c.name + "' is " + shape(c.rows, c.cols) + " but its section holds " + std::to_string(c.s.bytes) +
-              " bytes");
+      rd.fail("constant '" + c.name + "' is " + shape(c.rows, c.cols) + " but its section holds " +
+              std::to_string(c.s.bytes) + " bytes");
     for (const ConstantInfo& prev : constants)
       if (prev.name == c.name) rd.fail("duplicate constant name '" + c.name + "'");
     constants.push_back(c);
@@ -357,7 +359,8 @@ ModelFile load_model(const std::string& path) {
       a.f64 = d == "float64";
       a.s = read_section(aj[i], where, "optimizer array '" + a.name + "'");
       if (a.s.bytes % (a.f64 ? 8 : 4) != 0)
-        rd.fail("optimizer array '" + a.name + "': " + std::to_string(a.s.bytes) + " bytes is not a whole number of " + d);
+        rd.fail("optimizer array '" + a.name + "': " + std::to_string(a.s.bytes) + " bytes is not a whole number of " +
+                d);
       for (const ArrayInfo& prev : arrays)
         if (prev.name == a.name && prev.f64 == a.f64) rd.fail("duplicate optimizer array '" + a.name + "' (" + d + ")");
       arrays.push_back(a);
@@ -382,11 +385,13 @@ ModelFile load_model(const std::string& path) {
     throw InputError(path + ": corrupted file: " + std::to_string(available - payload_bytes) +
                      " unexpected bytes after the payload");
   const char* payload = manifest_text + manifest_bytes;
-  if (fnv1a64(payload, payload_bytes) != payload_hash) throw InputError(path + ": corrupted file: payload checksum mismatch");
+  if (fnv1a64(payload, payload_bytes) != payload_hash)
+    throw InputError(path + ": corrupted file: payload checksum mismatch");
 
   // Contents.
   if (weights.bytes % 4 != 0)
-    throw InputError(path + ": the weight buffer is " + std::to_string(weights.bytes) + " bytes, not a whole number of float32");
+    throw InputError(path + ": the weight buffer is " + std::to_string(weights.bytes) +
+                     " bytes, not a whole number of float32");
   // Every section lies inside the payload (checked with the manifest).
   BinaryReader in(payload, payload_bytes, path);
   m.weights.resize(weights.bytes / 4);
@@ -426,21 +431,21 @@ void check_layout(const ModelFile& m, const ParamLayout& layout) {
                        std::to_string(m.tensors.size()) + " tensors");
     const TensorInfo& t = m.tensors[i];
     if (t.name != s.name)
-      throw InputError(where + ": does not fit the network: tensor #" + std::to_string(i) + ": the network expects '" + s.name +
-                       "' (" + shape(s.ref.rows, s.ref.cols) + "), the model has '" + t.name + "' (" +
+      throw InputError(where + ": does not fit the network: tensor #" + std::to_string(i) + ": the network expects '" +
+                       s.name + "' (" + shape(s.ref.rows, s.ref.cols) + "), the model has '" + t.name + "' (" +
                        shape(t.rows, t.cols) + ")");
     if (t.rows != s.ref.rows || t.cols != s.ref.cols)
       throw InputError(where + ": does not fit the network: tensor '" + s.name + "': the network expects " +
                        shape(s.ref.rows, s.ref.cols) + ", the model has " + shape(t.rows, t.cols));
     if (t.offset != s.ref.offset)
-      throw InputError(where + ": does not fit the network: tensor '" + s.name + "' is at offset " + std::to_string(t.offset) +
-                       ", the network expects " + std::to_string(s.ref.offset));
+      throw InputError(where + ": does not fit the network: tensor '" + s.name + "' is at offset " +
+                       std::to_string(t.offset) + ", the network expects " + std::to_string(s.ref.offset));
   }
   if (m.tensors.size() > specs.size()) {
     const TensorInfo& t = m.tensors[specs.size()];
     throw InputError(where + ": does not fit the network: the model has " + std::to_string(m.tensors.size()) +
-                     " tensors, the network expects " + std::to_string(specs.size()) + " (first extra: '" + t.name + "', " +
-                     shape(t.rows, t.cols) + ")");
+                     " tensors, the network expects " + std::to_string(specs.size()) + " (first extra: '" + t.name +
+                     "', " + shape(t.rows, t.cols) + ")");
   }
   if (m.weights.size() != layout.size())
     throw InputError(where + ": does not fit the network: the weight buffer has " + std::to_string(m.weights.size()) +

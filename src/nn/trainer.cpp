@@ -17,16 +17,16 @@
 
 #include "gfm/data/correspondence.h"
 #include "gfm/data/dataset.h"
+#include "gfm/eval/evaluate.h"
+#include "gfm/eval/geodesic.h"
+#include "gfm/fmaps/pointmap.h"
+#include "gfm/nn/optim.h"
+#include "gfm/spectral/laplacian.h"
 #include "gfm/util/error.h"
+#include "gfm/util/fileio.h"
 #include "gfm/util/mpi.h"
 #include "util/clock.h"
 #include "util/json_fields.h"
-#include "gfm/eval/evaluate.h"
-#include "gfm/util/fileio.h"
-#include "gfm/eval/geodesic.h"
-#include "gfm/spectral/laplacian.h"
-#include "gfm/nn/optim.h"
-#include "gfm/fmaps/pointmap.h"
 
 namespace gfm::nn {
 
@@ -118,15 +118,17 @@ std::vector<DataShape> load_split(const Dataset& ds, const std::vector<std::stri
                          ".vts; use \"ground_truth\": \"identity\" for datasets with one connectivity)");
       out[i].vts = read_vts(vts, out[i].shape.num_vertices());
     }
-    if (log && (i + 1) % 10 == 0) log("loaded " + std::to_string(i + 1) + " of " + std::to_string(names.size()) + " shapes");
+    if (log && (i + 1) % 10 == 0)
+      log("loaded " + std::to_string(i + 1) + " of " + std::to_string(names.size()) + " shapes");
   }
   return out;
 }
 
 Eigen::MatrixXd ground_truth(const DataShape& a, const DataShape& b, int k) {
   if (a.vts.size() != b.vts.size())
-    throw InputError(a.shape.name + " and " + b.shape.name +
-                     ": their ground truths have different lengths (different vertex counts with identity ground truth?)");
+    throw InputError(
+        a.shape.name + " and " + b.shape.name +
+        ": their ground truths have different lengths (different vertex counts with identity ground truth?)");
   return fmap_from_correspondences(a.vts, b.vts, a.shape.basis.evecs, b.shape.basis.evecs, k, k);
 }
 
@@ -217,12 +219,13 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
       if (std::find(ds.test.begin(), ds.test.end(), v) != ds.test.end())
         throw InputError(cfg.dataset + ": held-out validation shape " + v + " is in the test split (split '" +
                          cfg.train_split + "' contains test shapes); validation must not see them");
-    log("validating on the last " + std::to_string(cfg.val_holdout) + " shapes of split '" + cfg.train_split +
-        "' (" + val_names.front() + " .. " + val_names.back() + "), held out from training");
+    log("validating on the last " + std::to_string(cfg.val_holdout) + " shapes of split '" + cfg.train_split + "' (" +
+        val_names.front() + " .. " + val_names.back() + "), held out from training");
   } else if (!cfg.val_split.empty()) {
     val_names = ds.split(cfg.val_split);
   }
-  if (train_names.size() < 2) throw InputError(cfg.dataset + ": split '" + cfg.train_split + "' has fewer than 2 shapes");
+  if (train_names.size() < 2)
+    throw InputError(cfg.dataset + ": split '" + cfg.train_split + "' has fewer than 2 shapes");
   log("loading " + std::to_string(train_names.size()) + " training shapes");
   std::vector<DataShape> train_shapes = load_split(ds, train_names, cfg, log);
   // Every pair's C_gt needs ground truths of one length: checked here, on every rank alike,
@@ -346,7 +349,8 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
       if (!mpi::owns(j)) continue;
       const size_t ju = static_cast<size_t>(j);
       try {
-        C[ju] = ground_truth(train_shapes[static_cast<size_t>(fresh[ju] / n)], train_shapes[static_cast<size_t>(fresh[ju] % n)], k);
+        C[ju] = ground_truth(train_shapes[static_cast<size_t>(fresh[ju] / n)],
+                             train_shapes[static_cast<size_t>(fresh[ju] % n)], k);
       } catch (...) {
         failed[ju] = std::current_exception();
       }
@@ -356,9 +360,11 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
     if (mpi::size() > 1) {
       const size_t kk = static_cast<size_t>(k) * static_cast<size_t>(k);
       std::vector<double> all(fresh.size() * kk);
-      for (size_t j = 0; j < fresh.size(); ++j) std::copy(C[j].data(), C[j].data() + kk, all.begin() + static_cast<long>(j * kk));
+      for (size_t j = 0; j < fresh.size(); ++j)
+        std::copy(C[j].data(), C[j].data() + kk, all.begin() + static_cast<long>(j * kk));
       sync.time(all.size() * sizeof(double), [&] { mpi::sum_in_place(all); });
-      for (size_t j = 0; j < fresh.size(); ++j) std::copy(all.begin() + static_cast<long>(j * kk), all.begin() + static_cast<long>((j + 1) * kk), C[j].data());
+      for (size_t j = 0; j < fresh.size(); ++j)
+        std::copy(all.begin() + static_cast<long>(j * kk), all.begin() + static_cast<long>((j + 1) * kk), C[j].data());
     }
     for (size_t j = 0; j < fresh.size(); ++j) gt_cache.emplace(fresh[j], std::move(C[j]));
   };
@@ -404,7 +410,8 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
     v.error = err_sum / static_cast<double>(val_pairs.size());
     result.validation.push_back(v);
     if (!lead) return;
-    std::ofstream(log_path, std::ios::app) << json{{"step", step}, {"val_loss", v.loss}, {"val_error", v.error}}.dump() << "\n";
+    std::ofstream(log_path, std::ios::app)
+        << json{{"step", step}, {"val_loss", v.loss}, {"val_error", v.error}}.dump() << "\n";
     if (hooks.validated) hooks.validated(v);
   };
 
@@ -437,7 +444,9 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
       for (int s : {i, j})
         if (std::find(shape_ids.begin(), shape_ids.end(), s) == shape_ids.end()) shape_ids.push_back(s);
     }
-    auto local = [&](int s) { return static_cast<int>(std::find(shape_ids.begin(), shape_ids.end(), s) - shape_ids.begin()); };
+    auto local = [&](int s) {
+      return static_cast<int>(std::find(shape_ids.begin(), shape_ids.end(), s) - shape_ids.begin());
+    };
 
     // Augmentation of this step: every random number is drawn here, in shape order; the
     // moved shapes are then subsampled and get their pyramids on threads of their own.

@@ -11,7 +11,8 @@ namespace gfm {
 FarthestPointSample farthest_point_sampling(const Eigen::MatrixXd& points, int count, int first) {
   const Eigen::Index N = points.rows();
   if (N == 0 || points.cols() == 0) throw std::invalid_argument("farthest_point_sampling: no points");
-  if (count < 1) throw std::invalid_argument("farthest_point_sampling: count must be positive (got " + std::to_string(count) + ")");
+  if (count < 1)
+    throw std::invalid_argument("farthest_point_sampling: count must be positive (got " + std::to_string(count) + ")");
   if (first < 0 || first >= N)
     throw std::invalid_argument("farthest_point_sampling: first point " + std::to_string(first) + " out of range [0, " +
                                 std::to_string(N) + ")");

@@ -114,8 +114,7 @@ struct PointTree::Impl {
 
 PointTree::PointTree(const Eigen::MatrixXd& support) : impl_(std::make_unique<Impl>()) {
   check_points(support, "support points");
-  if (support.rows() >= std::numeric_limits<int>::max())
-    throw InputError("neighbour search: too many support points");
+  if (support.rows() >= std::numeric_limits<int>::max()) throw InputError("neighbour search: too many support points");
   impl_->data = row_major(support);
   impl_->n = static_cast<int>(support.rows());
   impl_->scale = max_abs(impl_->data);

@@ -5,8 +5,8 @@
 #include <string>
 #include <utility>
 
-#include "gfm/util/error.h"
 #include "gfm/pointcloud/subsample.h"
+#include "gfm/util/error.h"
 
 namespace gfm {
 

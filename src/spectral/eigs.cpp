@@ -1,9 +1,9 @@
 #include "gfm/spectral/eigs.h"
 
-#include <Eigen/Eigenvalues>
-#include <Eigen/SparseCholesky>
 #include <Spectra/SymEigsSolver.h>
 #include <omp.h>
+#include <Eigen/Eigenvalues>
+#include <Eigen/SparseCholesky>
 
 #include <algorithm>
 #include <cmath>
@@ -67,7 +67,8 @@ enum class Wanted { above, nearest };
 // Lanczos on op: the nev eigenpairs of S just above op's shift sigma (Wanted::above: the
 // largest nu > 0) or nearest to it (Wanted::nearest: the largest |nu|). start: the initial
 // vector (empty: Spectra's default). Returns false (with the reason in why) when Lanczos does
-// not converge, or when Wanted::above finds an eigenvalue below the shift. lambda ascending, Y (n by nev) the matching orthonormal eigenvectors of S.
+// not converge, or when Wanted::above finds an eigenvalue below the shift. lambda ascending, Y (n by nev) the matching
+// orthonormal eigenvectors of S.
 bool lanczos(ShiftInvertOp& op, double sigma, Wanted wanted, int nev, int ncv, int restarts, double tol,
              const Eigen::VectorXd& start, Eigen::VectorXd& lambda, Eigen::MatrixXd& Y, std::string& why) {
   Spectra::SymEigsSolver<ShiftInvertOp> solver(op, nev, ncv);
@@ -306,8 +307,8 @@ Basis laplacian_eigs(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd
   if (W.rows() != W.cols() || mass.size() != n)
     throw std::invalid_argument("laplacian_eigs: W must be square and mass of the same size");
   if (k < 1 || k >= n)
-    throw std::invalid_argument("laplacian_eigs: k = " + std::to_string(k) + " must be in [1, #V) with #V = " +
-                                std::to_string(n));
+    throw std::invalid_argument("laplacian_eigs: k = " + std::to_string(k) +
+                                " must be in [1, #V) with #V = " + std::to_string(n));
   if (!(mass.array() > 0).all()) throw NumericalError("laplacian_eigs: the mass matrix has non-positive entries");
   if (!(options.shift < 0)) throw std::invalid_argument("laplacian_eigs: the shift must be negative");
 
@@ -413,8 +414,8 @@ Basis laplacian_eigs(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd
     what << "shift " << at.shift << ", ncv " << at.ncv;
     if (accept(basis, what.str().c_str(), 1)) return basis;
   }
-  throw NumericalError("laplacian_eigs: the eigen-solve for k = " + std::to_string(k) + " on " +
-                       std::to_string(n) + " vertices failed:" + log.str());
+  throw NumericalError("laplacian_eigs: the eigen-solve for k = " + std::to_string(k) + " on " + std::to_string(n) +
+                       " vertices failed:" + log.str());
 }
 
 }  // namespace gfm

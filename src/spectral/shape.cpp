@@ -38,7 +38,8 @@ CacheRead read_cached_basis(const std::string& file, const std::string& key, int
   try {
     const std::string bytes = read_file_bytes(file);
     BinaryReader in(bytes, file);
-    if (std::memcmp(in.bytes(8, "the magic number"), kBasisMagic, 8) != 0) in.fail("not a basis cache entry (bad magic)");
+    if (std::memcmp(in.bytes(8, "the magic number"), kBasisMagic, 8) != 0)
+      in.fail("not a basis cache entry (bad magic)");
     const std::uint32_t version = in.u32("the header");
     const std::uint32_t keylen = in.u32("the header");
     const std::string stored(in.bytes(keylen, "the key"), keylen);
@@ -148,13 +149,20 @@ Shape make_shape(const Mesh& mesh, const ShapeOptions& options, const std::strin
 Eigen::Matrix3d rotation_to_y_up(const std::string& axis) {
   Eigen::Matrix3d R;
   // Rows: the new x, y (= the given axis) and z, each a signed input axis; det R = +1.
-  if (axis == "y") R << 1, 0, 0, 0, 1, 0, 0, 0, 1;
-  else if (axis == "-y") R << 1, 0, 0, 0, -1, 0, 0, 0, -1;
-  else if (axis == "z") R << 1, 0, 0, 0, 0, 1, 0, -1, 0;
-  else if (axis == "-z") R << 1, 0, 0, 0, 0, -1, 0, 1, 0;
-  else if (axis == "x") R << 0, -1, 0, 1, 0, 0, 0, 0, 1;
-  else if (axis == "-x") R << 0, 1, 0, -1, 0, 0, 0, 0, 1;
-  else throw InputError("up axis '" + axis + "': expected x, y, z, -x, -y or -z");
+  if (axis == "y")
+    R << 1, 0, 0, 0, 1, 0, 0, 0, 1;
+  else if (axis == "-y")
+    R << 1, 0, 0, 0, -1, 0, 0, 0, -1;
+  else if (axis == "z")
+    R << 1, 0, 0, 0, 0, 1, 0, -1, 0;
+  else if (axis == "-z")
+    R << 1, 0, 0, 0, 0, -1, 0, 1, 0;
+  else if (axis == "x")
+    R << 0, -1, 0, 1, 0, 0, 0, 0, 1;
+  else if (axis == "-x")
+    R << 0, 1, 0, -1, 0, 0, 0, 0, 1;
+  else
+    throw InputError("up axis '" + axis + "': expected x, y, z, -x, -y or -z");
   return R;
 }
 

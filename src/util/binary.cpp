@@ -79,10 +79,14 @@ bool parse_hex64(const std::string& s, std::uint64_t& v) {
   std::uint64_t r = 0;
   for (char c : s) {
     int d;
-    if (c >= '0' && c <= '9') d = c - '0';
-    else if (c >= 'a' && c <= 'f') d = c - 'a' + 10;
-    else if (c >= 'A' && c <= 'F') d = c - 'A' + 10;
-    else return false;
+    if (c >= '0' && c <= '9')
+      d = c - '0';
+    else if (c >= 'a' && c <= 'f')
+      d = c - 'a' + 10;
+    else if (c >= 'A' && c <= 'F')
+      d = c - 'A' + 10;
+    else
+      return false;
     r = (r << 4) | static_cast<std::uint64_t>(d);
   }
   v = r;
@@ -167,9 +171,9 @@ void check_sealed_entry(BinaryReader& in) {
   if (in.remaining() < bytes)
     in.fail("truncated in the payload (" + std::to_string(bytes) + " bytes announced, " +
             std::to_string(in.remaining()) + " present)");
-  if (in.remaining() > bytes)
-    in.fail(std::to_string(in.remaining() - bytes) + " unexpected bytes after the payload");
-  if (fnv1a64(in.data() + in.pos(), static_cast<std::size_t>(bytes)) != payload_hash) in.fail("payload checksum mismatch");
+  if (in.remaining() > bytes) in.fail(std::to_string(in.remaining() - bytes) + " unexpected bytes after the payload");
+  if (fnv1a64(in.data() + in.pos(), static_cast<std::size_t>(bytes)) != payload_hash)
+    in.fail("payload checksum mismatch");
 }
 
 }  // namespace gfm

@@ -58,8 +58,7 @@ fs::path resolve_output(const std::string& path) {
                      (fs::is_directory(st) ? std::string("it is a folder")
                                            : std::string("it is not a regular file (a device, FIFO or socket)")));
   const fs::path dir = target.has_parent_path() ? target.parent_path() : fs::path(".");
-  if (!fs::is_directory(dir))
-    throw InputError(path + ": cannot write: folder '" + dir.string() + "' does not exist");
+  if (!fs::is_directory(dir)) throw InputError(path + ": cannot write: folder '" + dir.string() + "' does not exist");
   return target;
 }
 

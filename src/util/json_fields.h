@@ -42,8 +42,8 @@ void convert(const nlohmann::json& v, T& out, const std::string& what) {
       fits = v.get<std::uint64_t>() <= static_cast<std::uint64_t>(std::numeric_limits<T>::max());
     else
       fits = v.get<std::int64_t>() >= static_cast<std::int64_t>(std::numeric_limits<T>::min()) &&
-             (v.get<std::int64_t>() < 0 ||
-              static_cast<std::uint64_t>(v.get<std::int64_t>()) <= static_cast<std::uint64_t>(std::numeric_limits<T>::max()));
+             (v.get<std::int64_t>() < 0 || static_cast<std::uint64_t>(v.get<std::int64_t>()) <=
+                                               static_cast<std::uint64_t>(std::numeric_limits<T>::max()));
     if (!fits) throw InputError(what + " must be an integer" + range + " (got " + v.dump() + ")");
     out = v.is_number_unsigned() ? static_cast<T>(v.get<std::uint64_t>()) : static_cast<T>(v.get<std::int64_t>());
   } else if constexpr (std::is_floating_point_v<T>) {

@@ -20,8 +20,10 @@ class UnionFind {
   void unite(int x, int y) {
     x = find(x);
     y = find(y);
-    if (x < y) at(y) = x;
-    else if (y < x) at(x) = y;
+    if (x < y)
+      at(y) = x;
+    else if (y < x)
+      at(x) = y;
   }
 
  private:

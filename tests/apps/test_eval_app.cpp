@@ -2,13 +2,13 @@
 // on the apps, so they are built first).
 #include <gtest/gtest.h>
 
+#include <sys/wait.h>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
-#include <sys/wait.h>
 
 #include "gfm/data/correspondence.h"
 #include "gfm/mesh/mesh.h"
@@ -47,7 +47,10 @@ TEST(EvalApp, PairJsonAndErrors) {
   const std::string base = "pair --map " + dir.file("g.map") + " --source " + dir.file("g.off") + " --target " +
                            dir.file("g.off") + " --source-vts " + dir.file("g.vts") + " --target-vts " +
                            dir.file("g.vts") + " --no-cache -q";
-  ASSERT_EQ(run_eval(base + " --json " + dir.file("out.json") + " --svg " + dir.file("c.svg") + " --csv " + dir.file("c.csv"), dir), 0)
+  ASSERT_EQ(
+      run_eval(base + " --json " + dir.file("out.json") + " --svg " + dir.file("c.svg") + " --csv " + dir.file("c.csv"),
+               dir),
+      0)
       << slurp(dir.file("stderr.txt"));
   const nlohmann::json j = nlohmann::json::parse(slurp(dir.file("out.json")));
   EXPECT_NEAR(j["mean_x100"].get<double>(), 100 * 0.5 / std::sqrt(6.0), 1e-9);
@@ -76,7 +79,8 @@ TEST(EvalApp, PairJsonAndErrors) {
   EXPECT_EQ(run_eval(base + " --csv " + dir.file("g.vts"), dir), 2);
   EXPECT_EQ(slurp(dir.file("g.map")), map_before);
   // A missing file is refused by the option validator.
-  EXPECT_NE(run_eval("pair --map " + dir.file("nope.map") + " --source x --target y --source-vts a --target-vts b", dir), 0);
+  EXPECT_NE(
+      run_eval("pair --map " + dir.file("nope.map") + " --source x --target y --source-vts a --target-vts b", dir), 0);
   // Help shows the defaults.
   EXPECT_EQ(run_eval("dataset --help", dir), 0);
   EXPECT_NE(slurp(dir.file("stdout.txt")).find("=exact"), std::string::npos) << slurp(dir.file("stdout.txt"));

@@ -3,14 +3,14 @@
 // that do not split their work refuse several ranks.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <chrono>
-#include <functional>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
-#include <algorithm>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -45,7 +45,8 @@ std::string mpirun(int ranks) {
 #else
   const std::string leaks;
 #endif
-  return leaks + "OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMP_NUM_THREADS=1 mpirun --oversubscribe -np " +
+  return leaks +
+         "OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMP_NUM_THREADS=1 mpirun --oversubscribe -np " +
          std::to_string(ranks) + " ";
 }
 
@@ -72,11 +73,13 @@ TEST(MpiApp, BatchMatchOverTwoRanksWritesTheOneRankFiles) {
   const std::string data = small_dataset(dir);
   for (const char* d : {"one", "two", "cache1", "cache2"}) std::filesystem::create_directories(dir.file(d));
   const std::string args = " --dataset " + data + " --split test --k-store 60 --zoomout 20:40:1 --threads 1 -q";
-  ASSERT_EQ(run(app("gfm-match") + args + " --out-dir " + dir.file("one") + " --cache-dir " + dir.file("cache1"), dir), 0)
-      << slurp(dir.file("stderr.txt"));
-  ASSERT_EQ(run(mpirun(2) + app("gfm-match") + args + " --out-dir " + dir.file("two") + " --cache-dir " + dir.file("cache2"),
-                dir),
+  ASSERT_EQ(run(app("gfm-match") + args + " --out-dir " + dir.file("one") + " --cache-dir " + dir.file("cache1"), dir),
             0)
+      << slurp(dir.file("stderr.txt"));
+  ASSERT_EQ(
+      run(mpirun(2) + app("gfm-match") + args + " --out-dir " + dir.file("two") + " --cache-dir " + dir.file("cache2"),
+          dir),
+      0)
       << slurp(dir.file("stderr.txt"));
   const auto one = files_in(dir.file("one")), two = files_in(dir.file("two"));
   ASSERT_EQ(one.size(), 6u);
@@ -95,9 +98,10 @@ TEST(MpiApp, AFailingRankEndsEveryRank) {
   const std::string bad = data + "/off/synth_003.off";
   std::ofstream(bad) << "OFF\n3 1 0\n0 0 0\n1 0 0\n";
   const auto t0 = std::chrono::steady_clock::now();
-  const int rc = run(mpirun(2) + app("gfm-match") + " --dataset " + data + " --split test --out-dir " + dir.file("maps") +
-                         " --cache-dir " + dir.file("cache") + " --k-store 60 --zoomout 20:40:1 --threads 1 -q",
-                     dir);
+  const int rc =
+      run(mpirun(2) + app("gfm-match") + " --dataset " + data + " --split test --out-dir " + dir.file("maps") +
+              " --cache-dir " + dir.file("cache") + " --k-store 60 --zoomout 20:40:1 --threads 1 -q",
+          dir);
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   const std::string err = slurp(dir.file("stderr.txt"));
   EXPECT_NE(rc, 0) << err;
@@ -135,10 +139,11 @@ TEST(MpiApp, DatasetEvaluationOverTwoRanksWritesTheOneRankResults) {
   TempDir dir;
   const std::string data = small_dataset(dir);
   std::filesystem::create_directories(dir.file("maps"));
-  ASSERT_EQ(run(app("gfm-match") + " --dataset " + data + " --split test --k-store 60 --zoomout 20:40:1 --threads 1 -q" +
-                    " --out-dir " + dir.file("maps") + " --cache-dir " + dir.file("cache"),
-                dir),
-            0)
+  ASSERT_EQ(
+      run(app("gfm-match") + " --dataset " + data + " --split test --k-store 60 --zoomout 20:40:1 --threads 1 -q" +
+              " --out-dir " + dir.file("maps") + " --cache-dir " + dir.file("cache"),
+          dir),
+      0)
       << slurp(dir.file("stderr.txt"));
   const auto eval = [&](const std::string& launcher, const std::string& name) {
     const std::string cmd = launcher + app("gfm-eval") + " dataset --root " + data + " --maps " + dir.file("maps") +
@@ -161,7 +166,8 @@ TEST(MpiApp, DatasetEvaluationOverTwoRanksWritesTheOneRankResults) {
       for (const char* k : {"seconds", "seconds_local", "seconds_rows"}) j["oracle"].erase(k);
     return j;
   };
-  const auto j1 = nlohmann::json::parse(slurp(dir.file("one.json"))), j2 = nlohmann::json::parse(slurp(dir.file("two.json")));
+  const auto j1 = nlohmann::json::parse(slurp(dir.file("one.json"))),
+             j2 = nlohmann::json::parse(slurp(dir.file("two.json")));
   EXPECT_EQ(untimed(j2), untimed(j1));
   // Each target's geodesics were cached by the one rank that evaluated it.
   EXPECT_EQ(files_in(dir.file("geo-two")), files_in(dir.file("geo-one")));
@@ -308,7 +314,8 @@ TEST(MpiApp, TrainingWithARankKilledResumesFromItsLastCheckpoint) {
     }
     return true;
   };
-  ASSERT_TRUE(wait_for([&] { return std::filesystem::exists(out + "/checkpoint.gfm") && lines_in(out + "/log.jsonl") >= 5; }, 120))
+  ASSERT_TRUE(wait_for(
+      [&] { return std::filesystem::exists(out + "/checkpoint.gfm") && lines_in(out + "/log.jsonl") >= 5; }, 120))
       << slurp(dir.file("killed.log"));
   const std::vector<pid_t> rank1 = processes_with(out, "OMPI_COMM_WORLD_RANK=1");
   ASSERT_EQ(rank1.size(), 1u) << "rank 1 not found (the run may have ended): " << slurp(dir.file("killed.log"));

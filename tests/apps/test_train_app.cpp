@@ -3,6 +3,8 @@
 // the NaN guard, configuration errors, model-based matching and batch mode.
 #include <gtest/gtest.h>
 
+#include <sys/wait.h>
+#include <unistd.h>
 #include <chrono>
 #include <cmath>
 #include <csignal>
@@ -11,16 +13,14 @@
 #include <fstream>
 #include <sstream>
 #include <string>
-#include <sys/wait.h>
 #include <thread>
-#include <unistd.h>
 
 #include <nlohmann/json.hpp>
 
 #include "gfm/data/correspondence.h"
+#include "gfm/data/synth.h"
 #include "gfm/nn/model_file.h"
 #include "gfm/spectral/shape.h"
-#include "gfm/data/synth.h"
 #include "synth_data.h"
 #include "test_util.h"
 
@@ -52,7 +52,8 @@ TEST(TrainApp, TrainsResumesExactlyAndMatches) {
   TempDir dir;
   const std::string cache = dir.file("cache");
   const std::string a = dir.file("a"), b = dir.file("b");
-  ASSERT_EQ(run(train_args(a, cache) + " --epochs 3 --checkpoint-every 2 --val-split test --val-pairs 1", dir), 0) << slurp(dir.file("stderr.txt"));
+  ASSERT_EQ(run(train_args(a, cache) + " --epochs 3 --checkpoint-every 2 --val-split test --val-pairs 1", dir), 0)
+      << slurp(dir.file("stderr.txt"));
   ASSERT_TRUE(std::filesystem::exists(a + "/model.gfm"));
   // The log has one line per step (3 epochs of 3 steps) and one per validation.
   std::ifstream log(a + "/log.jsonl");
@@ -62,9 +63,13 @@ TEST(TrainApp, TrainsResumesExactlyAndMatches) {
   EXPECT_EQ(vals, 3);
 
   // Interrupted after 5 steps, resumed: the same weights, bit for bit.
-  ASSERT_EQ(run(train_args(b, cache) + " --epochs 3 --checkpoint-every 2 --val-split test --val-pairs 1 --stop-after 5", dir), 0);
+  ASSERT_EQ(
+      run(train_args(b, cache) + " --epochs 3 --checkpoint-every 2 --val-split test --val-pairs 1 --stop-after 5", dir),
+      0);
   EXPECT_FALSE(std::filesystem::exists(b + "/model.gfm"));
-  ASSERT_EQ(run(train_args(b, cache) + " --epochs 3 --checkpoint-every 2 --val-split test --val-pairs 1 --resume", dir), 0) << slurp(dir.file("stderr.txt"));
+  ASSERT_EQ(run(train_args(b, cache) + " --epochs 3 --checkpoint-every 2 --val-split test --val-pairs 1 --resume", dir),
+            0)
+      << slurp(dir.file("stderr.txt"));
   EXPECT_EQ(weights(a + "/model.gfm"), weights(b + "/model.gfm"));
 
   // A resumed run must keep the configuration.
@@ -81,10 +86,16 @@ TEST(TrainApp, TrainsResumesExactlyAndMatches) {
       << slurp(dir.file("stderr.txt"));
   EXPECT_EQ(slurp(a + "/model.gfm"), model_before);
   EXPECT_EQ(slurp(a + "/log.jsonl"), log_before);
-  EXPECT_EQ(run(train_args(b, cache) + " --epochs 3 --checkpoint-every 2 --val-split test --val-pairs 1 --overwrite --resume", dir), 2);
+  EXPECT_EQ(
+      run(train_args(b, cache) + " --epochs 3 --checkpoint-every 2 --val-split test --val-pairs 1 --overwrite --resume",
+          dir),
+      2);
   const std::string c = dir.file("c");
-  ASSERT_EQ(run(train_args(c, cache) + " --epochs 3 --checkpoint-every 2 --val-split test --val-pairs 1 --stop-after 2", dir), 0);
-  ASSERT_EQ(run(train_args(c, cache) + " --epochs 3 --checkpoint-every 2 --val-split test --val-pairs 1 --overwrite", dir), 0)
+  ASSERT_EQ(
+      run(train_args(c, cache) + " --epochs 3 --checkpoint-every 2 --val-split test --val-pairs 1 --stop-after 2", dir),
+      0);
+  ASSERT_EQ(
+      run(train_args(c, cache) + " --epochs 3 --checkpoint-every 2 --val-split test --val-pairs 1 --overwrite", dir), 0)
       << slurp(dir.file("stderr.txt"));
   EXPECT_EQ(weights(a + "/model.gfm"), weights(c + "/model.gfm"));
 
@@ -116,13 +127,14 @@ TEST(TrainApp, TrainsResumesExactlyAndMatches) {
   std::filesystem::create_directories(dir.file("maps2/sub"));
   for (const char* line : {"synth_003 ../sub/synth_004\n", "synth_003 synth_004\nsynth_003 nobody\n"}) {
     dir.write("pairs.txt", line);
-    EXPECT_EQ(run(app("gfm-match") + " --dataset " + tiny_dataset() + " --pairs " + dir.file("pairs.txt") + " --out-dir " +
-                      dir.file("maps2/sub") + " --no-zoomout --cache-dir " + cache + " -q",
+    EXPECT_EQ(run(app("gfm-match") + " --dataset " + tiny_dataset() + " --pairs " + dir.file("pairs.txt") +
+                      " --out-dir " + dir.file("maps2/sub") + " --no-zoomout --cache-dir " + cache + " -q",
                   dir),
               2)
         << line;
     const std::string err = slurp(dir.file("stderr.txt"));
-    EXPECT_TRUE(err.find("is not a shape name") != std::string::npos || err.find("no mesh named 'nobody'") != std::string::npos)
+    EXPECT_TRUE(err.find("is not a shape name") != std::string::npos ||
+                err.find("no mesh named 'nobody'") != std::string::npos)
         << err;
     EXPECT_TRUE(std::filesystem::is_empty(dir.file("maps2/sub"))) << line;
     EXPECT_EQ(std::distance(std::filesystem::directory_iterator(dir.file("maps2")), {}), 1) << line;
@@ -162,8 +174,8 @@ TEST(TrainApp, TrainsResumesExactlyAndMatches) {
   }
   ASSERT_GT(val_error, 0);
   auto score = [&](const std::string& maps) {
-    EXPECT_EQ(run(app("gfm-eval") + " dataset --root " + tiny_dataset() + " --maps " + maps + " --split test --cache-dir " +
-                      cache + " --json " + dir.file("eval.json") + " -q",
+    EXPECT_EQ(run(app("gfm-eval") + " dataset --root " + tiny_dataset() + " --maps " + maps +
+                      " --split test --cache-dir " + cache + " --json " + dir.file("eval.json") + " -q",
                   dir),
               0)
         << slurp(dir.file("stderr.txt"));
@@ -172,8 +184,8 @@ TEST(TrainApp, TrainsResumesExactlyAndMatches) {
   EXPECT_NEAR(score(dir.file("maps")), 100 * val_error, 1e-9 * 100 * val_error);
   std::filesystem::create_directories(dir.file("reverse"));
   ASSERT_EQ(run(app("gfm-match") + " " + off + "synth_004.off " + off + "synth_003.off " +
-                    dir.file("reverse/synth_004_synth_003.map") + " --model " + a + "/model.gfm --no-zoomout --cache-dir " +
-                    cache + " -q",
+                    dir.file("reverse/synth_004_synth_003.map") + " --model " + a +
+                    "/model.gfm --no-zoomout --cache-dir " + cache + " -q",
                 dir),
             0);
   EXPECT_GT(std::abs(score(dir.file("reverse")) - 100 * val_error), 1e-6);
@@ -193,13 +205,15 @@ TEST(TrainApp, HoldoutValidatesOnShapesLeftOutOfTraining) {
   fs::copy(tiny_dataset(), five, fs::copy_options::recursive);
   fs::copy_file(five + "/off/synth_000.off", five + "/off/other.off");
   fs::copy_file(five + "/corres/synth_000.vts", five + "/corres/other.vts");
-  std::ofstream(five + "/splits/train.txt", std::ios::trunc) << "synth_000\nsynth_001\nsynth_002\nsynth_003\nsynth_004\n";
+  std::ofstream(five + "/splits/train.txt", std::ios::trunc)
+      << "synth_000\nsynth_001\nsynth_002\nsynth_003\nsynth_004\n";
   std::ofstream(five + "/splits/test.txt", std::ios::trunc) << "other\n";
   const std::string common = " --epochs 2 --checkpoint-every 100 --val-pairs 1 --validate-every 1";
   std::string held = train_args(dir.file("h"), cache) + common + " --val-holdout 2";
   held.replace(held.find(tiny_dataset()), tiny_dataset().size(), five);
   ASSERT_EQ(run(held, dir), 0) << slurp(dir.file("stderr.txt"));
-  ASSERT_EQ(run(train_args(dir.file("s"), cache) + common + " --val-split test", dir), 0) << slurp(dir.file("stderr.txt"));
+  ASSERT_EQ(run(train_args(dir.file("s"), cache) + common + " --val-split test", dir), 0)
+      << slurp(dir.file("stderr.txt"));
   auto val_errors = [](const std::string& run_dir) {
     std::vector<double> e;
     std::ifstream log(run_dir + "/log.jsonl");
@@ -217,7 +231,8 @@ TEST(TrainApp, HoldoutValidatesOnShapesLeftOutOfTraining) {
   // shapes left to train on, holding out without validating, and two ways at once: refused.
   const std::string cfg = dir.write("all.json", R"({"train_split": "all", "val_holdout": 2})");
   EXPECT_EQ(run(train_args(dir.file("x"), cache) + common + " --config " + cfg, dir), 2);
-  EXPECT_NE(slurp(dir.file("stderr.txt")).find("is in the test split"), std::string::npos) << slurp(dir.file("stderr.txt"));
+  EXPECT_NE(slurp(dir.file("stderr.txt")).find("is in the test split"), std::string::npos)
+      << slurp(dir.file("stderr.txt"));
   EXPECT_EQ(run(train_args(dir.file("x"), cache) + common + " --val-holdout 2", dir), 2);
   EXPECT_NE(slurp(dir.file("stderr.txt")).find("too few to hold 2 out"), std::string::npos);
   EXPECT_EQ(run(train_args(dir.file("x"), cache) + " --epochs 2 --val-holdout 2 --val-pairs 0", dir), 2);
@@ -284,9 +299,10 @@ TEST(TrainApp, StopsOnNonFiniteLossAndKeepsTheCheckpoint) {
   if (!std::filesystem::exists(app("gfm-train"))) GTEST_SKIP() << "gfm-train not built";
   TempDir dir;
   // A learning rate of 1e30 blows the weights up within a few steps.
-  const int rc = run(train_args(dir.file("a"), dir.file("cache")) +
-                         " --epochs 20 --checkpoint-every 1 --val-pairs 0 --optimizer sgd --lr-start 1e30 --lr-end 1e30",
-                     dir);
+  const int rc =
+      run(train_args(dir.file("a"), dir.file("cache")) +
+              " --epochs 20 --checkpoint-every 1 --val-pairs 0 --optimizer sgd --lr-start 1e30 --lr-end 1e30",
+          dir);
   EXPECT_EQ(rc, 3) << slurp(dir.file("stderr.txt"));
   const std::string err = slurp(dir.file("stderr.txt"));
   EXPECT_NE(err.find("not finite"), std::string::npos) << err;
@@ -307,14 +323,15 @@ TEST(TrainApp, GroundTruthsOfDifferentLengthsAreRefusedAtLoading) {
   std::string text = slurp(vts);
   text.erase(text.rfind('\n', text.size() - 2) + 1);  // the last line dropped
   std::ofstream(vts, std::ios::binary | std::ios::trunc) << text;
-  const int rc = run(app("gfm-train") + " --dataset " + data + " --output " + dir.file("out") + " --cache-dir " +
-                         dir.file("cache") + " --batch-pairs 2 --widths 8,16,32 --out-features 16 --k 8 --dl 0.08 --threads 1",
-                     dir);
+  const int rc =
+      run(app("gfm-train") + " --dataset " + data + " --output " + dir.file("out") + " --cache-dir " +
+              dir.file("cache") + " --batch-pairs 2 --widths 8,16,32 --out-features 16 --k 8 --dl 0.08 --threads 1",
+          dir);
   const std::string err = slurp(dir.file("stderr.txt"));
   EXPECT_EQ(rc, 2) << err;
   EXPECT_NE(err.find("their ground truths have different lengths"), std::string::npos) << err;
   EXPECT_NE(err.find(first), std::string::npos) << err;
-  EXPECT_NE(err.find(" lines; "), std::string::npos) << err;         // the two lengths
+  EXPECT_NE(err.find(" lines; "), std::string::npos) << err;       // the two lengths
   EXPECT_EQ(err.find(" parameters, "), std::string::npos) << err;  // before the model is built
 }
 
@@ -330,8 +347,8 @@ TEST(TrainApp, ConfigurationFilesAndErrors) {
   EXPECT_NE(out.find("\"k\": 12"), std::string::npos);
   // An option overrides the file even when it sets the default value or an empty string.
   dir.write("v.json", R"({"epochs": 7, "val_split": "test", "seed": 5})");
-  ASSERT_EQ(run(app("gfm-train") + " --config " + dir.file("v.json") + " --epochs 6 --val-split '' --print-config", dir),
-            0);
+  ASSERT_EQ(
+      run(app("gfm-train") + " --config " + dir.file("v.json") + " --epochs 6 --val-split '' --print-config", dir), 0);
   const std::string over = slurp(dir.file("stdout.txt"));
   EXPECT_NE(over.find("\"epochs\": 6"), std::string::npos) << over;
   EXPECT_NE(over.find("\"val_split\": \"\""), std::string::npos) << over;
@@ -339,13 +356,15 @@ TEST(TrainApp, ConfigurationFilesAndErrors) {
   // --help shows each option's default.
   ASSERT_EQ(run(app("gfm-train") + " --help", dir), 0);
   const std::string help = slurp(dir.file("stdout.txt"));
-  for (const char* shown : {"--epochs INT:POSITIVE=6", "--lambda FLOAT:NONNEGATIVE=0.001", "--optimizer TEXT:{adam,sgd}=adam",
-                            "--ground-truth TEXT:{vts,identity}=vts", "--widths TEXT=32,64,128,256,512", "--seed UINT=1"})
+  for (const char* shown :
+       {"--epochs INT:POSITIVE=6", "--lambda FLOAT:NONNEGATIVE=0.001", "--optimizer TEXT:{adam,sgd}=adam",
+        "--ground-truth TEXT:{vts,identity}=vts", "--widths TEXT=32,64,128,256,512", "--seed UINT=1"})
     EXPECT_NE(help.find(shown), std::string::npos) << shown << " in\n" << help;
   // The named choices: the option's name overrides the file's, the file keeps the names, and a
   // name that is not a choice is refused by the option and by the file.
   dir.write("choices.json", R"({"optimizer": "sgd", "mass": "voronoi", "ground_truth": "identity"})");
-  ASSERT_EQ(run(app("gfm-train") + " --config " + dir.file("choices.json") + " --optimizer adam --print-config", dir), 0);
+  ASSERT_EQ(run(app("gfm-train") + " --config " + dir.file("choices.json") + " --optimizer adam --print-config", dir),
+            0);
   const std::string chosen = slurp(dir.file("stdout.txt"));
   EXPECT_NE(chosen.find("\"optimizer\": \"adam\""), std::string::npos) << chosen;
   EXPECT_NE(chosen.find("\"mass\": \"voronoi\""), std::string::npos) << chosen;

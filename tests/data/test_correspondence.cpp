@@ -44,14 +44,16 @@ TEST(Correspondence, IndicesBeyondIntAndBytesAfterANulAreRefused) {
   expect_input_error([&] { read_map(dir.write("big.map", "4294967296\n")); }, {"big.map:1", "out of range"});
   EXPECT_EQ(read_map(dir.write("max.map", "2147483647\n"))(0), 2147483647);
   // A NUL byte ended strtol's reading and "5" was taken.
-  expect_input_error([&] { read_vts(dir.write("nul.vts", std::string("5\0x\n", 4))); }, {"nul.vts:1", "'5?x' is not an integer"});
+  expect_input_error([&] { read_vts(dir.write("nul.vts", std::string("5\0x\n", 4))); },
+                     {"nul.vts:1", "'5?x' is not an integer"});
 }
 
 TEST(Correspondence, MatrixEntriesAreWholeFiniteNumbers) {
   TempDir dir;
   expect_input_error([&] { read_matrix(dir.write("nan.txt", "1 2\n3 nan\n")); }, {"nan.txt:2", "not finite"});
   expect_input_error([&] { read_matrix(dir.write("huge.txt", "1e999\n")); }, {"huge.txt:1", "not finite"});
-  expect_input_error([&] { read_matrix(dir.write("nul.txt", std::string("1\0x 2\n", 7))); }, {"nul.txt:1", "'1?x' is not a number"});
+  expect_input_error([&] { read_matrix(dir.write("nul.txt", std::string("1\0x 2\n", 7))); },
+                     {"nul.txt:1", "'1?x' is not a number"});
 }
 
 TEST(Correspondence, MapRoundTripAndChecks) {

@@ -2,9 +2,9 @@
 
 #include <gtest/gtest.h>
 
+#include "gfm/data/correspondence.h"
 #include "gfm/data/dataset.h"
 #include "gfm/util/error.h"
-#include "gfm/data/correspondence.h"
 #include "test_util.h"
 
 using namespace gfm;
@@ -30,8 +30,7 @@ TEST(Synth, FamilyHasIndependentConnectivityAndConsistentGroundTruth) {
     ASSERT_EQ(s.vts.size(), 200u);
     for (int v : s.vts) ASSERT_TRUE(v >= 0 && v < s.mesh.num_vertices());
   }
-  EXPECT_FALSE(shapes[0].mesh.num_vertices() == shapes[1].mesh.num_vertices() &&
-               shapes[0].mesh.F == shapes[1].mesh.F);
+  EXPECT_FALSE(shapes[0].mesh.num_vertices() == shapes[1].mesh.num_vertices() && shapes[0].mesh.F == shapes[1].mesh.F);
   // Near-isometric deformations: short distances between ground-truth points are preserved
   // up to the re-meshing (nearest vertex, about one edge) and the small stretch of the bend.
   for (size_t s = 1; s < shapes.size(); ++s) {
@@ -73,9 +72,7 @@ TEST(Synth, UprightPosesTurnAboutTheUpAxisOnly) {
   const auto up = make_synth_family(o);
   o.pose = "any";
   const auto any = make_synth_family(o);
-  auto height_spread = [](const SynthShape& s) {
-    return s.mesh.V.col(1).maxCoeff() - s.mesh.V.col(1).minCoeff();
-  };
+  auto height_spread = [](const SynthShape& s) { return s.mesh.V.col(1).maxCoeff() - s.mesh.V.col(1).minCoeff(); };
   // Shape 0 is undeformed: its heights are the base shape's in both poses only if upright.
   const Mesh base = synth_base_shape(o.base_levels);
   const double base_h = base.V.col(1).maxCoeff() - base.V.col(1).minCoeff();

@@ -10,10 +10,10 @@
 #include <string>
 
 #include "gfm/data/correspondence.h"
-#include "gfm/util/error.h"
-#include "gfm/util/fileio.h"
 #include "gfm/mesh/mesh.h"
 #include "gfm/mesh/primitives.h"
+#include "gfm/util/error.h"
+#include "gfm/util/fileio.h"
 #include "test_util.h"
 
 using namespace gfm;
@@ -184,7 +184,8 @@ TEST(Evaluate, WritesCsvSvgJsonAtomically) {
   EXPECT_EQ(back[1].label, "ours (sym)");
   EXPECT_EQ(back[2].label, "baseline <b&w>");
   for (std::size_t c = 0; c < 3; ++c)
-    for (std::size_t i = 0; i < back[c].fraction.size(); ++i) EXPECT_NEAR(back[c].fraction[i], curves[c].fraction[i], 1e-9);
+    for (std::size_t i = 0; i < back[c].fraction.size(); ++i)
+      EXPECT_NEAR(back[c].fraction[i], curves[c].fraction[i], 1e-9);
 
   const std::string s = slurp(svg);
   EXPECT_EQ(s.rfind("<?xml", 0), 0u);

@@ -2,8 +2,8 @@
 
 #include <gtest/gtest.h>
 
-#include <cmath>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <random>
 
@@ -242,7 +242,8 @@ TEST(SlowGeodesic, FaustLocalRouteMatchesRows) {
   const Eigen::MatrixXd rows = exact.rows(std::vector<int>(a.data(), a.data() + a.size()));
   const double per_row = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() / a.size();
   for (int i = 0; i < a.size(); ++i) EXPECT_NEAR(d(i), rows(i, b(i)), 1e-9) << "pair " << a(i) << " " << b(i);
-  std::printf("local route: %.3f s for %d pairs (%ld local groups, %ld rows); full rows: %.3f s/row (wall, all threads)\n",
-              oracle.stats().seconds, static_cast<int>(a.size()), oracle.stats().local_groups,
-              oracle.stats().rows_computed, per_row);
+  std::printf(
+      "local route: %.3f s for %d pairs (%ld local groups, %ld rows); full rows: %.3f s/row (wall, all threads)\n",
+      oracle.stats().seconds, static_cast<int>(a.size()), oracle.stats().local_groups, oracle.stats().rows_computed,
+      per_row);
 }

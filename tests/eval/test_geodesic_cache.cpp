@@ -73,8 +73,10 @@ struct GeodesicCache : ::testing::TestWithParam<Entry> {
       GeodesicOracle first(mesh, options);
       EXPECT_EQ(first.distances(a, b), fresh);
       folder = first.cache_folder();
-      if (row) ASSERT_EQ(first.stats().rows_computed, 1);
-      else ASSERT_GT(first.stats().local_groups, 0);
+      if (row)
+        ASSERT_EQ(first.stats().rows_computed, 1);
+      else
+        ASSERT_GT(first.stats().local_groups, 0);
     }
     {
       GeodesicOracle second(mesh, options);

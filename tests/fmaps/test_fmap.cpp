@@ -118,7 +118,8 @@ TEST(RegularizedFmap, SingularSystemsUseTheRidgeInFloat) {
   const Problem p = random_problem(8, 8, 3, 4);
   RegularizedFmap<float> layer;
   layer.lambda = 0;
-  const Eigen::MatrixXf C = layer.forward(p.A.cast<float>(), p.B.cast<float>(), p.mu1.cast<float>(), p.mu2.cast<float>());
+  const Eigen::MatrixXf C =
+      layer.forward(p.A.cast<float>(), p.B.cast<float>(), p.mu1.cast<float>(), p.mu2.cast<float>());
   EXPECT_TRUE(C.allFinite());
   EXPECT_EQ(layer.ridged_rows, 8);
   EXPECT_LT((C.cast<double>() * p.A - p.B).norm(), 1e-2 * p.B.norm());
@@ -150,8 +151,8 @@ TEST_P(RegularizedFmapBackwardAtLambda, BackwardMatchesCentralDifferences) {
         Mat Xp = X, Xm = X;
         Xp(i, j) += h;
         Xm(i, j) -= h;
-        const double num = which == 0 ? (loss(Xp, p.B) - loss(Xm, p.B)) / (2 * h)
-                                      : (loss(p.A, Xp) - loss(p.A, Xm)) / (2 * h);
+        const double num =
+            which == 0 ? (loss(Xp, p.B) - loss(Xm, p.B)) / (2 * h) : (loss(p.A, Xp) - loss(p.A, Xm)) / (2 * h);
         worst = std::max(worst, std::abs(num - dX(i, j)) / std::max(1.0, std::abs(num)));
       }
   }
@@ -331,7 +332,8 @@ TEST_P(OrientedFmapBackwardAtWeight, BackwardMatchesCentralDifferences) {
   auto compare = [&](int which, size_t f, const Mat& analytic, const char* what) {
     for (Eigen::Index e = 0; e < analytic.size(); ++e) {
       const double num = fd(which, f, e);
-      EXPECT_NEAR(analytic(e), num, 1e-6 * std::max(1.0, std::abs(num))) << what << " entry " << e << " weight " << weight;
+      EXPECT_NEAR(analytic(e), num, 1e-6 * std::max(1.0, std::abs(num)))
+          << what << " entry " << e << " weight " << weight;
     }
   };
   compare(0, 0, dA, "dA");
@@ -343,4 +345,6 @@ TEST_P(OrientedFmapBackwardAtWeight, BackwardMatchesCentralDifferences) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Weights, OrientedFmapBackwardAtWeight, ::testing::Values(0.3, 3.0),
-                         [](const ::testing::TestParamInfo<double>& c) { return "weight_" + test::param_name(c.param); });
+                         [](const ::testing::TestParamInfo<double>& c) {
+                           return "weight_" + test::param_name(c.param);
+                         });

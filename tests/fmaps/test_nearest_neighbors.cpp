@@ -64,7 +64,8 @@ void expect_matches_naive(const Eigen::MatrixXd& P, const Eigen::MatrixXd& Q) {
   ASSERT_EQ(got.size(), ref.size());
   int wrong = 0;
   for (Eigen::Index q = 0; q < Q.rows(); ++q) {
-    if (got(q) != ref(q) && wrong++ < 5) ADD_FAILURE() << "query " << q << ": got " << got(q) << ", expected " << ref(q);
+    if (got(q) != ref(q) && wrong++ < 5)
+      ADD_FAILURE() << "query " << q << ": got " << got(q) << ", expected " << ref(q);
     EXPECT_DOUBLE_EQ(got_d(q), ref_d(q)) << "query " << q;
   }
   EXPECT_EQ(wrong, 0) << "of " << Q.rows() << " queries (n = " << P.rows() << ", d = " << P.cols() << ")";
@@ -74,7 +75,7 @@ void expect_matches_naive(const Eigen::MatrixXd& P, const Eigen::MatrixXd& Q) {
 
 TEST(NearestNeighbors, RandomPointsMatchNaiveLoop) {
   std::mt19937 rng(1);
-  expect_matches_naive(gaussian(300, 7, rng), gaussian(200, 7, rng));  // all-pairs path
+  expect_matches_naive(gaussian(300, 7, rng), gaussian(200, 7, rng));      // all-pairs path
   expect_matches_naive(gaussian(2000, 20, rng), gaussian(1500, 20, rng));  // pruned path (large n, m)
   const Eigen::MatrixXd S = surface(3000, 40, rng);
   expect_matches_naive(S.topRows(2000), S.bottomRows(1000) + 0.05 * gaussian(1000, 40, rng));
@@ -226,7 +227,8 @@ void expect_search_matches_naive(gfm::NearestNeighborSearch& search, const Eigen
   ASSERT_EQ(got.size(), ref.size()) << what;
   int wrong = 0;
   for (Eigen::Index q = 0; q < Q.rows(); ++q) {
-    if (got(q) != ref(q) && wrong++ < 5) ADD_FAILURE() << what << ", query " << q << ": got " << got(q) << ", expected " << ref(q);
+    if (got(q) != ref(q) && wrong++ < 5)
+      ADD_FAILURE() << what << ", query " << q << ": got " << got(q) << ", expected " << ref(q);
     EXPECT_DOUBLE_EQ(got_d(q), ref_d(q)) << what << ", query " << q;
   }
   EXPECT_EQ(wrong, 0) << what << ": of " << Q.rows() << " queries (n = " << P.rows() << ", d = " << P.cols() << ")";

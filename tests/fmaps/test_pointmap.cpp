@@ -4,9 +4,9 @@
 
 #include <Eigen/QR>
 
-#include "gfm/util/error.h"
-#include "gfm/spectral/shape.h"
 #include "gfm/fmaps/zoomout.h"
+#include "gfm/spectral/shape.h"
+#include "gfm/util/error.h"
 #include "test_util.h"
 
 using namespace gfm;
@@ -118,8 +118,8 @@ TEST(ZoomOut, RecoversThePermutationFromACoarseNoisyMap) {
   C0 += Eigen::MatrixXd::NullaryExpr(8, 8, [&] { return g(rng); });
   const double before = accuracy(pointmap_from_fmap(C0, p.a.basis.evecs, p.b.basis.evecs), p.perm);
   int calls = 0;
-  const ZoomOutResult r =
-      zoomout(C0, p.a.basis.evecs, p.b.basis.evecs, p.b.mass, parse_zoomout_schedule("8:60:1"), [&](int, int) { ++calls; });
+  const ZoomOutResult r = zoomout(C0, p.a.basis.evecs, p.b.basis.evecs, p.b.mass, parse_zoomout_schedule("8:60:1"),
+                                  [&](int, int) { ++calls; });
   EXPECT_EQ(r.C.rows(), 60);
   EXPECT_EQ(calls, 53);
   const double after = accuracy(r.T, p.perm);

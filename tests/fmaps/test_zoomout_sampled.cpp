@@ -3,8 +3,8 @@
 #include <gtest/gtest.h>
 #include <omp.h>
 
-#include <random>
 #include <limits>
+#include <random>
 #include <set>
 #include <stdexcept>
 
@@ -113,7 +113,7 @@ TEST(FarthestPointSampling, AllPointsIncludingCoincidentOnes) {
   ASSERT_EQ(s.indices.size(), 6);
   EXPECT_EQ(std::set<int>(s.indices.data(), s.indices.data() + 6).size(), 6u);
   EXPECT_EQ(s.indices(0), 0);
-  EXPECT_EQ(s.indices(1), 3);                                   // farthest from (0, 0)
+  EXPECT_EQ(s.indices(1), 3);                                                     // farthest from (0, 0)
   EXPECT_EQ(std::set<int>({s.indices(4), s.indices(5)}), std::set<int>({2, 4}));  // the copies
   EXPECT_EQ(s.radius(3), 0.0);
   EXPECT_EQ(s.radius(5), 0.0);

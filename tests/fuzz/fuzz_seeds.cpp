@@ -71,8 +71,9 @@ void mesh_seeds(const fs::path& dir) {
   }
   write(dir / "tet_binary.off", off);
 
-  std::string ply = "2ply\nformat binary_little_endian 1.0\nelement vertex 4\nproperty float x\nproperty float y\n"
-                    "property float z\nelement face 4\nproperty list uchar int vertex_indices\nend_header\n";
+  std::string ply =
+      "2ply\nformat binary_little_endian 1.0\nelement vertex 4\nproperty float x\nproperty float y\n"
+      "property float z\nelement face 4\nproperty list uchar int vertex_indices\nend_header\n";
   for (const auto& v : kTetV)
     for (float c : v) put_le32(ply, bits(c));
   for (const auto& f : kTetF) {

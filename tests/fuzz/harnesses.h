@@ -32,7 +32,8 @@ inline std::string run_mesh(const std::uint8_t* data, std::size_t size) {
   const std::string path = temp_folder().write(names[data[0] & 3], data + 1, size - 1);
   gfm::MeshCheckPolicy policy;
   const bool lenient = (data[0] & 4) != 0;
-  if (lenient) policy.allow_degenerate = policy.allow_unreferenced = policy.allow_non_manifold = policy.allow_components = true;
+  if (lenient)
+    policy.allow_degenerate = policy.allow_unreferenced = policy.allow_non_manifold = policy.allow_components = true;
   try {
     gfm::MeshReport report;
     const gfm::Mesh mesh = gfm::read_mesh(path, policy, &report);
@@ -110,7 +111,8 @@ inline std::string run_model_file(const std::uint8_t* data, std::size_t size) {
   if (size < 1) return "";
   std::string bytes(reinterpret_cast<const char*>(data) + 1, size - 1);
   if (data[0] % 2 == 1) bytes = detail::assemble_model_file(bytes);
-  const std::string path = temp_folder().write("input.gfm", reinterpret_cast<const std::uint8_t*>(bytes.data()), bytes.size());
+  const std::string path =
+      temp_folder().write("input.gfm", reinterpret_cast<const std::uint8_t*>(bytes.data()), bytes.size());
   try {
     const gfm::nn::ModelFile file = gfm::nn::load_model(path);
     const gfm::nn::GeomFmapsConfig config = gfm::nn::config_from_json(file.config_json, path);

@@ -61,11 +61,25 @@ const std::map<std::string, std::string> kFindings = {
 
 // The seeds that are valid files (the others are near-valid: they must be refused).
 const std::set<std::string> kValidSeeds = {
-    "mesh/tet.off", "mesh/tet_coff.off", "mesh/tet_4noff.off", "mesh/quad_lenient.off", "mesh/tet.obj",
-    "mesh/quad_lenient.obj", "mesh/tet_ascii.ply", "mesh/tet_colour.ply", "mesh/tet_ascii.stl",
-    "correspondence/tet.vts", "correspondence/ranged.vts", "correspondence/tet.map", "correspondence/ranged.map",
-    "correspondence/identity.txt", "correspondence/column.txt",
-    "config/train.json", "config/train_all_fields.json", "config/model.json", "config/model_default.json",
+    "mesh/tet.off",
+    "mesh/tet_coff.off",
+    "mesh/tet_4noff.off",
+    "mesh/quad_lenient.off",
+    "mesh/tet.obj",
+    "mesh/quad_lenient.obj",
+    "mesh/tet_ascii.ply",
+    "mesh/tet_colour.ply",
+    "mesh/tet_ascii.stl",
+    "correspondence/tet.vts",
+    "correspondence/ranged.vts",
+    "correspondence/tet.map",
+    "correspondence/ranged.map",
+    "correspondence/identity.txt",
+    "correspondence/column.txt",
+    "config/train.json",
+    "config/train_all_fields.json",
+    "config/model.json",
+    "config/model_default.json",
 };
 
 }  // namespace
@@ -101,7 +115,8 @@ TEST(FuzzRegressions, EveryKeptInputEndsInItsError) {
         continue;
       }
       const std::string error = run(harness, read_bytes(e.path()));
-      EXPECT_NE(error.find(it->second), std::string::npos) << key << ": got '" << error << "', expected '" << it->second << "'";
+      EXPECT_NE(error.find(it->second), std::string::npos)
+          << key << ": got '" << error << "', expected '" << it->second << "'";
     }
   }
   for (const auto& [key, fragment] : kFindings) EXPECT_TRUE(seen.count(key)) << key << " is listed but missing";

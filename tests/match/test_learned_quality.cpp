@@ -8,12 +8,12 @@
 // shapes in arbitrary 3D poses did) or that learned nothing fails here on any CPU.
 #include <gtest/gtest.h>
 
+#include <sys/wait.h>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
 #include <string>
-#include <sys/wait.h>
 
 #include <nlohmann/json.hpp>
 
@@ -26,8 +26,6 @@ using gfm::test::TempDir;
 
 namespace {
 
-
-
 struct Scores {
   double mean = 0;   // mean geodesic error x100 over the test pairs
   double worst = 0;  // of the worst pair
@@ -35,8 +33,8 @@ struct Scores {
 
 Scores score(const TempDir& dir, const std::string& root, const std::string& maps) {
   const std::string json = dir.file("eval.json");
-  EXPECT_EQ(run(app("gfm-eval") + " dataset --root " + root + " --maps " + maps + " --split test --threads 1 -q --cache-dir " +
-                    dir.file("cache") + " --json " + json,
+  EXPECT_EQ(run(app("gfm-eval") + " dataset --root " + root + " --maps " + maps +
+                    " --split test --threads 1 -q --cache-dir " + dir.file("cache") + " --json " + json,
                 dir),
             0)
       << slurp(dir.file("stderr.txt"));
@@ -60,9 +58,10 @@ TEST_P(LearnedQuality, BeatsTheAutomaticPipelineAfterZoomOut) {
   // learned features, seeing the upright coordinates, tell apart (4.0-4.2, worst pair 5.3-6.1,
   // in native and x86-64-v2 builds). The reference is that intrinsic pipeline (--orient 0);
   // with the orientation term the automatic pipeline scores 5.6 here.
-  ASSERT_EQ(run(app("gfm-synth") + " " + root + " --shapes 16 --test 4 --pose upright --bend 1.5 --twist 1.2 --seed 1 -q",
-                dir),
-            0)
+  ASSERT_EQ(
+      run(app("gfm-synth") + " " + root + " --shapes 16 --test 4 --pose upright --bend 1.5 --twist 1.2 --seed 1 -q",
+          dir),
+      0)
       << slurp(dir.file("stderr.txt"));
   // 12 epochs of 33 steps, one thread (so that two of these tests share the cores).
   ASSERT_EQ(run(app("gfm-train") + " --dataset " + root + " --output " + dir.file("run") + cache +
@@ -72,8 +71,8 @@ TEST_P(LearnedQuality, BeatsTheAutomaticPipelineAfterZoomOut) {
       << slurp(dir.file("stderr.txt"));
   std::filesystem::create_directories(dir.file("learned"));
   std::filesystem::create_directories(dir.file("automatic"));
-  ASSERT_EQ(run(app("gfm-match") + " --dataset " + root + " --split test --out-dir " + dir.file("learned") + " --model " +
-                    dir.file("run/model.gfm") + cache + " --threads 1 -q",
+  ASSERT_EQ(run(app("gfm-match") + " --dataset " + root + " --split test --out-dir " + dir.file("learned") +
+                    " --model " + dir.file("run/model.gfm") + cache + " --threads 1 -q",
                 dir),
             0)
       << slurp(dir.file("stderr.txt"));

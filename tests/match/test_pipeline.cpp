@@ -125,11 +125,12 @@ TEST(MatchApp, WritesMapFmapAndColours) {
   const std::string before = read_file_bytes(dir.file("a.off"));
   std::filesystem::create_symlink(dir.file("a.off"), dir.file("alias.map"));
   for (const std::string& out : {dir.file("a.off"), dir.file("alias.map"), dir.file("cache")}) {
-    const std::string same = app + " " + dir.file("a.off") + " " + dir.file("b.ply") + " " + out + " -q 2> " +
-                             dir.file("err3.txt");
+    const std::string same =
+        app + " " + dir.file("a.off") + " " + dir.file("b.ply") + " " + out + " -q 2> " + dir.file("err3.txt");
     EXPECT_EQ(WEXITSTATUS(std::system(same.c_str())), 2) << out;
     const std::string e3 = read_file_bytes(dir.file("err3.txt"));
-    EXPECT_TRUE(e3.find("would overwrite the input") != std::string::npos || e3.find("it is a folder") != std::string::npos)
+    EXPECT_TRUE(e3.find("would overwrite the input") != std::string::npos ||
+                e3.find("it is a folder") != std::string::npos)
         << e3;
   }
   EXPECT_EQ(read_file_bytes(dir.file("a.off")), before);

@@ -6,9 +6,9 @@
 
 #include <sys/stat.h>
 
+#include "gfm/mesh/primitives.h"
 #include "gfm/util/error.h"
 #include "gfm/util/fileio.h"
-#include "gfm/mesh/primitives.h"
 #include "test_util.h"
 
 using namespace gfm;
@@ -16,8 +16,7 @@ using gfm::test::TempDir;
 
 namespace {
 
-const char* kTetraOff =
-    "OFF\n4 4 0\n0 0 0\n1 0 0\n0 1 0\n0 0 1\n3 0 2 1\n3 0 1 3\n3 0 3 2\n3 1 2 3\n";
+const char* kTetraOff = "OFF\n4 4 0\n0 0 0\n1 0 0\n0 1 0\n0 0 1\n3 0 2 1\n3 0 1 3\n3 0 3 2\n3 1 2 3\n";
 
 // Expects read_mesh to throw InputError whose message contains every fragment.
 void expect_error(const std::string& path, std::initializer_list<const char*> fragments,
@@ -56,7 +55,8 @@ TEST(Mesh, RoundTripsEveryFormat) {
     EXPECT_EQ(back.F, sphere.F) << ext;
   }
   // OBJ and STL in (written here by hand).
-  const Mesh obj = read_mesh(dir.write("t.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n"));
+  const Mesh obj =
+      read_mesh(dir.write("t.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n"));
   EXPECT_EQ(obj.num_vertices(), 4);
   EXPECT_EQ(obj.num_faces(), 4);
   const std::string stl =
@@ -102,8 +102,8 @@ TEST(Mesh, MissingEmptyAndUnparsableFiles) {
 
 TEST(Mesh, OffCoordinatesKeepDoublePrecision) {
   TempDir dir;
-  const Mesh m = read_mesh(
-      dir.write("p.off", "OFF\n3 1 0\n0.1234567890123456 0 0\n1 0 0\n0 1 0.9876543210987654\n3 0 1 2\n"));
+  const Mesh m =
+      read_mesh(dir.write("p.off", "OFF\n3 1 0\n0.1234567890123456 0 0\n1 0 0\n0 1 0.9876543210987654\n3 0 1 2\n"));
   EXPECT_EQ(m.V(0, 0), 0.1234567890123456);
   EXPECT_EQ(m.V(2, 2), 0.9876543210987654);
   // write_mesh keeps 10 significant digits; OBJ, PLY and STL are read in single precision.
@@ -141,7 +141,8 @@ TEST(Mesh, NonFiniteCoordinatesInMemory) {
 
 TEST(Mesh, FaceIndexOutOfRange) {
   TempDir dir;
-  expect_error(dir.write("oob.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 7\n"), {"face 0", "vertex 7", "out of range"});
+  expect_error(dir.write("oob.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 7\n"),
+               {"face 0", "vertex 7", "out of range"});
   expect_error(dir.write("neg.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 -1 2\n"), {"face 0", "out of range"});
   expect_error(dir.write("rep.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 1\n"), {"face 0", "repeats vertex 1"});
 }

@@ -32,7 +32,8 @@ bool consistent(const Mesh& m) {
 double signed_volume(const Mesh& m) {
   double v = 0;
   for (int f = 0; f < m.num_faces(); ++f)
-    v += Eigen::Vector3d(m.V.row(m.F(f, 0))).dot(Eigen::Vector3d(m.V.row(m.F(f, 1))).cross(Eigen::Vector3d(m.V.row(m.F(f, 2)))));
+    v += Eigen::Vector3d(m.V.row(m.F(f, 0)))
+             .dot(Eigen::Vector3d(m.V.row(m.F(f, 1))).cross(Eigen::Vector3d(m.V.row(m.F(f, 2)))));
   return v / 6;
 }
 

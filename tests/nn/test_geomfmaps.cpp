@@ -8,14 +8,14 @@
 #include <omp.h>
 #endif
 
+#include "gfm/data/synth.h"
+#include "gfm/fmaps/pointmap.h"
 #include "gfm/nn/geomfmaps.h"
 #include "gfm/nn/optim.h"
-#include "gfm/fmaps/pointmap.h"
-#include "gfm/data/synth.h"
 #include "gradcheck.h"
 #include "single_thread.h"
-#include "two_processes.h"
 #include "test_util.h"
+#include "two_processes.h"
 
 namespace gfm::nn {
 namespace {
@@ -99,7 +99,9 @@ double directional_gradient_gap(GeomFmaps<double>& model, const std::vector<cons
     pp[i] += h * v[i];
     pm[i] -= h * v[i];
   }
-  const double num = (model.loss(shapes, pairs, pp.data(), nullptr, rot) - model.loss(shapes, pairs, pm.data(), nullptr, rot)) / (2 * h);
+  const double num =
+      (model.loss(shapes, pairs, pp.data(), nullptr, rot) - model.loss(shapes, pairs, pm.data(), nullptr, rot)) /
+      (2 * h);
   return std::abs(num - gv) / std::abs(gv);
 }
 
@@ -136,10 +138,12 @@ TEST(GeomFmapsConfig, JsonRoundTripAndErrors) {
   EXPECT_NE(msg(R"({"lambda": -1})").find("lambda"), std::string::npos);
   EXPECT_NE(msg(R"({"widths": [8, 16], "conv_limits": [3]})").find("conv_limits"), std::string::npos);
   // Values that would allocate without bound, or make no sense, are refused by name.
-  EXPECT_NE(msg(R"({"kernel_size": 200000000})").find("cfg.json: 'kernel_size' must be from 1 to 200"), std::string::npos);
+  EXPECT_NE(msg(R"({"kernel_size": 200000000})").find("cfg.json: 'kernel_size' must be from 1 to 200"),
+            std::string::npos);
   EXPECT_NE(msg(R"({"widths": [8, 2000000000]})").find("from 8 to 8192 (got 2000000000)"), std::string::npos);
   EXPECT_NE(msg(R"({"lambda": 1e300})").find("'lambda' must be in [0, 1e6]"), std::string::npos);
-  EXPECT_NE(msg(R"({"widths": [8, 16], "conv_limits": [0, 5]})").find("'conv_limits' entries must be from 1"), std::string::npos);
+  EXPECT_NE(msg(R"({"widths": [8, 16], "conv_limits": [0, 5]})").find("'conv_limits' entries must be from 1"),
+            std::string::npos);
   EXPECT_NE(msg(R"({"dl": 1e300})").find("'dl'"), std::string::npos);
   EXPECT_EQ(config_from_json("{}", "x").k, 30);  // defaults
   // A model file written before the orientation term existed has no 'orient': the term is off.
@@ -179,10 +183,12 @@ TEST(GeomFmaps, ShapesPreparedConcurrentlyAreTheSame) {
   std::vector<Eigen::MatrixXd> moved;
   for (const Shape& s : f.shapes) moved.push_back(s.mesh.V * Eigen::Vector3d(1.05, 0.95, 1.0).asDiagonal());
   std::vector<PreparedShape> serial, parallel(f.shapes.size());
-  for (int s = 0; s < n; ++s) serial.push_back(prepare_shape(f.shapes[static_cast<size_t>(s)], moved[static_cast<size_t>(s)], tiny_config()));
+  for (int s = 0; s < n; ++s)
+    serial.push_back(prepare_shape(f.shapes[static_cast<size_t>(s)], moved[static_cast<size_t>(s)], tiny_config()));
 #pragma omp parallel for schedule(dynamic, 1) num_threads(3)
   for (int s = 0; s < n; ++s)
-    parallel[static_cast<size_t>(s)] = prepare_shape(f.shapes[static_cast<size_t>(s)], moved[static_cast<size_t>(s)], tiny_config());
+    parallel[static_cast<size_t>(s)] =
+        prepare_shape(f.shapes[static_cast<size_t>(s)], moved[static_cast<size_t>(s)], tiny_config());
   for (int s = 0; s < n; ++s) {
     const PreparedShape &a = serial[static_cast<size_t>(s)], &b = parallel[static_cast<size_t>(s)];
     EXPECT_TRUE(gfm::test::same(a.sub.points, b.sub.points));
@@ -283,7 +289,8 @@ TEST(GeomFmaps, DataParallelOverTwoProcessesIsTheWholeBatch) {
   GeomFmaps<double>::DataParallel dp[2];
   for (int r = 0; r < 2; ++r) {
     dp[r].sum = procs.sum(r);
-    for (size_t s = 0; s < shapes.size(); ++s) dp[r].owned.push_back(static_cast<char>(s % 2 == static_cast<size_t>(r)));
+    for (size_t s = 0; s < shapes.size(); ++s)
+      dp[r].owned.push_back(static_cast<char>(s % 2 == static_cast<size_t>(r)));
   }
   // Both ranks' losses, and the sum of their gradients if g is given (the trainer's all-reduce).
   const auto two_rank_loss = [&](const std::vector<double>& params, std::vector<double>* g, double* other_loss) {

@@ -211,7 +211,8 @@ TEST(KPConv, AdjointIdentity) {
   const double lhs = (out.array() * r.array()).sum();
   const double rhs_f = (pb.features.array() * df.array()).sum();
   double rhs_w = 0;
-  for (std::size_t t = 0; t < pb.conv.W.size(); ++t) rhs_w += pb.params[pb.conv.W.offset + t] * grads[pb.conv.W.offset + t];
+  for (std::size_t t = 0; t < pb.conv.W.size(); ++t)
+    rhs_w += pb.params[pb.conv.W.offset + t] * grads[pb.conv.W.offset + t];
   EXPECT_GT(std::abs(lhs), 1e-3);
   EXPECT_NEAR(rhs_f, lhs, 1e-12 * std::abs(lhs));
   EXPECT_NEAR(rhs_w, lhs, 1e-12 * std::abs(lhs));
@@ -393,8 +394,7 @@ TEST(KPConv, BadArgumentsThrow) {
   EXPECT_THROW(pb.conv.forward(out, pb.query, pb.support, bad, pb.features, p), std::invalid_argument);
   bad(1, 0) = -1;
   EXPECT_THROW(pb.conv.forward(out, pb.query, pb.support, bad, pb.features, p), std::invalid_argument);
-  EXPECT_THROW(pb.conv.forward(out, pb.query.leftCols(2), pb.support, pb.nbr, pb.features, p),
-               std::invalid_argument);
+  EXPECT_THROW(pb.conv.forward(out, pb.query.leftCols(2), pb.support, pb.nbr, pb.features, p), std::invalid_argument);
   EXPECT_THROW(pb.conv.set_kernel(Eigen::MatrixXd::Zero(14, 3), 0.1), std::invalid_argument);
   EXPECT_THROW(pb.conv.set_kernel(kernel_points(15, 1), 0.0), std::invalid_argument);
 
@@ -407,8 +407,7 @@ TEST(KPConv, BadArgumentsThrow) {
   pb.forward(pb.features, pb.params);
   Matrix<double> df;
   std::vector<double> g(pb.layout.size(), 0.0);
-  EXPECT_THROW(pb.conv.backward(&df, Matrix<double>::Zero(pb.query.rows(), 5), p, g.data()),
-               std::invalid_argument);
+  EXPECT_THROW(pb.conv.backward(&df, Matrix<double>::Zero(pb.query.rows(), 5), p, g.data()), std::invalid_argument);
 }
 
 }  // namespace

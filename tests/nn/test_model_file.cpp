@@ -14,9 +14,9 @@
 #include <string>
 #include <vector>
 
+#include "gfm/nn/optim.h"
 #include "gfm/util/error.h"
 #include "gfm/util/fileio.h"
-#include "gfm/nn/optim.h"
 #include "test_util.h"
 
 namespace {
@@ -48,10 +48,12 @@ ModelFile sample_model(bool with_optimizer) {
   w[2] = std::numeric_limits<float>::denorm_min();
   w[3] = std::numeric_limits<float>::max();
   w[4] = -std::numeric_limits<float>::min();
-  ModelFile m = gfm::nn::make_model_file(layout, w.data(), R"({"arch":{"layers":[64,128],"radius":0.05},"name":"test"})");
+  ModelFile m =
+      gfm::nn::make_model_file(layout, w.data(), R"({"arch":{"layers":[64,128],"radius":0.05},"name":"test"})");
   Eigen::MatrixXd kp(15, 3);
   for (Eigen::Index i = 0; i < kp.rows(); ++i)
-    for (Eigen::Index j = 0; j < kp.cols(); ++j) kp(i, j) = std::sin(1.0 + 3.0 * static_cast<double>(i) + static_cast<double>(j)) / 3.0;
+    for (Eigen::Index j = 0; j < kp.cols(); ++j)
+      kp(i, j) = std::sin(1.0 + 3.0 * static_cast<double>(i) + static_cast<double>(j)) / 3.0;
   kp(0, 0) = std::numeric_limits<double>::denorm_min();
   m.constants["block0/kernel_points"] = kp;
   m.constants["scalar"] = Eigen::MatrixXd::Constant(1, 1, 3.141592653589793);
@@ -235,7 +237,8 @@ TEST_F(ModelFileFixture, LayoutIsAsDocumented) {
   const ModelFile m = sample_model(true);
   for (std::size_t i = 0; i < m.weights.size(); ++i) {
     std::uint32_t u = 0;
-    for (std::size_t k = 0; k < 4; ++k) u |= static_cast<std::uint32_t>(static_cast<unsigned char>(p.payload[4 * i + k])) << (8 * k);
+    for (std::size_t k = 0; k < 4; ++k)
+      u |= static_cast<std::uint32_t>(static_cast<unsigned char>(p.payload[4 * i + k])) << (8 * k);
     float f;
     std::memcpy(&f, &u, 4);
     EXPECT_EQ(0, std::memcmp(&f, &m.weights[i], 4)) << i;
@@ -253,7 +256,8 @@ TEST_F(ModelFileFixture, CheckpointContinuesTrainingBitIdentically) {
   const std::size_t n = layout.size();
   auto grad = [&](const std::vector<float>& x, std::vector<float>& g) {
     g.resize(n);
-    for (std::size_t i = 0; i < n; ++i) g[i] = static_cast<float>(std::sin(3.0 * x[i] + static_cast<double>(i)) + 0.1 * x[i]);
+    for (std::size_t i = 0; i < n; ++i)
+      g[i] = static_cast<float>(std::sin(3.0 * x[i] + static_cast<double>(i)) + 0.1 * x[i]);
   };
   gfm::nn::AdamOptions o;
   o.schedule = gfm::nn::LrSchedule::exponential(1e-2, 1e-3, 30);
@@ -394,7 +398,8 @@ TEST_F(ModelFileFixture, ManifestMissingOrWrongFields) {
       {"rows2", [](json& j) { j["tensors"][2]["rows"] = -1; }, "'tensors[2].rows' is not a non-negative integer"},
       {"name", [](json& j) { j["tensors"][0]["name"] = 5; }, "'tensors[0].name' is not a string"},
       {"weights", [](json& j) { j.erase("weights"); }, "missing field 'weights'"},
-      {"wbytes", [](json& j) { j["weights"]["bytes"] = 1u << 30; }, "the weight buffer (bytes 0 to 1073741824) lies outside"},
+      {"wbytes", [](json& j) { j["weights"]["bytes"] = 1u << 30; },
+       "the weight buffer (bytes 0 to 1073741824) lies outside"},
       {"constdtype", [](json& j) { j["constants"][0]["dtype"] = "int8"; }, "unsupported dtype 'int8'"},
       {"constshape", [](json& j) { j["constants"][0]["rows"] = 14; }, "constant 'block0/kernel_points' is 14 x 3"},
       {"optkind", [](json& j) { j["optimizer"].erase("kind"); }, "missing field 'optimizer.kind'"},
@@ -420,7 +425,8 @@ TEST_F(ModelFileFixture, TensorsInconsistentWithTheBuffer) {
   {
     json j = man;
     j["tensors"][1]["offset"] = 13;
-    expect_load_error(write("offset.gfm", assemble(j, p.payload)), "tensor 'block0/bn/scale' starts at offset 13, expected 12");
+    expect_load_error(write("offset.gfm", assemble(j, p.payload)),
+                      "tensor 'block0/bn/scale' starts at offset 13, expected 12");
   }
   {
     json j = man;
@@ -436,7 +442,8 @@ TEST_F(ModelFileFixture, NonFiniteWeightsNameTheTensor) {
   std::string payload = p.payload;
   const float nan = std::numeric_limits<float>::quiet_NaN();
   std::memcpy(&payload[4 * 13], &nan, 4);
-  expect_load_error(write("nan.gfm", assemble(man, payload)), "tensor 'block0/bn/scale' has a non-finite weight (NaN at row 0, col 1)");
+  expect_load_error(write("nan.gfm", assemble(man, payload)),
+                    "tensor 'block0/bn/scale' has a non-finite weight (NaN at row 0, col 1)");
   payload = p.payload;
   const float inf = -std::numeric_limits<float>::infinity();
   std::memcpy(&payload[4 * 20], &inf, 4);
@@ -468,7 +475,8 @@ TEST_F(ModelFileFixture, CheckLayoutNamesTheFirstMismatchingTensor) {
     ParamLayout l;
     l.add("block0/W", 4, 3, Init::Zero);
     l.add("block0/bn/gamma", 1, 3, Init::One);  // name differs
-    expect_mismatch(l, "tensor #1: the network expects 'block0/bn/gamma' (1 x 3), the model has 'block0/bn/scale' (1 x 3)");
+    expect_mismatch(
+        l, "tensor #1: the network expects 'block0/bn/gamma' (1 x 3), the model has 'block0/bn/scale' (1 x 3)");
   }
   {
     ParamLayout l = small_layout();

@@ -30,12 +30,12 @@ const char* const kVersion1File =
     "2c0a20202020226279746573223a2032340a2020207d0a20205d0a207d2c0a20227061796c6f6164223a207b0a202022"
     "6279746573223a2036342c0a202022666e7631613634223a202261616639623161306438373335336434220a207d0a7d"
     "0000c03f000010c00000803d000000000000c03f00000000000008c00000003f000080be0000803f000000000000d03f"
-    "0000000000000040000000000000f0bf"
-    ;
+    "0000000000000040000000000000f0bf";
 
 std::string from_hex(const std::string& hex) {
   std::string out;
-  for (std::size_t i = 0; i + 1 < hex.size(); i += 2) out.push_back(static_cast<char>(std::stoi(hex.substr(i, 2), nullptr, 16)));
+  for (std::size_t i = 0; i + 1 < hex.size(); i += 2)
+    out.push_back(static_cast<char>(std::stoi(hex.substr(i, 2), nullptr, 16)));
   return out;
 }
 

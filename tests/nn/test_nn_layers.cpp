@@ -130,8 +130,7 @@ TEST(BatchNorm, Gradients) {
   // Non-trivial gamma and beta so their gradients and the input gradient mix.
   for (size_t i = 0; i < p.size(); ++i) p[i] += 0.3 * std::sin(1.7 * static_cast<double>(i) + 0.2);
   check_layer(
-      random_matrix<Mat>(9, 4, 2) * 2.0, p, 9, 4,
-      [&](Mat& y, const Mat& x, const double* pp) { bn.forward(y, x, pp); },
+      random_matrix<Mat>(9, 4, 2) * 2.0, p, 9, 4, [&](Mat& y, const Mat& x, const double* pp) { bn.forward(y, x, pp); },
       [&](Mat* dx, const Mat& dy, const double* pp, double* g) { bn.backward(dx, dy, pp, g); });
 }
 
@@ -222,8 +221,7 @@ TEST(MaxPool, Gradients) {
   NeighborMatrix nbr(5, 4);
   nbr << 0, 1, 2, 9, 3, 4, 9, 9, 5, 6, 7, 8, 8, 0, 2, 4, 1, 9, 9, 9;
   check_layer(
-      random_matrix<Mat>(9, 3, 6), {}, 5, 3,
-      [&](Mat& y, const Mat& x, const double*) { pool.forward(y, x, nbr); },
+      random_matrix<Mat>(9, 3, 6), {}, 5, 3, [&](Mat& y, const Mat& x, const double*) { pool.forward(y, x, nbr); },
       [&](Mat* dx, const Mat& dy, const double*, double*) { pool.backward(dx, dy); });
 }
 

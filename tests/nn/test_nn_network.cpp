@@ -8,15 +8,15 @@
 #include <omp.h>
 #endif
 
+#include "fmap_head.h"
+#include "gfm/data/synth.h"
+#include "gfm/fmaps/pointmap.h"
 #include "gfm/nn/blocks.h"
 #include "gfm/nn/kpfcnn.h"
 #include "gfm/nn/spectral.h"
-#include "gfm/fmaps/pointmap.h"
 #include "gfm/pointcloud/pyramid.h"
-#include "gfm/spectral/shape.h"
 #include "gfm/pointcloud/subsample.h"
-#include "gfm/data/synth.h"
-#include "fmap_head.h"
+#include "gfm/spectral/shape.h"
 #include "gradcheck.h"
 #include "single_thread.h"
 
@@ -41,7 +41,8 @@ std::vector<double> init(const ParamLayout& layout, std::uint64_t seed) {
   for (const auto& s : layout.specs()) {
     if (s.init == Init::KaimingUniform) continue;
     auto v = view(p.data(), s.ref);
-    for (Eigen::Index i = 0; i < v.size(); ++i) v.data()[i] += 0.2 * std::sin(3.1 * static_cast<double>(s.ref.offset + i));
+    for (Eigen::Index i = 0; i < v.size(); ++i)
+      v.data()[i] += 0.2 * std::sin(3.1 * static_cast<double>(s.ref.offset + i));
   }
   return p;
 }
@@ -102,8 +103,9 @@ TEST_P(UnaryBlockActivation, Gradients) {
               [](UnaryBlock<double>& bb, const Mat& x, const double* p) -> const Mat& { return bb.forward(x, p); });
 }
 
-INSTANTIATE_TEST_SUITE_P(Blocks, UnaryBlockActivation, ::testing::Bool(),
-                         [](const ::testing::TestParamInfo<bool>& c) { return std::string(c.param ? "activation" : "no_activation"); });
+INSTANTIATE_TEST_SUITE_P(Blocks, UnaryBlockActivation, ::testing::Bool(), [](const ::testing::TestParamInfo<bool>& c) {
+  return std::string(c.param ? "activation" : "no_activation");
+});
 
 TEST(Blocks, SimpleGradients) {
   const Pyramid pyr = small_pyramid(120, 1, 0.2, 2);
@@ -114,8 +116,9 @@ TEST(Blocks, SimpleGradients) {
   b.declare(layout, "s", 15, 4, 6);
   b.conv.set_kernel(kernel_points(15, 3), 0.2);
   const ConvGeometry g = level_geometry(pyr, 0);
-  check_block(b, layout, random_matrix<Mat>(n, 4, 4), n,
-              [&](SimpleBlock<double>& bb, const Mat& x, const double* p) -> const Mat& { return bb.forward(x, g, p); });
+  check_block(
+      b, layout, random_matrix<Mat>(n, 4, 4), n,
+      [&](SimpleBlock<double>& bb, const Mat& x, const double* p) -> const Mat& { return bb.forward(x, g, p); });
 }
 
 TEST(Blocks, ResnetBGradients) {
@@ -129,8 +132,9 @@ TEST(Blocks, ResnetBGradients) {
     b.conv.set_kernel(kernel_points(15, 6), 0.2);
     EXPECT_EQ(b.project_shortcut, cin != 8);
     const ConvGeometry g = level_geometry(pyr, 0);
-    check_block(b, layout, random_matrix<Mat>(n0, cin, 7), n0,
-                [&](ResnetBBlock<double>& bb, const Mat& x, const double* p) -> const Mat& { return bb.forward(x, g, p); });
+    check_block(
+        b, layout, random_matrix<Mat>(n0, cin, 7), n0,
+        [&](ResnetBBlock<double>& bb, const Mat& x, const double* p) -> const Mat& { return bb.forward(x, g, p); });
   }
   for (int cin : {8, 12}) {  // strided: level 0 -> level 1
     ParamLayout layout;
@@ -138,8 +142,9 @@ TEST(Blocks, ResnetBGradients) {
     b.declare(layout, "rs", 15, cin, 8, true);
     b.conv.set_kernel(kernel_points(15, 8), 0.2);
     const ConvGeometry g = strided_geometry(pyr, 0);
-    check_block(b, layout, random_matrix<Mat>(n0, cin, 9), n1,
-                [&](ResnetBBlock<double>& bb, const Mat& x, const double* p) -> const Mat& { return bb.forward(x, g, p); });
+    check_block(
+        b, layout, random_matrix<Mat>(n0, cin, 9), n1,
+        [&](ResnetBBlock<double>& bb, const Mat& x, const double* p) -> const Mat& { return bb.forward(x, g, p); });
   }
 }
 

@@ -4,8 +4,8 @@
 
 #include <Eigen/LU>
 
-#include "gfm/nn/spectral.h"
 #include "fmap_head.h"
+#include "gfm/nn/spectral.h"
 #include "gradcheck.h"
 
 namespace gfm::nn {
@@ -47,7 +47,8 @@ TEST(SpectralLoss, ValueAndGradient) {
   CMat dC;
   const double l = spectral_loss(C, Cgt, &dC, 0.25);
   EXPECT_NEAR(l, (C - Cgt).squaredNorm(), 1e-14);
-  const Eigen::VectorXd num = numerical_gradient([&] { return 0.25 * spectral_loss<double>(C, Cgt); }, C.data(), C.size());
+  const Eigen::VectorXd num =
+      numerical_gradient([&] { return 0.25 * spectral_loss<double>(C, Cgt); }, C.data(), C.size());
   EXPECT_LT(relative_error(num, Eigen::Map<const Eigen::VectorXd>(dC.data(), dC.size())), 1e-8);
   EXPECT_THROW(spectral_loss<double>(C, CMat(4, 4)), std::invalid_argument);
 }
@@ -55,7 +56,8 @@ TEST(SpectralLoss, ValueAndGradient) {
 // The whole head, d loss / d F, with both shapes in one stacked feature matrix.
 void check_head(double lambda) {
   const int n1 = 9, n2 = 11, k1 = 5, k2 = 6, d = 8;
-  const Eigen::MatrixXd P1 = random_matrix<Eigen::MatrixXd>(n1, k1, 10), P2 = random_matrix<Eigen::MatrixXd>(n2, k2, 11);
+  const Eigen::MatrixXd P1 = random_matrix<Eigen::MatrixXd>(n1, k1, 10),
+                        P2 = random_matrix<Eigen::MatrixXd>(n2, k2, 11);
   const Eigen::VectorXd mu1 = ascending_eigenvalues(k1, 300, 12), mu2 = ascending_eigenvalues(k2, 300, 13);
   const Eigen::MatrixXd Cgt = random_matrix<Eigen::MatrixXd>(k2, k1, 14);
   Mat F = random_matrix<Mat>(n1 + n2 + 2, d, 15);  // two spare rows: not part of the pair

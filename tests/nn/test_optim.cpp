@@ -186,8 +186,10 @@ TEST(MomentumSgd, ClipsEachTensorByItsL2Norm) {
     clipped.step(x.data(), g.data(), 9);
     reference.step(x_ref.data(), g_ref.data(), 9);
   }
-  for (int i = 0; i < 6; ++i) EXPECT_NEAR(x[static_cast<std::size_t>(i)], x_ref[static_cast<std::size_t>(i)], 1e-14) << i;
-  for (int i = 6; i < 9; ++i) EXPECT_EQ(x[static_cast<std::size_t>(i)], x_ref[static_cast<std::size_t>(i)]) << i;  // bit-exact
+  for (int i = 0; i < 6; ++i)
+    EXPECT_NEAR(x[static_cast<std::size_t>(i)], x_ref[static_cast<std::size_t>(i)], 1e-14) << i;
+  for (int i = 6; i < 9; ++i)
+    EXPECT_EQ(x[static_cast<std::size_t>(i)], x_ref[static_cast<std::size_t>(i)]) << i;  // bit-exact
   // After one step from zero velocity, tensor a moved by lr * 100 in norm.
   MomentumSgd<double> once(layout, o);
   std::vector<double> y(9, 0.0);

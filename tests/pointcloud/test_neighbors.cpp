@@ -86,7 +86,7 @@ class RadiusNeighborsAtRadius : public ::testing::TestWithParam<double> {};
 
 TEST_P(RadiusNeighborsAtRadius, EqualsBruteForceSetsAndOrder) {
   const Eigen::MatrixXd S = uniform(2000, 1);
-  Eigen::MatrixXd Q(2100, 3);  // more than the threshold of the parallel loop
+  Eigen::MatrixXd Q(2100, 3);       // more than the threshold of the parallel loop
   Q.topRows(600) = S.topRows(600);  // queries on support points: the point itself comes first
   Q.bottomRows(1500) = uniform(1500, 2, -0.1, 1.1);
   const double r = GetParam();

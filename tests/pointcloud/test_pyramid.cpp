@@ -7,10 +7,10 @@
 #include <limits>
 #include <vector>
 
-#include "gfm/util/error.h"
 #include "gfm/mesh/mesh.h"
 #include "gfm/mesh/primitives.h"
 #include "gfm/pointcloud/subsample.h"
+#include "gfm/util/error.h"
 #include "test_util.h"
 
 using namespace gfm;
@@ -130,7 +130,7 @@ TEST(Pyramid, CountPercentileOnHandMadeCounts) {
   EXPECT_EQ(count_percentile(counts, 0.7), 4);
   std::vector<int> hundred(100);
   for (int i = 0; i < 100; ++i) hundred[i] = 100 - i;  // 100 .. 1
-  EXPECT_EQ(count_percentile(hundred, 0.07), 7);  // 0.07 * 100 is 7.000000000000001 in double
+  EXPECT_EQ(count_percentile(hundred, 0.07), 7);       // 0.07 * 100 is 7.000000000000001 in double
   EXPECT_EQ(count_percentile(hundred, 0.8), 80);
   EXPECT_EQ(count_percentile(counts, 0.3), 2);
   EXPECT_EQ(count_percentile(counts, 0.05), 1);

@@ -10,10 +10,10 @@
 #include <utility>
 #include <vector>
 
-#include "gfm/util/error.h"
-#include "gfm/spectral/laplacian.h"
 #include "gfm/mesh/mesh.h"
 #include "gfm/mesh/primitives.h"
+#include "gfm/spectral/laplacian.h"
+#include "gfm/util/error.h"
 #include "test_util.h"
 
 using namespace gfm;
@@ -179,7 +179,7 @@ TEST(GridSubsample, SubsampledShapeKeepsSpectralCoefficientsOfVoxelConstantFunct
   ASSERT_LT(n, nv);
   ASSERT_EQ(s.Phi_sub.rows(), n);
   ASSERT_EQ(s.MPhi_sub.rows(), n);
-  EXPECT_NEAR(s.MPhi_sub.col(0).sum(), 1.0, 1e-12);  // total mass: the area
+  EXPECT_NEAR(s.MPhi_sub.col(0).sum(), 1.0, 1e-12);                   // total mass: the area
   EXPECT_LT((s.Phi_sub.col(0).array() - 1).abs().maxCoeff(), 1e-15);  // mean of a constant
   // Level 0 barycentres are the voxel means of Phi's coordinate columns.
   EXPECT_LT((s.Phi_sub.middleCols(1, 3) - s.points).cwiseAbs().maxCoeff(), 1e-15);

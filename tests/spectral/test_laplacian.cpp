@@ -10,9 +10,9 @@
 #include <string>
 #include <vector>
 
+#include "gfm/mesh/primitives.h"
 #include "gfm/spectral/eigs.h"
 #include "gfm/util/error.h"
-#include "gfm/mesh/primitives.h"
 #include "test_util.h"
 
 using namespace gfm;
@@ -297,7 +297,7 @@ TEST(Eigs, RetriesWhenAnAttemptDoesNotConverge) {
   const Eigen::SparseMatrix<double> W = cotangent_stiffness(m);
   const Eigen::VectorXd mass = mass_diagonal(m);
   EigsOptions o;
-  o.ncv = 18;           // barely above k: one restart cannot converge
+  o.ncv = 18;  // barely above k: one restart cannot converge
   o.max_restarts = 1;
   EigsInfo info;
   const Basis b = laplacian_eigs(W, mass, 16, o, &info);

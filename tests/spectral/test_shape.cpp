@@ -74,9 +74,7 @@ TEST(Shape, CorruptCacheFileIsRecomputed) {
   EXPECT_TRUE(make_shape(m, o).basis_from_cache);  // rewritten
 }
 
-TEST(Shape, TooManyEigenpairsIsAnInputError) {
-  EXPECT_THROW(make_shape(icosphere(0), test::with_k(20)), InputError);
-}
+TEST(Shape, TooManyEigenpairsIsAnInputError) { EXPECT_THROW(make_shape(icosphere(0), test::with_k(20)), InputError); }
 
 TEST(Shape, LoadShapeFromFile) {
   TempDir dir;
@@ -124,7 +122,7 @@ TEST(Descriptors, NormalizedColumnsHaveUnitMassNorm) {
 
 TEST(Shape, UpAxisRotationsTakeTheAxisToY) {
   const std::vector<std::pair<std::string, Eigen::Vector3d>> axes = {
-      {"x", Eigen::Vector3d::UnitX()},  {"y", Eigen::Vector3d::UnitY()},  {"z", Eigen::Vector3d::UnitZ()},
+      {"x", Eigen::Vector3d::UnitX()},   {"y", Eigen::Vector3d::UnitY()},   {"z", Eigen::Vector3d::UnitZ()},
       {"-x", -Eigen::Vector3d::UnitX()}, {"-y", -Eigen::Vector3d::UnitY()}, {"-z", -Eigen::Vector3d::UnitZ()}};
   for (const auto& [name, dir] : axes) {
     const Eigen::Matrix3d R = rotation_to_y_up(name);

@@ -14,13 +14,13 @@
 namespace gfm {
 
 struct SynthOptions {
-  int num_shapes = 12;        // shapes in the family
-  int num_test = 4;           // the last num_test shapes form the test split
-  int base_levels = 5;        // icosphere subdivision of the base shape (10 * 4^levels + 2 vertices)
-  double edge_length = 0.035; // target edge length of the re-meshing, on the unit-area shape
-  int num_samples = 1000;     // ground-truth sample points (vts lines)
-  double bend = 0.6;          // largest bend angle (radians over the shape's length)
-  double twist = 0.5;         // largest twist angle
+  int num_shapes = 12;         // shapes in the family
+  int num_test = 4;            // the last num_test shapes form the test split
+  int base_levels = 5;         // icosphere subdivision of the base shape (10 * 4^levels + 2 vertices)
+  double edge_length = 0.035;  // target edge length of the re-meshing, on the unit-area shape
+  int num_samples = 1000;      // ground-truth sample points (vts lines)
+  double bend = 0.6;           // largest bend angle (radians over the shape's length)
+  double twist = 0.5;          // largest twist angle
   // Each shape's rigid pose: "any" (a random rotation about a random axis: intrinsic
   // methods must not care) or "upright" (a random rotation about the up axis y only: the
   // shapes share an up direction, as scanned people and animals do, which is what a learned

@@ -67,8 +67,8 @@ struct Evaluation {
   std::string label;
   std::string geodesic;  // "exact" or "heat"
   std::vector<EvaluatedPair> pairs;
-  double mean = 0;       // mean over pairs of the per-pair means
-  double mean_sym = 0;   // same, symmetric variant (when has_sym: every pair had sym.vts)
+  double mean = 0;      // mean over pairs of the per-pair means
+  double mean_sym = 0;  // same, symmetric variant (when has_sym: every pair had sym.vts)
   bool has_sym = false;
   Curve curve, curve_sym;  // over all lines of all pairs
   GeodesicOracleStats oracle;
@@ -80,9 +80,9 @@ struct Evaluation {
 void summarize(Evaluation& ev, const std::vector<PairErrors>& errors);
 
 struct DatasetEvalOptions {
-  std::string root;        // FAUST_r layout (gfm::open_dataset)
-  std::string maps_dir;    // SOURCE_TARGET.map files
-  std::string split;       // "" = every .map found; else "train"/"test"/"all": its unordered pairs
+  std::string root;            // FAUST_r layout (gfm::open_dataset)
+  std::string maps_dir;        // SOURCE_TARGET.map files
+  std::string split;           // "" = every .map found; else "train"/"test"/"all": its unordered pairs
   bool allow_missing = false;  // with a split: skip pairs without a map instead of failing
   std::string label = "ours";
   GeodesicOracleOptions geodesic;
@@ -91,7 +91,8 @@ struct DatasetEvalOptions {
 // Maps found in the folder (SOURCE_TARGET.map, both names shapes of the dataset), or the
 // split's unordered pairs {a, b} (file a_b.map, else b_a.map). Throws InputError naming
 // the file for an unparsable name, and listing the missing maps unless allow_missing.
-std::vector<EvaluatedPair> find_dataset_maps(const DatasetEvalOptions& options, std::vector<std::string>* missing = nullptr);
+std::vector<EvaluatedPair> find_dataset_maps(const DatasetEvalOptions& options,
+                                             std::vector<std::string>* missing = nullptr);
 
 // Evaluates every map, grouped by target shape (one oracle per target). progress(done,
 // total, message) after each target. Under MPI every rank must call it: the targets are

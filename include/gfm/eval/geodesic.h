@@ -103,13 +103,11 @@ class HeatGeodesicSolver {
 // 4364 trivial, 672 pairs in 589 local groups, 0 rows: 0.8 s; the same pair from the disk
 // cache: < 0.01 s. The full-row route would need one row per distinct non-trivial
 // ground-truth vertex (~640 rows, ~90 s on one core; 5000 rows = ~12 min for all of them).
-// A bad map (far errors) degrades to full rows: about one per distinct ground-truth vertex. A good map (errors of a few % of
-// sqrt(area)) is therefore answered almost entirely by routes 4-5, and the far pairs of
-// maps into the same target share rows. Everything computed is written to
-// cache_dir/geodesic-<hash of the mesh>/ (rows: row-<v>.bin; local results: one
-// pairs-*.bin file per call), atomically, so a second run computes nothing. Each file
-// carries checksums of its header and payload; a damaged one is never used (see
-// cache_warnings()).
+// A bad map (far errors) degrades to full rows: about one per distinct ground-truth vertex. A good map (errors of a few
+// % of sqrt(area)) is therefore answered almost entirely by routes 4-5, and the far pairs of maps into the same target
+// share rows. Everything computed is written to cache_dir/geodesic-<hash of the mesh>/ (rows: row-<v>.bin; local
+// results: one pairs-*.bin file per call), atomically, so a second run computes nothing. Each file carries checksums of
+// its header and payload; a damaged one is never used (see cache_warnings()).
 //
 // Heat mode: one heat-method row per distinct a (the ground-truth vertex in the
 // evaluation); approximate (on the pair above: 1.04 x100 against the exact 1.18, i.e. ~12%

@@ -20,8 +20,8 @@ struct ZoomOutSchedule {
 ZoomOutSchedule parse_zoomout_schedule(const std::string& text);
 
 struct ZoomOutResult {
-  Eigen::MatrixXd C;  // C_ab at size k1 by k1
-  Eigen::VectorXi T;  // T_ba: for every vertex of b, a vertex of a
+  Eigen::MatrixXd C;                   // C_ab at size k1 by k1
+  Eigen::VectorXi T;                   // T_ba: for every vertex of b, a vertex of a
   int iterated_a = 0, iterated_b = 0;  // vertices of a and b the iterations ran on (#V when exact)
 };
 

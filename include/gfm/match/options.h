@@ -24,7 +24,7 @@ struct MatchOptions {
   int orient_descriptors = 20;      // descriptors whose orientation operators enter the term
                                     // (evenly spaced over the descriptor columns; at most all)
   bool zoomout = true;
-  ZoomOutSchedule schedule{20, 80, 1};  // the measured best accuracy per second (bench/zoomout_schedule.sh)
+  ZoomOutSchedule schedule{20, 80, 1};        // the measured best accuracy per second (bench/zoomout_schedule.sh)
   int zoomout_samples = kZoomOutAutoSamples;  // ZoomOut's iterations on this many farthest-point samples
                                               // of each shape (zoomout.h); 0 = exact; kZoomOutAutoSamples:
                                               // exact up to kZoomOutExactMaxVertices vertices on both shapes,

@@ -38,18 +38,15 @@ struct MeshReport {
 // Throws InputError for a missing, empty or unparsable file, NaN/Inf coordinates,
 // out-of-range face indices, faces with repeated corners, and every check the policy
 // does not allow. Coordinates are returned as stored (no normalization).
-Mesh read_mesh(const std::string& path, const MeshCheckPolicy& policy = {},
-               MeshReport* report = nullptr);
+Mesh read_mesh(const std::string& path, const MeshCheckPolicy& policy = {}, MeshReport* report = nullptr);
 
 // Validates an in-memory mesh with the same checks as read_mesh; `name` is used in
 // messages. Throws InputError; returns the report.
-MeshReport check_mesh(const Mesh& mesh, const MeshCheckPolicy& policy = {},
-                      const std::string& name = "mesh");
+MeshReport check_mesh(const Mesh& mesh, const MeshCheckPolicy& policy = {}, const std::string& name = "mesh");
 
 // Writes OFF or PLY (by extension). colors: empty, or #V by 3 in [0,1] (per-vertex
 // colours). The file is written to a temporary name and renamed into place.
-void write_mesh(const std::string& path, const Mesh& mesh,
-                const Eigen::MatrixXd& colors = Eigen::MatrixXd());
+void write_mesh(const std::string& path, const Mesh& mesh, const Eigen::MatrixXd& colors = Eigen::MatrixXd());
 
 // Per-face areas (#F), and their sum.
 Eigen::VectorXd face_areas(const Mesh& mesh);

@@ -16,27 +16,27 @@
 
 #include "gfm/fmaps/fmap.h"
 #include "gfm/fmaps/orientation.h"
-#include "gfm/util/error.h"
 #include "gfm/nn/kpfcnn.h"
 #include "gfm/nn/model_file.h"
 #include "gfm/nn/params.h"
 #include "gfm/nn/spectral.h"
 #include "gfm/pointcloud/pyramid.h"
-#include "gfm/spectral/shape.h"
 #include "gfm/pointcloud/subsample.h"
+#include "gfm/spectral/shape.h"
+#include "gfm/util/error.h"
 
 namespace gfm::nn {
 
 struct GeomFmapsConfig {
-  NetworkConfig network;   // widths (one per pyramid level), out_features, K, kernel seed, dl
-  int k = 30;              // size of the functional map (k by k)
-  double lambda = 1e-3;    // Laplacian regularization of the layer; 0 = the old (FMNet) layer
-  double orient = 0;       // relative weight of the orientation-preserving term (fmap.h
-                           // OrientedFmap); 0 = off, which is also what a model file without
-                           // the field (one written before the term existed) means
+  NetworkConfig network;     // widths (one per pyramid level), out_features, K, kernel seed, dl
+  int k = 30;                // size of the functional map (k by k)
+  double lambda = 1e-3;      // Laplacian regularization of the layer; 0 = the old (FMNet) layer
+  double orient = 0;         // relative weight of the orientation-preserving term (fmap.h
+                             // OrientedFmap); 0 = off, which is also what a model file without
+                             // the field (one written before the term existed) means
   int orient_features = 16;  // learned features whose orientation operators enter the term
                              // (evenly spaced over the out_features columns)
-  NeighborLimits limits;   // per-level neighbour limits (calibrated on a dataset); empty = none
+  NeighborLimits limits;     // per-level neighbour limits (calibrated on a dataset); empty = none
   int levels() const { return network.levels(); }
 };
 
@@ -47,9 +47,9 @@ GeomFmapsConfig config_from_json(const std::string& json, const std::string& whe
 
 struct PreparedShape {
   std::string name;
-  SubsampledShape sub;    // level-0 points (n by 3), Phi_sub and MPhi_sub (n by k)
-  Pyramid pyramid;        // levels() levels, cropped to config.limits
-  Eigen::VectorXd evals;  // the first k eigenvalues
+  SubsampledShape sub;              // level-0 points (n by 3), Phi_sub and MPhi_sub (n by k)
+  Pyramid pyramid;                  // levels() levels, cropped to config.limits
+  Eigen::VectorXd evals;            // the first k eigenvalues
   SpectralOrientation orientation;  // operators of the first k eigenfunctions (config.orient > 0)
   int size() const { return static_cast<int>(sub.points.rows()); }
 };
@@ -266,8 +266,7 @@ class GeomFmaps {
     const auto& names = net_.convolution_names();
     for (size_t i = 0; i < convs.size(); ++i) {
       const auto it = m.constants.find(names[i] + "/kernel_points");
-      if (it == m.constants.end())
-        throw InputError(m.path + ": model file has no kernel points for " + names[i]);
+      if (it == m.constants.end()) throw InputError(m.path + ": model file has no kernel points for " + names[i]);
       if (it->second.rows() != convs[i]->K || it->second.cols() != 3)
         throw InputError(m.path + ": kernel points of " + names[i] + " have the wrong shape");
       convs[i]->set_kernel(it->second, convs[i]->sigma);
@@ -282,7 +281,8 @@ class GeomFmaps {
    public:
     OrientedLayer(const GeomFmapsConfig& config, const PreparedShape& source, const PreparedShape& target,
                   const Eigen::MatrixXd& A, const Eigen::MatrixXd& B)
-        : source_(source), target_(target),
+        : source_(source),
+          target_(target),
           cols_(orientation_columns(static_cast<int>(A.cols()), config.orient_features)) {
       std::vector<Eigen::MatrixXd> P, Q;
       for (int c : cols_) {
@@ -322,7 +322,8 @@ class GeomFmaps {
       if (dp.owned[s]) {
         buffer[s * stride] = static_cast<double>(rows);
         buffer[s * stride + 1] = static_cast<double>(cols);
-        std::copy(coef[s].data(), coef[s].data() + rows * cols, buffer.begin() + static_cast<std::ptrdiff_t>(s * stride + 2));
+        std::copy(coef[s].data(), coef[s].data() + rows * cols,
+                  buffer.begin() + static_cast<std::ptrdiff_t>(s * stride + 2));
       }
     dp.sum(buffer);
     for (size_t s = 0; s < coef.size(); ++s) {

@@ -32,13 +32,12 @@ namespace gfm::nn {
 // points inside radius 1.5 sigma_l").
 constexpr double kKernelRadiusFactor = 1.5;
 
-
 template <typename Scalar>
 struct KPConv {
-  ParamRef W;                  // (K cin) by cout; rows k cin .. (k+1) cin - 1 are W_k
-  int K = 0;                   // number of kernel points
-  Eigen::MatrixXd kernel;      // K by 3 kernel points z_k in absolute units, relative to the query
-  double sigma = 0;            // influence extent (absolute units)
+  ParamRef W;              // (K cin) by cout; rows k cin .. (k+1) cin - 1 are W_k
+  int K = 0;               // number of kernel points
+  Eigen::MatrixXd kernel;  // K by 3 kernel points z_k in absolute units, relative to the query
+  double sigma = 0;        // influence extent (absolute units)
 
   // One non-zero influence: h = h_ijk for query i, support point j, kernel point k.
   struct Influence {
@@ -48,9 +47,9 @@ struct KPConv {
     Scalar h;
   };
   // Cache for backward.
-  Matrix<Scalar> G;                    // Nq by K cin gathered features (for dW)
-  std::vector<Influence> influences;   // non-zero h_ijk, by query, then neighbour, then k (for d_features)
-  Eigen::Index support_rows = 0;       // Ns
+  Matrix<Scalar> G;                   // Nq by K cin gathered features (for dW)
+  std::vector<Influence> influences;  // non-zero h_ijk, by query, then neighbour, then k (for d_features)
+  Eigen::Index support_rows = 0;      // Ns
 
   // Adds W ((K cin) by cout, Kaiming uniform with fan_in = K cin) to layout as name + "/W".
   // The kernel is set separately (set_kernel). Throws std::invalid_argument if K < 1.
@@ -98,8 +97,8 @@ struct KPConv {
                                   " channels, the layer expects " + std::to_string(cin));
     for (Eigen::Index t = 0; t < nbr.size(); ++t)
       if (nbr.data()[t] < 0 || nbr.data()[t] > ns)
-        throw std::invalid_argument("KPConv: neighbour index " + std::to_string(nbr.data()[t]) +
-                                    " outside [0, " + std::to_string(ns) + "] (Ns is the shadow index)");
+        throw std::invalid_argument("KPConv: neighbour index " + std::to_string(nbr.data()[t]) + " outside [0, " +
+                                    std::to_string(ns) + "] (Ns is the shadow index)");
 
     support_rows = ns;
     // Kernel coordinates by axis in blocks of 16, padded with far-away points (influence 0),
@@ -193,8 +192,7 @@ struct KPConv {
   //   d_features_j += sum_{i,k} h_ijk dG(i, k cin .. (k+1) cin - 1)   (skipped when null).
   // The scatter runs over support points through an inverse influence list, so it is
   // race-free and its sums run in a fixed order. d_out: Nq by cout of the last forward.
-  void backward(Matrix<Scalar>* d_features, const Matrix<Scalar>& d_out, const Scalar* params,
-                Scalar* grads) const {
+  void backward(Matrix<Scalar>* d_features, const Matrix<Scalar>& d_out, const Scalar* params, Scalar* grads) const {
     const Eigen::Index nq = G.rows(), kc = W.rows, cin = in_channels(), ns = support_rows;
     if (d_out.rows() != nq || d_out.cols() != W.cols)
       throw std::invalid_argument("KPConv: output gradient has the wrong shape (or backward before forward)");
@@ -224,8 +222,9 @@ struct KPConv {
       Eigen::Map<Vector<Scalar>> acc(df.data() + j * cin, cin);
       for (std::size_t t = start[j]; t < start[j + 1]; ++t) {
         const Influence& e = influences[order[t]];
-        acc += e.h * Eigen::Map<const Vector<Scalar>>(
-                         dG.data() + static_cast<Eigen::Index>(e.query) * kc + static_cast<Eigen::Index>(e.k) * cin, cin);
+        acc +=
+            e.h * Eigen::Map<const Vector<Scalar>>(
+                      dG.data() + static_cast<Eigen::Index>(e.query) * kc + static_cast<Eigen::Index>(e.k) * cin, cin);
       }
     }
   }

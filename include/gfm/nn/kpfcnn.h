@@ -33,9 +33,9 @@ struct NetworkConfig {
   std::vector<int> widths = {32, 64, 128, 256, 512};  // one per pyramid level
   int in_features = 4;
   int out_features = 128;
-  int kernel_size = 15;              // K, centre included
-  std::uint64_t kernel_seed = 1;     // kernel points and their per-layer rotations
-  double dl = 0.03;                  // level-0 cell; sigma_l = dl * 2^l
+  int kernel_size = 15;           // K, centre included
+  std::uint64_t kernel_seed = 1;  // kernel points and their per-layer rotations
+  double dl = 0.03;               // level-0 cell; sigma_l = dl * 2^l
   int levels() const { return static_cast<int>(widths.size()); }
 };
 

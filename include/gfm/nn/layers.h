@@ -12,13 +12,13 @@
 #pragma once
 
 #include <Eigen/Core>
-#include <functional>
-#include <vector>
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <limits>
 #include <stdexcept>
 #include <string>
+#include <vector>
 #ifdef _OPENMP
 #include <omp.h>
 #endif
@@ -55,12 +55,16 @@ void parallel_gemm(Eigen::MatrixBase<CD>& C, const Eigen::MatrixBase<AD>& A, con
     if (b1 > b0) {
       if (by_rows) {
         auto c = C.middleRows(b0, b1 - b0);
-        if (accumulate) c.noalias() += A.middleRows(b0, b1 - b0) * B;
-        else c.noalias() = A.middleRows(b0, b1 - b0) * B;
+        if (accumulate)
+          c.noalias() += A.middleRows(b0, b1 - b0) * B;
+        else
+          c.noalias() = A.middleRows(b0, b1 - b0) * B;
       } else {
         auto c = C.middleCols(b0, b1 - b0);
-        if (accumulate) c.noalias() += A * B.middleCols(b0, b1 - b0);
-        else c.noalias() = A * B.middleCols(b0, b1 - b0);
+        if (accumulate)
+          c.noalias() += A * B.middleCols(b0, b1 - b0);
+        else
+          c.noalias() = A * B.middleCols(b0, b1 - b0);
       }
     }
   }
@@ -139,9 +143,9 @@ struct BatchNorm {
   ParamRef gamma, beta;  // 1 by C each
   Scalar eps = Scalar(1e-5);
   const AcrossProcesses* across = nullptr;
-  Matrix<Scalar> xhat;            // cached normalized input
-  Vector<Scalar> inv_std;         // cached 1 / sqrt(var + eps)
-  double count = 0;               // points behind the statistics (all processes')
+  Matrix<Scalar> xhat;     // cached normalized input
+  Vector<Scalar> inv_std;  // cached 1 / sqrt(var + eps)
+  double count = 0;        // points behind the statistics (all processes')
 
   void declare(ParamLayout& layout, const std::string& name, Eigen::Index channels) {
     gamma = layout.add(name + "/gamma", 1, channels, Init::One);
@@ -186,8 +190,7 @@ struct BatchNorm {
         m_dyx(j) = static_cast<Scalar>(sums[static_cast<size_t>(c + j)] / count);
       }
     }
-    dx->array() +=
-        ((dy.array().rowwise() - m_dy) - xhat.array().rowwise() * m_dyx).rowwise() * scale;
+    dx->array() += ((dy.array().rowwise() - m_dy) - xhat.array().rowwise() * m_dyx).rowwise() * scale;
   }
 
  private:
@@ -213,7 +216,8 @@ struct BatchNorm {
     for (Eigen::Index j = 0; j < c; ++j) mean(j) = static_cast<Scalar>(sums[static_cast<size_t>(j)] / count);
     xhat = x.rowwise() - mean;
     std::vector<double> squares(static_cast<size_t>(c));
-    for (Eigen::Index j = 0; j < c; ++j) squares[static_cast<size_t>(j)] = xhat.col(j).template cast<double>().squaredNorm();
+    for (Eigen::Index j = 0; j < c; ++j)
+      squares[static_cast<size_t>(j)] = xhat.col(j).template cast<double>().squaredNorm();
     (*across)(squares);
     for (Eigen::Index j = 0; j < c; ++j) var(j) = static_cast<Scalar>(squares[static_cast<size_t>(j)] / count);
     return var;

@@ -23,8 +23,8 @@
 #include <utility>
 #include <vector>
 
-#include "gfm/util/error.h"
 #include "gfm/nn/params.h"
+#include "gfm/util/error.h"
 
 namespace gfm::nn {
 
@@ -81,14 +81,18 @@ struct OptimizerState {
 template <typename Scalar>
 std::map<std::string, std::vector<Scalar>>& state_arrays(OptimizerState& state) {
   static_assert(std::is_same_v<Scalar, float> || std::is_same_v<Scalar, double>, "float or double");
-  if constexpr (std::is_same_v<Scalar, float>) return state.f32;
-  else return state.f64;
+  if constexpr (std::is_same_v<Scalar, float>)
+    return state.f32;
+  else
+    return state.f64;
 }
 template <typename Scalar>
 const std::map<std::string, std::vector<Scalar>>& state_arrays(const OptimizerState& state) {
   static_assert(std::is_same_v<Scalar, float> || std::is_same_v<Scalar, double>, "float or double");
-  if constexpr (std::is_same_v<Scalar, float>) return state.f32;
-  else return state.f64;
+  if constexpr (std::is_same_v<Scalar, float>)
+    return state.f32;
+  else
+    return state.f64;
 }
 
 // Common interface, so that a trainer can pick the optimizer from its configuration.
@@ -115,8 +119,8 @@ class Optimizer {
 namespace detail {
 inline void check_step_size(std::size_t n, std::size_t expected, const char* who) {
   if (n != expected)
-    throw std::invalid_argument(std::string(who) + ": buffer has " + std::to_string(n) + " scalars, optimizer was made for " +
-                                std::to_string(expected));
+    throw std::invalid_argument(std::string(who) + ": buffer has " + std::to_string(n) +
+                                " scalars, optimizer was made for " + std::to_string(expected));
 }
 
 // Looks up array `name` of `state` in the Scalar map and checks its length.
@@ -129,8 +133,8 @@ const std::vector<Scalar>& state_array(const OptimizerState& state, const std::s
     throw InputError("optimizer state '" + state.kind + "': no " + want + " array '" + name + "'");
   }
   if (it->second.size() != n)
-    throw InputError("optimizer state '" + state.kind + "': array '" + name + "' has " + std::to_string(it->second.size()) +
-                     " entries, the parameter buffer has " + std::to_string(n));
+    throw InputError("optimizer state '" + state.kind + "': array '" + name + "' has " +
+                     std::to_string(it->second.size()) + " entries, the parameter buffer has " + std::to_string(n));
   return it->second;
 }
 
@@ -164,7 +168,8 @@ class Adam final : public Optimizer<Scalar> {
     if (!(opt_.eps > 0)) throw std::invalid_argument("Adam: eps must be positive");
     if (!(opt_.weight_decay >= 0)) throw std::invalid_argument("Adam: weight_decay must be non-negative");
   }
-  explicit Adam(const ParamLayout& layout, AdamOptions options = AdamOptions()) : Adam(layout.size(), std::move(options)) {}
+  explicit Adam(const ParamLayout& layout, AdamOptions options = AdamOptions())
+      : Adam(layout.size(), std::move(options)) {}
 
   void step(Scalar* values, const Scalar* grads, std::size_t n) override {
     detail::check_step_size(n, m_.size(), "Adam::step");
@@ -247,7 +252,8 @@ class MomentumSgd final : public Optimizer<Scalar> {
   // The layout gives the tensor boundaries for the clipping.
   explicit MomentumSgd(const ParamLayout& layout, SgdOptions options = SgdOptions())
       : opt_(std::move(options)), velocity_(layout.size(), 0) {
-    if (!(opt_.momentum >= 0 && opt_.momentum < 1)) throw std::invalid_argument("MomentumSgd: momentum must lie in [0, 1)");
+    if (!(opt_.momentum >= 0 && opt_.momentum < 1))
+      throw std::invalid_argument("MomentumSgd: momentum must lie in [0, 1)");
     if (!(opt_.clip_norm >= 0)) throw std::invalid_argument("MomentumSgd: clip_norm must be non-negative");
     for (const auto& s : layout.specs()) tensors_.emplace_back(s.ref.offset, s.ref.size());
   }

@@ -89,8 +89,12 @@ void init_params(const ParamLayout& layout, Scalar* values, std::mt19937_64& rng
   for (const auto& s : layout.specs()) {
     auto v = view(values, s.ref);
     switch (s.init) {
-      case Init::Zero: v.setZero(); break;
-      case Init::One: v.setOnes(); break;
+      case Init::Zero:
+        v.setZero();
+        break;
+      case Init::One:
+        v.setOnes();
+        break;
       case Init::KaimingUniform: {
         const double bound = std::sqrt(6.0 / static_cast<double>(s.fan_in));
         for (Eigen::Index i = 0; i < v.size(); ++i) {

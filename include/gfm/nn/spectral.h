@@ -43,10 +43,12 @@ struct SpectralProjection {
     A.noalias() = P_in.transpose() * F.middleRows(row_begin, P_in.rows()).template cast<double>();
   }
   // P_in is kept by address for backward: a temporary would not live long enough.
-  void forward(Eigen::MatrixXd& A, const Matrix<Scalar>& F, Eigen::Index row_begin, const Eigen::MatrixXd&& P_in) = delete;
+  void forward(Eigen::MatrixXd& A, const Matrix<Scalar>& F, Eigen::Index row_begin,
+               const Eigen::MatrixXd&& P_in) = delete;
   void backward(Matrix<Scalar>* dF, const Eigen::MatrixXd& dA) const {
     if (!dF) return;
-    if (dF->size() == 0) throw std::invalid_argument("SpectralProjection::backward: size dF to the stacked features first");
+    if (dF->size() == 0)
+      throw std::invalid_argument("SpectralProjection::backward: size dF to the stacked features first");
     if (!P) throw std::logic_error("SpectralProjection::backward before forward");
     dF->middleRows(begin, P->rows()) += ((*P) * dA).template cast<Scalar>();
   }

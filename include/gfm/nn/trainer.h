@@ -51,10 +51,10 @@ struct EnumNames<nn::OptimizerType> {
 
 namespace gfm::nn {
 
-const char* to_string(GroundTruthType type);                         // "vts" | "identity"
+const char* to_string(GroundTruthType type);                             // "vts" | "identity"
 GroundTruthType ground_truth_type_from_string(const std::string& name);  // throws InputError for another name
-const char* to_string(OptimizerType type);                           // "adam" | "sgd"
-OptimizerType optimizer_type_from_string(const std::string& name);   // throws InputError for another name
+const char* to_string(OptimizerType type);                               // "adam" | "sgd"
+OptimizerType optimizer_type_from_string(const std::string& name);       // throws InputError for another name
 
 struct TrainConfig {
   // Data.
@@ -67,32 +67,33 @@ struct TrainConfig {
   // (scoring a run on it as it goes; not for choosing anything if it is the test split).
   int val_holdout = 0;
   std::string val_split;
-  int val_pairs = 10;                 // up to N unordered pairs of the validation shapes, spread
-                                      // over them: (i, i+1) first, then (i, i+2), ... (0: none)
-  GroundTruthType ground_truth = GroundTruthType::Vts;  // "vts" (corres/NAME.vts) or "identity" (one connectivity, e.g. FAUST_orig)
-  int k_store = 100;                  // eigenpairs per shape (cached; gfm-match's default)
-  MassType mass = MassType::Lumped;   // "lumped" or "voronoi"
-  std::string cache_dir;              // basis cache ("" = none)
-  double neighbor_percentile = 0.8;   // neighbour limits calibrated on the training shapes
+  int val_pairs = 10;  // up to N unordered pairs of the validation shapes, spread
+                       // over them: (i, i+1) first, then (i, i+2), ... (0: none)
+  GroundTruthType ground_truth =
+      GroundTruthType::Vts;          // "vts" (corres/NAME.vts) or "identity" (one connectivity, e.g. FAUST_orig)
+  int k_store = 100;                 // eigenpairs per shape (cached; gfm-match's default)
+  MassType mass = MassType::Lumped;  // "lumped" or "voronoi"
+  std::string cache_dir;             // basis cache ("" = none)
+  double neighbor_percentile = 0.8;  // neighbour limits calibrated on the training shapes
   // Model.
   GeomFmapsConfig model;
   // Optimization.
   OptimizerType optimizer = OptimizerType::Adam;  // "adam" or "sgd" (momentum, per-tensor clipping)
-  double lr_start = 1e-3, lr_end = 1e-4;  // exponential decay over the whole run
+  double lr_start = 1e-3, lr_end = 1e-4;          // exponential decay over the whole run
   double momentum = 0.98;
   double clip_norm = 100;
-  int epochs = 6;                     // 6: 3.06 / 1.91 on FAUST_r in 16.5 min (README)
+  int epochs = 6;  // 6: 3.06 / 1.91 on FAUST_r in 16.5 min (README)
   int batch_pairs = 4;
   // Augmentation.
-  bool rotate_up = true;              // random rotation about the up axis (y)
-  double scale_jitter = 0;            // anisotropic scaling in [1 - s, 1 + s] per axis (0: off)
-  double noise = 0;                   // Gaussian noise on the vertices, sigma (0: off)
+  bool rotate_up = true;    // random rotation about the up axis (y)
+  double scale_jitter = 0;  // anisotropic scaling in [1 - s, 1 + s] per axis (0: off)
+  double noise = 0;         // Gaussian noise on the vertices, sigma (0: off)
   // Run.
   std::uint64_t seed = 1;
-  int threads = 0;                    // 0 = all cores
-  int checkpoint_every = 100;         // steps
-  int validate_every = 1;             // epochs (0: only at the end)
-  std::string output;                 // folder: model.gfm, checkpoint.gfm, log.jsonl, config.json
+  int threads = 0;             // 0 = all cores
+  int checkpoint_every = 100;  // steps
+  int validate_every = 1;      // epochs (0: only at the end)
+  std::string output;          // folder: model.gfm, checkpoint.gfm, log.jsonl, config.json
 };
 
 std::string train_config_to_json(const TrainConfig& config, int indent = 2);
@@ -104,30 +105,30 @@ void validate_train_config(const TrainConfig& config, const std::string& where);
 struct TrainProgress {
   long step = 0, total_steps = 0;
   int epoch = 0, epochs = 0;
-  double loss = 0;           // of the last step
-  double mean_loss = 0;      // over the epoch so far
+  double loss = 0;       // of the last step
+  double mean_loss = 0;  // over the epoch so far
   double steps_per_second = 0;
   double eta_seconds = 0;
 };
 
 struct ValidationResult {
   long step = 0;
-  double loss = 0;           // mean spectral loss over the validation pairs
-  double error = 0;          // mean geodesic error (x100 not applied), point map from the layer's C
+  double loss = 0;   // mean spectral loss over the validation pairs
+  double error = 0;  // mean geodesic error (x100 not applied), point map from the layer's C
 };
 
 struct TrainHooks {
-  std::function<void(const std::string&)> log;            // messages
-  std::function<void(const TrainProgress&)> progress;     // after every step
+  std::function<void(const std::string&)> log;         // messages
+  std::function<void(const TrainProgress&)> progress;  // after every step
   std::function<void(const ValidationResult&)> validated;
   long stop_after = 0;  // stop (with a checkpoint) once this many steps are done; 0 = never
 };
 
 struct TrainResult {
   long steps = 0;
-  bool finished = false;      // false when stopped by stop_after
+  bool finished = false;  // false when stopped by stop_after
   std::vector<ValidationResult> validation;
-  std::string model_path;     // the final model (when finished)
+  std::string model_path;  // the final model (when finished)
 };
 
 // How a run meets its output folder. fresh: the folder must not hold a run yet (a

@@ -30,17 +30,17 @@ struct PyramidOptions {
 // N_l = points.rows(). Neighbour rows are sorted by distance and padded with the shadow
 // index N_l (the stacked total in a batch), which stands for a far point of feature 0.
 struct PyramidLevel {
-  double cell = 0;             // grid cell: dl * 2^l
-  double radius = 0;           // r_l = radius_factor * dl * 2^l (conv and pool)
-  double sigma = 0;            // kernel extent sigma_l = dl * 2^l
-  Eigen::MatrixXd points;      // N_l by 3
-  NeighborMatrix conv;         // N_l by H: level l points within r_l of each level l point
-  NeighborMatrix pool;         // N_{l+1} by H: level l points within r_l of each level l+1
-                               // point (0 by 0 at the last level)
-  Eigen::VectorXi upsample;    // N_l: nearest level l+1 point of each level l point
-                               // (empty at the last level)
-  std::vector<int> lengths;    // points of each shape of the batch at this level
-  std::vector<int> offsets;    // first row of each shape (offsets[s] = sum of lengths[< s])
+  double cell = 0;           // grid cell: dl * 2^l
+  double radius = 0;         // r_l = radius_factor * dl * 2^l (conv and pool)
+  double sigma = 0;          // kernel extent sigma_l = dl * 2^l
+  Eigen::MatrixXd points;    // N_l by 3
+  NeighborMatrix conv;       // N_l by H: level l points within r_l of each level l point
+  NeighborMatrix pool;       // N_{l+1} by H: level l points within r_l of each level l+1
+                             // point (0 by 0 at the last level)
+  Eigen::VectorXi upsample;  // N_l: nearest level l+1 point of each level l point
+                             // (empty at the last level)
+  std::vector<int> lengths;  // points of each shape of the batch at this level
+  std::vector<int> offsets;  // first row of each shape (offsets[s] = sum of lengths[< s])
   int size() const { return static_cast<int>(points.rows()); }
 };
 

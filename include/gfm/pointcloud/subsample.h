@@ -24,10 +24,10 @@ struct CarriedRows {
 };
 
 struct GridSubsample {
-  Eigen::MatrixXd points;            // n by 3: barycentre of each non-empty voxel
+  Eigen::MatrixXd points;             // n by 3: barycentre of each non-empty voxel
   std::vector<Eigen::MatrixXd> rows;  // one n by c_j matrix per carried input, reduced
-  Eigen::VectorXi assignment;        // N: output point (voxel) of each input point
-  Eigen::VectorXi counts;            // n: number of input points in each voxel
+  Eigen::VectorXi assignment;         // N: output point (voxel) of each input point
+  Eigen::VectorXi counts;             // n: number of input points in each voxel
 };
 
 // Grid subsampling of `points` (N by 3, finite) at cell size dl > 0.
@@ -38,8 +38,7 @@ struct GridSubsample {
 // to a permutation of the input. `carried` rows must each have N rows. N = 0 gives empty
 // outputs. Throws InputError for dl <= 0, non-finite coordinates, a wrong row count, or a
 // grid with more than 2^21 cells along an axis (or coordinates beyond 2^62 cells).
-GridSubsample grid_subsample(const Eigen::MatrixXd& points, double dl,
-                             const std::vector<CarriedRows>& carried = {});
+GridSubsample grid_subsample(const Eigen::MatrixXd& points, double dl, const std::vector<CarriedRows>& carried = {});
 
 // A shape's vertices subsampled for the feature extractor, with its basis carried along.
 struct SubsampledShape {
@@ -54,7 +53,7 @@ struct SubsampledShape {
 // the subsampled points give spectral coefficients A = MPhi_sub^T F_sub (see Reduction).
 // Phi may have 0 columns (then Phi_sub and MPhi_sub are n by 0 and mass is unused).
 // Throws InputError for mismatched sizes (and the errors of grid_subsample).
-SubsampledShape subsample_shape(const Eigen::MatrixXd& V, const Eigen::MatrixXd& Phi,
-                                const Eigen::VectorXd& mass, double dl);
+SubsampledShape subsample_shape(const Eigen::MatrixXd& V, const Eigen::MatrixXd& Phi, const Eigen::VectorXd& mass,
+                                double dl);
 
 }  // namespace gfm

@@ -16,14 +16,14 @@ struct Basis {
 };
 
 struct EigsOptions {
-  double shift = -0.01;    // shift-invert shift sigma (negative: W - sigma M is positive definite)
-  double tol = 1e-10;      // Lanczos convergence tolerance (relative to the Ritz values)
-  int max_restarts = 1000; // Lanczos restarts per attempt
-  int ncv = 0;             // Krylov dimension of a one-piece solve; 0 = automatic (max(2k+1, k+30),
-                           // at most #V). Setting it turns slicing off.
-  int slices = 0;          // pieces the spectrum is cut into; 0 = automatic (eigs_slices), 1 = none
-  int threads = 0;         // pieces solved at once; 0 = OpenMP's default (nested regions: one)
-  bool verbose = false;    // report attempts on stderr
+  double shift = -0.01;     // shift-invert shift sigma (negative: W - sigma M is positive definite)
+  double tol = 1e-10;       // Lanczos convergence tolerance (relative to the Ritz values)
+  int max_restarts = 1000;  // Lanczos restarts per attempt
+  int ncv = 0;              // Krylov dimension of a one-piece solve; 0 = automatic (max(2k+1, k+30),
+                            // at most #V). Setting it turns slicing off.
+  int slices = 0;           // pieces the spectrum is cut into; 0 = automatic (eigs_slices), 1 = none
+  int threads = 0;          // pieces solved at once; 0 = OpenMP's default (nested regions: one)
+  bool verbose = false;     // report attempts on stderr
 };
 
 // The number of pieces laplacian_eigs cuts the wanted spectrum into: options.slices (at

@@ -29,7 +29,7 @@ Eigen::SparseMatrix<double> cotangent_stiffness(const Mesh& mesh);
 // Both sum to the total surface area.
 Eigen::VectorXd mass_diagonal(const Mesh& mesh, MassType type = MassType::Lumped);
 
-const char* to_string(MassType type);                      // "lumped" | "voronoi"
+const char* to_string(MassType type);                     // "lumped" | "voronoi"
 MassType mass_type_from_string(const std::string& name);  // throws InputError for another name
 
 }  // namespace gfm

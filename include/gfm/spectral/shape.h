@@ -8,9 +8,9 @@
 #include <string>
 #include <vector>
 
+#include "gfm/mesh/mesh.h"
 #include "gfm/spectral/eigs.h"
 #include "gfm/spectral/laplacian.h"
-#include "gfm/mesh/mesh.h"
 
 namespace gfm {
 
@@ -23,13 +23,13 @@ struct ShapeOptions {
 };
 
 struct Shape {
-  std::string name;       // file stem ("tr_reg_080")
-  std::string path;       // file it was read from ("" for in-memory shapes)
-  Mesh mesh;              // normalized: vertex mean at 0, total area 1
-  double scale = 1;       // mesh.V = (original V - mean) * scale
+  std::string name;  // file stem ("tr_reg_080")
+  std::string path;  // file it was read from ("" for in-memory shapes)
+  Mesh mesh;         // normalized: vertex mean at 0, total area 1
+  double scale = 1;  // mesh.V = (original V - mean) * scale
   double original_area = 0;
-  Eigen::VectorXd mass;   // diagonal of M (#V), sums to 1
-  Basis basis;            // W Phi = M Phi Lambda, Phi^T M Phi = I
+  Eigen::VectorXd mass;  // diagonal of M (#V), sums to 1
+  Basis basis;           // W Phi = M Phi Lambda, Phi^T M Phi = I
   bool basis_from_cache = false;
   // Problems met on the way, e.g. a damaged cache entry that was ignored and recomputed
   // (each is also printed to stderr as "warning: ...").

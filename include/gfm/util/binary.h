@@ -55,7 +55,8 @@ class BinaryReader {
  public:
   // Reads data[0, size), which must outlive the reader. `name` (the file) leads every error.
   BinaryReader(const char* data, std::size_t size, std::string name);
-  BinaryReader(const std::string& bytes, std::string name) : BinaryReader(bytes.data(), bytes.size(), std::move(name)) {}
+  BinaryReader(const std::string& bytes, std::string name)
+      : BinaryReader(bytes.data(), bytes.size(), std::move(name)) {}
 
   // Each read names the field it wanted; a read past the end throws
   // InputError("<name>: truncated in <what> (...)").

@@ -31,9 +31,7 @@ class InternalError : public std::logic_error {
 #define GFM_STRINGIFY_(x) #x
 #define GFM_STRINGIFY(x) GFM_STRINGIFY_(x)
 // Internal invariant check: throws gfm::InternalError with file:line.
-#define GFM_ASSERT(cond, msg)                                                      \
-  do {                                                                             \
-    if (!(cond))                                                                   \
-      throw ::gfm::InternalError(std::string(__FILE__ ":" GFM_STRINGIFY(__LINE__) \
-                                             ": ") + (msg));                       \
+#define GFM_ASSERT(cond, msg)                                                                                \
+  do {                                                                                                       \
+    if (!(cond)) throw ::gfm::InternalError(std::string(__FILE__ ":" GFM_STRINGIFY(__LINE__) ": ") + (msg)); \
   } while (0)
