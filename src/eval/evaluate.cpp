@@ -54,11 +54,8 @@ Eigen::VectorXd get_vector(BinaryReader& r) {
 // holds every pair's and `stats` the sums over the ranks (every rank must call it).
 void exchange_errors(std::vector<PairErrors>& errors, const std::vector<char>& mine, GeodesicOracleStats& stats) {
   BinaryWriter w;
-  const GeodesicOracleStats& s = stats;
-  for (long v : {s.pairs, s.trivial, s.from_rows, s.from_local_cache, s.local_pairs, s.local_groups, s.local_faces,
-                 s.rows_computed, s.rows_loaded, s.heat_rows})
-    w.i64(v);
-  for (double v : {s.seconds, s.seconds_local, s.seconds_rows}) w.f64(v);
+  for (auto f : GeodesicOracleStats::count_fields()) w.i64(stats.*f);
+  for (auto f : GeodesicOracleStats::time_fields()) w.f64(stats.*f);
   for (std::size_t i = 0; i < errors.size(); ++i) {
     if (!mine[i]) continue;
     w.u64(i);
@@ -72,10 +69,8 @@ void exchange_errors(std::vector<PairErrors>& errors, const std::vector<char>& m
   for (int rank = 0; rank < static_cast<int>(all.size()); ++rank) {
     BinaryReader r(all[static_cast<std::size_t>(rank)], "rank " + std::to_string(rank) + "'s evaluation");
     GeodesicOracleStats o;
-    for (long* v : {&o.pairs, &o.trivial, &o.from_rows, &o.from_local_cache, &o.local_pairs, &o.local_groups,
-                    &o.local_faces, &o.rows_computed, &o.rows_loaded, &o.heat_rows})
-      *v = static_cast<long>(r.i64("oracle count"));
-    for (double* v : {&o.seconds, &o.seconds_local, &o.seconds_rows}) *v = r.f64("oracle time");
+    for (auto f : GeodesicOracleStats::count_fields()) o.*f = static_cast<long>(r.i64("oracle count"));
+    for (auto f : GeodesicOracleStats::time_fields()) o.*f = r.f64("oracle time");
     sum += o;
     while (r.remaining() > 0) {
       const std::uint64_t i = r.u64("pair index");

@@ -11,6 +11,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <array>
 #include <cstdint>
 #include <functional>
 #include <memory>
@@ -146,20 +147,20 @@ struct GeodesicOracleStats {
   double seconds_local = 0;   // of which: Dijkstra bounds + local submeshes
   double seconds_rows = 0;    // of which: full rows
   long computed() const { return local_groups + rows_computed + heat_rows; }
+  // Every field once, counts and times apart: the sum below and the exchange between
+  // processes (evaluate.cpp) both go through these lists.
+  using Stats = GeodesicOracleStats;
+  static constexpr std::array<long Stats::*, 10> count_fields() {
+    return {&Stats::pairs,       &Stats::trivial,      &Stats::from_rows,   &Stats::from_local_cache,
+            &Stats::local_pairs, &Stats::local_groups, &Stats::local_faces, &Stats::rows_computed,
+            &Stats::rows_loaded, &Stats::heat_rows};
+  }
+  static constexpr std::array<double Stats::*, 3> time_fields() {
+    return {&Stats::seconds, &Stats::seconds_local, &Stats::seconds_rows};
+  }
   GeodesicOracleStats& operator+=(const GeodesicOracleStats& o) {
-    pairs += o.pairs;
-    trivial += o.trivial;
-    from_rows += o.from_rows;
-    from_local_cache += o.from_local_cache;
-    local_pairs += o.local_pairs;
-    local_groups += o.local_groups;
-    local_faces += o.local_faces;
-    rows_computed += o.rows_computed;
-    rows_loaded += o.rows_loaded;
-    heat_rows += o.heat_rows;
-    seconds += o.seconds;
-    seconds_local += o.seconds_local;
-    seconds_rows += o.seconds_rows;
+    for (auto f : count_fields()) this->*f += o.*f;
+    for (auto f : time_fields()) this->*f += o.*f;
     return *this;
   }
 };
