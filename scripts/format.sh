@@ -4,6 +4,7 @@
 # is not formatted and fails (CI). Usage: scripts/format.sh [--check]
 set -euo pipefail
 cd "$(dirname "$0")/.."
+bash scripts/install-deps.sh format
 mapfile -t files < <(git ls-files '*.cpp' '*.h')
 if [ "${1:-}" = "--check" ]; then
   clang-format-14 --dry-run --Werror "${files[@]}"

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Builds the libFuzzer harnesses of tests/fuzz (clang, ASan+UBSan, build-fuzz/) and runs each
-# for SECONDS (default 30), two at a time. Usage: scripts/fuzz.sh [SECONDS [HARNESS...]]
+# Builds the libFuzzer harnesses of tests/fuzz (clang, ASan+UBSan, build-fuzz/, made by
+# scripts/asan-build.sh) and runs each for SECONDS (default 30), two at a time. Usage: scripts/fuzz.sh [SECONDS [HARNESS...]]
 # Harnesses: mesh correspondence model_file config (all by default). Each run starts from the
 # seeds (tests/fuzz/corpus/NAME and the binary ones fuzz_seeds writes) and from the corpus
 # earlier runs left in build-fuzz/corpus/NAME; a finding lands in build-fuzz/artifacts/ and
@@ -11,16 +11,11 @@ seconds="${1:-30}"
 shift || true
 harnesses=("$@")
 if [ ${#harnesses[@]} -eq 0 ]; then harnesses=(mesh correspondence model_file config); fi
-bash scripts/install-deps.sh fuzz
 export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-passive}" OMP_NUM_THREADS="${OMP_NUM_THREADS:-1}"
 B=build-fuzz
-# -O1 without NDEBUG: Eigen's and the library's assertions stay on.
-CC=clang CXX=clang++ cmake -S . -B "$B" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo "-DCMAKE_CXX_FLAGS_RELWITHDEBINFO=-O1 -g" \
-  -DGFM_FUZZ=ON -DGFM_BUILD_TESTS=OFF >/dev/null
 targets=(fuzz_seeds)
 for h in "${harnesses[@]}"; do targets+=("fuzz_$h"); done
-# shellcheck disable=SC2086
-cmake --build "$B" --target "${targets[@]}" ${GFM_JOBS:+-j $GFM_JOBS}
+bash scripts/asan-build.sh "${targets[@]}"
 "$B/tests/fuzz/fuzz_seeds" "$B/seeds" >/dev/null
 mkdir -p "$B/artifacts" "$B/logs"
 

@@ -1,12 +1,18 @@
 #!/usr/bin/env bash
 # Installs the Debian 12 packages gfm builds against (needs root or sudo). Safe to re-run:
-# does nothing when every package is already there. `install-deps.sh fuzz` adds what
-# scripts/fuzz.sh needs.
+# does nothing when every package is already there. Extras, any of them: `fuzz` adds what
+# scripts/fuzz.sh and the sanitizer build need, `format` adds clang-format-14 (scripts/format.sh).
 set -euo pipefail
 PACKAGES=(g++ cmake ninja-build pkg-config libeigen3-dev libspectra-dev libcgal-dev libflann-dev
           libopenmesh-dev libcli11-dev nlohmann-json3-dev libgtest-dev libopenmpi-dev openmpi-bin)
 # "fuzz" (scripts/fuzz.sh): clang with libFuzzer and the sanitizer runtimes, and clang's OpenMP.
-if [ "${1:-}" = "fuzz" ]; then PACKAGES+=(clang libclang-rt-14-dev libomp-14-dev); fi
+for extra in "$@"; do
+  case "$extra" in
+    fuzz) PACKAGES+=(clang libclang-rt-14-dev libomp-14-dev) ;;
+    format) PACKAGES+=(clang-format-14) ;;
+    *) echo "install-deps.sh: unknown extra '$extra' (fuzz, format)" >&2; exit 2 ;;
+  esac
+done
 missing=()
 for p in "${PACKAGES[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

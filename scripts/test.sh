@@ -1,18 +1,24 @@
 #!/usr/bin/env bash
 # Installs the dependencies, builds, and runs the default test suite (ctest label "fast").
-# In CI (CI=true) warnings are errors, and more builds guard the instruction sets: x86-64-v2
+# In CI (CI=true) every C++ file must be formatted (scripts/format.sh --check), warnings are
+# errors, and more builds guard the instruction sets: x86-64-v2
 # (SSE4.2, no AVX), which runs on every x86-64 CPU in use and whose test suite is run too,
 # and whichever of x86-64-v3 (AVX2) and x86-64-v4 (AVX-512) the native build does not stand
 # for, compiled with -Werror but not run (the CPU may not have it). A warning that only one
-# instruction set shows thus fails CI on every machine. Then every libFuzzer harness of
-# tests/fuzz runs for 30 s under ASan+UBSan (scripts/fuzz.sh, clang, build-fuzz/;
-# GFM_CI_FUZZ_SECONDS).
+# instruction set shows thus fails CI on every machine. Then the default suite runs under
+# ASan+UBSan (scripts/sanitize.sh, clang, build-fuzz/), and every libFuzzer harness of
+# tests/fuzz runs for 30 s in that build (scripts/fuzz.sh; GFM_CI_FUZZ_SECONDS).
 set -euo pipefail
 # Spinning OpenMP threads collapse on a shared or loaded machine (bench/README.md).
 export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-passive}"
 cd "$(dirname "$0")/.."
 extra=()
-if [ "${CI:-}" = "true" ]; then extra+=(-DGFM_WERROR=ON -DGFM_BUILD_BENCH=ON); fi
+if [ "${CI:-}" = "true" ]; then
+  # Every C++ file is as .clang-format has it (scripts/format.sh formats them).
+  echo "== clang-format: every C++ file formatted =="
+  bash scripts/format.sh --check
+  extra+=(-DGFM_WERROR=ON -DGFM_BUILD_BENCH=ON)
+fi
 bash scripts/build.sh "${extra[@]}"
 (cd build && ctest --output-on-failure -L fast -j 2 --timeout 600)
 if [ "${CI:-}" = "true" ]; then
@@ -35,9 +41,10 @@ if [ "${CI:-}" = "true" ]; then
   done
   echo "== -march=x86-64-v2: the default test suite =="
   (cd build-x86-64-v2 && ctest --output-on-failure -L fast -j 2 --timeout 600)
-  # The default suite under AddressSanitizer and UndefinedBehaviorSanitizer (GFM_SANITIZE=ON)
-  # is not a CI step yet: run by hand, some of its tests still fail (README, "Layout").
-  # Every libFuzzer harness of tests/fuzz for a short run (clang; build-fuzz/).
+  # The default suite under AddressSanitizer and UndefinedBehaviorSanitizer (clang, -O1,
+  # build-fuzz/), then every libFuzzer harness of tests/fuzz for a short run in the same build.
+  echo "== ASan+UBSan (clang): the default test suite =="
+  bash scripts/sanitize.sh
   echo "== libFuzzer harnesses: ${GFM_CI_FUZZ_SECONDS:-30} s each, two at a time =="
   bash scripts/fuzz.sh "${GFM_CI_FUZZ_SECONDS:-30}"
 fi

@@ -16,6 +16,16 @@
 #include <sstream>
 #include <string>
 
+// GFM_TEST_UNDER_ASAN: compiled with AddressSanitizer (GCC defines __SANITIZE_ADDRESS__,
+// clang answers __has_feature).
+#if defined(__SANITIZE_ADDRESS__)
+#define GFM_TEST_UNDER_ASAN 1
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+#define GFM_TEST_UNDER_ASAN 1
+#endif
+#endif
+
 namespace gfm::test {
 
 // A fresh folder under the system temp dir, removed at destruction.

@@ -40,7 +40,7 @@ namespace {
 // before exit, and the blocks they keep are then reported with stacks that cannot be told apart
 // from the toolkit's. The same tools keep the check in this suite's one-process runs.
 std::string mpirun(int ranks) {
-#if defined(__SANITIZE_ADDRESS__)
+#ifdef GFM_TEST_UNDER_ASAN
   const std::string leaks = "ASAN_OPTIONS=\"${ASAN_OPTIONS:+$ASAN_OPTIONS:}detect_leaks=0\" ";
 #else
   const std::string leaks;

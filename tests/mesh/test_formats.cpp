@@ -244,14 +244,6 @@ TEST(MeshFormats, ObjCornersAndErrors) {
   EXPECT_NE(few.find("few.obj:1: vertex 0 has 2 coordinate(s)"), std::string::npos) << few;
 }
 
-#if defined(__SANITIZE_ADDRESS__)
-#define GFM_TEST_UNDER_ASAN 1
-#elif defined(__has_feature)
-#if __has_feature(address_sanitizer)
-#define GFM_TEST_UNDER_ASAN 1
-#endif
-#endif
-
 // The headers that used to allocate gigabytes, read by gfm-match under a 1.5 GB address-space
 // cap: each must exit 2 with an error naming the file.
 TEST(MeshFormats, HugeCountsFailUnderAMemoryCap) {

@@ -1,0 +1,14 @@
+#!/usr/bin/env bash
+# The default test suite (ctest label "fast") under AddressSanitizer and
+# UndefinedBehaviorSanitizer, in the clang build scripts/asan-build.sh makes (build-fuzz/,
+# shared with the libFuzzer harnesses). Undefined behaviour stops its program and fails the
+# test; so does a leak, except for the memory Open MPI keeps until exit
+# (tests/sanitize/lsan.supp). Extra arguments go to ctest. Usage: scripts/sanitize.sh [ARGS...]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+# Spinning OpenMP threads collapse on a shared or loaded machine (bench/README.md).
+export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-passive}"
+bash scripts/asan-build.sh
+export UBSAN_OPTIONS="${UBSAN_OPTIONS:-print_stacktrace=1}"
+export LSAN_OPTIONS="${LSAN_OPTIONS:-suppressions=$PWD/tests/sanitize/lsan.supp:print_suppressions=0}"
+(cd build-fuzz && ctest --output-on-failure -L fast -j 2 --timeout 900 "$@")
