@@ -2,7 +2,8 @@
 # Training throughput of gfm-train commands side by side (for example this tree's and an
 # older commit's, or one process against several MPI ranks): each runs STEPS steps on the same
 # dataset and options, in interleaved rounds, and the steps per second after the first 20
-# steps are read from its log.jsonl (STEPS > 20). A command is split at spaces, so it may
+# steps are read from its log.jsonl (STEPS > 20), with the median time of each phase of a step
+# (log.jsonl "phase_seconds"). A command is split at spaces, so it may
 # carry a launcher and options of its own. The load average is printed before and after.
 #
 #   bench/train_throughput.sh DATASET STEPS LABEL=COMMAND [LABEL=COMMAND ...] [-- gfm-train options]
@@ -56,6 +57,14 @@ if timed:  # several ranks: the all-reduces of a step (waits for the slowest ran
              f"{sum(x['allreduce_bytes'] for x in timed) / n / 1e6:.3f} MB, "
              f"median {1e3 * sec[n // 2]:.1f} ms, mean {1e3 * sum(sec) / n:.1f} ms")
 print(line)
+phased = [x for x in rows[20:] if 'phase_seconds' in x]
+if phased:  # where a step's time goes (median of each phase, ms; rank 0's view)
+    def median(v):
+        v = sorted(v)
+        return v[len(v) // 2]
+    names = list(phased[0]['phase_seconds'])
+    print(' ' * 12 + 'phases (median ms): ' +
+          ', '.join(f"{k} {1e3 * median([x['phase_seconds'][k] for x in phased]):.1f}" for k in names))
 EOF
     rm -rf "$run"
   done

@@ -431,6 +431,14 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
       order_epoch = epoch;
     }
     if (b == 0) epoch_sum = 0, epoch_count = 0;
+    // The step's phases, timed for the log (bench/README.md, "Several processes").
+    auto tick = std::chrono::steady_clock::now();
+    auto lap = [&tick]() {
+      const auto now = std::chrono::steady_clock::now();
+      const double s = std::chrono::duration<double>(now - tick).count();
+      tick = now;
+      return s;
+    };
 
     // The batch: pairs -> unique shapes.
     std::vector<int> shape_ids;
@@ -497,7 +505,9 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
     // Over several ranks, the step's all-reduces are counted and timed for the log (the time
     // includes the wait for the slowest rank; bench/README.md, "Several processes").
     SyncCost sync;
+    const double t_augment = lap();
     fill_gt(batch, sync);
+    const double t_ground_truth = lap();
     std::vector<GeomFmaps<float>::Pair> pairs(batch.size());
     for (size_t q = 0; q < batch.size(); ++q) {
       pairs[q].source = local(batch[q].first);
@@ -512,17 +522,21 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
       for (size_t q = 0; q < shapes.size(); ++q) dp.owned.push_back(mpi::owns(static_cast<long>(q)) ? 1 : 0);
       dp.sum = [&sync](std::vector<double>& v) { sync.time(v.size() * sizeof(double), [&] { mpi::sum_in_place(v); }); };
       loss = model.loss(shapes, pairs, params.data(), grads.data(), &rotations, &dp);
+      (void)lap();
       // the whole batch's gradient on every rank
       sync.time(grads.size() * sizeof(float), [&] { mpi::sum_in_place(grads.data(), grads.size()); });
     } else {
       loss = model.loss(shapes, pairs, params.data(), grads.data(), &rotations);
+      (void)lap();
     }
+    const double t_gradient_sum = lap();
     bool finite = std::isfinite(loss);
     for (size_t i = 0; finite && i < grads.size(); ++i) finite = std::isfinite(grads[i]);
     if (!finite)
       throw NumericalError("training diverged at step " + std::to_string(step) + " (loss " + std::to_string(loss) +
                            "): the loss or a gradient is not finite; the last good checkpoint is " + ckpt_path);
     opt->step(params.data(), grads.data(), params.size());
+    const double t_optimizer = lap();
     ++step;
     epoch_sum += loss;
     ++epoch_count;
@@ -530,6 +544,15 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
     const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     if (lead) {
       json row{{"step", step}, {"epoch", epoch}, {"loss", loss}, {"lr", opt->current_lr()}, {"seconds", elapsed}};
+      const GeomFmaps<float>::Phases& ph = model.last_phases();
+      row["phase_seconds"] = {{"augment", t_augment},
+                              {"ground_truth", t_ground_truth},
+                              {"forward", ph.forward},
+                              {"coefficients", ph.coefficients},
+                              {"pairs", ph.pairs},
+                              {"backward", ph.backward},
+                              {"gradient_sum", t_gradient_sum},
+                              {"optimizer", t_optimizer}};
       if (sync.calls > 0) {
         row["batch_shapes"] = shapes.size();  // the coefficients' all-reduce grows with it
         row["allreduce_calls"] = sync.calls;

@@ -247,6 +247,33 @@ TEST(MpiApp, DataParallelTrainingMatchesOneProcess) {
   };
   const double l1 = first_loss(slurp(dir.file("one/log.jsonl"))), l2 = first_loss(slurp(dir.file("two/log.jsonl")));
   EXPECT_NEAR(l1, l2, 1e-5 * l1);
+  // Each step's phases (log.jsonl "phase_seconds"), on one process and on rank 0 of two: all
+  // eight, none negative, the network's and the layer's phases measurable, and together no
+  // longer than the step (the time between two rows; checkpoints fall between the phases).
+  for (const std::string run_dir : {"one", "two"}) {
+    std::istringstream steps(slurp(dir.file(run_dir + "/log.jsonl")));
+    double previous = 0;
+    int rows = 0;
+    for (std::string line; std::getline(steps, line);) {
+      const nlohmann::json row = nlohmann::json::parse(line);
+      if (!row.contains("loss")) continue;
+      ++rows;
+      ASSERT_TRUE(row.contains("phase_seconds")) << line;
+      const nlohmann::json& ph = row["phase_seconds"];
+      double sum = 0;
+      for (const char* name :
+           {"augment", "ground_truth", "forward", "coefficients", "pairs", "backward", "gradient_sum", "optimizer"}) {
+        ASSERT_TRUE(ph.contains(name)) << name << " in " << line;
+        EXPECT_GE(ph[name].get<double>(), 0.0) << name << " in " << line;
+        sum += ph[name].get<double>();
+      }
+      for (const char* name : {"forward", "pairs", "backward"}) EXPECT_GT(ph[name].get<double>(), 0.0) << line;
+      const double now = row["seconds"].get<double>();
+      EXPECT_LE(sum, now - previous + 1e-6) << line;
+      previous = now;
+    }
+    EXPECT_EQ(rows, 6) << run_dir;
+  }
   // The two-rank log counts each step's all-reduces: the float gradient (4 bytes per weight),
   // batch norm's double sums, the batch's spectral coefficients (k * d + 2 doubles per shape,
   // k = 8, d = 16) and, in the first epoch, the new pairs' C_gt (k by k doubles); one process

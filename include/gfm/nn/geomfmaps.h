@@ -9,6 +9,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <chrono>
 #include <cstdint>
 #include <stdexcept>
 #include <string>
@@ -122,6 +123,16 @@ class GeomFmaps {
     std::vector<char> owned;  // one per shape of the batch
     AcrossProcesses sum;      // in-place sum over the processes
   };
+  // Wall time of the phases of the last loss call, in seconds. Over several processes the
+  // batch-norm sums are inside forward and backward and the coefficients' sum inside
+  // coefficients, waits for the other processes included; every process repeats pairs.
+  struct Phases {
+    double forward = 0;       // the stacked batch through the network
+    double coefficients = 0;  // spectral projections (and their sum over the processes)
+    double pairs = 0;         // every pair's layer solve, loss and layer backward
+    double backward = 0;      // projections' and network's backward
+  };
+  const Phases& last_phases() const { return phases_; }
   double loss(const std::vector<const PreparedShape*>& shapes, const std::vector<Pair>& pairs, const Scalar* params,
               Scalar* grads = nullptr, const std::vector<Eigen::Matrix3d>* rotations = nullptr,
               const DataParallel* dp = nullptr) {
@@ -160,6 +171,13 @@ class GeomFmaps {
       parts.push_back(&shapes[static_cast<size_t>(s)]->pyramid);
       if (rotations) my_rotations.push_back((*rotations)[static_cast<size_t>(s)]);
     }
+    phases_ = Phases();
+    auto tick = std::chrono::steady_clock::now();
+    auto lap = [&tick](double& phase) {
+      const auto now = std::chrono::steady_clock::now();
+      phase = std::chrono::duration<double>(now - tick).count();
+      tick = now;
+    };
     batch_ = stack_pyramids(parts);
     if (rotations) rotate(batch_, my_rotations);
     struct AcrossGuard {  // batch norm back to per-call statistics, whatever happens
@@ -171,6 +189,7 @@ class GeomFmaps {
     const Matrix<Scalar>& F = net_.forward(batch_, x0, params);
     if (F.rows() != batch_.levels[0].size())
       throw std::logic_error("GeomFmaps::loss: the network returned the wrong number of rows");
+    lap(phases_.forward);
 
     // Spectral coefficients of every shape's features: A_s = (M_s Phi_s)_sub^T F_s (k by d).
     std::vector<SpectralProjection<Scalar>> proj(shapes.size());
@@ -181,6 +200,7 @@ class GeomFmaps {
       proj[su].forward(coef[su], F, batch_.levels[0].offsets[static_cast<size_t>(m)], shapes[su]->sub.MPhi_sub);
     }
     if (dp) share_coefficients(coef, *dp);
+    lap(phases_.coefficients);
 
     // One regularized solve and loss per pair.
     const int num_pairs = static_cast<int>(pairs.size());
@@ -205,6 +225,7 @@ class GeomFmaps {
       losses[static_cast<size_t>(i)] = spectral_loss<double>(C, *p.C_gt, grads ? &dC : nullptr, scale);
       if (grads) layer.backward(dC, dA[static_cast<size_t>(i)], dB[static_cast<size_t>(i)]);
     }
+    lap(phases_.pairs);
     double total = 0;
     for (double l : losses) total += l;
 
@@ -223,6 +244,7 @@ class GeomFmaps {
         proj[static_cast<size_t>(s)].backward(&dF, dcoef);  // the shape's own rows only
       }
       net_.backward(nullptr, dF, params, grads);
+      lap(phases_.backward);
     }
     return total / static_cast<double>(num_pairs);
   }
@@ -346,6 +368,7 @@ class GeomFmaps {
   ParamLayout layout_;
   KPFCNN<Scalar> net_;
   Pyramid batch_;  // the stacked pyramid of the last loss call (the network points into it)
+  Phases phases_;  // of the last loss call
 };
 
 }  // namespace gfm::nn
