@@ -11,4 +11,8 @@ export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-passive}"
 bash scripts/asan-build.sh
 export UBSAN_OPTIONS="${UBSAN_OPTIONS:-print_stacktrace=1}"
 export LSAN_OPTIONS="${LSAN_OPTIONS:-suppressions=$PWD/tests/sanitize/lsan.supp:print_suppressions=0}"
-(cd build-fuzz && ctest --output-on-failure -L fast -j 2 --timeout 900 "$@")
+# Left out: the two learned-quality tests (tests/match/test_learned_quality.cpp). They train a
+# model for about 400 steps, which the sanitizers slow from minutes to about an hour, and what
+# they check is the quality of what is learned; the training code they run is run under the
+# sanitizers by the TrainApp, MpiApp and GeomFmaps tests.
+(cd build-fuzz && ctest --output-on-failure -L fast -E 'LearnedQuality' -j 2 --timeout 900 "$@")
