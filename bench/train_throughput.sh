@@ -62,7 +62,8 @@ if phased:  # where a step's time goes (median of each phase, ms; rank 0's view)
     def median(v):
         v = sorted(v)
         return v[len(v) // 2]
-    names = list(phased[0]['phase_seconds'])
+    names = ['augment', 'ground_truth', 'forward', 'coefficients', 'pairs', 'backward', 'gradient_sum',
+             'optimizer']  # in the order they run
     print(' ' * 12 + 'phases (median ms): ' +
           ', '.join(f"{k} {1e3 * median([x['phase_seconds'][k] for x in phased]):.1f}" for k in names))
 EOF

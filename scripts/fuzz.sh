@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Builds the libFuzzer harnesses of tests/fuzz (clang, ASan+UBSan, build-fuzz/, made by
-# scripts/asan-build.sh) and runs each for SECONDS (default 30), two at a time. Usage: scripts/fuzz.sh [SECONDS [HARNESS...]]
+# scripts/asan-build.sh) and runs each for SECONDS (default 30), two at a time.
+# Usage: scripts/fuzz.sh [SECONDS [HARNESS...]]
 # Harnesses: mesh correspondence model_file config (all by default). Each run starts from the
 # seeds (tests/fuzz/corpus/NAME and the binary ones fuzz_seeds writes) and from the corpus
 # earlier runs left in build-fuzz/corpus/NAME; a finding lands in build-fuzz/artifacts/ and

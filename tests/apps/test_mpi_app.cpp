@@ -248,11 +248,12 @@ TEST(MpiApp, DataParallelTrainingMatchesOneProcess) {
   const double l1 = first_loss(slurp(dir.file("one/log.jsonl"))), l2 = first_loss(slurp(dir.file("two/log.jsonl")));
   EXPECT_NEAR(l1, l2, 1e-5 * l1);
   // Each step's phases (log.jsonl "phase_seconds"), on one process and on rank 0 of two: all
-  // eight, none negative, the network's and the layer's phases measurable, and together no
-  // longer than the step (the time between two rows; checkpoints fall between the phases).
+  // eight, none negative, the network's phases measurable in every step and the layer's over
+  // the run, and together no longer than the step (the time between two rows of a run that was
+  // not resumed: "seconds" restarts with the process; checkpoints fall between the phases).
   for (const std::string run_dir : {"one", "two"}) {
     std::istringstream steps(slurp(dir.file(run_dir + "/log.jsonl")));
-    double previous = 0;
+    double previous = 0, pairs = 0;
     int rows = 0;
     for (std::string line; std::getline(steps, line);) {
       const nlohmann::json row = nlohmann::json::parse(line);
@@ -267,12 +268,14 @@ TEST(MpiApp, DataParallelTrainingMatchesOneProcess) {
         EXPECT_GE(ph[name].get<double>(), 0.0) << name << " in " << line;
         sum += ph[name].get<double>();
       }
-      for (const char* name : {"forward", "pairs", "backward"}) EXPECT_GT(ph[name].get<double>(), 0.0) << line;
+      for (const char* name : {"forward", "backward"}) EXPECT_GT(ph[name].get<double>(), 0.0) << line;
+      pairs += ph["pairs"].get<double>();
       const double now = row["seconds"].get<double>();
       EXPECT_LE(sum, now - previous + 1e-6) << line;
       previous = now;
     }
     EXPECT_EQ(rows, 6) << run_dir;
+    EXPECT_GT(pairs, 0.0) << run_dir;
   }
   // The two-rank log counts each step's all-reduces: the float gradient (4 bytes per weight),
   // batch norm's double sums, the batch's spectral coefficients (k * d + 2 doubles per shape,

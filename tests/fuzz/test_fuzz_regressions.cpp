@@ -1,7 +1,7 @@
 // The fuzz harnesses' code in the default suite. Every seed of the corpora runs through its
 // harness (harnesses.h), and every input a harness once failed on (tests/fuzz/regressions/
-// HARNESS/NAME) must now end in the InputError listed below for it. Under the sanitizer
-// build (GFM_SANITIZE=ON) these are also checked for memory errors and undefined behaviour.
+// HARNESS/NAME) must now end in the InputError listed below for it. Under the sanitizers
+// (scripts/sanitize.sh, a CI step) these are also checked for memory errors and undefined behaviour.
 #include <gtest/gtest.h>
 
 #include <filesystem>

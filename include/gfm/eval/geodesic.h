@@ -164,6 +164,9 @@ struct GeodesicOracleStats {
     return *this;
   }
 };
+// A field added to the struct must join one of the two lists above.
+static_assert(sizeof(GeodesicOracleStats) == 10 * sizeof(long) + 3 * sizeof(double),
+              "GeodesicOracleStats: a field is missing from count_fields() or time_fields()");
 
 class GeodesicOracle {
  public:
