@@ -125,4 +125,9 @@ Pyramid uncropped_pyramid(const Shape& shape, const GeomFmapsConfig& config) {
   return build_pyramid(sub.points, pyramid_options(config, false));
 }
 
+// The model's members for float (training and matching) and double (gradient tests);
+// include/gfm/nn/geomfmaps.h declares them extern.
+template class GeomFmaps<float>;
+template class GeomFmaps<double>;
+
 }  // namespace gfm::nn

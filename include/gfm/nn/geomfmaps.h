@@ -135,119 +135,7 @@ class GeomFmaps {
   const Phases& last_phases() const { return phases_; }
   double loss(const std::vector<const PreparedShape*>& shapes, const std::vector<Pair>& pairs, const Scalar* params,
               Scalar* grads = nullptr, const std::vector<Eigen::Matrix3d>* rotations = nullptr,
-              const DataParallel* dp = nullptr) {
-    if (shapes.empty() || pairs.empty()) throw std::invalid_argument("GeomFmaps::loss: empty batch");
-    if (rotations && rotations->size() != shapes.size())
-      throw std::invalid_argument("GeomFmaps::loss: one rotation per shape is needed");
-    const int num_shapes = static_cast<int>(shapes.size());
-    // Everything that can fail is checked here, before the threaded loops.
-    for (const PreparedShape* s : shapes)
-      if (s->sub.MPhi_sub.cols() != s->evals.size())
-        throw std::invalid_argument("GeomFmaps::loss: a shape's projection and eigenvalues disagree on k");
-    for (const Pair& p : pairs) {
-      if (p.source < 0 || p.target < 0 || p.source >= num_shapes || p.target >= num_shapes || !p.C_gt)
-        throw std::invalid_argument("GeomFmaps::loss: a pair refers to no shape or has no C_gt");
-      if (p.C_gt->rows() != shapes[static_cast<size_t>(p.target)]->evals.size() ||
-          p.C_gt->cols() != shapes[static_cast<size_t>(p.source)]->evals.size())
-        throw std::invalid_argument("GeomFmaps::loss: a pair's C_gt is not target k by source k");
-    }
-    for (const PreparedShape* s : shapes)
-      if (s->pyramid.levels.empty() || s->sub.MPhi_sub.rows() != s->pyramid.levels[0].size())
-        throw std::invalid_argument("GeomFmaps::loss: a shape's projection does not match its subsampled points");
-    if (config_.orient > 0)
-      for (const PreparedShape* s : shapes)
-        if (s->orientation.k() != s->evals.size())
-          throw std::invalid_argument("GeomFmaps::loss: the orientation term needs each shape's operators");
-    if (dp && dp->owned.size() != shapes.size())
-      throw std::invalid_argument("GeomFmaps::loss: data-parallel ownership needs one flag per shape");
-    std::vector<int> mine;  // the shapes this call runs through the network
-    for (int s = 0; s < num_shapes; ++s)
-      if (!dp || dp->owned[static_cast<size_t>(s)]) mine.push_back(s);
-    if (mine.empty()) throw std::invalid_argument("GeomFmaps::loss: this process owns no shape of the batch");
-    const int num_mine = static_cast<int>(mine.size());
-    std::vector<const Pyramid*> parts;
-    std::vector<Eigen::Matrix3d> my_rotations;
-    for (int s : mine) {
-      parts.push_back(&shapes[static_cast<size_t>(s)]->pyramid);
-      if (rotations) my_rotations.push_back((*rotations)[static_cast<size_t>(s)]);
-    }
-    phases_ = Phases();
-    auto tick = std::chrono::steady_clock::now();
-    auto lap = [&tick](double& phase) {
-      const auto now = std::chrono::steady_clock::now();
-      phase = std::chrono::duration<double>(now - tick).count();
-      tick = now;
-    };
-    batch_ = stack_pyramids(parts);
-    if (rotations) rotate(batch_, my_rotations);
-    struct AcrossGuard {  // batch norm back to per-call statistics, whatever happens
-      KPFCNN<Scalar>& net;
-      ~AcrossGuard() { net.set_across(nullptr); }
-    } guard{net_};
-    net_.set_across(dp ? &dp->sum : nullptr);
-    const Matrix<Scalar> x0 = input_features<Scalar>(batch_.levels[0].points);
-    const Matrix<Scalar>& F = net_.forward(batch_, x0, params);
-    if (F.rows() != batch_.levels[0].size())
-      throw std::logic_error("GeomFmaps::loss: the network returned the wrong number of rows");
-    lap(phases_.forward);
-
-    // Spectral coefficients of every shape's features: A_s = (M_s Phi_s)_sub^T F_s (k by d).
-    std::vector<SpectralProjection<Scalar>> proj(shapes.size());
-    std::vector<Eigen::MatrixXd> coef(shapes.size());  // double from here on (spectral.h)
-#pragma omp parallel for schedule(dynamic, 1)
-    for (int m = 0; m < num_mine; ++m) {
-      const size_t su = static_cast<size_t>(mine[static_cast<size_t>(m)]);
-      proj[su].forward(coef[su], F, batch_.levels[0].offsets[static_cast<size_t>(m)], shapes[su]->sub.MPhi_sub);
-    }
-    if (dp) share_coefficients(coef, *dp);
-    lap(phases_.coefficients);
-
-    // One regularized solve and loss per pair.
-    const int num_pairs = static_cast<int>(pairs.size());
-    const double scale = 1.0 / static_cast<double>(num_pairs);
-    std::vector<double> losses(pairs.size());
-    std::vector<Eigen::MatrixXd> dA(grads ? pairs.size() : 0), dB(grads ? pairs.size() : 0);
-#pragma omp parallel for schedule(dynamic, 1)
-    for (int i = 0; i < num_pairs; ++i) {
-      const Pair& p = pairs[static_cast<size_t>(i)];
-      const size_t a = static_cast<size_t>(p.source), b = static_cast<size_t>(p.target);
-      if (config_.orient > 0) {
-        OrientedLayer layer(config_, *shapes[a], *shapes[b], coef[a], coef[b]);
-        Eigen::MatrixXd dC;
-        losses[static_cast<size_t>(i)] = spectral_loss<double>(layer.C(), *p.C_gt, grads ? &dC : nullptr, scale);
-        if (grads) layer.backward(dC, dA[static_cast<size_t>(i)], dB[static_cast<size_t>(i)]);
-        continue;
-      }
-      RegularizedFmap<double> layer;
-      layer.lambda = config_.lambda;
-      const Eigen::MatrixXd& C = layer.forward(coef[a], coef[b], shapes[a]->evals, shapes[b]->evals);
-      Eigen::MatrixXd dC;
-      losses[static_cast<size_t>(i)] = spectral_loss<double>(C, *p.C_gt, grads ? &dC : nullptr, scale);
-      if (grads) layer.backward(dC, dA[static_cast<size_t>(i)], dB[static_cast<size_t>(i)]);
-    }
-    lap(phases_.pairs);
-    double total = 0;
-    for (double l : losses) total += l;
-
-    if (grads) {
-      // dL/dF of each shape: its projection times the sum, in pair order, of the
-      // coefficient gradients of the pairs it takes part in.
-      Matrix<Scalar> dF = Matrix<Scalar>::Zero(F.rows(), F.cols());
-#pragma omp parallel for schedule(dynamic, 1)
-      for (int m = 0; m < num_mine; ++m) {
-        const int s = mine[static_cast<size_t>(m)];
-        Eigen::MatrixXd dcoef = Eigen::MatrixXd::Zero(coef[static_cast<size_t>(s)].rows(), F.cols());
-        for (int i = 0; i < num_pairs; ++i) {
-          if (pairs[static_cast<size_t>(i)].source == s) dcoef += dA[static_cast<size_t>(i)];
-          if (pairs[static_cast<size_t>(i)].target == s) dcoef += dB[static_cast<size_t>(i)];
-        }
-        proj[static_cast<size_t>(s)].backward(&dF, dcoef);  // the shape's own rows only
-      }
-      net_.backward(nullptr, dF, params, grads);
-      lap(phases_.backward);
-    }
-    return total / static_cast<double>(num_pairs);
-  }
+              const DataParallel* dp = nullptr);
 
   // Learned features of one shape (its own network call): n by out_features.
   Matrix<Scalar> features(const PreparedShape& shape, const Scalar* params) {
@@ -262,38 +150,15 @@ class GeomFmaps {
 
   // The functional map C (k by k, target by source: C A ~ B) of a test pair, each shape
   // through the network on its own and the layer solved in double: the map gfm-match uses.
-  Eigen::MatrixXd fmap(const PreparedShape& source, const PreparedShape& target, const Scalar* params) {
-    const Eigen::MatrixXd A = coefficients(source, params), B = coefficients(target, params);
-    if (config_.orient > 0) return OrientedLayer(config_, source, target, A, B).C();
-    return regularized_fmap(A, B, source.evals, target.evals, config_.lambda);
-  }
+  Eigen::MatrixXd fmap(const PreparedShape& source, const PreparedShape& target, const Scalar* params);
 
   // A model file holding the configuration, the weights and every KPConv's kernel points.
-  ModelFile to_model_file(const Scalar* params) const {
-    ModelFile m = make_model_file(layout_, params, config_to_json(config_));
-    const auto convs = net_.convolutions();
-    const auto& names = net_.convolution_names();
-    for (size_t i = 0; i < convs.size(); ++i)
-      m.constants[names[i] + "/kernel_points"] = convs[i]->kernel / (kKernelRadiusFactor * convs[i]->sigma);
-    return m;
-  }
+  ModelFile to_model_file(const Scalar* params) const;
 
   // Loads a model file's weights into params (resized) and its kernel points into the
   // network; the file's configuration must be the one this model was built with
   // (use config_from_json(file.config_json) to build it). Throws InputError naming the file.
-  void load_model_file(const ModelFile& m, std::vector<Scalar>& params) {
-    params.resize(layout_.size());
-    copy_weights(m, layout_, params.data());
-    auto convs = net_.convolutions();
-    const auto& names = net_.convolution_names();
-    for (size_t i = 0; i < convs.size(); ++i) {
-      const auto it = m.constants.find(names[i] + "/kernel_points");
-      if (it == m.constants.end()) throw InputError(m.path + ": model file has no kernel points for " + names[i]);
-      if (it->second.rows() != convs[i]->K || it->second.cols() != 3)
-        throw InputError(m.path + ": kernel points of " + names[i] + " have the wrong shape");
-      convs[i]->set_kernel(it->second, convs[i]->sigma);
-    }
-  }
+  void load_model_file(const ModelFile& m, std::vector<Scalar>& params);
 
  private:
   // The layer with the orientation term for one pair: the operators of the chosen feature
@@ -334,35 +199,9 @@ class GeomFmaps {
 
   // Every shape's coefficients on every process: each owner's, the others' zero, summed
   // (a sum with zeros is exact).
-  static void share_coefficients(std::vector<Eigen::MatrixXd>& coef, const DataParallel& dp) {
-    Eigen::Index rows = 0, cols = 0;
-    for (size_t s = 0; s < coef.size(); ++s)
-      if (dp.owned[s]) rows = coef[s].rows(), cols = coef[s].cols();
-    std::vector<double> buffer(coef.size() * static_cast<size_t>(rows * cols + 2), 0.0);
-    const size_t stride = static_cast<size_t>(rows * cols + 2);
-    for (size_t s = 0; s < coef.size(); ++s)
-      if (dp.owned[s]) {
-        buffer[s * stride] = static_cast<double>(rows);
-        buffer[s * stride + 1] = static_cast<double>(cols);
-        std::copy(coef[s].data(), coef[s].data() + rows * cols,
-                  buffer.begin() + static_cast<std::ptrdiff_t>(s * stride + 2));
-      }
-    dp.sum(buffer);
-    for (size_t s = 0; s < coef.size(); ++s) {
-      if (buffer[s * stride] != static_cast<double>(rows) || buffer[s * stride + 1] != static_cast<double>(cols))
-        throw std::logic_error("GeomFmaps::loss: a shape of the batch has no single owner among the processes");
-      coef[s] = Eigen::Map<const Eigen::MatrixXd>(buffer.data() + s * stride + 2, rows, cols);
-    }
-  }
+  static void share_coefficients(std::vector<Eigen::MatrixXd>& coef, const DataParallel& dp);
 
-  static void rotate(Pyramid& pyr, const std::vector<Eigen::Matrix3d>& rotations) {
-    for (auto& level : pyr.levels) {
-      for (size_t s = 0; s < rotations.size(); ++s) {
-        auto block = level.points.middleRows(level.offsets[s], level.lengths[s]);
-        block = (block * rotations[s].transpose()).eval();
-      }
-    }
-  }
+  static void rotate(Pyramid& pyr, const std::vector<Eigen::Matrix3d>& rotations);
 
   GeomFmapsConfig config_;
   ParamLayout layout_;
@@ -370,5 +209,192 @@ class GeomFmaps {
   Pyramid batch_;  // the stacked pyramid of the last loss call (the network points into it)
   Phases phases_;  // of the last loss call
 };
+
+// The members below are compiled for float and double once, in src/nn/geomfmaps.cpp; every
+// other file links to that copy (explicit instantiation) instead of compiling its own.
+template <typename Scalar>
+double GeomFmaps<Scalar>::loss(const std::vector<const PreparedShape*>& shapes, const std::vector<Pair>& pairs,
+                               const Scalar* params, Scalar* grads, const std::vector<Eigen::Matrix3d>* rotations,
+                               const DataParallel* dp) {
+  if (shapes.empty() || pairs.empty()) throw std::invalid_argument("GeomFmaps::loss: empty batch");
+  if (rotations && rotations->size() != shapes.size())
+    throw std::invalid_argument("GeomFmaps::loss: one rotation per shape is needed");
+  const int num_shapes = static_cast<int>(shapes.size());
+  // Everything that can fail is checked here, before the threaded loops.
+  for (const PreparedShape* s : shapes)
+    if (s->sub.MPhi_sub.cols() != s->evals.size())
+      throw std::invalid_argument("GeomFmaps::loss: a shape's projection and eigenvalues disagree on k");
+  for (const Pair& p : pairs) {
+    if (p.source < 0 || p.target < 0 || p.source >= num_shapes || p.target >= num_shapes || !p.C_gt)
+      throw std::invalid_argument("GeomFmaps::loss: a pair refers to no shape or has no C_gt");
+    if (p.C_gt->rows() != shapes[static_cast<size_t>(p.target)]->evals.size() ||
+        p.C_gt->cols() != shapes[static_cast<size_t>(p.source)]->evals.size())
+      throw std::invalid_argument("GeomFmaps::loss: a pair's C_gt is not target k by source k");
+  }
+  for (const PreparedShape* s : shapes)
+    if (s->pyramid.levels.empty() || s->sub.MPhi_sub.rows() != s->pyramid.levels[0].size())
+      throw std::invalid_argument("GeomFmaps::loss: a shape's projection does not match its subsampled points");
+  if (config_.orient > 0)
+    for (const PreparedShape* s : shapes)
+      if (s->orientation.k() != s->evals.size())
+        throw std::invalid_argument("GeomFmaps::loss: the orientation term needs each shape's operators");
+  if (dp && dp->owned.size() != shapes.size())
+    throw std::invalid_argument("GeomFmaps::loss: data-parallel ownership needs one flag per shape");
+  std::vector<int> mine;  // the shapes this call runs through the network
+  for (int s = 0; s < num_shapes; ++s)
+    if (!dp || dp->owned[static_cast<size_t>(s)]) mine.push_back(s);
+  if (mine.empty()) throw std::invalid_argument("GeomFmaps::loss: this process owns no shape of the batch");
+  const int num_mine = static_cast<int>(mine.size());
+  std::vector<const Pyramid*> parts;
+  std::vector<Eigen::Matrix3d> my_rotations;
+  for (int s : mine) {
+    parts.push_back(&shapes[static_cast<size_t>(s)]->pyramid);
+    if (rotations) my_rotations.push_back((*rotations)[static_cast<size_t>(s)]);
+  }
+  phases_ = Phases();
+  auto tick = std::chrono::steady_clock::now();
+  auto lap = [&tick](double& phase) {
+    const auto now = std::chrono::steady_clock::now();
+    phase = std::chrono::duration<double>(now - tick).count();
+    tick = now;
+  };
+  batch_ = stack_pyramids(parts);
+  if (rotations) rotate(batch_, my_rotations);
+  struct AcrossGuard {  // batch norm back to per-call statistics, whatever happens
+    KPFCNN<Scalar>& net;
+    ~AcrossGuard() { net.set_across(nullptr); }
+  } guard{net_};
+  net_.set_across(dp ? &dp->sum : nullptr);
+  const Matrix<Scalar> x0 = input_features<Scalar>(batch_.levels[0].points);
+  const Matrix<Scalar>& F = net_.forward(batch_, x0, params);
+  if (F.rows() != batch_.levels[0].size())
+    throw std::logic_error("GeomFmaps::loss: the network returned the wrong number of rows");
+  lap(phases_.forward);
+
+  // Spectral coefficients of every shape's features: A_s = (M_s Phi_s)_sub^T F_s (k by d).
+  std::vector<SpectralProjection<Scalar>> proj(shapes.size());
+  std::vector<Eigen::MatrixXd> coef(shapes.size());  // double from here on (spectral.h)
+#pragma omp parallel for schedule(dynamic, 1)
+  for (int m = 0; m < num_mine; ++m) {
+    const size_t su = static_cast<size_t>(mine[static_cast<size_t>(m)]);
+    proj[su].forward(coef[su], F, batch_.levels[0].offsets[static_cast<size_t>(m)], shapes[su]->sub.MPhi_sub);
+  }
+  if (dp) share_coefficients(coef, *dp);
+  lap(phases_.coefficients);
+
+  // One regularized solve and loss per pair.
+  const int num_pairs = static_cast<int>(pairs.size());
+  const double scale = 1.0 / static_cast<double>(num_pairs);
+  std::vector<double> losses(pairs.size());
+  std::vector<Eigen::MatrixXd> dA(grads ? pairs.size() : 0), dB(grads ? pairs.size() : 0);
+#pragma omp parallel for schedule(dynamic, 1)
+  for (int i = 0; i < num_pairs; ++i) {
+    const Pair& p = pairs[static_cast<size_t>(i)];
+    const size_t a = static_cast<size_t>(p.source), b = static_cast<size_t>(p.target);
+    if (config_.orient > 0) {
+      OrientedLayer layer(config_, *shapes[a], *shapes[b], coef[a], coef[b]);
+      Eigen::MatrixXd dC;
+      losses[static_cast<size_t>(i)] = spectral_loss<double>(layer.C(), *p.C_gt, grads ? &dC : nullptr, scale);
+      if (grads) layer.backward(dC, dA[static_cast<size_t>(i)], dB[static_cast<size_t>(i)]);
+      continue;
+    }
+    RegularizedFmap<double> layer;
+    layer.lambda = config_.lambda;
+    const Eigen::MatrixXd& C = layer.forward(coef[a], coef[b], shapes[a]->evals, shapes[b]->evals);
+    Eigen::MatrixXd dC;
+    losses[static_cast<size_t>(i)] = spectral_loss<double>(C, *p.C_gt, grads ? &dC : nullptr, scale);
+    if (grads) layer.backward(dC, dA[static_cast<size_t>(i)], dB[static_cast<size_t>(i)]);
+  }
+  lap(phases_.pairs);
+  double total = 0;
+  for (double l : losses) total += l;
+
+  if (grads) {
+    // dL/dF of each shape: its projection times the sum, in pair order, of the
+    // coefficient gradients of the pairs it takes part in.
+    Matrix<Scalar> dF = Matrix<Scalar>::Zero(F.rows(), F.cols());
+#pragma omp parallel for schedule(dynamic, 1)
+    for (int m = 0; m < num_mine; ++m) {
+      const int s = mine[static_cast<size_t>(m)];
+      Eigen::MatrixXd dcoef = Eigen::MatrixXd::Zero(coef[static_cast<size_t>(s)].rows(), F.cols());
+      for (int i = 0; i < num_pairs; ++i) {
+        if (pairs[static_cast<size_t>(i)].source == s) dcoef += dA[static_cast<size_t>(i)];
+        if (pairs[static_cast<size_t>(i)].target == s) dcoef += dB[static_cast<size_t>(i)];
+      }
+      proj[static_cast<size_t>(s)].backward(&dF, dcoef);  // the shape's own rows only
+    }
+    net_.backward(nullptr, dF, params, grads);
+    lap(phases_.backward);
+  }
+  return total / static_cast<double>(num_pairs);
+}
+
+template <typename Scalar>
+Eigen::MatrixXd GeomFmaps<Scalar>::fmap(const PreparedShape& source, const PreparedShape& target,
+                                        const Scalar* params) {
+  const Eigen::MatrixXd A = coefficients(source, params), B = coefficients(target, params);
+  if (config_.orient > 0) return OrientedLayer(config_, source, target, A, B).C();
+  return regularized_fmap(A, B, source.evals, target.evals, config_.lambda);
+}
+
+template <typename Scalar>
+ModelFile GeomFmaps<Scalar>::to_model_file(const Scalar* params) const {
+  ModelFile m = make_model_file(layout_, params, config_to_json(config_));
+  const auto convs = net_.convolutions();
+  const auto& names = net_.convolution_names();
+  for (size_t i = 0; i < convs.size(); ++i)
+    m.constants[names[i] + "/kernel_points"] = convs[i]->kernel / (kKernelRadiusFactor * convs[i]->sigma);
+  return m;
+}
+
+template <typename Scalar>
+void GeomFmaps<Scalar>::load_model_file(const ModelFile& m, std::vector<Scalar>& params) {
+  params.resize(layout_.size());
+  copy_weights(m, layout_, params.data());
+  auto convs = net_.convolutions();
+  const auto& names = net_.convolution_names();
+  for (size_t i = 0; i < convs.size(); ++i) {
+    const auto it = m.constants.find(names[i] + "/kernel_points");
+    if (it == m.constants.end()) throw InputError(m.path + ": model file has no kernel points for " + names[i]);
+    if (it->second.rows() != convs[i]->K || it->second.cols() != 3)
+      throw InputError(m.path + ": kernel points of " + names[i] + " have the wrong shape");
+    convs[i]->set_kernel(it->second, convs[i]->sigma);
+  }
+}
+
+template <typename Scalar>
+void GeomFmaps<Scalar>::share_coefficients(std::vector<Eigen::MatrixXd>& coef, const DataParallel& dp) {
+  Eigen::Index rows = 0, cols = 0;
+  for (size_t s = 0; s < coef.size(); ++s)
+    if (dp.owned[s]) rows = coef[s].rows(), cols = coef[s].cols();
+  std::vector<double> buffer(coef.size() * static_cast<size_t>(rows * cols + 2), 0.0);
+  const size_t stride = static_cast<size_t>(rows * cols + 2);
+  for (size_t s = 0; s < coef.size(); ++s)
+    if (dp.owned[s]) {
+      buffer[s * stride] = static_cast<double>(rows);
+      buffer[s * stride + 1] = static_cast<double>(cols);
+      std::copy(coef[s].data(), coef[s].data() + rows * cols,
+                buffer.begin() + static_cast<std::ptrdiff_t>(s * stride + 2));
+    }
+  dp.sum(buffer);
+  for (size_t s = 0; s < coef.size(); ++s) {
+    if (buffer[s * stride] != static_cast<double>(rows) || buffer[s * stride + 1] != static_cast<double>(cols))
+      throw std::logic_error("GeomFmaps::loss: a shape of the batch has no single owner among the processes");
+    coef[s] = Eigen::Map<const Eigen::MatrixXd>(buffer.data() + s * stride + 2, rows, cols);
+  }
+}
+
+template <typename Scalar>
+void GeomFmaps<Scalar>::rotate(Pyramid& pyr, const std::vector<Eigen::Matrix3d>& rotations) {
+  for (auto& level : pyr.levels) {
+    for (size_t s = 0; s < rotations.size(); ++s) {
+      auto block = level.points.middleRows(level.offsets[s], level.lengths[s]);
+      block = (block * rotations[s].transpose()).eval();
+    }
+  }
+}
+
+extern template class GeomFmaps<float>;
+extern template class GeomFmaps<double>;
 
 }  // namespace gfm::nn

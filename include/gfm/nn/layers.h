@@ -108,21 +108,9 @@ struct Linear {
   Eigen::Index in_channels() const { return W.rows; }
   Eigen::Index out_channels() const { return W.cols; }
 
-  void forward(Matrix<Scalar>& y, const Matrix<Scalar>& x_in, const Scalar* params) {
-    if (x_in.cols() != W.rows) throw std::invalid_argument("Linear: input has the wrong number of channels");
-    x = &x_in;
-    y.resize(x_in.rows(), W.cols);
-    detail::parallel_gemm(y, x_in, view(params, W), false);
-  }
+  void forward(Matrix<Scalar>& y, const Matrix<Scalar>& x_in, const Scalar* params);
   // dW += x^T dy;  dx += dy W^T.
-  void backward(Matrix<Scalar>* dx, const Matrix<Scalar>& dy, const Scalar* params, Scalar* grads) const {
-    auto gW = view(grads, W);
-    detail::parallel_gemm(gW, x->transpose(), dy, true);
-    if (dx) {
-      prepare_grad(*dx, x->rows(), x->cols(), "Linear");
-      detail::parallel_gemm(*dx, dy, view(params, W).transpose(), true);
-    }
-  }
+  void backward(Matrix<Scalar>* dx, const Matrix<Scalar>& dy, const Scalar* params, Scalar* grads) const;
 };
 
 // Sums a vector over the processes of a data-parallel step, in place: every process gets
@@ -152,46 +140,10 @@ struct BatchNorm {
     beta = layout.add(name + "/beta", 1, channels, Init::Zero);
   }
 
-  void forward(Matrix<Scalar>& y, const Matrix<Scalar>& x, const Scalar* params) {
-    const Eigen::Index n = x.rows(), c = x.cols();
-    if (c != gamma.cols) throw std::invalid_argument("BatchNorm: input has the wrong number of channels");
-    // xhat = x - mean, then var: over this call's points, or over every process's.
-    const Eigen::Matrix<Scalar, 1, Eigen::Dynamic> var = across && *across ? centre_across(x) : centre_local(x);
-    inv_std = (var.array() + eps).rsqrt().transpose();
-    xhat.array().rowwise() *= inv_std.transpose().array();
-    const auto g = view(params, gamma);
-    const auto b = view(params, beta);
-    y.resize(n, c);
-    y.array() = (xhat.array().rowwise() * g.array().row(0)).rowwise() + b.array().row(0);
-  }
+  void forward(Matrix<Scalar>& y, const Matrix<Scalar>& x, const Scalar* params);
   // dgamma += sum_n dy * xhat;  dbeta += sum_n dy;
   // dx += gamma * inv_std * (dy - mean_n(dy) - xhat * mean_n(dy * xhat)).
-  void backward(Matrix<Scalar>* dx, const Matrix<Scalar>& dy, const Scalar* params, Scalar* grads) const {
-    const Eigen::Index n = xhat.rows(), c = xhat.cols();
-    const Eigen::Matrix<Scalar, 1, Eigen::Dynamic> sum_dy = dy.colwise().sum();
-    const Eigen::Matrix<Scalar, 1, Eigen::Dynamic> sum_dy_xhat = (dy.array() * xhat.array()).colwise().sum();
-    view(grads, gamma) += sum_dy_xhat;
-    view(grads, beta) += sum_dy;
-    if (!dx) return;
-    prepare_grad(*dx, n, c, "BatchNorm");
-    const auto g = view(params, gamma);
-    const Eigen::Array<Scalar, 1, Eigen::Dynamic> scale = g.array().row(0) * inv_std.transpose().array();
-    Eigen::Array<Scalar, 1, Eigen::Dynamic> m_dy = sum_dy.array() / Scalar(n);
-    Eigen::Array<Scalar, 1, Eigen::Dynamic> m_dyx = sum_dy_xhat.array() / Scalar(n);
-    if (across && *across) {  // the means over the whole batch (the parameter gradients stay local)
-      std::vector<double> sums(2 * static_cast<size_t>(c));
-      for (Eigen::Index j = 0; j < c; ++j) {
-        sums[static_cast<size_t>(j)] = static_cast<double>(sum_dy(j));
-        sums[static_cast<size_t>(c + j)] = static_cast<double>(sum_dy_xhat(j));
-      }
-      (*across)(sums);
-      for (Eigen::Index j = 0; j < c; ++j) {
-        m_dy(j) = static_cast<Scalar>(sums[static_cast<size_t>(j)] / count);
-        m_dyx(j) = static_cast<Scalar>(sums[static_cast<size_t>(c + j)] / count);
-      }
-    }
-    dx->array() += ((dy.array().rowwise() - m_dy) - xhat.array().rowwise() * m_dyx).rowwise() * scale;
-  }
+  void backward(Matrix<Scalar>* dx, const Matrix<Scalar>& dy, const Scalar* params, Scalar* grads) const;
 
  private:
   // Both set count and xhat = x - mean and return the biased variance per channel.
@@ -323,5 +275,73 @@ void concat_backward(Matrix<Scalar>* da, Matrix<Scalar>* db, const Matrix<Scalar
     *db += dy.rightCols(dy.cols() - a_cols);
   }
 }
+
+// The members below are compiled for float and double once, in src/nn/layers.cpp; every other
+// file links to that copy (explicit instantiation) instead of compiling its own.
+template <typename Scalar>
+void Linear<Scalar>::forward(Matrix<Scalar>& y, const Matrix<Scalar>& x_in, const Scalar* params) {
+  if (x_in.cols() != W.rows) throw std::invalid_argument("Linear: input has the wrong number of channels");
+  x = &x_in;
+  y.resize(x_in.rows(), W.cols);
+  detail::parallel_gemm(y, x_in, view(params, W), false);
+}
+
+template <typename Scalar>
+void Linear<Scalar>::backward(Matrix<Scalar>* dx, const Matrix<Scalar>& dy, const Scalar* params, Scalar* grads) const {
+  auto gW = view(grads, W);
+  detail::parallel_gemm(gW, x->transpose(), dy, true);
+  if (dx) {
+    prepare_grad(*dx, x->rows(), x->cols(), "Linear");
+    detail::parallel_gemm(*dx, dy, view(params, W).transpose(), true);
+  }
+}
+
+template <typename Scalar>
+void BatchNorm<Scalar>::forward(Matrix<Scalar>& y, const Matrix<Scalar>& x, const Scalar* params) {
+  const Eigen::Index n = x.rows(), c = x.cols();
+  if (c != gamma.cols) throw std::invalid_argument("BatchNorm: input has the wrong number of channels");
+  // xhat = x - mean, then var: over this call's points, or over every process's.
+  const Eigen::Matrix<Scalar, 1, Eigen::Dynamic> var = across && *across ? centre_across(x) : centre_local(x);
+  inv_std = (var.array() + eps).rsqrt().transpose();
+  xhat.array().rowwise() *= inv_std.transpose().array();
+  const auto g = view(params, gamma);
+  const auto b = view(params, beta);
+  y.resize(n, c);
+  y.array() = (xhat.array().rowwise() * g.array().row(0)).rowwise() + b.array().row(0);
+}
+
+template <typename Scalar>
+void BatchNorm<Scalar>::backward(Matrix<Scalar>* dx, const Matrix<Scalar>& dy, const Scalar* params,
+                                 Scalar* grads) const {
+  const Eigen::Index n = xhat.rows(), c = xhat.cols();
+  const Eigen::Matrix<Scalar, 1, Eigen::Dynamic> sum_dy = dy.colwise().sum();
+  const Eigen::Matrix<Scalar, 1, Eigen::Dynamic> sum_dy_xhat = (dy.array() * xhat.array()).colwise().sum();
+  view(grads, gamma) += sum_dy_xhat;
+  view(grads, beta) += sum_dy;
+  if (!dx) return;
+  prepare_grad(*dx, n, c, "BatchNorm");
+  const auto g = view(params, gamma);
+  const Eigen::Array<Scalar, 1, Eigen::Dynamic> scale = g.array().row(0) * inv_std.transpose().array();
+  Eigen::Array<Scalar, 1, Eigen::Dynamic> m_dy = sum_dy.array() / Scalar(n);
+  Eigen::Array<Scalar, 1, Eigen::Dynamic> m_dyx = sum_dy_xhat.array() / Scalar(n);
+  if (across && *across) {  // the means over the whole batch (the parameter gradients stay local)
+    std::vector<double> sums(2 * static_cast<size_t>(c));
+    for (Eigen::Index j = 0; j < c; ++j) {
+      sums[static_cast<size_t>(j)] = static_cast<double>(sum_dy(j));
+      sums[static_cast<size_t>(c + j)] = static_cast<double>(sum_dy_xhat(j));
+    }
+    (*across)(sums);
+    for (Eigen::Index j = 0; j < c; ++j) {
+      m_dy(j) = static_cast<Scalar>(sums[static_cast<size_t>(j)] / count);
+      m_dyx(j) = static_cast<Scalar>(sums[static_cast<size_t>(c + j)] / count);
+    }
+  }
+  dx->array() += ((dy.array().rowwise() - m_dy) - xhat.array().rowwise() * m_dyx).rowwise() * scale;
+}
+
+extern template struct Linear<float>;
+extern template struct Linear<double>;
+extern template struct BatchNorm<float>;
+extern template struct BatchNorm<double>;
 
 }  // namespace gfm::nn
