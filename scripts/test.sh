@@ -1,13 +1,14 @@
 #!/usr/bin/env bash
 # Installs the dependencies, builds, and runs the default test suite (ctest label "fast").
 # In CI (CI=true) every C++ file must be formatted (scripts/format.sh --check), warnings are
-# errors, and more builds guard the instruction sets: x86-64-v2
-# (SSE4.2, no AVX), which runs on every x86-64 CPU in use and whose test suite is run too,
-# and whichever of x86-64-v3 (AVX2) and x86-64-v4 (AVX-512) the native build does not stand
-# for, compiled with -Werror but not run (the CPU may not have it). A warning that only one
-# instruction set shows thus fails CI on every machine. Then the default suite runs under
-# ASan+UBSan (scripts/sanitize.sh, clang, build-fuzz/), and every libFuzzer harness of
-# tests/fuzz runs for 30 s in that build (scripts/fuzz.sh; GFM_CI_FUZZ_SECONDS).
+# errors, benchmarks are built too, and the x86-64 levels in use are covered: the native build
+# stands for the machine's own level (x86-64-v3, AVX2, or x86-64-v4, AVX-512); the other of
+# those two is compiled with -Werror but not run (the CPU may not have it), so that a warning
+# only one instruction set shows fails CI on every machine; and the default suite runs again
+# under ASan+UBSan in a clang build for x86-64-v2 (SSE4.2, no AVX: scripts/sanitize.sh,
+# build-fuzz/), so that it also passes with another compiler, another vector width and no
+# fused multiply-adds. Every libFuzzer harness of tests/fuzz then runs for 30 s in that build
+# (scripts/fuzz.sh; GFM_CI_FUZZ_SECONDS).
 set -euo pipefail
 # Spinning OpenMP threads collapse on a shared or loaded machine (bench/README.md).
 export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-passive}"
@@ -26,24 +27,23 @@ if [ "${CI:-}" = "true" ]; then
   # machine's native code has the x86-64-v4 instructions (and more), any other x86-64 machine
   # of today's has x86-64-v3's. Eigen picks its kernels by those instruction sets, which is
   # where the level-only warnings come from. The level the native build does not stand for is
-  # compiled here (both on a machine without AVX2), so that every level's kernels are
-  # compiled on every machine.
+  # compiled here (both on a machine without AVX2): library, tools and tests (the benchmarks
+  # only in the native build). x86-64-v2 is the sanitized build's level (scripts/asan-build.sh).
   native="$(echo | "${CXX:-c++}" -march=native -dM -E - 2>/dev/null || true)"
-  if grep -q '__AVX512F__' <<<"$native"; then levels=(x86-64-v2 x86-64-v3)
-  elif grep -q '__AVX2__' <<<"$native"; then levels=(x86-64-v2 x86-64-v4)
-  else levels=(x86-64-v2 x86-64-v3 x86-64-v4); fi
+  if grep -q '__AVX512F__' <<<"$native"; then levels=(x86-64-v3)
+  elif grep -q '__AVX2__' <<<"$native"; then levels=(x86-64-v4)
+  else levels=(x86-64-v3 x86-64-v4); fi
   for level in "${levels[@]}"; do
-    echo "== -march=$level: compiling the whole tree with -Werror =="
+    echo "== -march=$level: compiling the library, the tools and the tests with -Werror =="
     # Tests are listed when ctest runs, not after linking: a v4 test binary cannot run here.
     cmake -S . -B "build-$level" -G Ninja -DCMAKE_BUILD_TYPE=Release -DGFM_WERROR=ON -DGFM_MARCH="$level" \
-      -DGFM_BUILD_BENCH=ON -DCMAKE_GTEST_DISCOVER_TESTS_DISCOVERY_MODE=PRE_TEST >/dev/null
+      -DCMAKE_GTEST_DISCOVER_TESTS_DISCOVERY_MODE=PRE_TEST >/dev/null
     cmake --build "build-$level" >/dev/null || { cmake --build "build-$level"; exit 1; }
   done
-  echo "== -march=x86-64-v2: the default test suite =="
-  (cd build-x86-64-v2 && ctest --output-on-failure -L fast -j 2 --timeout 600)
   # The default suite under AddressSanitizer and UndefinedBehaviorSanitizer (clang, -O1,
-  # build-fuzz/), then every libFuzzer harness of tests/fuzz for a short run in the same build.
-  echo "== ASan+UBSan (clang): the default test suite =="
+  # x86-64-v2, build-fuzz/), then every libFuzzer harness of tests/fuzz for a short run in the
+  # same build.
+  echo "== ASan+UBSan (clang, -march=x86-64-v2): the default test suite =="
   bash scripts/sanitize.sh
   echo "== libFuzzer harnesses: ${GFM_CI_FUZZ_SECONDS:-30} s each, two at a time =="
   bash scripts/fuzz.sh "${GFM_CI_FUZZ_SECONDS:-30}"
