@@ -240,12 +240,13 @@ TEST(MpiApp, DataParallelTrainingMatchesOneProcess) {
   ASSERT_EQ(w1.size(), w2.size());
   const double rel = relative_difference(w1, w2);
   std::printf("relative weight difference, 1 process vs 2 ranks, after 6 steps: %.3g\n", rel);
-  EXPECT_LT(rel, 1e-3);  // measured: 2.0e-4 (the first step's losses differ by 4e-7, relative)
+  EXPECT_LT(rel, 1e-3);  // measured: 1.4e-4 (the first step's losses differ by 6e-7, relative)
   // The first step's loss: the same up to float rounding of the batch-norm sums.
   const auto first_loss = [](const std::string& log) {
     return nlohmann::json::parse(log.substr(0, log.find('\n')))["loss"].get<double>();
   };
   const double l1 = first_loss(slurp(dir.file("one/log.jsonl"))), l2 = first_loss(slurp(dir.file("two/log.jsonl")));
+  std::printf("first step's loss, 1 process vs 2 ranks: relative difference %.3g\n", std::abs(l1 - l2) / l1);
   EXPECT_NEAR(l1, l2, 1e-5 * l1);
   // Each step's phases (log.jsonl "phase_seconds"), on one process and on rank 0 of two: all
   // eight, none negative, the network's phases measurable in every step and the layer's over

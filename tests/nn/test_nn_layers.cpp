@@ -172,13 +172,13 @@ TEST(BatchNorm, AcrossTwoProcessesIsTheWholeBatch) {
   whole.forward(y_whole, x, p.data());
   const long before = procs.rendezvous();
   forward(y_parts, x, p.data());
-  EXPECT_EQ(procs.rendezvous() - before, 2);  // the sums of x, then of (x - mean)^2
+  EXPECT_EQ(procs.rendezvous() - before, 1);  // the sums of x and of x^2, together
   EXPECT_LT((y_parts - y_whole).norm(), 1e-13 * y_whole.norm());
   const Mat dy = random_matrix<Mat>(9, 4, 3);
   Eigen::VectorXd g_whole = Eigen::VectorXd::Zero(np), g_parts = Eigen::VectorXd::Zero(np);
   whole.backward(&dx_whole, dy, p.data(), g_whole.data());
   backward(&dx_parts, dy, p.data(), g_parts.data());
-  EXPECT_EQ(procs.rendezvous() - before, 3);  // and one of dy and dy * xhat together
+  EXPECT_EQ(procs.rendezvous() - before, 2);  // and one of dy and dy * xhat together
   EXPECT_LT((dx_parts - dx_whole).norm(), 1e-13 * dx_whole.norm());
   EXPECT_LT((g_parts - g_whole).norm(), 1e-13 * g_whole.norm());
 }

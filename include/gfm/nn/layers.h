@@ -155,23 +155,30 @@ struct BatchNorm {
     xhat = x.rowwise() - mean;
     return xhat.colwise().squaredNorm() / Scalar(n);
   }
-  // The sums of x, then of (x - mean)^2, in double over every process.
+  // The sums of x and of x^2, in double, over every process in one sum (a step's batch norms
+  // wait for each other's processes once each, not twice): var = E[x^2] - mean^2. In double
+  // this is as good as the two-pass sum for what float keeps of var + eps, unless a channel is
+  // nearly constant at a large value (|mean| above about 10 with var below eps), and even then
+  // only inv_std's last bits move.
   Eigen::Matrix<Scalar, 1, Eigen::Dynamic> centre_across(const Matrix<Scalar>& x) {
     const Eigen::Index n = x.rows(), c = x.cols();
-    std::vector<double> sums(static_cast<size_t>(c) + 1);
-    for (Eigen::Index j = 0; j < c; ++j) sums[static_cast<size_t>(j)] = x.col(j).template cast<double>().sum();
-    sums[static_cast<size_t>(c)] = static_cast<double>(n);
+    std::vector<double> sums(2 * static_cast<size_t>(c) + 1);
+    for (Eigen::Index j = 0; j < c; ++j) {
+      const auto column = x.col(j).template cast<double>();
+      sums[static_cast<size_t>(j)] = column.sum();
+      sums[static_cast<size_t>(c + j)] = column.squaredNorm();
+    }
+    sums[2 * static_cast<size_t>(c)] = static_cast<double>(n);
     (*across)(sums);
-    count = sums[static_cast<size_t>(c)];
+    count = sums[2 * static_cast<size_t>(c)];
     if (count < 1) throw std::invalid_argument("BatchNorm: no points");
     Eigen::Matrix<Scalar, 1, Eigen::Dynamic> mean(c), var(c);
-    for (Eigen::Index j = 0; j < c; ++j) mean(j) = static_cast<Scalar>(sums[static_cast<size_t>(j)] / count);
+    for (Eigen::Index j = 0; j < c; ++j) {
+      const double m = sums[static_cast<size_t>(j)] / count;
+      mean(j) = static_cast<Scalar>(m);
+      var(j) = static_cast<Scalar>(std::max(0.0, sums[static_cast<size_t>(c + j)] / count - m * m));
+    }
     xhat = x.rowwise() - mean;
-    std::vector<double> squares(static_cast<size_t>(c));
-    for (Eigen::Index j = 0; j < c; ++j)
-      squares[static_cast<size_t>(j)] = xhat.col(j).template cast<double>().squaredNorm();
-    (*across)(squares);
-    for (Eigen::Index j = 0; j < c; ++j) var(j) = static_cast<Scalar>(squares[static_cast<size_t>(j)] / count);
     return var;
   }
 };
