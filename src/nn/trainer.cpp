@@ -25,6 +25,7 @@
 #include "gfm/util/error.h"
 #include "gfm/util/fileio.h"
 #include "gfm/util/mpi.h"
+#include "gfm/util/stopwatch.h"
 #include "util/clock.h"
 #include "util/json_fields.h"
 
@@ -78,9 +79,9 @@ struct SyncCost {
   double seconds = 0;
   template <typename F>
   void time(std::size_t payload, F&& reduce) {
-    const auto t0 = std::chrono::steady_clock::now();
+    Stopwatch watch;
     reduce();
-    seconds += seconds_since(t0);
+    seconds += watch.lap();
     ++calls;
     bytes += static_cast<long>(payload);
   }
@@ -432,13 +433,7 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
     }
     if (b == 0) epoch_sum = 0, epoch_count = 0;
     // The step's phases, timed for the log (bench/README.md, "Several processes").
-    auto tick = std::chrono::steady_clock::now();
-    auto lap = [&tick]() {
-      const auto now = std::chrono::steady_clock::now();
-      const double s = std::chrono::duration<double>(now - tick).count();
-      tick = now;
-      return s;
-    };
+    Stopwatch watch;
 
     // The batch: pairs -> unique shapes.
     std::vector<int> shape_ids;
@@ -505,9 +500,9 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
     // Over several ranks, the step's all-reduces are counted and timed for the log (the time
     // includes the wait for the slowest rank; bench/README.md, "Several processes").
     SyncCost sync;
-    const double t_augment = lap();
+    const double t_augment = watch.lap();
     fill_gt(batch, sync);
-    const double t_ground_truth = lap();
+    const double t_ground_truth = watch.lap();
     std::vector<GeomFmaps<float>::Pair> pairs(batch.size());
     for (size_t q = 0; q < batch.size(); ++q) {
       pairs[q].source = local(batch[q].first);
@@ -522,26 +517,26 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
       for (size_t q = 0; q < shapes.size(); ++q) dp.owned.push_back(mpi::owns(static_cast<long>(q)) ? 1 : 0);
       dp.sum = [&sync](std::vector<double>& v) { sync.time(v.size() * sizeof(double), [&] { mpi::sum_in_place(v); }); };
       loss = model.loss(shapes, pairs, params.data(), grads.data(), &rotations, &dp);
-      (void)lap();
+      (void)watch.lap();
       // the whole batch's gradient on every rank
       sync.time(grads.size() * sizeof(float), [&] { mpi::sum_in_place(grads.data(), grads.size()); });
     } else {
       loss = model.loss(shapes, pairs, params.data(), grads.data(), &rotations);
-      (void)lap();
+      (void)watch.lap();
     }
-    const double t_gradient_sum = lap();
+    const double t_gradient_sum = watch.lap();
     bool finite = std::isfinite(loss);
     for (size_t i = 0; finite && i < grads.size(); ++i) finite = std::isfinite(grads[i]);
     if (!finite)
       throw NumericalError("training diverged at step " + std::to_string(step) + " (loss " + std::to_string(loss) +
                            "): the loss or a gradient is not finite; the last good checkpoint is " + ckpt_path);
     opt->step(params.data(), grads.data(), params.size());
-    const double t_optimizer = lap();
+    const double t_optimizer = watch.lap();
     ++step;
     epoch_sum += loss;
     ++epoch_count;
 
-    const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    const double elapsed = seconds_since(t0);
     if (lead) {
       json row{{"step", step}, {"epoch", epoch}, {"loss", loss}, {"lr", opt->current_lr()}, {"seconds", elapsed}};
       const GeomFmaps<float>::Phases& ph = model.last_phases();

@@ -9,7 +9,6 @@
 #pragma once
 
 #include <Eigen/Core>
-#include <chrono>
 #include <cstdint>
 #include <stdexcept>
 #include <string>
@@ -25,6 +24,7 @@
 #include "gfm/pointcloud/subsample.h"
 #include "gfm/spectral/shape.h"
 #include "gfm/util/error.h"
+#include "gfm/util/stopwatch.h"
 
 namespace gfm::nn {
 
@@ -252,12 +252,7 @@ double GeomFmaps<Scalar>::loss(const std::vector<const PreparedShape*>& shapes, 
     if (rotations) my_rotations.push_back((*rotations)[static_cast<size_t>(s)]);
   }
   phases_ = Phases();
-  auto tick = std::chrono::steady_clock::now();
-  auto lap = [&tick](double& phase) {
-    const auto now = std::chrono::steady_clock::now();
-    phase = std::chrono::duration<double>(now - tick).count();
-    tick = now;
-  };
+  Stopwatch watch;
   batch_ = stack_pyramids(parts);
   if (rotations) rotate(batch_, my_rotations);
   struct AcrossGuard {  // batch norm back to per-call statistics, whatever happens
@@ -269,7 +264,7 @@ double GeomFmaps<Scalar>::loss(const std::vector<const PreparedShape*>& shapes, 
   const Matrix<Scalar>& F = net_.forward(batch_, x0, params);
   if (F.rows() != batch_.levels[0].size())
     throw std::logic_error("GeomFmaps::loss: the network returned the wrong number of rows");
-  lap(phases_.forward);
+  phases_.forward = watch.lap();
 
   // Spectral coefficients of every shape's features: A_s = (M_s Phi_s)_sub^T F_s (k by d).
   std::vector<SpectralProjection<Scalar>> proj(shapes.size());
@@ -280,7 +275,7 @@ double GeomFmaps<Scalar>::loss(const std::vector<const PreparedShape*>& shapes, 
     proj[su].forward(coef[su], F, batch_.levels[0].offsets[static_cast<size_t>(m)], shapes[su]->sub.MPhi_sub);
   }
   if (dp) share_coefficients(coef, *dp);
-  lap(phases_.coefficients);
+  phases_.coefficients = watch.lap();
 
   // One regularized solve and loss per pair.
   const int num_pairs = static_cast<int>(pairs.size());
@@ -305,7 +300,7 @@ double GeomFmaps<Scalar>::loss(const std::vector<const PreparedShape*>& shapes, 
     losses[static_cast<size_t>(i)] = spectral_loss<double>(C, *p.C_gt, grads ? &dC : nullptr, scale);
     if (grads) layer.backward(dC, dA[static_cast<size_t>(i)], dB[static_cast<size_t>(i)]);
   }
-  lap(phases_.pairs);
+  phases_.pairs = watch.lap();
   double total = 0;
   for (double l : losses) total += l;
 
@@ -324,7 +319,7 @@ double GeomFmaps<Scalar>::loss(const std::vector<const PreparedShape*>& shapes, 
       proj[static_cast<size_t>(s)].backward(&dF, dcoef);  // the shape's own rows only
     }
     net_.backward(nullptr, dF, params, grads);
-    lap(phases_.backward);
+    phases_.backward = watch.lap();
   }
   return total / static_cast<double>(num_pairs);
 }
