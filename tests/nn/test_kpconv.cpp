@@ -268,15 +268,15 @@ TEST(KPConv, AnalyticInfluences) {
   }
   {
     // Half a sigma from z_1 along x: h_1 = 0.5, and 1 sigma from z_0: h_0 = 0 (the kink).
-    Eigen::MatrixXd support(1, 3);
-    support.row(0) = x + Eigen::RowVector3d(sigma, 0, 0);
+    Eigen::MatrixXd support = query;
+    support(0, 0) += sigma;
     conv.forward(out, query, support, NeighborMatrix::Zero(1, 1), f, params.data());
     EXPECT_LT(rel_error(out, 0.5 * f * w.middleRows(1 * cin, cin)), 1e-12);
   }
   {
     // Farther than sigma from every kernel point: no contribution.
-    Eigen::MatrixXd support(1, 3);
-    support.row(0) = x + Eigen::RowVector3d(0, 0, 1.2 * sigma);
+    Eigen::MatrixXd support = query;
+    support(0, 2) += 1.2 * sigma;
     conv.forward(out, query, support, NeighborMatrix::Zero(1, 1), f, params.data());
     EXPECT_EQ(out.norm(), 0.0);
     EXPECT_TRUE(conv.influences.empty());
