@@ -2,6 +2,8 @@
 // gathers, and hand-checkable forward values.
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <random>
 #include <vector>
 
 #include "gfm/nn/layers.h"
@@ -181,6 +183,37 @@ TEST(BatchNorm, AcrossTwoProcessesIsTheWholeBatch) {
   EXPECT_EQ(procs.rendezvous() - before, 2);  // and one of dy and dy * xhat together
   EXPECT_LT((dx_parts - dx_whole).norm(), 1e-13 * dx_whole.norm());
   EXPECT_LT((g_parts - g_whole).norm(), 1e-13 * g_whole.norm());
+}
+
+// The statistics over two processes are summed in one all-reduce as E[x^2] - mean^2: a channel
+// far from 0 with a variance below eps must still get the variance of the two-pass sum, and a
+// constant channel must come out as beta, finite.
+TEST(BatchNorm, AcrossTwoProcessesKeepsTheVarianceOfAnOffsetChannel) {
+  ParamLayout layout;
+  BatchNorm<double> part[2];
+  part[0].declare(layout, "bn", 2);
+  part[1].gamma = part[0].gamma, part[1].beta = part[0].beta;
+  std::vector<double> p = init(layout, 1);
+  p[part[0].beta.offset + 1] = 0.25;
+  test::TwoProcesses procs;
+  const AcrossProcesses sum0 = procs.sum(0), sum1 = procs.sum(1);
+  part[0].across = &sum0;
+  part[1].across = &sum1;
+  const Eigen::Index n = 20000, half = 11000;
+  std::mt19937_64 rng(7);
+  std::normal_distribution<double> N(0.0, 1.0);
+  Mat x(n, 2);
+  for (Eigen::Index i = 0; i < n; ++i) x(i, 0) = 100.0 + 1e-3 * N(rng), x(i, 1) = 0.1;
+  const double mean = x.col(0).mean(), var = (x.col(0).array() - mean).square().mean();  // two-pass
+  Mat out[2];
+  procs.run(
+      [&](int r) { part[r].forward(out[r], r == 0 ? Mat(x.topRows(half)) : Mat(x.bottomRows(n - half)), p.data()); });
+  for (int r = 0; r < 2; ++r) {
+    EXPECT_NEAR(part[r].inv_std(0), 1.0 / std::sqrt(var + part[r].eps), 1e-6 * part[r].inv_std(0));
+    EXPECT_TRUE(out[r].allFinite());
+    EXPECT_NEAR(out[r].col(1).maxCoeff(), 0.25, 1e-12);  // (0.1 - 0.1) * inv_std + beta
+    EXPECT_NEAR(out[r].col(1).minCoeff(), 0.25, 1e-12);
+  }
 }
 
 TEST(LeakyReLU, ValuesAndGradients) {

@@ -155,18 +155,23 @@ struct BatchNorm {
     xhat = x.rowwise() - mean;
     return xhat.colwise().squaredNorm() / Scalar(n);
   }
-  // The sums of x and of x^2, in double, over every process in one sum (a step's batch norms
-  // wait for each other's processes once each, not twice): var = E[x^2] - mean^2. In double
-  // this is as good as the two-pass sum for what float keeps of var + eps, unless a channel is
-  // nearly constant at a large value (|mean| above about 10 with var below eps), and even then
-  // only inv_std's last bits move.
+  // The batch's mean and variance over every process, in one sum (a step's batch norms wait
+  // for the other processes once each, not twice). Each process adds its count, its sum and
+  // M2_p + n_p m_p^2 (m_p its own mean, M2_p its sum of squared deviations, both in double):
+  // summed, that is the sum of x^2, and var = E[x^2] - mean^2. Built from the two-pass M2_p, it
+  // loses about (processes) u mean^2 to cancellation (u = 1.1e-16), where a plain sum of x^2
+  // over n points would lose about sqrt(n) u mean^2: for a channel at 100 whose variance is
+  // below eps, inv_std stays within 1e-6 of the two-pass value (tests/nn/test_nn_layers.cpp);
+  // at 1000, within about 1e-5.
   Eigen::Matrix<Scalar, 1, Eigen::Dynamic> centre_across(const Matrix<Scalar>& x) {
     const Eigen::Index n = x.rows(), c = x.cols();
-    std::vector<double> sums(2 * static_cast<size_t>(c) + 1);
+    std::vector<double> sums(2 * static_cast<size_t>(c) + 1, 0.0);
     for (Eigen::Index j = 0; j < c; ++j) {
-      const auto column = x.col(j).template cast<double>();
-      sums[static_cast<size_t>(j)] = column.sum();
-      sums[static_cast<size_t>(c + j)] = column.squaredNorm();
+      if (n == 0) break;
+      const Eigen::VectorXd column = x.col(j).template cast<double>();
+      const double sum = column.sum(), mean = sum / static_cast<double>(n);
+      sums[static_cast<size_t>(j)] = sum;
+      sums[static_cast<size_t>(c + j)] = (column.array() - mean).square().sum() + sum * mean;
     }
     sums[2 * static_cast<size_t>(c)] = static_cast<double>(n);
     (*across)(sums);
@@ -174,9 +179,9 @@ struct BatchNorm {
     if (count < 1) throw std::invalid_argument("BatchNorm: no points");
     Eigen::Matrix<Scalar, 1, Eigen::Dynamic> mean(c), var(c);
     for (Eigen::Index j = 0; j < c; ++j) {
-      const double m = sums[static_cast<size_t>(j)] / count;
+      const double m = sums[static_cast<size_t>(j)] / count, v = sums[static_cast<size_t>(c + j)] / count - m * m;
       mean(j) = static_cast<Scalar>(m);
-      var(j) = static_cast<Scalar>(std::max(0.0, sums[static_cast<size_t>(c + j)] / count - m * m));
+      var(j) = static_cast<Scalar>(v < 0 ? 0.0 : v);  // rounding below 0 is 0; a NaN stays a NaN
     }
     xhat = x.rowwise() - mean;
     return var;
