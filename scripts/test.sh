@@ -1,13 +1,14 @@
 #!/usr/bin/env bash
 # Installs the dependencies, builds, and runs the default test suite (ctest label "fast").
 # In CI (CI=true) every C++ file must be formatted (scripts/format.sh --check), warnings are
-# errors, benchmarks are built too, and the x86-64 levels in use are covered: the native build
-# stands for the machine's own level (x86-64-v3, AVX2, or x86-64-v4, AVX-512); the other of
-# those two is compiled with -Werror but not run (the CPU may not have it), so that a warning
-# only one instruction set shows fails CI on every machine; and the default suite runs again
-# under ASan+UBSan in a clang build for x86-64-v2 (SSE4.2, no AVX: scripts/sanitize.sh,
-# build-fuzz/), so that it also passes with another compiler, another vector width and no
-# fused multiply-adds. Every libFuzzer harness of tests/fuzz then runs for 30 s in that build
+# errors, benchmarks are built too (natively), and the x86-64 levels in use are covered: the
+# native build stands for the machine's own level (x86-64-v3, AVX2, or x86-64-v4, AVX-512); the
+# other of those two is compiled with GCC and -Werror but not run (the CPU may not have it), so
+# that a warning only one AVX level shows fails CI on every machine; and the default suite
+# (less the learned-quality tests) runs again under ASan+UBSan in a clang build for x86-64-v2
+# with -Werror (SSE4.2, no AVX: scripts/sanitize.sh, build-fuzz/), so that it also passes with
+# another compiler, another vector width and no fused multiply-adds. GCC does not compile
+# x86-64-v2 in CI. Every libFuzzer harness of tests/fuzz then runs for 30 s in that build
 # (scripts/fuzz.sh; GFM_CI_FUZZ_SECONDS).
 set -euo pipefail
 # Spinning OpenMP threads collapse on a shared or loaded machine (bench/README.md).

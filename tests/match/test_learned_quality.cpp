@@ -56,7 +56,7 @@ TEST_P(LearnedQuality, BeatsTheAutomaticPipelineAfterZoomOut) {
   // descriptors to confuse the two ends and sides of some pairs (the automatic pipeline
   // without its orientation term scores 14.6 with ZoomOut, its worst pair 24), which the
   // learned features, seeing the upright coordinates, tell apart (4.0-4.2, worst pair 5.3-6.1,
-  // in native and x86-64-v2 builds). The reference is that intrinsic pipeline (--orient 0);
+  // measured in native and GCC x86-64-v2 builds). The reference is that intrinsic pipeline (--orient 0);
   // with the orientation term the automatic pipeline scores 5.6 here.
   ASSERT_EQ(
       run(app("gfm-synth") + " " + root + " --shapes 16 --test 4 --pose upright --bend 1.5 --twist 1.2 --seed 1 -q",

@@ -91,7 +91,7 @@ double directional_gradient_gap(GeomFmaps<double>& model, const std::vector<cons
   for (size_t i = 0; i < p.size(); ++i) gv += g[i] * (v[i] = nd(rng));
   // The network is piecewise smooth (LeakyReLU, max-pool, KPConv's hat influences): a step
   // that moves one of its many activations across a kink spoils the difference quotient.
-  // With h = 1e-6 that happened in the x86-64-v2 build; h = 1e-8 makes it a hundred times
+  // With h = 1e-6 that happened in a GCC x86-64-v2 build; h = 1e-8 makes it a hundred times
   // less likely, and double's rounding still leaves the quotient good to about 1e-8.
   const double h = 1e-8;
   std::vector<double> pp = p, pm = p;

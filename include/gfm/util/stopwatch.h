@@ -1,4 +1,4 @@
-// Laps of wall-clock time, for the phase timings the tools log (gfm-train's phase_seconds).
+// Laps of wall-clock time, for the timings gfm-train logs (phase_seconds, allreduce_seconds).
 #pragma once
 
 #include <chrono>
