@@ -370,11 +370,23 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
     for (size_t j = 0; j < fresh.size(); ++j) gt_cache.emplace(fresh[j], std::move(C[j]));
   };
 
+  // Over several ranks an elementwise optimizer (Adam) is split: each rank updates its slice
+  // of the weights and keeps that slice of the moments; the weights are gathered after every
+  // step, the moments only when a checkpoint needs them.
+  const bool split_update = mpi::size() > 1 && opt->elementwise();
+  const std::size_t align = Optimizer<float>::kSliceAlignment;
+  const std::size_t own_begin = split_update ? mpi::slice_begin(params.size(), align, mpi::rank()) : 0;
+  const std::size_t own_end = split_update ? mpi::slice_begin(params.size(), align, mpi::rank() + 1) : params.size();
+
   auto save_checkpoint = [&] {
+    if (!lead && !split_update) return;
+    OptimizerState state = opt->state();
+    if (split_update)  // every rank takes part; the arrays are per weight (elementwise)
+      for (auto& [name, values] : state.f32) mpi::gather_slices(values.data(), values.size(), align);
     if (!lead) return;
     ModelFile f = model.to_model_file(params.data());
     f.config_json = file_config(cfg, cfg.model);
-    f.optimizer = opt->state();
+    f.optimizer = std::move(state);
     save_model(ckpt_path, f);
   };
 
@@ -518,19 +530,29 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
       dp.sum = [&sync](std::vector<double>& v) { sync.time(v.size() * sizeof(double), [&] { mpi::sum_in_place(v); }); };
       loss = model.loss(shapes, pairs, params.data(), grads.data(), &rotations, &dp);
       (void)watch.lap();
-      // the whole batch's gradient on every rank
-      sync.time(grads.size() * sizeof(float), [&] { mpi::sum_in_place(grads.data(), grads.size()); });
+      if (split_update)  // this rank's slice of the whole batch's gradient
+        sync.time(grads.size() * sizeof(float), [&] { mpi::sum_own_slice(grads.data(), grads.size(), align); });
+      else  // the whole batch's gradient on every rank
+        sync.time(grads.size() * sizeof(float), [&] { mpi::sum_in_place(grads.data(), grads.size()); });
     } else {
       loss = model.loss(shapes, pairs, params.data(), grads.data(), &rotations);
       (void)watch.lap();
     }
     const double t_gradient_sum = watch.lap();
+    // The loss is the same on every rank; each checks the gradient it holds the sums of.
     bool finite = std::isfinite(loss);
-    for (size_t i = 0; finite && i < grads.size(); ++i) finite = std::isfinite(grads[i]);
+    for (size_t i = own_begin; finite && i < own_end; ++i) finite = std::isfinite(grads[i]);
+    if (split_update) finite = mpi::all_ok(finite);
     if (!finite)
       throw NumericalError("training diverged at step " + std::to_string(step) + " (loss " + std::to_string(loss) +
                            "): the loss or a gradient is not finite; the last good checkpoint is " + ckpt_path);
-    opt->step(params.data(), grads.data(), params.size());
+    if (split_update) {
+      opt->step_slice(params.data(), grads.data(), params.size(), own_begin, own_end);
+      sync.time((own_end - own_begin) * sizeof(float),
+                [&] { mpi::gather_slices(params.data(), params.size(), align); });
+    } else {
+      opt->step(params.data(), grads.data(), params.size());
+    }
     const double t_optimizer = watch.lap();
     ++step;
     epoch_sum += loss;

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cstdlib>
+#include <limits>
+#include <stdexcept>
 
 #include "gfm/util/error.h"
 
@@ -107,6 +109,59 @@ void sum_in_place(float* values, std::size_t count) {
   if (g_active && g_size > 1) sum_pieces(values, count, MPI_FLOAT);
 #endif
   (void)values, (void)count;
+}
+
+std::size_t slice_begin(std::size_t n, std::size_t align, int r, int ranks_in) {
+  if (align == 0) align = 1;
+  const int R = std::max(ranks_in, 1);
+  const std::size_t blocks = (n + align - 1) / align, ranks = static_cast<std::size_t>(R);
+  const std::size_t rr = static_cast<std::size_t>(std::clamp(r, 0, R));
+  // The last blocks % ranks slices get one block more: the partial block at the end falls in
+  // a longer slice, so that no two slices differ by more than one block.
+  const std::size_t extra = blocks % ranks;
+  const std::size_t b = rr * (blocks / ranks) + (rr > ranks - extra ? rr - (ranks - extra) : 0);
+  return std::min(n, b * align);
+}
+
+#ifdef GFM_WITH_MPI
+namespace {
+// Counts and displacements of the slices, as MPI's ints.
+void slice_counts(std::size_t n, std::size_t align, std::vector<int>& counts, std::vector<int>& displs) {
+  if (n > static_cast<std::size_t>(std::numeric_limits<int>::max()))
+    throw std::length_error("gfm::mpi: a sliced buffer of " + std::to_string(n) + " scalars exceeds MPI's counts");
+  counts.assign(static_cast<size_t>(g_size), 0);
+  displs.assign(static_cast<size_t>(g_size), 0);
+  for (int r = 0; r < g_size; ++r) {
+    displs[static_cast<size_t>(r)] = static_cast<int>(slice_begin(n, align, r));
+    counts[static_cast<size_t>(r)] = static_cast<int>(slice_begin(n, align, r + 1) - slice_begin(n, align, r));
+  }
+}
+}  // namespace
+#endif
+
+void sum_own_slice(float* values, std::size_t n, std::size_t align) {
+#ifdef GFM_WITH_MPI
+  if (g_active && g_size > 1) {
+    std::vector<int> counts, displs;
+    slice_counts(n, align, counts, displs);
+    const std::size_t begin = slice_begin(n, align, g_rank);
+    std::vector<float> mine(static_cast<size_t>(counts[static_cast<size_t>(g_rank)]));
+    MPI_Reduce_scatter(values, mine.data(), counts.data(), MPI_FLOAT, MPI_SUM, MPI_COMM_WORLD);
+    std::copy(mine.begin(), mine.end(), values + begin);
+  }
+#endif
+  (void)values, (void)n, (void)align;
+}
+
+void gather_slices(float* values, std::size_t n, std::size_t align) {
+#ifdef GFM_WITH_MPI
+  if (g_active && g_size > 1) {
+    std::vector<int> counts, displs;
+    slice_counts(n, align, counts, displs);
+    MPI_Allgatherv(MPI_IN_PLACE, 0, MPI_DATATYPE_NULL, values, counts.data(), displs.data(), MPI_FLOAT, MPI_COMM_WORLD);
+  }
+#endif
+  (void)values, (void)n, (void)align;
 }
 
 std::vector<std::string> all_gather(const std::string& bytes) {

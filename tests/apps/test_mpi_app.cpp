@@ -24,6 +24,7 @@
 #include "gfm/data/synth.h"
 #include "gfm/mesh/mesh.h"
 #include "gfm/nn/model_file.h"
+#include "gfm/nn/optim.h"
 #include "gfm/util/mpi.h"
 #include "synth_data.h"
 #include "test_util.h"
@@ -227,7 +228,8 @@ double relative_difference(const std::vector<float>& a, const std::vector<float>
 
 // Two ranks, each running half of every batch's shapes through the network, with batch norm's
 // statistics and the gradients summed over both: the weights of the one-process run of the
-// same batches, up to float rounding (the sums run in another order). Only rank 0 writes the
+// same batches, up to float rounding (the sums run in another order). Adam is split: each
+// rank updates its slice of the weights, then gathers the rest. Only rank 0 writes the
 // run folder; a run stopped and resumed on two ranks repeats the uninterrupted one bit for bit.
 TEST(MpiApp, DataParallelTrainingMatchesOneProcess) {
   if (!have_mpirun()) GTEST_SKIP() << "no MPI in this build, or no mpirun";
@@ -238,6 +240,9 @@ TEST(MpiApp, DataParallelTrainingMatchesOneProcess) {
   EXPECT_EQ(files_in(dir.file("one")), files_in(dir.file("two")));
   const auto w1 = model_weights(dir.file("one/model.gfm")), w2 = model_weights(dir.file("two/model.gfm"));
   ASSERT_EQ(w1.size(), w2.size());
+  // Adam is split over the ranks in whole blocks (optim.h): the model has enough of them for
+  // both ranks to update a part.
+  ASSERT_GT(w2.size(), 2 * gfm::nn::Optimizer<float>::kSliceAlignment);
   const double rel = relative_difference(w1, w2);
   std::printf("relative weight difference, 1 process vs 2 ranks, after 6 steps: %.3g\n", rel);
   EXPECT_LT(rel, 1e-3);  // measured: 1.4e-4 (the first step's losses differ by 6e-7, relative)

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "gfm/util/error.h"
+#include "gfm/util/mpi.h"
 
 namespace {
 
@@ -299,6 +300,105 @@ TEST(Optimizers, RestoreRejectsForeignState) {
   // A failed restore leaves the optimizer as it was.
   EXPECT_EQ(adam.steps(), 0u);
   EXPECT_EQ(adam.first_moment().size(), 9u);
+}
+
+// The slices of a buffer over R ranks: contiguous, in rank order, covering it, each boundary
+// a multiple of the alignment, no two slices more than one block apart in size.
+TEST(Optimizers, SliceBoundsCoverTheBufferInWholeBlocks) {
+  const std::size_t a = Optimizer<float>::kSliceAlignment;
+  for (const std::size_t n : {std::size_t(0), std::size_t(5), a, 3 * a, 3 * a + 7, 64 * a + 1000})
+    for (int R = 1; R <= 5; ++R) {
+      EXPECT_EQ(gfm::mpi::slice_begin(n, a, 0, R), 0u);
+      EXPECT_EQ(gfm::mpi::slice_begin(n, a, R, R), n);
+      std::size_t smallest = n, largest = 0;
+      for (int r = 0; r < R; ++r) {
+        const std::size_t b = gfm::mpi::slice_begin(n, a, r, R), e = gfm::mpi::slice_begin(n, a, r + 1, R);
+        EXPECT_LE(b, e) << "n " << n << " R " << R << " r " << r;
+        EXPECT_TRUE(b % a == 0 || b == n);
+        EXPECT_TRUE(e % a == 0 || e == n);
+        smallest = std::min(smallest, e - b), largest = std::max(largest, e - b);
+      }
+      EXPECT_LE(largest - smallest, a) << "n " << n << " R " << R;
+    }
+  // One process holds the whole buffer.
+  EXPECT_EQ(gfm::mpi::slice_begin(3 * a + 7, a, 1), 3 * a + 7);
+}
+
+// Adam split over R "ranks" as the trainer splits it: each rank updates its slice of its own
+// copy of the weights with step_slice, then every rank gets every slice (the all-gather).
+// After many steps the weights and the gathered moments are the whole step's, bit for bit.
+template <typename Scalar>
+void check_sliced_adam(int R) {
+  const std::size_t a = Optimizer<Scalar>::kSliceAlignment, n = 3 * a + 1234;
+  AdamOptions o;
+  o.schedule = LrSchedule::exponential(1e-2, 1e-3, 30);
+  o.weight_decay = 1e-2;
+  std::mt19937 rng(7);
+  std::normal_distribution<double> N(0.0, 1.0);
+  std::vector<Scalar> x0(n);
+  for (Scalar& v : x0) v = static_cast<Scalar>(N(rng));
+  Adam<Scalar> whole(n, o);
+  std::vector<Adam<Scalar>> ranks(static_cast<std::size_t>(R), Adam<Scalar>(n, o));
+  std::vector<Scalar> xw = x0;
+  std::vector<std::vector<Scalar>> xr(static_cast<std::size_t>(R), x0);
+  std::vector<Scalar> g(n);
+  for (int it = 0; it < 40; ++it) {
+    // The gradient of 0.5 |x - c|^2 with a noisy c, the same on every rank.
+    for (std::size_t i = 0; i < n; ++i) g[i] = xw[i] - static_cast<Scalar>(0.1 * N(rng));
+    whole.step(xw.data(), g.data(), n);
+    for (int r = 0; r < R; ++r)
+      ranks[static_cast<std::size_t>(r)].step_slice(xr[static_cast<std::size_t>(r)].data(), g.data(), n,
+                                                    gfm::mpi::slice_begin(n, a, r, R),
+                                                    gfm::mpi::slice_begin(n, a, r + 1, R));
+    for (int r = 0; r < R; ++r)
+      for (int q = 0; q < R; ++q)
+        std::copy(xr[static_cast<std::size_t>(q)].begin() + static_cast<long>(gfm::mpi::slice_begin(n, a, q, R)),
+                  xr[static_cast<std::size_t>(q)].begin() + static_cast<long>(gfm::mpi::slice_begin(n, a, q + 1, R)),
+                  xr[static_cast<std::size_t>(r)].begin() + static_cast<long>(gfm::mpi::slice_begin(n, a, q, R)));
+  }
+  for (int r = 0; r < R; ++r) {
+    EXPECT_EQ(0, std::memcmp(xw.data(), xr[static_cast<std::size_t>(r)].data(), n * sizeof(Scalar))) << "rank " << r;
+    EXPECT_EQ(ranks[static_cast<std::size_t>(r)].steps(), whole.steps());
+  }
+  // The moments, each slice from the rank that owns it.
+  for (int q = 0; q < R; ++q) {
+    const std::size_t b = gfm::mpi::slice_begin(n, a, q, R), e = gfm::mpi::slice_begin(n, a, q + 1, R);
+    const Adam<Scalar>& owner = ranks[static_cast<std::size_t>(q)];
+    EXPECT_EQ(0,
+              std::memcmp(whole.first_moment().data() + b, owner.first_moment().data() + b, (e - b) * sizeof(Scalar)));
+    EXPECT_EQ(
+        0, std::memcmp(whole.second_moment().data() + b, owner.second_moment().data() + b, (e - b) * sizeof(Scalar)));
+  }
+}
+
+TEST(Adam, SlicesGiveTheBitsOfTheWholeStep) {
+  EXPECT_TRUE(Adam<float>(4).elementwise());
+  for (int R : {1, 2, 3}) {
+    check_sliced_adam<float>(R);
+    check_sliced_adam<double>(R);
+  }
+  // Slices must be whole blocks.
+  const std::size_t a = Optimizer<float>::kSliceAlignment, n = 2 * a + 5;
+  Adam<float> adam(n);
+  std::vector<float> x(n, 0.f), g(n, 1.f);
+  EXPECT_THROW(adam.step_slice(x.data(), g.data(), n, 1, a), std::invalid_argument);
+  EXPECT_THROW(adam.step_slice(x.data(), g.data(), n, 0, a + 1), std::invalid_argument);
+  EXPECT_THROW(adam.step_slice(x.data(), g.data(), n, a, n + 1), std::invalid_argument);
+  EXPECT_THROW(adam.step_slice(x.data(), g.data(), n - 1, 0, a), std::invalid_argument);
+  EXPECT_EQ(adam.steps(), 0u);
+  adam.step_slice(x.data(), g.data(), n, a, n);
+  EXPECT_EQ(adam.steps(), 1u);
+  EXPECT_EQ(x[0], 0.f);  // outside the slice: untouched
+  EXPECT_LT(x[a], 0.f);
+}
+
+// Momentum SGD clips each tensor by its norm, which needs the whole tensor: it is not split.
+TEST(MomentumSgd, IsNotSplitOverProcesses) {
+  const ParamLayout layout = two_tensor_layout();
+  MomentumSgd<float> sgd(layout);
+  EXPECT_FALSE(sgd.elementwise());
+  std::vector<float> x(9, 0.f), g(9, 1.f);
+  EXPECT_THROW(sgd.step_slice(x.data(), g.data(), 9, 0, 9), std::invalid_argument);
 }
 
 }  // namespace

@@ -114,6 +114,24 @@ class Optimizer {
   // or scalar type; on error the optimizer is left unchanged.
   virtual OptimizerState state() const = 0;
   virtual void restore(const OptimizerState& state) = 0;
+
+  // True when the update of scalar i reads only values[i], grads[i] and entry i of each state
+  // array (every state array then has one entry per scalar). Such an optimizer can be split
+  // over processes: each updates a slice of the buffer with step_slice(), and the slices
+  // together are bit for bit one step(). Adam is; momentum SGD is not (it clips per tensor).
+  virtual bool elementwise() const { return false; }
+  // One step on scalars [begin, end) of the n-scalar buffers only: values and grads point at
+  // the whole buffers. The step counter advances as in step(); state entries outside the slice
+  // are left as they are (stale, on this process). begin and end must be multiples of
+  // kSliceAlignment or equal to n; throws std::invalid_argument otherwise, or when the
+  // optimizer is not elementwise().
+  virtual void step_slice(Scalar* values, const Scalar* grads, std::size_t n, std::size_t begin, std::size_t end) {
+    (void)values, (void)grads, (void)n, (void)begin, (void)end;
+    throw std::invalid_argument("this optimizer updates the whole buffer at once; it cannot update a slice");
+  }
+  // Slice boundaries are multiples of this: an elementwise optimizer runs its arithmetic in
+  // blocks of this many scalars, and a slice made of whole blocks rounds as the whole step does.
+  static constexpr std::size_t kSliceAlignment = 1024;
 };
 
 namespace detail {
@@ -173,35 +191,17 @@ class Adam final : public Optimizer<Scalar> {
 
   void step(Scalar* values, const Scalar* grads, std::size_t n) override {
     detail::check_step_size(n, m_.size(), "Adam::step");
-    const double lr = opt_.schedule.lr(step_);
-    const double t = static_cast<double>(step_ + 1);
-    const Scalar b1 = static_cast<Scalar>(opt_.beta1);
-    const Scalar b2 = static_cast<Scalar>(opt_.beta2);
-    const Scalar c1 = static_cast<Scalar>(1.0 - opt_.beta1);
-    const Scalar c2 = static_cast<Scalar>(1.0 - opt_.beta2);
-    const Scalar step_size = static_cast<Scalar>(lr / (1.0 - std::pow(opt_.beta1, t)));
-    const Scalar inv_sqrt_bc2 = static_cast<Scalar>(1.0 / std::sqrt(1.0 - std::pow(opt_.beta2, t)));
-    const Scalar eps = static_cast<Scalar>(opt_.eps);
-    const Scalar decay = static_cast<Scalar>(1.0 - lr * opt_.weight_decay);
-    const bool decoupled = opt_.weight_decay > 0;
-    // Blocks of array expressions, spread over threads for large buffers. The square root is
-    // the correctly rounded std::sqrt: Eigen's vectorized one may be an approximation whose
-    // use depends on the buffer's alignment, which would make a resumed run (new buffers)
-    // differ from an uninterrupted one in the last bits.
-    using Arr = Eigen::Array<Scalar, Eigen::Dynamic, 1>;
-    const std::ptrdiff_t block = 1 << 14, total = static_cast<std::ptrdiff_t>(n);
-    const std::ptrdiff_t blocks = (total + block - 1) / block;
-#pragma omp parallel for schedule(static) if (blocks > 8)
-    for (std::ptrdiff_t b = 0; b < blocks; ++b) {
-      const std::ptrdiff_t i0 = b * block, len = std::min(block, total - i0);
-      Eigen::Map<Arr> m(m_.data() + i0, len), v(v_.data() + i0, len), x(values + i0, len);
-      const Eigen::Map<const Arr> g(grads + i0, len);
-      m = b1 * m + c1 * g;
-      v = b2 * v + c2 * g * g;
-      if (decoupled) x *= decay;
-      x -= step_size * m / (v.unaryExpr([](Scalar a) { return std::sqrt(a); }) * inv_sqrt_bc2 + eps);
-    }
-    ++step_;
+    update(values, grads, 0, n);
+  }
+  bool elementwise() const override { return true; }
+  void step_slice(Scalar* values, const Scalar* grads, std::size_t n, std::size_t begin, std::size_t end) override {
+    detail::check_step_size(n, m_.size(), "Adam::step_slice");
+    constexpr std::size_t a = Optimizer<Scalar>::kSliceAlignment;
+    if (begin > end || end > n || (begin % a != 0 && begin != n) || (end % a != 0 && end != n))
+      throw std::invalid_argument("Adam::step_slice: slice [" + std::to_string(begin) + ", " + std::to_string(end) +
+                                  ") of " + std::to_string(n) + " scalars is not made of whole blocks of " +
+                                  std::to_string(a));
+    update(values, grads, begin, end);
   }
   std::size_t size() const override { return m_.size(); }
   std::uint64_t steps() const override { return step_; }
@@ -229,6 +229,41 @@ class Adam final : public Optimizer<Scalar> {
   }
 
  private:
+  // One step on scalars [begin, end), begin a multiple of the block: the per-step constants,
+  // then blocks of array expressions, spread over threads for large buffers. The blocks
+  // start where a whole step's do, so a slice rounds as the whole step does. The square
+  // root is the correctly rounded std::sqrt: Eigen's vectorized one may be an approximation
+  // whose use depends on the buffer's alignment, which would make a resumed run (new buffers)
+  // differ from an uninterrupted one in the last bits.
+  void update(Scalar* values, const Scalar* grads, std::size_t begin, std::size_t end) {
+    const double lr = opt_.schedule.lr(step_);
+    const double t = static_cast<double>(step_ + 1);
+    const Scalar b1 = static_cast<Scalar>(opt_.beta1);
+    const Scalar b2 = static_cast<Scalar>(opt_.beta2);
+    const Scalar c1 = static_cast<Scalar>(1.0 - opt_.beta1);
+    const Scalar c2 = static_cast<Scalar>(1.0 - opt_.beta2);
+    const Scalar step_size = static_cast<Scalar>(lr / (1.0 - std::pow(opt_.beta1, t)));
+    const Scalar inv_sqrt_bc2 = static_cast<Scalar>(1.0 / std::sqrt(1.0 - std::pow(opt_.beta2, t)));
+    const Scalar eps = static_cast<Scalar>(opt_.eps);
+    const Scalar decay = static_cast<Scalar>(1.0 - lr * opt_.weight_decay);
+    const bool decoupled = opt_.weight_decay > 0;
+    using Arr = Eigen::Array<Scalar, Eigen::Dynamic, 1>;
+    constexpr std::ptrdiff_t block = static_cast<std::ptrdiff_t>(Optimizer<Scalar>::kSliceAlignment);
+    const std::ptrdiff_t first = static_cast<std::ptrdiff_t>(begin), last = static_cast<std::ptrdiff_t>(end);
+    const std::ptrdiff_t blocks = (last - first + block - 1) / block;
+#pragma omp parallel for schedule(static) if (blocks > 8)
+    for (std::ptrdiff_t b = 0; b < blocks; ++b) {
+      const std::ptrdiff_t i0 = first + b * block, len = std::min(block, last - i0);
+      Eigen::Map<Arr> m(m_.data() + i0, len), v(v_.data() + i0, len), x(values + i0, len);
+      const Eigen::Map<const Arr> g(grads + i0, len);
+      m = b1 * m + c1 * g;
+      v = b2 * v + c2 * g * g;
+      if (decoupled) x *= decay;
+      x -= step_size * m / (v.unaryExpr([](Scalar a) { return std::sqrt(a); }) * inv_sqrt_bc2 + eps);
+    }
+    ++step_;
+  }
+
   AdamOptions opt_;
   std::vector<Scalar> m_, v_;
   std::uint64_t step_ = 0;

@@ -51,6 +51,23 @@ std::vector<std::string> all_gather(const std::string& bytes);
 void sum_in_place(std::vector<double>& values);
 void sum_in_place(float* values, std::size_t count);
 
+// A buffer of n scalars cut into `ranks` contiguous slices, one per rank in rank order, each
+// boundary a multiple of `align` (the last slice ends at n). No two slices differ by more
+// than `align` scalars; when n has fewer blocks than there are ranks, the first slices are
+// empty (rank 0, which also logs and validates, gets the least).
+// Slice r is [slice_begin(n, align, r), slice_begin(n, align, r + 1)), 0 <= r <= ranks.
+std::size_t slice_begin(std::size_t n, std::size_t align, int r, int ranks = size());
+
+// Sums over the ranks, keeping only this rank's slice of the totals (MPI_Reduce_scatter):
+// afterwards values[slice] holds the sums, the rest of the buffer is left as it was. Half
+// the traffic of sum_in_place when the sums are wanted slice by slice. Every rank must call
+// it with the same n and align.
+void sum_own_slice(float* values, std::size_t n, std::size_t align);
+
+// Every rank's slice to every rank (MPI_Allgatherv, in place): afterwards the whole buffer
+// holds rank r's values in slice r. Every rank must call it with the same n and align.
+void gather_slices(float* values, std::size_t n, std::size_t align);
+
 // The items i of 0..n-1 that this rank owns: i % size() == rank().
 inline bool owns(long i) { return i % size() == rank(); }
 
