@@ -27,3 +27,9 @@ target_link_libraries(bench_network PRIVATE gfm nlohmann_json::nlohmann_json)
 # ZoomOut started from the ground-truth map: the refinement's own error on a dataset.
 add_executable(bench_zoomout_gt bench_zoomout_gt.cpp)
 target_link_libraries(bench_zoomout_gt PRIVATE gfm)
+
+# The gradient's collectives on their own (bench/README.md, "Several processes"); needs MPI.
+if(MPI_CXX_FOUND)
+  add_executable(bench_collectives bench_collectives.cpp)
+  target_link_libraries(bench_collectives PRIVATE gfm MPI::MPI_CXX)
+endif()

@@ -527,6 +527,8 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
     if (mpi::size() > 1) {
       GeomFmaps<float>::DataParallel dp;
       for (size_t q = 0; q < shapes.size(); ++q) dp.owned.push_back(mpi::owns(static_cast<long>(q)) ? 1 : 0);
+      // Pair q is solved on rank q % R: the last of the ranks' repeated work that grows with the batch.
+      for (size_t q = 0; q < pairs.size(); ++q) dp.pairs_owned.push_back(mpi::owns(static_cast<long>(q)) ? 1 : 0);
       dp.sum = [&sync](std::vector<double>& v) { sync.time(v.size() * sizeof(double), [&] { mpi::sum_in_place(v); }); };
       loss = model.loss(shapes, pairs, params.data(), grads.data(), &rotations, &dp);
       (void)watch.lap();

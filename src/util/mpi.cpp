@@ -142,12 +142,25 @@ void slice_counts(std::size_t n, std::size_t align, std::vector<int>& counts, st
 void sum_own_slice(float* values, std::size_t n, std::size_t align) {
 #ifdef GFM_WITH_MPI
   if (g_active && g_size > 1) {
+    // A ring of R - 1 exchanges with MPI_Sendrecv: at exchange s, rank r sends its running sum
+    // of slice (r - 1 - s) mod R to rank r + 1 and adds what rank r - 1 sends into its own
+    // copy of slice (r - 2 - s) mod R, which after the last exchange is slice r, summed over
+    // every rank in ring order (for two ranks: the two values, as an all-reduce adds them).
+    // Open MPI's own reduce-scatter was measured 1.3-1.7 times slower than its all-reduce
+    // here, this ring 3 times faster (bench/README.md, "Several processes").
     std::vector<int> counts, displs;
     slice_counts(n, align, counts, displs);
-    const std::size_t begin = slice_begin(n, align, g_rank);
-    std::vector<float> mine(static_cast<size_t>(counts[static_cast<size_t>(g_rank)]));
-    MPI_Reduce_scatter(values, mine.data(), counts.data(), MPI_FLOAT, MPI_SUM, MPI_COMM_WORLD);
-    std::copy(mine.begin(), mine.end(), values + begin);
+    static std::vector<float> incoming;  // kept between calls: a fresh buffer's page faults cost more than the copy
+    incoming.resize(static_cast<size_t>(*std::max_element(counts.begin(), counts.end())));
+    const int right = (g_rank + 1) % g_size, left = (g_rank + g_size - 1) % g_size;
+    for (int step = 0; step + 1 < g_size; ++step) {
+      const size_t out = static_cast<size_t>(((g_rank - 1 - step) % g_size + g_size) % g_size);
+      const size_t in = static_cast<size_t>(((g_rank - 2 - step) % g_size + g_size) % g_size);
+      MPI_Sendrecv(values + displs[out], counts[out], MPI_FLOAT, right, 0, incoming.data(), counts[in], MPI_FLOAT, left,
+                   0, MPI_COMM_WORLD, MPI_STATUS_IGNORE);
+      float* sum = values + displs[in];
+      for (int i = 0; i < counts[in]; ++i) sum[i] += incoming[static_cast<size_t>(i)];
+    }
   }
 #endif
   (void)values, (void)n, (void)align;

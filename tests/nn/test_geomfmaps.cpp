@@ -332,6 +332,35 @@ TEST(GeomFmaps, DataParallelOverTwoProcessesIsTheWholeBatch) {
   const double num = (two_rank_loss(pp, nullptr, nullptr) - two_rank_loss(pm, nullptr, nullptr)) / (2 * h);
   EXPECT_LT(std::abs(num - gv) / std::abs(gv), 1e-6);
 
+  // Each rank solving only its pairs (pair i on rank i % 2), their losses and coefficient
+  // gradients summed in one slot per pair: the same bits as both ranks solving every pair,
+  // the loss on both ranks and each rank's gradient.
+  const auto per_rank = [&](const std::vector<double>& params, std::vector<double>(&g)[2], double(&l)[2]) {
+    procs.run([&](int r) {
+      const SingleThread one;
+      g[r].assign(params.size(), 0.0);
+      l[r] = rank_model[r]->loss(shapes, pairs, params.data(), g[r].data(), &rot, &dp[r]);
+    });
+  };
+  std::vector<double> g_every[2], g_split[2];
+  double l_every[2], l_split[2];
+  per_rank(p, g_every, l_every);
+  for (int r = 0; r < 2; ++r)
+    for (size_t i = 0; i < pairs.size(); ++i) dp[r].pairs_owned.push_back(static_cast<char>(i % 2 == size_t(r)));
+  per_rank(p, g_split, l_split);
+  for (int r = 0; r < 2; ++r) {
+    EXPECT_EQ(l_split[r], l_every[r]) << "rank " << r;
+    EXPECT_EQ(g_split[r], g_every[r]) << "rank " << r;
+  }
+  // A pair owned by both ranks or by neither is refused, on both; so is a list of the wrong length.
+  dp[1].pairs_owned[0] = 1;
+  EXPECT_THROW(two_rank_loss(p, nullptr, nullptr), std::logic_error);
+  dp[1].pairs_owned[0] = 0, dp[0].pairs_owned[0] = 0;
+  EXPECT_THROW(two_rank_loss(p, &g_parts, nullptr), std::logic_error);
+  dp[0].pairs_owned.pop_back();
+  EXPECT_THROW(two_rank_loss(p, nullptr, nullptr), std::invalid_argument);
+  dp[0].pairs_owned.clear(), dp[1].pairs_owned.clear();
+
   // A shape owned by both ranks or by neither is refused, on both.
   dp[1].owned[0] = 1;
   EXPECT_THROW(two_rank_loss(p, nullptr, nullptr), std::logic_error);

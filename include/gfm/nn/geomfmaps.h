@@ -116,20 +116,25 @@ class GeomFmaps {
   //
   // Data-parallel (dp given): this process runs only the shapes it owns through the network;
   // batch norm's statistics are summed over the processes, so are the spectral coefficients
-  // (each shape's from its owner), and every process then solves every pair, so the loss is
-  // the same everywhere. The gradient ADDED to grads is this process's share: summed over
+  // (each shape's from its owner). Each process then solves the pairs it owns, or every pair
+  // when pairs_owned is empty; the owned pairs' losses and coefficient gradients are summed
+  // in one slot per pair (each from its owner, the others' zero: an exact sum), so the loss,
+  // and the gradient, are those of every process solving every pair, bit for bit. The loss
+  // is the same everywhere. The gradient ADDED to grads is this process's share: summed over
   // the processes it is the gradient of the whole batch.
   struct DataParallel {
-    std::vector<char> owned;  // one per shape of the batch
-    AcrossProcesses sum;      // in-place sum over the processes
+    std::vector<char> owned;        // one per shape of the batch
+    std::vector<char> pairs_owned;  // one per pair, or empty (every process solves every pair)
+    AcrossProcesses sum;            // in-place sum over the processes
   };
   // Wall time of the phases of the last loss call, in seconds. Over several processes the
   // batch-norm sums are inside forward and backward and the coefficients' sum inside
-  // coefficients, waits for the other processes included; every process repeats pairs.
+  // coefficients and the pairs' results inside pairs, waits for the other processes
+  // included.
   struct Phases {
     double forward = 0;       // the stacked batch through the network
     double coefficients = 0;  // spectral projections (and their sum over the processes)
-    double pairs = 0;         // every pair's layer solve, loss and layer backward
+    double pairs = 0;         // the pairs' layer solves, losses and layer backwards (and their sum)
     double backward = 0;      // projections' and network's backward
   };
   const Phases& last_phases() const { return phases_; }
@@ -200,6 +205,12 @@ class GeomFmaps {
   // Every shape's coefficients on every process: each owner's, the others' zero, summed
   // (a sum with zeros is exact).
   static void share_coefficients(std::vector<Eigen::MatrixXd>& coef, const DataParallel& dp);
+  // Every pair's loss and, when dA is not empty, its coefficient gradients on every process:
+  // each owner's, the others' zero, summed in one slot per pair (exact). The gradients' sizes
+  // are the pair's coefficients' (known everywhere after share_coefficients).
+  static void share_pair_results(std::vector<double>& losses, std::vector<Eigen::MatrixXd>& dA,
+                                 std::vector<Eigen::MatrixXd>& dB, const std::vector<Pair>& pairs,
+                                 const std::vector<Eigen::MatrixXd>& coef, const DataParallel& dp);
 
   static void rotate(Pyramid& pyr, const std::vector<Eigen::Matrix3d>& rotations);
 
@@ -240,6 +251,9 @@ double GeomFmaps<Scalar>::loss(const std::vector<const PreparedShape*>& shapes, 
         throw std::invalid_argument("GeomFmaps::loss: the orientation term needs each shape's operators");
   if (dp && dp->owned.size() != shapes.size())
     throw std::invalid_argument("GeomFmaps::loss: data-parallel ownership needs one flag per shape");
+  if (dp && !dp->pairs_owned.empty() && dp->pairs_owned.size() != pairs.size())
+    throw std::invalid_argument("GeomFmaps::loss: data-parallel pair ownership needs one flag per pair (or none)");
+  const bool split_pairs = dp && !dp->pairs_owned.empty();
   std::vector<int> mine;  // the shapes this call runs through the network
   for (int s = 0; s < num_shapes; ++s)
     if (!dp || dp->owned[static_cast<size_t>(s)]) mine.push_back(s);
@@ -284,6 +298,7 @@ double GeomFmaps<Scalar>::loss(const std::vector<const PreparedShape*>& shapes, 
   std::vector<Eigen::MatrixXd> dA(grads ? pairs.size() : 0), dB(grads ? pairs.size() : 0);
 #pragma omp parallel for schedule(dynamic, 1)
   for (int i = 0; i < num_pairs; ++i) {
+    if (split_pairs && !dp->pairs_owned[static_cast<size_t>(i)]) continue;  // another process's
     const Pair& p = pairs[static_cast<size_t>(i)];
     const size_t a = static_cast<size_t>(p.source), b = static_cast<size_t>(p.target);
     if (config_.orient > 0) {
@@ -300,6 +315,7 @@ double GeomFmaps<Scalar>::loss(const std::vector<const PreparedShape*>& shapes, 
     losses[static_cast<size_t>(i)] = spectral_loss<double>(C, *p.C_gt, grads ? &dC : nullptr, scale);
     if (grads) layer.backward(dC, dA[static_cast<size_t>(i)], dB[static_cast<size_t>(i)]);
   }
+  if (split_pairs) share_pair_results(losses, dA, dB, pairs, coef, *dp);
   phases_.pairs = watch.lap();
   double total = 0;
   for (double l : losses) total += l;
@@ -354,6 +370,46 @@ void GeomFmaps<Scalar>::load_model_file(const ModelFile& m, std::vector<Scalar>&
     if (it->second.rows() != convs[i]->K || it->second.cols() != 3)
       throw InputError(m.path + ": kernel points of " + names[i] + " have the wrong shape");
     convs[i]->set_kernel(it->second, convs[i]->sigma);
+  }
+}
+
+template <typename Scalar>
+void GeomFmaps<Scalar>::share_pair_results(std::vector<double>& losses, std::vector<Eigen::MatrixXd>& dA,
+                                           std::vector<Eigen::MatrixXd>& dB, const std::vector<Pair>& pairs,
+                                           const std::vector<Eigen::MatrixXd>& coef, const DataParallel& dp) {
+  // Slot of pair i: [owner count, loss, dA, dB]; the count must sum to exactly 1.
+  const bool with_grads = !dA.empty();
+  std::vector<size_t> start(pairs.size() + 1, 0);
+  for (size_t i = 0; i < pairs.size(); ++i) {
+    size_t len = 2;
+    if (with_grads)
+      len += static_cast<size_t>(coef[static_cast<size_t>(pairs[i].source)].size() +
+                                 coef[static_cast<size_t>(pairs[i].target)].size());
+    start[i + 1] = start[i] + len;
+  }
+  std::vector<double> buffer(start.back(), 0.0);
+  for (size_t i = 0; i < pairs.size(); ++i) {
+    if (!dp.pairs_owned[i]) continue;
+    double* slot = buffer.data() + start[i];
+    slot[0] = 1.0;
+    slot[1] = losses[i];
+    if (with_grads) {
+      std::copy(dA[i].data(), dA[i].data() + dA[i].size(), slot + 2);
+      std::copy(dB[i].data(), dB[i].data() + dB[i].size(), slot + 2 + dA[i].size());
+    }
+  }
+  dp.sum(buffer);
+  for (size_t i = 0; i < pairs.size(); ++i) {
+    const double* slot = buffer.data() + start[i];
+    if (slot[0] != 1.0)
+      throw std::logic_error("GeomFmaps::loss: a pair of the batch has no single owner among the processes");
+    losses[i] = slot[1];
+    if (with_grads) {
+      const Eigen::MatrixXd& A = coef[static_cast<size_t>(pairs[i].source)];
+      const Eigen::MatrixXd& B = coef[static_cast<size_t>(pairs[i].target)];
+      dA[i] = Eigen::Map<const Eigen::MatrixXd>(slot + 2, A.rows(), A.cols());
+      dB[i] = Eigen::Map<const Eigen::MatrixXd>(slot + 2 + A.size(), B.rows(), B.cols());
+    }
   }
 }
 

@@ -58,10 +58,11 @@ void sum_in_place(float* values, std::size_t count);
 // Slice r is [slice_begin(n, align, r), slice_begin(n, align, r + 1)), 0 <= r <= ranks.
 std::size_t slice_begin(std::size_t n, std::size_t align, int r, int ranks = size());
 
-// Sums over the ranks, keeping only this rank's slice of the totals (MPI_Reduce_scatter):
-// afterwards values[slice] holds the sums, the rest of the buffer is left as it was. Half
-// the traffic of sum_in_place when the sums are wanted slice by slice. Every rank must call
-// it with the same n and align.
+// Sums over the ranks, keeping only this rank's slice of the totals (a reduce-scatter, as
+// a ring of MPI_Sendrecv): afterwards values[slice] holds the sums, added in ring order (the
+// same bits on every run with the same ranks), and the rest of the buffer holds partial sums.
+// Half the traffic of sum_in_place when the sums are wanted slice by slice. Every rank must
+// call it with the same n and align.
 void sum_own_slice(float* values, std::size_t n, std::size_t align);
 
 // Every rank's slice to every rank (MPI_Allgatherv, in place): afterwards the whole buffer
