@@ -71,6 +71,31 @@ std::vector<std::pair<std::string, std::string>> spread_pairs(const std::vector<
   return out;
 }
 
+// The rank that runs each shape of a batch through the network, the same on every rank:
+// the shapes in decreasing order of their points (all levels of the pyramid: the network's
+// cost follows them), each to the rank with the fewest points so far, the lower rank on a tie.
+// Every rank gets a shape when there are at least as many shapes as ranks.
+std::vector<int> deal_by_points(const std::vector<long>& points, int ranks) {
+  std::vector<int> order(points.size());
+  std::iota(order.begin(), order.end(), 0);
+  std::stable_sort(order.begin(), order.end(),
+                   [&](int a, int b) { return points[static_cast<size_t>(a)] > points[static_cast<size_t>(b)]; });
+  std::vector<long> load(static_cast<size_t>(ranks), 0);
+  std::vector<int> owner(points.size(), 0);
+  for (int q : order) {
+    const int r = static_cast<int>(std::min_element(load.begin(), load.end()) - load.begin());
+    owner[static_cast<size_t>(q)] = r;
+    load[static_cast<size_t>(r)] += points[static_cast<size_t>(q)];
+  }
+  return owner;
+}
+
+long pyramid_points(const Pyramid& p) {
+  long n = 0;
+  for (const auto& level : p.levels) n += static_cast<long>(level.size());
+  return n;
+}
+
 // The all-reduces of one step over several ranks: how many, their payload (bytes each rank
 // contributes) and their wall time, waits for the other ranks included.
 struct SyncCost {
@@ -462,6 +487,14 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
     auto local = [&](int s) {
       return static_cast<int>(std::find(shape_ids.begin(), shape_ids.end(), s) - shape_ids.begin());
     };
+    // Over several ranks, which rank runs each of the batch's shapes through the network.
+    std::vector<int> owner(shape_ids.size(), 0);
+    if (mpi::size() > 1) {
+      std::vector<long> points;
+      for (int s : shape_ids) points.push_back(pyramid_points(train_shapes[static_cast<size_t>(s)].prepared.pyramid));
+      owner = deal_by_points(points, mpi::size());
+    }
+    auto mine = [&](size_t q) { return owner[q] == mpi::rank(); };
 
     // Augmentation of this step: every random number is drawn here, in shape order; the
     // moved shapes are then subsampled and get their pyramids on threads of their own.
@@ -493,7 +526,7 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
 #pragma omp parallel for schedule(dynamic, 1)
       for (int q = 0; q < static_cast<int>(moved.size()); ++q) {
         const size_t qu = static_cast<size_t>(q);
-        if (!mpi::owns(q)) continue;  // another rank runs this shape through the network
+        if (!mine(qu)) continue;  // another rank runs this shape through the network
         try {
           const auto& original = train_shapes[static_cast<size_t>(shape_ids[qu])];
           jittered[qu] = prepare_shape(original.shape, moved[qu], cfg.model, &original.prepared.orientation);
@@ -504,8 +537,7 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
       for (const std::exception_ptr& e : failed)
         if (e) std::rethrow_exception(e);
       for (size_t q = 0; q < jittered.size(); ++q)
-        shapes.push_back(mpi::owns(static_cast<long>(q)) ? &jittered[q]
-                                                         : &train_shapes[static_cast<size_t>(shape_ids[q])].prepared);
+        shapes.push_back(mine(q) ? &jittered[q] : &train_shapes[static_cast<size_t>(shape_ids[q])].prepared);
     } else {
       for (int s : shape_ids) shapes.push_back(&train_shapes[static_cast<size_t>(s)].prepared);
     }
@@ -526,7 +558,7 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
     double loss = 0;
     if (mpi::size() > 1) {
       GeomFmaps<float>::DataParallel dp;
-      for (size_t q = 0; q < shapes.size(); ++q) dp.owned.push_back(mpi::owns(static_cast<long>(q)) ? 1 : 0);
+      for (size_t q = 0; q < shapes.size(); ++q) dp.owned.push_back(mine(q) ? 1 : 0);
       // Pair q is solved on rank q % R: the last of the ranks' repeated work that grows with the batch.
       for (size_t q = 0; q < pairs.size(); ++q) dp.pairs_owned.push_back(mpi::owns(static_cast<long>(q)) ? 1 : 0);
       dp.sum = [&sync](std::vector<double>& v) { sync.time(v.size() * sizeof(double), [&] { mpi::sum_in_place(v); }); };

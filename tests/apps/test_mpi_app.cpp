@@ -245,7 +245,7 @@ TEST(MpiApp, DataParallelTrainingMatchesOneProcess) {
   ASSERT_GT(w2.size(), 2 * gfm::nn::Optimizer<float>::kSliceAlignment);
   const double rel = relative_difference(w1, w2);
   std::printf("relative weight difference, 1 process vs 2 ranks, after 6 steps: %.3g\n", rel);
-  EXPECT_LT(rel, 1e-3);  // measured: 1.4e-4 (the first step's losses differ by 6e-7, relative)
+  EXPECT_LT(rel, 1e-3);  // measured: 1.2e-4 to 1.4e-4 (the first step's losses differ by 1e-7 to 6e-7)
   // The first step's loss: the same up to float rounding of the batch-norm sums.
   const auto first_loss = [](const std::string& log) {
     return nlohmann::json::parse(log.substr(0, log.find('\n')))["loss"].get<double>();
