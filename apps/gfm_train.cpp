@@ -53,7 +53,7 @@ int main(int argc, char** argv) {
     nn::TrainConfig cfg;
     cfg.cache_dir = default_cache_dir();
     std::string config_file, widths;
-    bool print_config = false, resume = false, overwrite = false, no_rotate = false;
+    bool print_config = false, resume = false, overwrite = false, no_rotate = false, rotate_all = false;
     long stop_after = 0;
     app::Log log{"gfm-train"};
     // Options bound to the configuration's fields, so that --help shows each default. After
@@ -133,6 +133,9 @@ int main(int argc, char** argv) {
         "--lr-end", [](auto& c) -> auto& { return c.lr_end; }, "Final learning rate (exponential decay)")
         ->check(app::positive);
     cli.add_flag("--no-rotate", no_rotate, "No random rotation about the up axis");
+    cli.add_flag("--rotate-all", rotate_all,
+                 "Random rotations about every axis, uniform over all rotations (for shapes in any orientation)")
+        ->excludes("--no-rotate");
     bind(
         "--scale-jitter", [](auto& c) -> auto& { return c.scale_jitter; }, "Anisotropic scaling in [1-s, 1+s]")
         ->check(CLI::Range(0.0, 0.99));
@@ -181,6 +184,7 @@ int main(int argc, char** argv) {
     }
     if (!widths.empty()) cfg.model.network.widths = parse_widths(widths);
     if (no_rotate) cfg.rotate_up = false;
+    if (rotate_all) cfg.rotate_all = true;
     // The model section is checked by the same rules as a model file's.
     cfg.model = nn::config_from_json(nn::config_to_json(cfg.model), "options");
     if (print_config) {

@@ -42,6 +42,7 @@ void for_each_field(Config& c, Field&& f) {
   f("epochs", c.epochs);
   f("batch_pairs", c.batch_pairs);
   f("rotate_up", c.rotate_up);
+  f("rotate_all", c.rotate_all);
   f("scale_jitter", c.scale_jitter);
   f("noise", c.noise);
   f("seed", c.seed);

@@ -2,6 +2,8 @@
 
 #include <omp.h>
 
+#include <Eigen/Geometry>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -202,6 +204,13 @@ void rewrite_log(const std::string& path, long keep_through_step) {
 }
 
 }  // namespace
+
+Eigen::Matrix3d rotation_from_uniforms(double u1, double u2, double u3) {
+  const double a = std::sqrt(1.0 - u1), b = std::sqrt(u1);
+  const Eigen::Quaterniond q(b * std::cos(2.0 * M_PI * u3), a * std::sin(2.0 * M_PI * u2),
+                             a * std::cos(2.0 * M_PI * u2), b * std::sin(2.0 * M_PI * u3));
+  return q.normalized().toRotationMatrix();
+}
 
 TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& hooks) {
   const bool resume = start == RunStart::resume;
@@ -504,9 +513,14 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
     std::vector<Eigen::MatrixXd> moved;
     for (int s : shape_ids) {
       const DataShape& d = train_shapes[static_cast<size_t>(s)];
-      const double angle = cfg.rotate_up ? 2.0 * M_PI * uniform01(aug) : 0.0;
       Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
-      R(0, 0) = std::cos(angle), R(0, 2) = std::sin(angle), R(2, 0) = -std::sin(angle), R(2, 2) = std::cos(angle);
+      if (cfg.rotate_all) {
+        const double u1 = uniform01(aug), u2 = uniform01(aug), u3 = uniform01(aug);
+        R = rotation_from_uniforms(u1, u2, u3);
+      } else {
+        const double angle = cfg.rotate_up ? 2.0 * M_PI * uniform01(aug) : 0.0;
+        R(0, 0) = std::cos(angle), R(0, 2) = std::sin(angle), R(2, 0) = -std::sin(angle), R(2, 2) = std::cos(angle);
+      }
       rotations.push_back(R);
       if (move) {
         Eigen::Vector3d sc = Eigen::Vector3d::Ones();

@@ -353,6 +353,10 @@ TEST(TrainApp, ConfigurationFilesAndErrors) {
   EXPECT_NE(over.find("\"epochs\": 6"), std::string::npos) << over;
   EXPECT_NE(over.find("\"val_split\": \"\""), std::string::npos) << over;
   EXPECT_NE(over.find("\"seed\": 5"), std::string::npos) << over;  // not given: the file's value
+  // --rotate-all is written to the configuration, and refused beside --no-rotate.
+  ASSERT_EQ(run(app("gfm-train") + " --rotate-all --print-config", dir), 0);
+  EXPECT_NE(slurp(dir.file("stdout.txt")).find("\"rotate_all\": true"), std::string::npos);
+  EXPECT_EQ(run(app("gfm-train") + " --rotate-all --no-rotate --print-config", dir), 2);
   // --help shows each option's default.
   ASSERT_EQ(run(app("gfm-train") + " --help", dir), 0);
   const std::string help = slurp(dir.file("stdout.txt"));

@@ -1,11 +1,13 @@
 // The training configuration's named choices (ground truth, mass matrix, optimizer): enums in
 // the library, the same strings in the JSON files as before, and errors that name the field
-// and the allowed values.
+// and the allowed values; the rotations of --rotate-all.
 #include "gfm/nn/trainer.h"
 
 #include <gtest/gtest.h>
 
+#include <Eigen/Dense>
 #include <nlohmann/json.hpp>
+#include <random>
 #include <string>
 
 #include "gfm/spectral/laplacian.h"
@@ -91,4 +93,32 @@ TEST(TrainConfigChoices, BadValuesNameTheFieldAndTheChoices) {
             R"(c.json: field 'ground_truth' must be "vts" or "identity" (got "Identity"))");
   EXPECT_EQ(read_error(R"({"ground_truth": null})"),
             R"(c.json: field 'ground_truth' must be "vts" or "identity" (got null))");
+}
+
+// Shoemake's rotations from uniform numbers are rotations, and uniform over them: under the
+// Haar measure on SO(3) every entry has mean 0 and mean square 1/3, and the trace has mean 0
+// and mean square 1 (the angle's density is (1 - cos t) / pi). Rotations about one axis, or
+// Euler angles drawn uniformly, miss these moments.
+TEST(RotateAll, ShoemakeRotationsAreUniform) {
+  std::mt19937_64 rng(7);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  const int n = 40000;
+  Eigen::Matrix3d mean = Eigen::Matrix3d::Zero(), mean_sq = Eigen::Matrix3d::Zero();
+  double trace = 0, trace_sq = 0;
+  for (int i = 0; i < n; ++i) {
+    const double u1 = u(rng), u2 = u(rng), u3 = u(rng);
+    const Eigen::Matrix3d R = nn::rotation_from_uniforms(u1, u2, u3);
+    ASSERT_LT((R.transpose() * R - Eigen::Matrix3d::Identity()).norm(), 1e-12);
+    ASSERT_NEAR(R.determinant(), 1.0, 1e-12);
+    mean += R / n;
+    mean_sq += R.cwiseAbs2() / n;
+    trace += R.trace() / n;
+    trace_sq += R.trace() * R.trace() / n;
+  }
+  // Standard errors: sqrt(1/3 / n) = 0.0029 for an entry's mean, sqrt((1/5 - 1/9) / n) =
+  // 0.0015 for its mean square, 0.005 and 0.007 for the trace's moments; about 5 of them.
+  EXPECT_LT(mean.cwiseAbs().maxCoeff(), 0.015) << mean;
+  EXPECT_LT((mean_sq.array() - 1.0 / 3.0).abs().maxCoeff(), 0.008) << mean_sq;
+  EXPECT_NEAR(trace, 0.0, 0.025);
+  EXPECT_NEAR(trace_sq, 1.0, 0.035);
 }

@@ -86,6 +86,8 @@ struct TrainConfig {
   int batch_pairs = 4;
   // Augmentation.
   bool rotate_up = true;    // random rotation about the up axis (y)
+  bool rotate_all = false;  // random rotation about every axis, uniform over all rotations
+                            // (for shapes in any orientation; rotate_up is then ignored)
   double scale_jitter = 0;  // anisotropic scaling in [1 - s, 1 + s] per axis (0: off)
   double noise = 0;         // Gaussian noise on the vertices, sigma (0: off)
   // Run.
@@ -95,6 +97,11 @@ struct TrainConfig {
   int validate_every = 1;      // epochs (0: only at the end)
   std::string output;          // folder: model.gfm, checkpoint.gfm, log.jsonl, config.json
 };
+
+// The rotation of the unit quaternion that Shoemake's construction ("Uniform random rotations",
+// Graphics Gems III, 1992) makes of three numbers in [0, 1): uniform over all rotations
+// when they are independent and uniform. rotate_all's draw.
+Eigen::Matrix3d rotation_from_uniforms(double u1, double u2, double u3);
 
 std::string train_config_to_json(const TrainConfig& config, int indent = 2);
 // Fields left out keep their defaults; unknown fields are errors (typos must not pass).
