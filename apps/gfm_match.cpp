@@ -43,7 +43,8 @@ int main(int argc, char** argv) {
         "functional map -> ZoomOut).\nOUTPUT gets one line per source vertex: the 0-based index of the matching "
         "target vertex."};
     cli.get_formatter()->column_width(36);
-    std::string source, target, output, fmap_out, colors_prefix, zoom = "20:80:1", model_path, zoom_samples = "auto";
+    std::string source, target, output, fmap_out, colors_prefix, zoom = "20:80:1", model_path, zoom_samples = "auto",
+                                                                 batch_norm = "shape";
     std::string dataset_root, split, pairs_file, out_dir, up = "y", source_up, target_up;
     bool no_zoomout = false;
     int threads = 0;
@@ -57,6 +58,11 @@ int main(int argc, char** argv) {
     cli.add_option("--model", model_path,
                    "Trained model (gfm-train's model.gfm): learned functional map instead of descriptors")
         ->check(CLI::ExistingFile);
+    cli.add_option("--batch-norm", batch_norm,
+                   "With --model, batch norm's statistics: each shape's own (shape) or the training population's "
+                   "that the model stores (population)")
+        ->check(CLI::IsMember({"shape", "population"}))
+        ->capture_default_str();
     cli.add_option("--dataset", dataset_root, "Batch mode: dataset folder (FAUST_r layout)")
         ->check(CLI::ExistingDirectory);
     cli.add_option("--split", split, "Batch mode: all unordered pairs of this split (train, test, all)");
@@ -163,6 +169,7 @@ int main(int argc, char** argv) {
     std::unique_ptr<LearnedModel> model;
     if (!model_path.empty()) {
       model = std::make_unique<LearnedModel>(model_path);
+      model->use_population(batch_norm == "population");
       shape_opt.k = std::max(shape_opt.k, model->k());
       if (match.zoomout && zoom_opt->count() == 0) {
         match.schedule = ZoomOutSchedule{model->k(), std::max(100, model->k()), 1};

@@ -17,6 +17,7 @@ struct LearnedModel::Impl {
   nn::GeomFmapsConfig config;
   std::unique_ptr<nn::GeomFmaps<float>> model;
   std::vector<float> params;
+  std::string path;
 };
 
 LearnedModel::LearnedModel(const std::string& path) : impl_(std::make_unique<Impl>()) {
@@ -24,6 +25,17 @@ LearnedModel::LearnedModel(const std::string& path) : impl_(std::make_unique<Imp
   impl_->config = nn::config_from_json(file.config_json, path);
   impl_->model = std::make_unique<nn::GeomFmaps<float>>(impl_->config);
   impl_->model->load_model_file(file, impl_->params);
+  impl_->path = path;
+}
+
+bool LearnedModel::has_population() const { return impl_->model->has_population(); }
+
+void LearnedModel::use_population(bool on) {
+  if (on && !has_population())
+    throw InputError(impl_->path +
+                     ": model has no batch-norm population statistics (trained before they were stored); "
+                     "match with each shape's own statistics");
+  impl_->model->use_population(on);
 }
 
 LearnedModel::~LearnedModel() = default;

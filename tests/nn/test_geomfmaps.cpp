@@ -452,6 +452,64 @@ TEST(GeomFmaps, ModelFileRoundTrip) {
   EXPECT_THROW(wrong.load_model_file(file, q), InputError);
 }
 
+// Population statistics over one shape are that shape's own at every batch norm, so its
+// features come out as with per-call statistics; over three shapes they differ. They go
+// through a model file bit for bit, a file without them loads with none, one with some of
+// them is refused, and the loss refuses them (inference only).
+TEST(GeomFmaps, PopulationStatistics) {
+  const Family& f = family();
+  test::TempDir dir;
+  GeomFmaps<double> model(tiny_config());
+  const std::vector<double> p = initial_params(model, 9);
+  const Matrix<double> own = model.features(f.prepared[0], p.data());
+  EXPECT_FALSE(model.has_population());
+  EXPECT_THROW(model.use_population(true), std::logic_error);
+  model.estimate_population({&f.prepared[0]}, p.data());
+  ASSERT_TRUE(model.has_population());
+  EXPECT_EQ(model.population().size(), model.network().batch_norms().size());
+  model.use_population(true);
+  const Matrix<double> fixed = model.features(f.prepared[0], p.data());
+  EXPECT_LT((fixed - own).cwiseAbs().maxCoeff(), 1e-9 * own.cwiseAbs().maxCoeff());
+  std::vector<GeomFmaps<double>::Pair> pr(1);
+  const Eigen::MatrixXd Cgt = ground_truth(0, 1, tiny_config().k);
+  pr[0].source = 0, pr[0].target = 1, pr[0].C_gt = &Cgt;
+  EXPECT_THROW(model.loss({&f.prepared[0], &f.prepared[1]}, pr, p.data()), std::logic_error);
+
+  model.estimate_population({&f.prepared[0], &f.prepared[1], &f.prepared[2]}, p.data());
+  model.use_population(true);
+  const Matrix<double> pooled = model.features(f.prepared[0], p.data());
+  EXPECT_GT((pooled - own).cwiseAbs().maxCoeff(), 1e-3 * own.cwiseAbs().maxCoeff());
+  model.use_population(false);
+  EXPECT_EQ((model.features(f.prepared[0], p.data()) - own).cwiseAbs().maxCoeff(), 0.0);
+
+  GeomFmaps<float> fm(tiny_config());
+  const std::vector<float> pf(p.begin(), p.end());
+  fm.estimate_population({&f.prepared[0], &f.prepared[1]}, pf.data());
+  save_model(dir.file("m.gfm"), fm.to_model_file(pf.data()));
+  ModelFile file = load_model(dir.file("m.gfm"));
+  GeomFmaps<float> loaded(tiny_config());
+  std::vector<float> q;
+  loaded.load_model_file(file, q);
+  ASSERT_TRUE(loaded.has_population());
+  for (size_t i = 0; i < fm.population().size(); ++i) EXPECT_EQ(loaded.population()[i], fm.population()[i]);
+  fm.use_population(true);
+  loaded.use_population(true);
+  EXPECT_EQ((loaded.features(f.prepared[1], q.data()) - fm.features(f.prepared[1], pf.data())).norm(), 0.0f);
+  ModelFile partial = file;
+  partial.constants.erase(std::find_if(partial.constants.begin(), partial.constants.end(),
+                                       [](const auto& c) { return c.first.find("/population") != std::string::npos; }));
+  EXPECT_THROW(loaded.load_model_file(partial, q), InputError);
+  ModelFile none = file;
+  for (auto it = none.constants.begin(); it != none.constants.end();)
+    it = it->first.find("/population") != std::string::npos ? none.constants.erase(it) : std::next(it);
+  loaded.load_model_file(none, q);
+  EXPECT_FALSE(loaded.has_population());
+  ModelFile negative = file;
+  for (auto& [name, m] : negative.constants)
+    if (name.find("/population") != std::string::npos) m(1, 0) = -1.0;
+  EXPECT_THROW(loaded.load_model_file(negative, q), InputError);
+}
+
 TEST(GeomFmaps, AdamDrivesTheLossDownOnATinyPair) {
   const Family& f = family();
   GeomFmaps<float> model(tiny_config());

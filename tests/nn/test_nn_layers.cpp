@@ -136,6 +136,59 @@ TEST(BatchNorm, Gradients) {
       [&](Mat* dx, const Mat& dy, const double* pp, double* g) { bn.backward(dx, dy, pp, g); });
 }
 
+// Population statistics: the sums observed over two calls give the mean and the biased
+// variance of all their rows together, and normalizing a call with its own statistics
+// through `fixed` gives what the call's statistics give; backward is refused then.
+TEST(BatchNorm, PopulationStatisticsArePooledOverCalls) {
+  ParamLayout layout;
+  BatchNorm<double> bn;
+  bn.declare(layout, "bn", 3);
+  std::vector<double> p = init(layout, 1);
+  for (size_t i = 0; i < p.size(); ++i) p[i] += 0.2 * std::cos(1.3 * static_cast<double>(i));
+  const Mat a = random_matrix<Mat>(30, 3, 11) * 3.0 + Mat::Constant(30, 3, 50.0);
+  const Mat b = random_matrix<Mat>(17, 3, 12) * 0.5 - Mat::Constant(17, 3, 2.0);
+  BatchNormSums sums;
+  bn.observe = &sums;
+  Mat y;
+  bn.forward(y, a, p.data());
+  bn.forward(y, b, p.data());
+  bn.observe = nullptr;
+  Mat ab(47, 3);
+  ab << a, b;
+  const Eigen::RowVectorXd mean = ab.colwise().mean();
+  const Eigen::RowVectorXd var = (ab.rowwise() - mean).colwise().squaredNorm() / 47.0;
+  const Eigen::MatrixXd mv = sums.mean_var();
+  EXPECT_EQ(sums.count, 47.0);
+  EXPECT_LT((mv.row(0) - mean).norm(), 1e-12 * mean.norm());
+  EXPECT_LT((mv.row(1) - var).norm(), 1e-12 * var.norm());
+  // Fixed to a's own statistics, a normalizes as with its call's.
+  Mat own, with_fixed;
+  bn.forward(own, a, p.data());
+  BatchNormSums only_a;
+  bn.observe = &only_a;
+  bn.forward(own, a, p.data());
+  bn.observe = nullptr;
+  const Eigen::MatrixXd a_stats = only_a.mean_var();
+  bn.fixed = &a_stats;
+  bn.forward(with_fixed, a, p.data());
+  EXPECT_LT((with_fixed - own).cwiseAbs().maxCoeff(), 1e-12);
+  // Fixed to the pooled statistics, b's outputs are gamma (x - mean) / sqrt(var + eps) + beta.
+  bn.fixed = &mv;
+  bn.forward(with_fixed, b, p.data());
+  for (int c = 0; c < 3; ++c)
+    for (int r = 0; r < 17; ++r)
+      EXPECT_NEAR(
+          with_fixed(r, c),
+          p[static_cast<size_t>(c)] * (b(r, c) - mv(0, c)) / std::sqrt(mv(1, c) + 1e-5) + p[static_cast<size_t>(3 + c)],
+          1e-12);
+  Mat dx;
+  std::vector<double> g(p.size());
+  EXPECT_THROW(bn.backward(&dx, with_fixed, p.data(), g.data()), std::logic_error);
+  const Eigen::MatrixXd wrong = Eigen::MatrixXd::Zero(2, 4);
+  bn.fixed = &wrong;
+  EXPECT_THROW(bn.forward(y, a, p.data()), std::invalid_argument);
+}
+
 // Batch norm with its statistics summed over two processes (two threads here), each holding
 // some of the rows: the backward pass is checked by central differences of the two-process
 // forward, and both directions must give what one call over all the rows gives.

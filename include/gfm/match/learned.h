@@ -28,9 +28,17 @@ class LearnedModel {
   const nn::GeomFmapsConfig& config() const;
   int k() const;  // size of the layer's functional map
 
+  // Batch norm's statistics at matching time: each shape's own (the default, as in training's
+  // forward calls and the authors' code) or the population's that gfm-train stored in the
+  // model (over its training shapes, each on its own). use_population(true) throws
+  // InputError naming the file when the model has none (a model from before them).
+  bool has_population() const;
+  void use_population(bool on);
+
   // Spectral coefficients of a shape's learned features, A = (M Phi)_sub^T F (k by d). The
-  // shape goes through the network on its own (batch-norm statistics of that shape). Needs a
-  // basis of at least k() eigenpairs. Not thread-safe (the network keeps its activations).
+  // shape goes through the network on its own (batch-norm statistics of that shape, or the
+  // population's). Needs a basis of at least k() eigenpairs. Not thread-safe (the network
+  // keeps its activations).
   Eigen::MatrixXd coefficients(const Shape& shape) const;
 
   // C21 (k by k): target coefficients -> source coefficients, the map whose point map is T12

@@ -9,6 +9,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <algorithm>
 #include <cstdint>
 #include <stdexcept>
 #include <string>
@@ -157,15 +158,29 @@ class GeomFmaps {
   // through the network on its own and the layer solved in double: the map gfm-match uses.
   Eigen::MatrixXd fmap(const PreparedShape& source, const PreparedShape& target, const Scalar* params);
 
-  // A model file holding the configuration, the weights and every KPConv's kernel points.
+  // Batch norm at matching time (docs/method.md). estimate_population runs each shape
+  // through the network on its own call, as matching does, and keeps every batch norm's
+  // mean and variance over all their points; use_population(true) then normalizes
+  // with those instead of each call's (inference only: loss() refuses it).
+  void estimate_population(const std::vector<const PreparedShape*>& shapes, const Scalar* params);
+  bool has_population() const { return !population_.empty(); }
+  void use_population(bool on);
+  const std::vector<Eigen::MatrixXd>& population() const { return population_; }  // 2 by C each
+
+  // A model file holding the configuration, the weights, every KPConv's kernel points and,
+  // when estimated, the batch norms' population statistics ("NAME/population", 2 by C).
   ModelFile to_model_file(const Scalar* params) const;
 
-  // Loads a model file's weights into params (resized) and its kernel points into the
-  // network; the file's configuration must be the one this model was built with
-  // (use config_from_json(file.config_json) to build it). Throws InputError naming the file.
+  // Loads a model file's weights into params (resized), its kernel points into the network
+  // and its population statistics, if it has them (a file from before them has none); the
+  // file's configuration must be the one this model was built with (use
+  // config_from_json(file.config_json) to build it). Throws InputError naming the file.
   void load_model_file(const ModelFile& m, std::vector<Scalar>& params);
 
  private:
+  // Each batch norm's name in the layout ("enc1/unary1/bn"), in batch_norms() order.
+  std::vector<std::string> batch_norm_names() const;
+
   // The layer with the orientation term for one pair: the operators of the chosen feature
   // columns from their coefficients (SpectralOrientation), the oriented solve, and the
   // adjoint carried back to the coefficients.
@@ -217,6 +232,8 @@ class GeomFmaps {
   GeomFmapsConfig config_;
   ParamLayout layout_;
   KPFCNN<Scalar> net_;
+  std::vector<Eigen::MatrixXd> population_;  // per batch norm (batch_norms() order), or none
+  bool using_population_ = false;
   Pyramid batch_;  // the stacked pyramid of the last loss call (the network points into it)
   Phases phases_;  // of the last loss call
 };
@@ -228,6 +245,7 @@ double GeomFmaps<Scalar>::loss(const std::vector<const PreparedShape*>& shapes, 
                                const Scalar* params, Scalar* grads, const std::vector<Eigen::Matrix3d>* rotations,
                                const DataParallel* dp) {
   if (shapes.empty() || pairs.empty()) throw std::invalid_argument("GeomFmaps::loss: empty batch");
+  if (using_population_) throw std::logic_error("GeomFmaps::loss: population statistics are for inference only");
   if (rotations && rotations->size() != shapes.size())
     throw std::invalid_argument("GeomFmaps::loss: one rotation per shape is needed");
   const int num_shapes = static_cast<int>(shapes.size());
@@ -349,12 +367,61 @@ Eigen::MatrixXd GeomFmaps<Scalar>::fmap(const PreparedShape& source, const Prepa
 }
 
 template <typename Scalar>
+std::vector<std::string> GeomFmaps<Scalar>::batch_norm_names() const {
+  std::vector<std::string> names;
+  for (const BatchNorm<Scalar>* bn : net_.batch_norms()) {
+    const auto& specs = layout_.specs();
+    const auto it = std::find_if(specs.begin(), specs.end(), [&](const ParamSpec& p) {
+      return p.ref.offset == bn->gamma.offset && p.ref.size() == bn->gamma.size();
+    });
+    const std::string suffix = "/gamma";
+    if (it == specs.end() || it->name.size() <= suffix.size() ||
+        it->name.compare(it->name.size() - suffix.size(), suffix.size(), suffix) != 0)
+      throw std::logic_error("GeomFmaps: a batch norm's gamma is not in the layout");
+    names.push_back(it->name.substr(0, it->name.size() - suffix.size()));
+  }
+  return names;
+}
+
+template <typename Scalar>
+void GeomFmaps<Scalar>::estimate_population(const std::vector<const PreparedShape*>& shapes, const Scalar* params) {
+  if (shapes.empty()) throw std::invalid_argument("GeomFmaps::estimate_population: no shapes");
+  use_population(false);
+  std::vector<BatchNorm<Scalar>*> bns = net_.batch_norms();
+  std::vector<BatchNormSums> sums(bns.size());
+  for (size_t i = 0; i < bns.size(); ++i) bns[i]->observe = &sums[i];
+  try {
+    for (const PreparedShape* s : shapes) (void)features(*s, params);
+  } catch (...) {
+    for (BatchNorm<Scalar>* bn : bns) bn->observe = nullptr;
+    throw;
+  }
+  population_.clear();
+  for (size_t i = 0; i < bns.size(); ++i) {
+    bns[i]->observe = nullptr;
+    population_.push_back(sums[i].mean_var());
+  }
+}
+
+template <typename Scalar>
+void GeomFmaps<Scalar>::use_population(bool on) {
+  if (on && population_.empty()) throw std::logic_error("GeomFmaps::use_population: no population statistics");
+  std::vector<BatchNorm<Scalar>*> bns = net_.batch_norms();
+  for (size_t i = 0; i < bns.size(); ++i) bns[i]->fixed = on ? &population_[i] : nullptr;
+  using_population_ = on;
+}
+
+template <typename Scalar>
 ModelFile GeomFmaps<Scalar>::to_model_file(const Scalar* params) const {
   ModelFile m = make_model_file(layout_, params, config_to_json(config_));
   const auto convs = net_.convolutions();
   const auto& names = net_.convolution_names();
   for (size_t i = 0; i < convs.size(); ++i)
     m.constants[names[i] + "/kernel_points"] = convs[i]->kernel / (kKernelRadiusFactor * convs[i]->sigma);
+  if (!population_.empty()) {
+    const std::vector<std::string> bn_names = batch_norm_names();
+    for (size_t i = 0; i < bn_names.size(); ++i) m.constants[bn_names[i] + "/population"] = population_[i];
+  }
   return m;
 }
 
@@ -370,6 +437,24 @@ void GeomFmaps<Scalar>::load_model_file(const ModelFile& m, std::vector<Scalar>&
     if (it->second.rows() != convs[i]->K || it->second.cols() != 3)
       throw InputError(m.path + ": kernel points of " + names[i] + " have the wrong shape");
     convs[i]->set_kernel(it->second, convs[i]->sigma);
+  }
+  // Population statistics: all of them or none.
+  use_population(false);
+  population_.clear();
+  const std::vector<std::string> bn_names = batch_norm_names();
+  const std::vector<BatchNorm<Scalar>*> bns = net_.batch_norms();
+  size_t found = 0;
+  for (const std::string& name : bn_names) found += m.constants.count(name + "/population");
+  if (found == 0) return;
+  if (found != bn_names.size())
+    throw InputError(m.path + ": model file has population statistics for " + std::to_string(found) + " of its " +
+                     std::to_string(bn_names.size()) + " batch norms");
+  for (size_t i = 0; i < bn_names.size(); ++i) {
+    const Eigen::MatrixXd& mv = m.constants.at(bn_names[i] + "/population");
+    if (mv.rows() != 2 || mv.cols() != bns[i]->gamma.cols || (mv.row(1).array() < 0).any())
+      throw InputError(m.path + ": population statistics of " + bn_names[i] +
+                       " have the wrong shape or a negative variance");
+    population_.push_back(mv);
   }
 }
 

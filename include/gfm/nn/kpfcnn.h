@@ -62,13 +62,26 @@ class KPFCNN {
     return c;
   }
 
+  // Every batch norm of the network that has parameters, in declaration order (a block
+  // without a projected shortcut has no shortcut batch norm).
+  std::vector<BatchNorm<Scalar>*> batch_norms() {
+    std::vector<BatchNorm<Scalar>*> all = {&simple_.bn};
+    for (auto& b : enc_) {
+      for (BatchNorm<Scalar>* bn : {&b.unary1.bn, &b.conv_bn, &b.unary2.bn}) all.push_back(bn);
+      if (b.project_shortcut) all.push_back(&b.shortcut.bn);
+    }
+    for (auto& d : dec_) all.push_back(&d.bn);
+    return all;
+  }
+  std::vector<const BatchNorm<Scalar>*> batch_norms() const {
+    const std::vector<BatchNorm<Scalar>*> all = const_cast<KPFCNN*>(this)->batch_norms();
+    return {all.begin(), all.end()};
+  }
+
   // Every batch norm's statistics summed over the processes of a data-parallel step
   // (layers.h), or the call's own (nullptr).
   void set_across(const AcrossProcesses* across) {
-    simple_.bn.across = across;
-    for (auto& b : enc_)
-      for (BatchNorm<Scalar>* bn : {&b.unary1.bn, &b.conv_bn, &b.unary2.bn, &b.shortcut.bn}) bn->across = across;
-    for (auto& d : dec_) d.bn.across = across;
+    for (BatchNorm<Scalar>* bn : batch_norms()) bn->across = across;
   }
 
   // x0: level-0 input features (N_0 by in_features). Returns N_0 by out_features.

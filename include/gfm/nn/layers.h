@@ -117,11 +117,23 @@ struct Linear {
 // the totals (nn/geomfmaps.h; MPI in the trainer).
 using AcrossProcesses = std::function<void(std::vector<double>&)>;
 
+// Population statistics of one batch norm's input, gathered over forward calls
+// (BatchNorm::observe): the point count and, per channel, the sum and the sum of squares (in
+// double; each call adds M2 + n m^2 from its own two-pass mean m and squared deviations M2).
+struct BatchNormSums {
+  double count = 0;
+  Eigen::VectorXd sum, sum_sq;
+  // 2 by C: the mean (row 0) and the biased variance (row 1) of every point observed.
+  Eigen::MatrixXd mean_var() const;
+};
+
 // Batch normalization over the N points of one forward call, per channel:
 //   y = gamma * (x - mean) / sqrt(var + eps) + beta, with the biased batch variance.
-// gfm always uses the statistics of the current call (the authors' code did so at test
+// By default gfm uses the statistics of the current call (the authors' code did so at test
 // time too); at inference each shape is its own call, so a shape's features do not depend
-// on which other shapes are processed with it.
+// on which other shapes are processed with it. `fixed` replaces them, at inference only, by
+// the population statistics that training stored (docs/method.md, "Batch norm at matching
+// time"); `observe` gathers those.
 //
 // In a data-parallel step each process holds some of the batch's points; `across` then sums
 // the statistics (in double) over the processes, so that mean, variance and the backward
@@ -131,9 +143,11 @@ struct BatchNorm {
   ParamRef gamma, beta;  // 1 by C each
   Scalar eps = Scalar(1e-5);
   const AcrossProcesses* across = nullptr;
-  Matrix<Scalar> xhat;     // cached normalized input
-  Vector<Scalar> inv_std;  // cached 1 / sqrt(var + eps)
-  double count = 0;        // points behind the statistics (all processes')
+  const Eigen::MatrixXd* fixed = nullptr;  // 2 by C: mean, biased variance (inference only)
+  BatchNormSums* observe = nullptr;        // forward adds its input's sums (per-call statistics)
+  Matrix<Scalar> xhat;                     // cached normalized input
+  Vector<Scalar> inv_std;                  // cached 1 / sqrt(var + eps)
+  double count = 0;                        // points behind the statistics (all processes')
 
   void declare(ParamLayout& layout, const std::string& name, Eigen::Index channels) {
     gamma = layout.add(name + "/gamma", 1, channels, Init::One);
@@ -312,8 +326,29 @@ template <typename Scalar>
 void BatchNorm<Scalar>::forward(Matrix<Scalar>& y, const Matrix<Scalar>& x, const Scalar* params) {
   const Eigen::Index n = x.rows(), c = x.cols();
   if (c != gamma.cols) throw std::invalid_argument("BatchNorm: input has the wrong number of channels");
-  // xhat = x - mean, then var: over this call's points, or over every process's.
-  const Eigen::Matrix<Scalar, 1, Eigen::Dynamic> var = across && *across ? centre_across(x) : centre_local(x);
+  if (observe) {
+    if (observe->sum.size() == 0) observe->sum = observe->sum_sq = Eigen::VectorXd::Zero(c);
+    if (observe->sum.size() != c) throw std::invalid_argument("BatchNorm: observed sums have the wrong size");
+    for (Eigen::Index j = 0; j < c && n > 0; ++j) {
+      const Eigen::VectorXd column = x.col(j).template cast<double>();
+      const double sum = column.sum(), mean = sum / static_cast<double>(n);
+      observe->sum(j) += sum;
+      observe->sum_sq(j) += (column.array() - mean).square().sum() + sum * mean;
+    }
+    observe->count += static_cast<double>(n);
+  }
+  // xhat = x - mean, then var: the population's, over this call's points, or over every
+  // process's.
+  Eigen::Matrix<Scalar, 1, Eigen::Dynamic> var;
+  if (fixed) {
+    if (fixed->rows() != 2 || fixed->cols() != c)
+      throw std::invalid_argument("BatchNorm: population statistics of the wrong shape");
+    count = static_cast<double>(n);
+    xhat = x.rowwise() - fixed->row(0).template cast<Scalar>();
+    var = fixed->row(1).template cast<Scalar>();
+  } else {
+    var = across && *across ? centre_across(x) : centre_local(x);
+  }
   inv_std = (var.array() + eps).rsqrt().transpose();
   xhat.array().rowwise() *= inv_std.transpose().array();
   const auto g = view(params, gamma);
@@ -325,6 +360,7 @@ void BatchNorm<Scalar>::forward(Matrix<Scalar>& y, const Matrix<Scalar>& x, cons
 template <typename Scalar>
 void BatchNorm<Scalar>::backward(Matrix<Scalar>* dx, const Matrix<Scalar>& dy, const Scalar* params,
                                  Scalar* grads) const {
+  if (fixed) throw std::logic_error("BatchNorm: no backward with population statistics (inference only)");
   const Eigen::Index n = xhat.rows(), c = xhat.cols();
   const Eigen::Matrix<Scalar, 1, Eigen::Dynamic> sum_dy = dy.colwise().sum();
   const Eigen::Matrix<Scalar, 1, Eigen::Dynamic> sum_dy_xhat = (dy.array() * xhat.array()).colwise().sum();
