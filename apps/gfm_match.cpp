@@ -55,14 +55,16 @@ int main(int argc, char** argv) {
     cli.add_option("SOURCE", source, "Source mesh (.off, .obj, .ply, .stl)")->check(CLI::ExistingFile);
     cli.add_option("TARGET", target, "Target mesh")->check(CLI::ExistingFile);
     cli.add_option("OUTPUT", output, "Point map to write (one target index per source vertex)");
-    cli.add_option("--model", model_path,
-                   "Trained model (gfm-train's model.gfm): learned functional map instead of descriptors")
-        ->check(CLI::ExistingFile);
+    CLI::Option* model_opt =
+        cli.add_option("--model", model_path,
+                       "Trained model (gfm-train's model.gfm): learned functional map instead of descriptors")
+            ->check(CLI::ExistingFile);
     cli.add_option("--batch-norm", batch_norm,
                    "With --model, batch norm's statistics: each shape's own (shape) or the training population's "
                    "that the model stores (population)")
         ->check(CLI::IsMember({"shape", "population"}))
-        ->capture_default_str();
+        ->capture_default_str()
+        ->needs(model_opt);
     cli.add_option("--dataset", dataset_root, "Batch mode: dataset folder (FAUST_r layout)")
         ->check(CLI::ExistingDirectory);
     cli.add_option("--split", split, "Batch mode: all unordered pairs of this split (train, test, all)");

@@ -132,7 +132,7 @@ int main(int argc, char** argv) {
     bind(
         "--lr-end", [](auto& c) -> auto& { return c.lr_end; }, "Final learning rate (exponential decay)")
         ->check(app::positive);
-    cli.add_flag("--no-rotate", no_rotate, "No random rotation about the up axis");
+    cli.add_flag("--no-rotate", no_rotate, "No random rotation (about the up axis, or about every axis)");
     cli.add_flag("--rotate-all", rotate_all,
                  "Random rotations about every axis, uniform over all rotations (for shapes in any orientation)")
         ->excludes("--no-rotate");
@@ -183,7 +183,7 @@ int main(int argc, char** argv) {
       cfg = from_file;
     }
     if (!widths.empty()) cfg.model.network.widths = parse_widths(widths);
-    if (no_rotate) cfg.rotate_up = false;
+    if (no_rotate) cfg.rotate_up = cfg.rotate_all = false;
     if (rotate_all) cfg.rotate_all = true;
     // The model section is checked by the same rules as a model file's.
     cfg.model = nn::config_from_json(nn::config_to_json(cfg.model), "options");

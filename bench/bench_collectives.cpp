@@ -50,7 +50,9 @@ int main(int argc, char** argv) {
   if (r == 0) std::printf("%d ranks; median ms over the repetitions\n", R);
   for (const std::size_t n : sizes) {
     const int reps = n > 4000000 ? 30 : 300;
-    std::vector<float> values(n, 1.0f + static_cast<float>(r));
+    // Zeros: the sums stay zero over any number of repetitions (values that each sum doubled
+    // would reach infinity), and adding them costs what adding any normal floats costs.
+    std::vector<float> values(n, 0.0f);
     std::vector<int> counts(static_cast<size_t>(R));
     for (int q = 0; q < R; ++q)
       counts[static_cast<size_t>(q)] =

@@ -21,16 +21,22 @@
 #   orient      the orientation-preserving term in the layer (--orient 1)
 #   auto        no training: the automatic pipeline (WKS, orientation term, ZoomOut 20:80:1)
 #   auto0       the same without the orientation term (--orient 0)
-# SEED (default 1) seeds the training. The split is made in OUT_DIR/dataset, a folder of
+# Trained variants are matched twice: batch norm with each shape's statistics and with the
+# population's stored in the model (BN, default "shape population"; gfm-match --batch-norm).
+# SEED (default 1) seeds the training; extra gfm-train options need OUT_DIR given, and are not
+# part of a run folder's name (use another OUT_DIR for another set). results.txt gathers every
+# line printed, rerun or not. The split is made in OUT_DIR/dataset, a folder of
 # links to FAUST_R_ROOT's meshes and ground truth with the split files of its own.
 set -euo pipefail
 export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-passive}"
 ROOT=${1:?usage: bench/faust_r_hard.sh FAUST_R_ROOT [OUT_DIR] [gfm-train options]}
-OUT=${2:-bench/out/faust_r_hard}
+ROOT=$(cd "$ROOT" && pwd)
+OUT=${2:-$(dirname "$0")/out/faust_r_hard}
+mkdir -p "$OUT"
+OUT=$(cd "$OUT" && pwd)
 shift $(( $# >= 2 ? 2 : 1 ))
 cd "$(dirname "$0")/.."
 [ -x build/gfm-train ] && [ -x build/gfm-match ] && [ -x build/gfm-eval ] || bash scripts/build.sh
-ROOT=$(cd "$ROOT" && pwd)
 export GFM_CACHE_DIR="${GFM_CACHE_DIR:-$OUT/cache}"
 SEED=${SEED:-1}
 THREADS=${THREADS:-2}
@@ -53,7 +59,7 @@ pairs_of() {  # names... -> "A B" lines
   done
 }
 mapfile -t hard < "$data/splits/test.txt"
-mapfile -t people < "$ROOT/splits/test.txt"
+mapfile -t people < <(tr -d '\r' < "$ROOT/splits/test.txt")
 pairs_of "${hard[@]}" > "$OUT/pairs-hard.txt"
 pairs_of "${people[@]}" > "$OUT/pairs-people.txt"
 
@@ -92,30 +98,40 @@ for v in ${VARIANTS:-base}; do
   esac
   match=(--dataset "$data" -q --threads "$THREADS" "${model[@]}")
   [ "$v" = auto0 ] && match+=(--orient 0)
-  for set in hard people; do
-    for z in plain zoomout; do
-      maps="$run/maps-$set-$z"
-      zo=()
-      [ $z = plain ] && zo=(--no-zoomout)
-      if [ ! -f "$maps.json" ]; then
-        rm -rf "$maps" && mkdir -p "$maps"
-        ./build/gfm-match "${match[@]}" --pairs "$OUT/pairs-$set.txt" --out-dir "$maps" "${zo[@]}"
-        score "$maps" "$v $set $z" "$maps.json" > /dev/null
-      fi
-      python3 - "$maps.json" "$v" "$SEED" "$set" "$z" <<'EOF' | tee -a "$OUT/results.txt"
+  bns=(none)
+  [ ${#model[@]} -gt 0 ] && read -r -a bns <<< "${BN:-shape population}"
+  for bn in "${bns[@]}"; do
+    for set in hard people; do
+      for z in plain zoomout; do
+        maps="$run/maps-$set-$z"
+        opt=()
+        [ $z = plain ] && opt=(--no-zoomout)
+        [ "$bn" != none ] && opt+=(--batch-norm "$bn")
+        [ "$bn" = population ] && maps="$maps-population"
+        # Maps are kept from an earlier run unless the model is newer than them.
+        if [ ! -f "$maps.json" ] || { [ -f "$run/model.gfm" ] && [ "$run/model.gfm" -nt "$maps.json" ]; }; then
+          rm -rf "$maps" && mkdir -p "$maps"
+          ./build/gfm-match "${match[@]}" --pairs "$OUT/pairs-$set.txt" --out-dir "$maps" "${opt[@]}"
+          score "$maps" "$v $set $z" "$maps.json" > /dev/null
+        fi
+        python3 - "$maps.json" "$v" "$SEED" "$set" "$z" "$bn" <<'EOF' | tee -a "$OUT/results.txt"
 import json, sys
 j = json.load(open(sys.argv[1]))
 m, s = j["mean_x100"], j["mean_sym_x100"]
-print(f"{sys.argv[2]:8s} seed {sys.argv[3]}  {sys.argv[4]:6s} {sys.argv[5]:8s} direct {m:6.2f}  symmetry-tolerant {s:6.2f}")
+bn = "" if sys.argv[6] == "none" else f"bn {sys.argv[6]:10s} "
+print(f"{sys.argv[2]:8s} seed {sys.argv[3]}  {sys.argv[4]:6s} {sys.argv[5]:8s} {bn}direct {m:6.2f}  symmetry-tolerant {s:6.2f}")
 EOF
+      done
     done
   done
   if [ -f "$run/log.jsonl" ]; then  # the validation error (x100) after every epoch
     python3 - "$run/log.jsonl" "$v" "$SEED" <<'EOF' | tee -a "$OUT/results.txt"
 import json, sys
-vals = [json.loads(l) for l in open(sys.argv[1]) if '"val_error"' in l]
-print(f"{sys.argv[2]:8s} seed {sys.argv[3]}  validation (subject 7) by epoch: " +
-      " ".join(f"{100 * v['val_error']:.3f}" for v in vals))
+lines = [json.loads(l) for l in open(sys.argv[1]) if '"val_error' in l]
+vals = [100 * j["val_error"] for j in lines if "val_error" in j]
+pop = [100 * j["val_error_population"] for j in lines if "val_error_population" in j]
+print(f"{sys.argv[2]:8s} seed {sys.argv[3]}  validation (subject 7) by epoch: " + " ".join(f"{v:.3f}" for v in vals) +
+      (f"; with population statistics {pop[-1]:.3f}" if pop else ""))
 EOF
   fi
 done

@@ -4,12 +4,26 @@
 
 namespace gfm::nn {
 
+void BatchNormSums::add(double n, const Eigen::VectorXd& call_mean, const Eigen::VectorXd& call_m2) {
+  if (n <= 0) return;
+  if (count == 0) {
+    count = n, mean = call_mean, m2 = call_m2;
+    return;
+  }
+  if (call_mean.size() != mean.size() || call_m2.size() != mean.size())
+    throw std::invalid_argument("BatchNormSums: a call with another number of channels");
+  const double total = count + n;
+  const Eigen::VectorXd delta = call_mean - mean;
+  mean += delta * (n / total);
+  m2 += call_m2 + delta.cwiseAbs2() * (count * n / total);
+  count = total;
+}
+
 Eigen::MatrixXd BatchNormSums::mean_var() const {
   if (count < 1) throw std::invalid_argument("BatchNormSums: no points observed");
-  Eigen::MatrixXd mv(2, sum.size());
-  mv.row(0) = (sum / count).transpose();
-  // E[x^2] - mean^2, rounding below 0 taken as 0 (a constant channel).
-  mv.row(1) = (sum_sq / count - (sum / count).cwiseAbs2()).cwiseMax(0.0).transpose();
+  Eigen::MatrixXd mv(2, mean.size());
+  mv.row(0) = mean.transpose();
+  mv.row(1) = (m2 / count).transpose();
   return mv;
 }
 

@@ -340,7 +340,8 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
   }
   if (lead) atomic_write_string((fs::path(cfg.output) / "config.json").string(), train_config_to_json(cfg) + "\n");
   if (mpi::size() > 1) {
-    // Each rank owns the batch's shapes q with q % R == rank: every batch needs R shapes.
+    // The batch's shapes are dealt out to the ranks (deal_by_points), at least one to each:
+    // every batch needs R shapes.
     for (int e = 0; e < cfg.epochs; ++e) {
       std::mt19937_64 order_rng = stream(cfg.seed, 2, static_cast<std::uint64_t>(e));
       const std::vector<int> ord = permutation(num_pairs, order_rng);
@@ -651,8 +652,9 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
   validate();
   // Every batch norm's population statistics over the training shapes, each through the
   // network on its own as matching runs them, go into the model (gfm-match --batch-norm
-  // population), and the validation error with them into the log.
-  {
+  // population), and the validation error with them into the log. Only the lead writes the
+  // model, so only the lead computes them (no collective inside).
+  if (lead) {
     std::vector<const PreparedShape*> all;
     for (const DataShape& s : train_shapes) all.push_back(&s.prepared);
     model.estimate_population(all, params.data());
@@ -668,10 +670,9 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
         err_sum += evaluate_map(T, A.vts, B.vts, *oracles[static_cast<size_t>(b)]).mean;
       }
       model.use_population(false);
-      if (lead)
-        std::ofstream(log_path, std::ios::app)
-            << json{{"step", step}, {"val_error_population", err_sum / static_cast<double>(val_pairs.size())}}.dump()
-            << "\n";
+      std::ofstream(log_path, std::ios::app)
+          << json{{"step", step}, {"val_error_population", err_sum / static_cast<double>(val_pairs.size())}}.dump()
+          << "\n";
     }
   }
   if (lead) {

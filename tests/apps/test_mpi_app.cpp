@@ -317,6 +317,12 @@ TEST(MpiApp, DataParallelTrainingMatchesOneProcess) {
   ASSERT_EQ(run(mpirun(2) + app("gfm-train") + args + dir.file("three") + " --resume", dir), 0)
       << slurp(dir.file("stderr.txt"));
   EXPECT_EQ(model_weights(dir.file("three/model.gfm")), w2);
+  // Three ranks: the reduce-scatter's ring has three hops and the model's five blocks of
+  // weights split unevenly (1, 2, 2): the same weights, up to rounding.
+  ASSERT_EQ(run(mpirun(3) + app("gfm-train") + args + dir.file("four"), dir), 0) << slurp(dir.file("stderr.txt"));
+  const double rel3 = relative_difference(w1, model_weights(dir.file("four/model.gfm")));
+  std::printf("relative weight difference, 1 process vs 3 ranks, after 6 steps: %.3g\n", rel3);
+  EXPECT_LT(rel3, 1e-3);
 }
 
 // Rank 1 killed with SIGKILL in the middle of a training run: the whole run stops with an

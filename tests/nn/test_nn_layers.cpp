@@ -161,6 +161,19 @@ TEST(BatchNorm, PopulationStatisticsArePooledOverCalls) {
   EXPECT_EQ(sums.count, 47.0);
   EXPECT_LT((mv.row(0) - mean).norm(), 1e-12 * mean.norm());
   EXPECT_LT((mv.row(1) - var).norm(), 1e-12 * var.norm());
+  // A channel far from 0 with a small spread, over two calls: the pooled variance keeps its
+  // digits (a sum of squares differenced would lose all of them: 1e12 * 1e-16 against 1e-6).
+  BatchNormSums offset;
+  const Mat c1 = random_matrix<Mat>(25, 3, 13) * 1e-3 + Mat::Constant(25, 3, 1e6);
+  const Mat c2 = random_matrix<Mat>(20, 3, 14) * 1e-3 + Mat::Constant(20, 3, 1e6 + 2e-3);
+  bn.observe = &offset;
+  bn.forward(y, c1, p.data());
+  bn.forward(y, c2, p.data());
+  bn.observe = nullptr;
+  Mat cc(45, 3);
+  cc << c1, c2;
+  const Eigen::RowVectorXd cvar = (cc.rowwise() - cc.colwise().mean()).colwise().squaredNorm() / 45.0;
+  EXPECT_LT((offset.mean_var().row(1) - cvar).norm(), 1e-6 * cvar.norm()) << offset.mean_var() << "\n" << cvar;
   // Fixed to a's own statistics, a normalizes as with its call's.
   Mat own, with_fixed;
   bn.forward(own, a, p.data());

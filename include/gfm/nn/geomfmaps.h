@@ -97,6 +97,10 @@ class GeomFmaps {
     if (config.lambda < 0) throw std::invalid_argument("GeomFmaps: lambda must be >= 0");
   }
 
+  // Not copyable: the network's layers hold pointers into the model (population statistics).
+  GeomFmaps(const GeomFmaps&) = delete;
+  GeomFmaps& operator=(const GeomFmaps&) = delete;
+
   const GeomFmapsConfig& config() const { return config_; }
   const ParamLayout& layout() const { return layout_; }
   std::size_t num_params() const { return layout_.size(); }
@@ -178,7 +182,7 @@ class GeomFmaps {
   void load_model_file(const ModelFile& m, std::vector<Scalar>& params);
 
  private:
-  // Each batch norm's name in the layout ("enc1/unary1/bn"), in batch_norms() order.
+  // Each batch norm's name in the layout ("enc1/resnetb/unary1/bn"), in batch_norms() order.
   std::vector<std::string> batch_norm_names() const;
 
   // The layer with the orientation term for one pair: the operators of the chosen feature
@@ -405,8 +409,9 @@ void GeomFmaps<Scalar>::estimate_population(const std::vector<const PreparedShap
 
 template <typename Scalar>
 void GeomFmaps<Scalar>::use_population(bool on) {
-  if (on && population_.empty()) throw std::logic_error("GeomFmaps::use_population: no population statistics");
   std::vector<BatchNorm<Scalar>*> bns = net_.batch_norms();
+  if (on && population_.size() != bns.size())
+    throw std::logic_error("GeomFmaps::use_population: no population statistics");
   for (size_t i = 0; i < bns.size(); ++i) bns[i]->fixed = on ? &population_[i] : nullptr;
   using_population_ = on;
 }
@@ -449,13 +454,15 @@ void GeomFmaps<Scalar>::load_model_file(const ModelFile& m, std::vector<Scalar>&
   if (found != bn_names.size())
     throw InputError(m.path + ": model file has population statistics for " + std::to_string(found) + " of its " +
                      std::to_string(bn_names.size()) + " batch norms");
+  std::vector<Eigen::MatrixXd> population;
   for (size_t i = 0; i < bn_names.size(); ++i) {
     const Eigen::MatrixXd& mv = m.constants.at(bn_names[i] + "/population");
     if (mv.rows() != 2 || mv.cols() != bns[i]->gamma.cols || (mv.row(1).array() < 0).any())
       throw InputError(m.path + ": population statistics of " + bn_names[i] +
                        " have the wrong shape or a negative variance");
-    population_.push_back(mv);
+    population.push_back(mv);
   }
+  population_ = std::move(population);
 }
 
 template <typename Scalar>

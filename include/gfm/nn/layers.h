@@ -118,11 +118,14 @@ struct Linear {
 using AcrossProcesses = std::function<void(std::vector<double>&)>;
 
 // Population statistics of one batch norm's input, gathered over forward calls
-// (BatchNorm::observe): the point count and, per channel, the sum and the sum of squares (in
-// double; each call adds M2 + n m^2 from its own two-pass mean m and squared deviations M2).
+// (BatchNorm::observe), in double: the point count and, per channel, the mean and the sum of
+// squared deviations M2. Each call's own two-pass mean and M2 are merged in (Chan, Golub and
+// LeVeque's pairwise update), so no sum of squares is ever differenced.
 struct BatchNormSums {
   double count = 0;
-  Eigen::VectorXd sum, sum_sq;
+  Eigen::VectorXd mean, m2;
+  // Merges n points whose per-channel mean and M2 are call_mean and call_m2.
+  void add(double n, const Eigen::VectorXd& call_mean, const Eigen::VectorXd& call_m2);
   // 2 by C: the mean (row 0) and the biased variance (row 1) of every point observed.
   Eigen::MatrixXd mean_var() const;
 };
@@ -326,16 +329,14 @@ template <typename Scalar>
 void BatchNorm<Scalar>::forward(Matrix<Scalar>& y, const Matrix<Scalar>& x, const Scalar* params) {
   const Eigen::Index n = x.rows(), c = x.cols();
   if (c != gamma.cols) throw std::invalid_argument("BatchNorm: input has the wrong number of channels");
-  if (observe) {
-    if (observe->sum.size() == 0) observe->sum = observe->sum_sq = Eigen::VectorXd::Zero(c);
-    if (observe->sum.size() != c) throw std::invalid_argument("BatchNorm: observed sums have the wrong size");
-    for (Eigen::Index j = 0; j < c && n > 0; ++j) {
+  if (observe && n > 0) {
+    Eigen::VectorXd mean(c), m2(c);
+    for (Eigen::Index j = 0; j < c; ++j) {
       const Eigen::VectorXd column = x.col(j).template cast<double>();
-      const double sum = column.sum(), mean = sum / static_cast<double>(n);
-      observe->sum(j) += sum;
-      observe->sum_sq(j) += (column.array() - mean).square().sum() + sum * mean;
+      mean(j) = column.mean();
+      m2(j) = (column.array() - mean(j)).square().sum();
     }
-    observe->count += static_cast<double>(n);
+    observe->add(static_cast<double>(n), mean, m2);
   }
   // xhat = x - mean, then var: the population's, over this call's points, or over every
   // process's.
