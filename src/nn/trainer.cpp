@@ -652,28 +652,13 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
   validate();
   // Every batch norm's population statistics over the training shapes, each through the
   // network on its own as matching runs them, go into the model (gfm-match --batch-norm
-  // population), and the validation error with them into the log. Only the lead writes the
-  // model, so only the lead computes them (no collective inside).
+  // population). Only the lead writes the model, so only the lead computes them (no
+  // collective inside). They are not validated here: a map far from the truth needs many
+  // exact geodesic rows to be scored, which gfm-eval caches on disk and this would not.
   if (lead) {
     std::vector<const PreparedShape*> all;
     for (const DataShape& s : train_shapes) all.push_back(&s.prepared);
     model.estimate_population(all, params.data());
-    if (!val_pairs.empty()) {
-      model.use_population(true);
-      double err_sum = 0;
-      for (const auto& [a, b] : val_pairs) {
-        const DataShape& A = val_shapes[static_cast<size_t>(a)];
-        const DataShape& B = val_shapes[static_cast<size_t>(b)];
-        const Eigen::MatrixXd C_BA = model.fmap(B.prepared, A.prepared, params.data());
-        const Eigen::VectorXi T = pointmap_from_fmap(C_BA, B.shape.basis.evecs.leftCols(cfg.model.k),
-                                                     A.shape.basis.evecs.leftCols(cfg.model.k));
-        err_sum += evaluate_map(T, A.vts, B.vts, *oracles[static_cast<size_t>(b)]).mean;
-      }
-      model.use_population(false);
-      std::ofstream(log_path, std::ios::app)
-          << json{{"step", step}, {"val_error_population", err_sum / static_cast<double>(val_pairs.size())}}.dump()
-          << "\n";
-    }
   }
   if (lead) {
     ModelFile f = model.to_model_file(params.data());

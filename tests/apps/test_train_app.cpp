@@ -55,17 +55,12 @@ TEST(TrainApp, TrainsResumesExactlyAndMatches) {
   ASSERT_EQ(run(train_args(a, cache) + " --epochs 3 --checkpoint-every 2 --val-split test --val-pairs 1", dir), 0)
       << slurp(dir.file("stderr.txt"));
   ASSERT_TRUE(std::filesystem::exists(a + "/model.gfm"));
-  // The log has one line per step (3 epochs of 3 steps), one per validation and one for the
-  // validation with the population statistics.
+  // The log has one line per step (3 epochs of 3 steps) and one per validation.
   std::ifstream log(a + "/log.jsonl");
-  int steps = 0, vals = 0, population = 0;
-  for (std::string line; std::getline(log, line);)
-    (line.find("val_loss") != std::string::npos               ? vals
-     : line.find("val_error_population") != std::string::npos ? population
-                                                              : steps)++;
+  int steps = 0, vals = 0;
+  for (std::string line; std::getline(log, line);) (line.find("val_loss") != std::string::npos ? vals : steps)++;
   EXPECT_EQ(steps, 9);
   EXPECT_EQ(vals, 3);
-  EXPECT_EQ(population, 1);
 
   // Interrupted after 5 steps, resumed: the same weights, bit for bit.
   ASSERT_EQ(
@@ -196,14 +191,8 @@ TEST(TrainApp, TrainsResumesExactlyAndMatches) {
   EXPECT_GT(std::abs(score(dir.file("reverse")) - 100 * val_error), 1e-6);
 
   // The model holds its batch norms' population statistics (over the training shapes), and
-  // the log's validation with them scores the map gfm-match --batch-norm population writes.
-  double val_population = -1;
-  std::ifstream log_population(a + "/log.jsonl");
-  for (std::string line; std::getline(log_population, line);) {
-    const nlohmann::json j = nlohmann::json::parse(line);
-    if (j.contains("val_error_population")) val_population = j["val_error_population"].get<double>();
-  }
-  ASSERT_GT(val_population, 0);
+  // gfm-match --batch-norm population normalizes with them: another map, and a valid one.
+  EXPECT_EQ(gfm::nn::load_model(a + "/model.gfm").constants.count("enc0/simple/bn/population"), 1u);
   std::filesystem::create_directories(dir.file("maps-population"));
   ASSERT_EQ(
       run(app("gfm-match") + " --dataset " + tiny_dataset() + " --split test --out-dir " + dir.file("maps-population") +
@@ -211,9 +200,13 @@ TEST(TrainApp, TrainsResumesExactlyAndMatches) {
           dir),
       0)
       << slurp(dir.file("stderr.txt"));
-  EXPECT_NEAR(score(dir.file("maps-population")), 100 * val_population, 1e-9 * 100 * val_population);
+  EXPECT_GT(score(dir.file("maps-population")), 0.0);
   EXPECT_NE(slurp(dir.file("maps-population/synth_003_synth_004.map")),
             slurp(dir.file("maps/synth_003_synth_004.map")));
+  EXPECT_EQ(run(app("gfm-match") + " " + off + "synth_003.off " + off + "synth_004.off " + dir.file("o.map") +
+                    " --batch-norm population --no-zoomout --cache-dir " + cache + " -q",
+                dir),
+            2);  // --batch-norm needs --model
   // A model without them (one from before they were stored) is refused for that, by name.
   gfm::nn::ModelFile old = gfm::nn::load_model(a + "/model.gfm");
   for (auto it = old.constants.begin(); it != old.constants.end();)
