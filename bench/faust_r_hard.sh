@@ -21,6 +21,8 @@
 #   orient      the orientation-preserving term in the layer (--orient 1)
 #   auto        no training: the automatic pipeline (WKS, orientation term, ZoomOut 20:80:1)
 #   auto0       the same without the orientation term (--orient 0)
+# Every variant is scored on three pair sets (SETS, default "val hard people"): val, the 21
+# validation pairs (the choices are made there), hard and people, the two test sets.
 # Trained variants are matched twice: batch norm with each shape's statistics and with the
 # population's stored in the model (BN, default "shape population"; gfm-match --batch-norm).
 # SEED (default 1) seeds the training; extra gfm-train options need OUT_DIR given, and are not
@@ -61,6 +63,8 @@ pairs_of() {  # names... -> "A B" lines
 mapfile -t hard < "$data/splits/test.txt"
 mapfile -t people < <(tr -d '\r' < "$ROOT/splits/test.txt")
 pairs_of "${hard[@]}" > "$OUT/pairs-hard.txt"
+mapfile -t val < <(tail -n 7 "$data/splits/train.txt")
+pairs_of "${val[@]}" > "$OUT/pairs-val.txt"
 pairs_of "${people[@]}" > "$OUT/pairs-people.txt"
 
 score() {  # maps-folder label json
@@ -101,7 +105,7 @@ for v in ${VARIANTS:-base}; do
   bns=(none)
   [ ${#model[@]} -gt 0 ] && read -r -a bns <<< "${BN:-shape population}"
   for bn in "${bns[@]}"; do
-    for set in hard people; do
+    for set in ${SETS:-val hard people}; do
       for z in plain zoomout; do
         maps="$run/maps-$set-$z"
         opt=()
