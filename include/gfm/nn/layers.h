@@ -163,6 +163,18 @@ struct BatchNorm {
   void backward(Matrix<Scalar>* dx, const Matrix<Scalar>& dy, const Scalar* params, Scalar* grads) const;
 
  private:
+  // Per channel, in double: the sum of x's column and its two-pass sum of squared deviations
+  // from the column's mean (x has at least one row).
+  static void column_sums_m2(const Matrix<Scalar>& x, Eigen::VectorXd& sum, Eigen::VectorXd& m2) {
+    const double n = static_cast<double>(x.rows());
+    sum.resize(x.cols());
+    m2.resize(x.cols());
+    for (Eigen::Index j = 0; j < x.cols(); ++j) {
+      const Eigen::VectorXd column = x.col(j).template cast<double>();
+      sum(j) = column.sum();
+      m2(j) = (column.array() - sum(j) / n).square().sum();
+    }
+  }
   // Both set count and xhat = x - mean and return the biased variance per channel.
   Eigen::Matrix<Scalar, 1, Eigen::Dynamic> centre_local(const Matrix<Scalar>& x) {
     const Eigen::Index n = x.rows();
@@ -183,12 +195,13 @@ struct BatchNorm {
   Eigen::Matrix<Scalar, 1, Eigen::Dynamic> centre_across(const Matrix<Scalar>& x) {
     const Eigen::Index n = x.rows(), c = x.cols();
     std::vector<double> sums(2 * static_cast<size_t>(c) + 1, 0.0);
-    for (Eigen::Index j = 0; j < c; ++j) {
-      if (n == 0) break;
-      const Eigen::VectorXd column = x.col(j).template cast<double>();
-      const double sum = column.sum(), mean = sum / static_cast<double>(n);
-      sums[static_cast<size_t>(j)] = sum;
-      sums[static_cast<size_t>(c + j)] = (column.array() - mean).square().sum() + sum * mean;
+    if (n > 0) {
+      Eigen::VectorXd sum, m2;
+      column_sums_m2(x, sum, m2);
+      for (Eigen::Index j = 0; j < c; ++j) {
+        sums[static_cast<size_t>(j)] = sum(j);
+        sums[static_cast<size_t>(c + j)] = m2(j) + sum(j) * (sum(j) / static_cast<double>(n));
+      }
     }
     sums[2 * static_cast<size_t>(c)] = static_cast<double>(n);
     (*across)(sums);
@@ -330,13 +343,9 @@ void BatchNorm<Scalar>::forward(Matrix<Scalar>& y, const Matrix<Scalar>& x, cons
   const Eigen::Index n = x.rows(), c = x.cols();
   if (c != gamma.cols) throw std::invalid_argument("BatchNorm: input has the wrong number of channels");
   if (observe && n > 0) {
-    Eigen::VectorXd mean(c), m2(c);
-    for (Eigen::Index j = 0; j < c; ++j) {
-      const Eigen::VectorXd column = x.col(j).template cast<double>();
-      mean(j) = column.mean();
-      m2(j) = (column.array() - mean(j)).square().sum();
-    }
-    observe->add(static_cast<double>(n), mean, m2);
+    Eigen::VectorXd sum, m2;
+    column_sums_m2(x, sum, m2);
+    observe->add(static_cast<double>(n), sum / static_cast<double>(n), m2);
   }
   // xhat = x - mean, then var: the population's, over this call's points, or over every
   // process's.
