@@ -11,10 +11,13 @@
 #              FAUST_ORIG=/path/to/FAUST_orig), tested on FAUST_r's test pairs
 # Validation (VAL; default "none"):
 #   holdout    tr_reg_070-079 are held out of training and validated on (10 of their pairs):
-#              the runs that choose hyperparameters; the test split is not looked at
+#              the runs that choose hyperparameters. The model is then scored on all 45 pairs
+#              of tr_reg_070-079, without and with ZoomOut; the test split is not looked at
 #   none       train on all of tr_reg_000-079, no validation: the runs of the final table
 #   test       train on all 80 and watch 10 test pairs as it goes (does not change the weights)
 # Training curves of all variants: OUT_DIR/training.svg (bench/plot_training.py).
+# LAUNCH runs the training under a launcher, e.g. LAUNCH="mpirun --oversubscribe -np 2" (with
+# --threads 1 after the folder) for data-parallel training over two ranks.
 set -euo pipefail
 # Spinning OpenMP threads collapse on a shared or loaded machine (bench/README.md).
 export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-passive}"
@@ -32,6 +35,19 @@ case ${VAL:-none} in
   *) echo "VAL must be holdout, none or test" >&2; exit 2 ;;
 esac
 mkdir -p "$OUT"
+# What the models are scored on: the 190 test pairs, or with VAL=holdout the 45 pairs of the
+# held-out training shapes.
+eval_set=(--split test)
+match_set=(--split test)
+if [ "${VAL:-none}" = holdout ]; then
+  mapfile -t held < <(tr -d '\r' < "$ROOT/splits/train.txt" | tail -n 10)
+  : > "$OUT/pairs-holdout.txt"
+  for ((i = 0; i < ${#held[@]}; i++)); do
+    for ((j = i + 1; j < ${#held[@]}; j++)); do echo "${held[$i]} ${held[$j]}" >> "$OUT/pairs-holdout.txt"; done
+  done
+  match_set=(--pairs "$OUT/pairs-holdout.txt")
+  eval_set=()
+fi
 for v in $VARIANTS; do
   run="$OUT/$v"
   opts=(--dataset "$ROOT" --output "$run" "${val[@]}" --cache-dir "$GFM_CACHE_DIR")
@@ -46,7 +62,9 @@ for v in $VARIANTS; do
   [ -f "$run/checkpoint.gfm" ] && [ ! -f "$run/model.gfm" ] && resume=(--resume)
   if [ ! -f "$run/model.gfm" ]; then
     t0=$(date +%s)
-    ./build/gfm-train "${opts[@]}" "${resume[@]}" "$@"
+    read -r -a launch <<< "${LAUNCH:-}"
+    OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 \
+      "${launch[@]}" ./build/gfm-train "${opts[@]}" "${resume[@]}" "$@"
     echo "$v: training $(( $(date +%s) - t0 )) s" | tee -a "$OUT/times.txt"
   fi
   for z in plain zoomout; do
@@ -55,12 +73,13 @@ for v in $VARIANTS; do
     zo=()
     [ $z = plain ] && zo=(--no-zoomout)
     t0=$(date +%s)
-    ./build/gfm-match --dataset "$ROOT" --split test --out-dir "$maps" --model "$run/model.gfm" -q "${zo[@]}"
+    rm -f "$maps"/*.map
+    ./build/gfm-match --dataset "$ROOT" "${match_set[@]}" --out-dir "$maps" --model "$run/model.gfm" -q "${zo[@]}"
     t1=$(date +%s)
     printf '%-12s %-8s ' "$v" "$z"
-    ./build/gfm-eval dataset --root "$ROOT" --maps "$maps" --split test -q --label "$v $z" \
+    ./build/gfm-eval dataset --root "$ROOT" --maps "$maps" "${eval_set[@]}" -q --label "$v $z" \
       --json "$run/eval-$z.json" --csv "$run/curve-$z.csv" | tail -n 1
-    echo "$v $z: matching 190 pairs $((t1 - t0)) s, scoring $(( $(date +%s) - t1 )) s" >> "$OUT/times.txt"
+    echo "$v $z: matching $(find "$maps" -name '*.map' | wc -l) pairs $((t1 - t0)) s, scoring $(( $(date +%s) - t1 )) s" >> "$OUT/times.txt"
   done
 done
 logs=()
