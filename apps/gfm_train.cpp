@@ -100,6 +100,10 @@ int main(int argc, char** argv) {
     bind(
         "--batch-pairs", [](auto& c) -> auto& { return c.batch_pairs; }, "Pairs per step")
         ->check(app::positive);
+    bind_choice(
+        "--batch-norm", [](auto& c) -> auto& { return c.batch_norm; },
+        "Over MPI ranks, batch norm's statistics: the whole batch's (batch; the weights of one process) or "
+        "each rank's own shapes' (rank; faster, other weights)");
     std::string default_widths;
     for (int w : cfg.model.network.widths) default_widths += (default_widths.empty() ? "" : ",") + std::to_string(w);
     cli.add_option("--widths", widths, "Network widths per pyramid level")->default_str(default_widths);

@@ -41,6 +41,7 @@ void for_each_field(Config& c, Field&& f) {
   f("clip_norm", c.clip_norm);
   f("epochs", c.epochs);
   f("batch_pairs", c.batch_pairs);
+  f("batch_norm", c.batch_norm);
   f("rotate_up", c.rotate_up);
   f("rotate_all", c.rotate_all);
   f("scale_jitter", c.scale_jitter);

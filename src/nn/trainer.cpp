@@ -360,7 +360,8 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
                            " MPI ranks (each rank needs one): use fewer ranks or a larger --batch-pairs");
       }
     }
-    log("data-parallel over " + std::to_string(mpi::size()) + " MPI ranks");
+    log("data-parallel over " + std::to_string(mpi::size()) + " MPI ranks" +
+        (cfg.batch_norm == BatchNormScope::Rank ? ", batch norm over each rank's shapes" : ""));
   }
   log(std::to_string(model.num_params()) + " parameters, " + std::to_string(num_pairs) + " ordered pairs, " +
       std::to_string(per_epoch) + " steps per epoch, " + std::to_string(total) + " steps");
@@ -573,6 +574,7 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
     double loss = 0;
     if (mpi::size() > 1) {
       GeomFmaps<float>::DataParallel dp;
+      dp.sync_batch_norm = cfg.batch_norm == BatchNormScope::Batch;
       for (size_t q = 0; q < shapes.size(); ++q) dp.owned.push_back(mine(q) ? 1 : 0);
       // Pair q is solved on rank q % R: the last of the ranks' repeated work that grows with the batch.
       for (size_t q = 0; q < pairs.size(); ++q) dp.pairs_owned.push_back(mpi::owns(static_cast<long>(q)) ? 1 : 0);

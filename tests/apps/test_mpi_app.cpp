@@ -323,6 +323,20 @@ TEST(MpiApp, DataParallelTrainingMatchesOneProcess) {
   const double rel3 = relative_difference(w1, model_weights(dir.file("four/model.gfm")));
   std::printf("relative weight difference, 1 process vs 3 ranks, after 6 steps: %.3g\n", rel3);
   EXPECT_LT(rel3, 1e-3);
+
+  // Batch norm over each rank's own shapes (--batch-norm rank): no sums inside the network, so
+  // fewer collectives in every step, another first loss; on one process it changes nothing.
+  ASSERT_EQ(run(mpirun(2) + app("gfm-train") + args + dir.file("five") + " --batch-norm rank", dir), 0)
+      << slurp(dir.file("stderr.txt"));
+  EXPECT_EQ(nlohmann::json::parse(slurp(dir.file("five/config.json")))["batch_norm"], "rank");
+  const std::string log5 = slurp(dir.file("five/log.jsonl")), log2 = slurp(dir.file("two/log.jsonl"));
+  const nlohmann::json first5 = nlohmann::json::parse(log5.substr(0, log5.find('\n')));
+  const nlohmann::json first2 = nlohmann::json::parse(log2.substr(0, log2.find('\n')));
+  EXPECT_LT(first5["allreduce_calls"].get<long>(), first2["allreduce_calls"].get<long>() - 4);
+  EXPECT_GT(std::abs(first_loss(log5) - l2), 1e-4 * l2);
+  ASSERT_EQ(run(app("gfm-train") + args + dir.file("six") + " --batch-norm rank", dir), 0)
+      << slurp(dir.file("stderr.txt"));
+  EXPECT_EQ(model_weights(dir.file("six/model.gfm")), w1);
 }
 
 // Rank 1 killed with SIGKILL in the middle of a training run: the whole run stops with an

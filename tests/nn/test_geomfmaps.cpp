@@ -366,6 +366,71 @@ TEST(GeomFmaps, DataParallelOverTwoProcessesIsTheWholeBatch) {
   EXPECT_THROW(two_rank_loss(p, nullptr, nullptr), std::logic_error);
 }
 
+// With batch norm per process (sync_batch_norm false) each process's shapes are normalized
+// by their own statistics: when every pair lies within one process's shapes, the loss is that
+// of each process's shapes and pairs as a batch of their own, weighted by their pairs, and so
+// is the gradient summed over the processes.
+TEST(GeomFmaps, DataParallelWithBatchNormPerProcessIsEachProcessAlone) {
+  const Family& f = family();
+  const GeomFmapsConfig config = tiny_config();
+  GeomFmaps<double> whole(config), model0(config), model1(config);
+  GeomFmaps<double>* rank_model[2] = {&model0, &model1};
+  const std::vector<double> p = initial_params(whole, 4);
+  const Eigen::MatrixXd C01 = ground_truth(0, 1, 8), C10 = ground_truth(1, 0, 8), C20 = ground_truth(2, 0, 8);
+  const Eigen::Matrix3d R = Eigen::AngleAxisd(0.4, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  // Rank 0 owns batch entries 0 and 1 (shapes 0 and 1), rank 1 entries 2 and 3 (shapes 2 and 0).
+  const std::vector<const PreparedShape*> shapes = {&f.prepared[0], &f.prepared[1], &f.prepared[2], &f.prepared[0]};
+  const std::vector<Eigen::Matrix3d> rot = {R, Eigen::Matrix3d::Identity(), R.transpose(), R * R};
+  std::vector<GeomFmaps<double>::Pair> pairs(3);
+  pairs[0].source = 0, pairs[0].target = 1, pairs[0].C_gt = &C01;
+  pairs[1].source = 2, pairs[1].target = 3, pairs[1].C_gt = &C20;
+  pairs[2].source = 1, pairs[2].target = 0, pairs[2].C_gt = &C10;
+
+  test::TwoProcesses procs;
+  GeomFmaps<double>::DataParallel dp[2];
+  for (int r = 0; r < 2; ++r) {
+    dp[r].sum = procs.sum(r);
+    for (size_t s = 0; s < shapes.size(); ++s)
+      dp[r].owned.push_back(static_cast<char>(s / 2 == static_cast<size_t>(r)));
+  }
+  const auto two_rank = [&](bool sync, std::vector<double>& g) {
+    double losses[2];
+    std::vector<double> grads[2];
+    procs.run([&](int r) {
+      const SingleThread one;
+      dp[r].sync_batch_norm = sync;
+      grads[r].assign(p.size(), 0.0);
+      losses[r] = rank_model[r]->loss(shapes, pairs, p.data(), grads[r].data(), &rot, &dp[r]);
+    });
+    EXPECT_EQ(losses[0], losses[1]);
+    g.resize(p.size());
+    for (size_t i = 0; i < p.size(); ++i) g[i] = grads[0][i] + grads[1][i];
+    return losses[0];
+  };
+  std::vector<double> g_local, g_sync;
+  const double l_local = two_rank(false, g_local), l_sync = two_rank(true, g_sync);
+
+  // Rank 0's part alone: shapes 0 and 1, pairs 0 and 2 (2 of the 3 pairs); rank 1's: shapes 2
+  // and 0, pair 1.
+  std::vector<double> g0(p.size(), 0.0), g1(p.size(), 0.0);
+  std::vector<GeomFmaps<double>::Pair> pairs0 = {pairs[0], pairs[2]}, pairs1 = {pairs[1]};
+  pairs1[0].source = 0, pairs1[0].target = 1;
+  const std::vector<Eigen::Matrix3d> rot0 = {rot[0], rot[1]}, rot1 = {rot[2], rot[3]};
+  const double l0 = whole.loss({shapes[0], shapes[1]}, pairs0, p.data(), g0.data(), &rot0);
+  const double l1 = whole.loss({shapes[2], shapes[3]}, pairs1, p.data(), g1.data(), &rot1);
+  const double expected = (2 * l0 + l1) / 3;
+  EXPECT_LT(std::abs(l_local - expected), 1e-12 * expected);
+  Eigen::VectorXd a(p.size()), b(p.size());
+  for (size_t i = 0; i < p.size(); ++i) {
+    a(static_cast<Eigen::Index>(i)) = (2 * g0[i] + g1[i]) / 3;
+    b(static_cast<Eigen::Index>(i)) = g_local[i];
+  }
+  ASSERT_GT(a.norm(), 0.0);
+  EXPECT_LT((a - b).norm() / a.norm(), 1e-10);
+  // Normalizing over the whole batch is another function of the weights.
+  EXPECT_GT(std::abs(l_sync - l_local), 1e-6 * l_local);
+}
+
 // Shapes and pairs are spread over threads; a shape that takes part in several pairs
 // gathers their gradients in pair order, so the thread count changes nothing.
 TEST(GeomFmaps, ThreadCountDoesNotChangeTheBatchLoss) {

@@ -61,19 +61,23 @@ TEST(TrainConfigChoices, FilesHoldTheSameStrings) {
   EXPECT_EQ(defaults["ground_truth"], "vts");
   EXPECT_EQ(defaults["mass"], "lumped");
   EXPECT_EQ(defaults["optimizer"], "adam");
+  EXPECT_EQ(defaults["batch_norm"], "batch");
   TrainConfig c;
   c.ground_truth = GroundTruthType::Identity;
   c.mass = MassType::MixedVoronoi;
   c.optimizer = OptimizerType::Sgd;
+  c.batch_norm = nn::BatchNormScope::Rank;
   const std::string text = nn::train_config_to_json(c);
   const nlohmann::json j = nlohmann::json::parse(text);
   EXPECT_EQ(j["ground_truth"], "identity");
   EXPECT_EQ(j["mass"], "voronoi");
   EXPECT_EQ(j["optimizer"], "sgd");
+  EXPECT_EQ(j["batch_norm"], "rank");
   const TrainConfig back = nn::train_config_from_json(text, "c.json");
   EXPECT_EQ(back.ground_truth, GroundTruthType::Identity);
   EXPECT_EQ(back.mass, MassType::MixedVoronoi);
   EXPECT_EQ(back.optimizer, OptimizerType::Sgd);
+  EXPECT_EQ(back.batch_norm, nn::BatchNormScope::Rank);
   EXPECT_EQ(nn::train_config_to_json(back), text);
   // A file of an earlier build, with the strings it wrote.
   const TrainConfig old =

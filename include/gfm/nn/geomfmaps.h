@@ -120,8 +120,10 @@ class GeomFmaps {
   // arithmetic as coefficients() and fmap() below.
   //
   // Data-parallel (dp given): this process runs only the shapes it owns through the network;
-  // batch norm's statistics are summed over the processes, so are the spectral coefficients
-  // (each shape's from its owner). Each process then solves the pairs it owns, or every pair
+  // batch norm's statistics are summed over the processes (unless sync_batch_norm is false:
+  // then each process normalizes its own shapes by their statistics, a different function of
+  // the weights, and the results below hold for that function), so are the spectral
+  // coefficients (each shape's from its owner). Each process then solves the pairs it owns, or every pair
   // when pairs_owned is empty; the owned pairs' losses and coefficient gradients are summed
   // in one slot per pair (each from its owner, the others' zero: an exact sum), so the loss,
   // and the gradient, are those of every process solving every pair, bit for bit. The loss
@@ -131,6 +133,7 @@ class GeomFmaps {
     std::vector<char> owned;        // one per shape of the batch
     std::vector<char> pairs_owned;  // one per pair, or empty (every process solves every pair)
     AcrossProcesses sum;            // in-place sum over the processes
+    bool sync_batch_norm = true;    // batch norm over the whole batch (false: over this process's shapes)
   };
   // Wall time of the phases of the last loss call, in seconds. Over several processes the
   // batch-norm sums are inside forward and backward and the coefficients' sum inside
@@ -295,7 +298,7 @@ double GeomFmaps<Scalar>::loss(const std::vector<const PreparedShape*>& shapes, 
     KPFCNN<Scalar>& net;
     ~AcrossGuard() { net.set_across(nullptr); }
   } guard{net_};
-  net_.set_across(dp ? &dp->sum : nullptr);
+  net_.set_across(dp && dp->sync_batch_norm ? &dp->sum : nullptr);
   const Matrix<Scalar> x0 = input_features<Scalar>(batch_.levels[0].points);
   const Matrix<Scalar>& F = net_.forward(batch_, x0, params);
   if (F.rows() != batch_.levels[0].size())

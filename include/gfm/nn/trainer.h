@@ -29,6 +29,11 @@ enum class OptimizerType {
   Adam,  // "adam"
   Sgd,   // "sgd": momentum, per-tensor clipping
 };
+// Which shapes batch norm's statistics come from in training over several MPI ranks.
+enum class BatchNormScope {
+  Batch,  // "batch": the whole step's batch, summed over the ranks (the weights of one process)
+  Rank,   // "rank": each rank's own shapes of it (no sums inside the network; other weights)
+};
 
 }  // namespace gfm::nn
 
@@ -45,6 +50,12 @@ struct EnumNames<nn::OptimizerType> {
   static constexpr const char* what = "optimizer";
   static constexpr EnumName<nn::OptimizerType> values[] = {{nn::OptimizerType::Adam, "adam"},
                                                            {nn::OptimizerType::Sgd, "sgd"}};
+};
+template <>
+struct EnumNames<nn::BatchNormScope> {
+  static constexpr const char* what = "batch-norm scope";
+  static constexpr EnumName<nn::BatchNormScope> values[] = {{nn::BatchNormScope::Batch, "batch"},
+                                                            {nn::BatchNormScope::Rank, "rank"}};
 };
 
 }  // namespace gfm
@@ -84,6 +95,10 @@ struct TrainConfig {
   double clip_norm = 100;
   int epochs = 6;  // 6: 3.06 / 1.91 on FAUST_r in 16.5 min (README)
   int batch_pairs = 4;
+  // Over several MPI ranks (one process: no effect). "rank" drops the 74 sums of batch norm's
+  // statistics from every step, each a wait for the slower rank (bench/README.md, "Several
+  // processes"), and trains other weights than one process would.
+  BatchNormScope batch_norm = BatchNormScope::Batch;
   // Augmentation.
   bool rotate_up = true;    // random rotation about the up axis (y)
   bool rotate_all = false;  // random rotation about every axis, uniform over all rotations
