@@ -324,6 +324,40 @@ TEST(Optimizers, SliceBoundsCoverTheBufferInWholeBlocks) {
   EXPECT_EQ(gfm::mpi::slice_begin(3 * a + 7, a, 1), 3 * a + 7);
 }
 
+// Adam against its formula (the comment above class Adam), written out per coordinate in
+// double: 40 steps of a decaying learning rate with decoupled weight decay (x scaled by
+// 1 - lr * decay first) on a buffer of several blocks, so that the blocked, threaded update
+// and the slices below (the same update) follow it.
+TEST(Adam, FollowsItsFormulaOverManySteps) {
+  const std::size_t n = 3 * Optimizer<double>::kSliceAlignment + 77;
+  AdamOptions o;
+  o.schedule = LrSchedule::exponential(1e-2, 1e-3, 40);
+  o.weight_decay = 1e-2;
+  o.beta1 = 0.8;
+  o.beta2 = 0.99;
+  o.eps = 1e-6;
+  std::mt19937 rng(11);
+  std::normal_distribution<double> N(0.0, 1.0);
+  std::vector<double> x(n), ref(n), m(n, 0.0), v(n, 0.0), g(n);
+  for (std::size_t i = 0; i < n; ++i) x[i] = ref[i] = N(rng);
+  Adam<double> adam(n, o);
+  for (int t = 1; t <= 40; ++t) {
+    for (std::size_t i = 0; i < n; ++i) g[i] = (i % 7 == 0 ? 0.0 : x[i] + 0.3 * N(rng));
+    adam.step(x.data(), g.data(), n);
+    const double lr = o.schedule.lr(static_cast<std::uint64_t>(t - 1));
+    for (std::size_t i = 0; i < n; ++i) {
+      m[i] = o.beta1 * m[i] + (1 - o.beta1) * g[i];
+      v[i] = o.beta2 * v[i] + (1 - o.beta2) * g[i] * g[i];
+      const double m_hat = m[i] / (1 - std::pow(o.beta1, t)), v_hat = v[i] / (1 - std::pow(o.beta2, t));
+      ref[i] = ref[i] * (1 - lr * o.weight_decay) - lr * m_hat / (std::sqrt(v_hat) + o.eps);
+    }
+  }
+  double worst = 0;
+  for (std::size_t i = 0; i < n; ++i) worst = std::max(worst, std::abs(x[i] - ref[i]) / (1 + std::abs(ref[i])));
+  EXPECT_LT(worst, 1e-12);
+  EXPECT_EQ(adam.steps(), 40u);
+}
+
 // Adam split over R "ranks" as the trainer splits it: each rank updates its slice of its own
 // copy of the weights with step_slice, then every rank gets every slice (the all-gather).
 // After many steps the weights and the gathered moments are the whole step's, bit for bit.
