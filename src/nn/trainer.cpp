@@ -120,13 +120,15 @@ struct DataShape {
   PreparedShape prepared;
 };
 
+// every_rank: every rank calls this for the same names (the training shapes), so that the
+// bases can be shared out; otherwise one rank alone does (the validation shapes, on rank 0).
 std::vector<DataShape> load_split(const Dataset& ds, const std::vector<std::string>& names, const TrainConfig& cfg,
-                                  const std::function<void(const std::string&)>& log) {
+                                  const std::function<void(const std::string&)>& log, bool every_rank) {
   ShapeOptions so;
   so.k = cfg.k_store;
   so.mass = cfg.mass;
   so.cache_dir = cfg.cache_dir;
-  if (mpi::size() > 1 && !so.cache_dir.empty()) {
+  if (every_rank && mpi::size() > 1 && !so.cache_dir.empty()) {
     // Over MPI ranks the bases are computed first, shape i on rank i % R only, into the
     // shared cache: no two ranks compute or write the same entry. Every rank then reads all.
     for (size_t i = 0; i < names.size(); ++i)
@@ -262,7 +264,7 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
   if (train_names.size() < 2)
     throw InputError(cfg.dataset + ": split '" + cfg.train_split + "' has fewer than 2 shapes");
   log("loading " + std::to_string(train_names.size()) + " training shapes");
-  std::vector<DataShape> train_shapes = load_split(ds, train_names, cfg, log);
+  std::vector<DataShape> train_shapes = load_split(ds, train_names, cfg, log, true);
   // Every pair's C_gt needs ground truths of one length: checked here, on every rank alike,
   // rather than where one rank fits one pair's while the others wait for it.
   for (const DataShape& s : train_shapes)
@@ -282,7 +284,7 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
       for (const std::string& n : {p.first, p.second})
         if (std::find(used.begin(), used.end(), n) == used.end()) used.push_back(n);
     log("loading " + std::to_string(used.size()) + " validation shapes");
-    val_shapes = load_split(ds, used, cfg, nullptr);
+    val_shapes = load_split(ds, used, cfg, nullptr, false);  // on rank 0 alone
     for (const auto& p : pairs) {
       const int a = static_cast<int>(std::find(used.begin(), used.end(), p.first) - used.begin());
       const int b = static_cast<int>(std::find(used.begin(), used.end(), p.second) - used.begin());

@@ -339,6 +339,37 @@ TEST(MpiApp, DataParallelTrainingMatchesOneProcess) {
   EXPECT_EQ(model_weights(dir.file("six/model.gfm")), w1);
 }
 
+// Validation runs on rank 0 alone, which then loads (and caches) the validation shapes by
+// itself while the other ranks go on to the first step: the run ends (no rank waits for the
+// other in a collective the other never calls), and validates the weights of one process.
+TEST(MpiApp, DataParallelTrainingValidatesOnRankZero) {
+  if (!have_mpirun()) GTEST_SKIP() << "no MPI in this build, or no mpirun";
+  TempDir dir;
+  std::string args = training_args(dir, 2);
+  const std::string no_val = " --val-pairs 0";
+  ASSERT_NE(args.find(no_val), std::string::npos);
+  args.replace(args.find(no_val), no_val.size(), " --val-split test --val-pairs 1");
+  args += " --output ";
+  ASSERT_EQ(run(app("gfm-train") + args + dir.file("one"), dir), 0) << slurp(dir.file("stderr.txt"));
+  std::string launch = mpirun(2);  // with a time limit: a hang fails the test
+  launch.insert(launch.find("mpirun --"), "timeout 120 ");
+  ASSERT_EQ(run(launch + app("gfm-train") + args + dir.file("two"), dir), 0) << slurp(dir.file("stderr.txt"));
+  const auto val_errors = [](const std::string& log) {
+    std::vector<double> v;
+    std::istringstream rows(log);
+    for (std::string line; std::getline(rows, line);) {
+      const nlohmann::json row = nlohmann::json::parse(line);
+      if (row.contains("val_error")) v.push_back(row["val_error"].get<double>());
+    }
+    return v;
+  };
+  const std::vector<double> v1 = val_errors(slurp(dir.file("one/log.jsonl")));
+  const std::vector<double> v2 = val_errors(slurp(dir.file("two/log.jsonl")));
+  ASSERT_EQ(v1.size(), 2u);  // after each of the 2 epochs
+  ASSERT_EQ(v2.size(), v1.size());
+  for (size_t e = 0; e < v1.size(); ++e) EXPECT_NEAR(v2[e], v1[e], 1e-3 * v1[e]) << "epoch " << e + 1;
+}
+
 // Rank 1 killed with SIGKILL in the middle of a training run: the whole run stops with an
 // error within seconds (no rank is left waiting for it), the folder keeps a checkpoint that
 // --resume on two ranks continues from, and the resumed run ends with the weights of the run
