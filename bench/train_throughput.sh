@@ -66,6 +66,13 @@ if phased:  # where a step's time goes (median of each phase, ms; rank 0's view)
              'optimizer']  # in the order they run
     print(' ' * 12 + 'phases (median ms): ' +
           ', '.join(f"{k} {1e3 * median([x['phase_seconds'][k] for x in phased]):.1f}" for k in names))
+busy = [x['rank_busy_seconds'] for x in rows[20:] if 'rank_busy_seconds' in x]
+if busy:  # several ranks: each rank's own work in a step, waits excluded (mean ms), and its spread
+    n = len(busy)
+    per_rank = [1e3 * sum(b[r] for b in busy) / n for r in range(len(busy[0]))]
+    spread = 1e3 * sum(max(b) - min(b) for b in busy) / n
+    print(' ' * 12 + 'own work per step (mean ms): ' + ' / '.join(f"rank {r} {v:.1f}" for r, v in enumerate(per_rank)) +
+          f"; slowest minus fastest rank {spread:.1f}")
 EOF
     rm -rf "$run"
   done

@@ -483,7 +483,7 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
     }
     if (b == 0) epoch_sum = 0, epoch_count = 0;
     // The step's phases, timed for the log (bench/README.md, "Several processes").
-    Stopwatch watch;
+    Stopwatch watch, whole_step;
 
     // The batch: pairs -> unique shapes.
     std::vector<int> shape_ids;
@@ -607,6 +607,14 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
       opt->step(params.data(), grads.data(), params.size());
     }
     const double t_optimizer = watch.lap();
+    // Over several ranks, each rank's time in the step outside its collectives (its own work,
+    // waits excluded), gathered for the log: the faster ranks wait for the slowest.
+    std::vector<double> busy;
+    if (mpi::size() > 1) {
+      busy.assign(static_cast<size_t>(mpi::size()), 0.0);
+      busy[static_cast<size_t>(mpi::rank())] = whole_step.lap() - sync.seconds;
+      mpi::sum_in_place(busy);  // one slot per rank, the others' zero: exact
+    }
     ++step;
     epoch_sum += loss;
     ++epoch_count;
@@ -629,6 +637,7 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
         row["allreduce_bytes"] = sync.bytes;
         row["allreduce_seconds"] = sync.seconds;
       }
+      if (!busy.empty()) row["rank_busy_seconds"] = busy;
       std::ofstream(log_path, std::ios::app) << row.dump() << "\n";
     }
     if (hooks.progress && lead) {

@@ -299,6 +299,10 @@ TEST(MpiApp, DataParallelTrainingMatchesOneProcess) {
     EXPECT_GT(bytes, static_cast<long>(4 * w2.size())) << line;
     EXPECT_GT(row["allreduce_calls"].get<long>(), 1) << line;
     EXPECT_GE(row["allreduce_seconds"].get<double>(), 0.0) << line;
+    // Each rank's own work in the step, waits excluded: one positive entry per rank.
+    ASSERT_TRUE(row.contains("rank_busy_seconds")) << line;
+    ASSERT_EQ(row["rank_busy_seconds"].size(), 2u) << line;
+    for (const auto& b : row["rank_busy_seconds"]) EXPECT_GT(b.get<double>(), 0.0) << line;
     rest.push_back(bytes - row["batch_shapes"].get<long>() * (8 * 16 + 2) * 8);
   }
   // 6 steps of 4 pairs over 12 ordered pairs: the first step's 4 pairs are all new, the second
