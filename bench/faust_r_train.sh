@@ -17,7 +17,8 @@
 #   test       train on all 80 and watch 10 test pairs as it goes (does not change the weights)
 # Training curves of all variants: OUT_DIR/training.svg (bench/plot_training.py).
 # LAUNCH runs the training under a launcher, e.g. LAUNCH="mpirun --oversubscribe -np 2" (with
-# --threads 1 after the folder) for data-parallel training over two ranks.
+# --threads 1 after the folder) for data-parallel training over two ranks (split at white
+# space: no quoted arguments).
 set -euo pipefail
 # Spinning OpenMP threads collapse on a shared or loaded machine (bench/README.md).
 export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-passive}"
@@ -40,7 +41,8 @@ mkdir -p "$OUT"
 eval_set=(--split test)
 match_set=(--split test)
 if [ "${VAL:-none}" = holdout ]; then
-  mapfile -t held < <(tr -d '\r' < "$ROOT/splits/train.txt" | tail -n 10)
+  # The last 10 names of the split, as gfm-train reads it (names separated by any white space).
+  mapfile -t held < <(tr -s '[:space:]' '\n' < "$ROOT/splits/train.txt" | sed '/^$/d' | tail -n 10)
   : > "$OUT/pairs-holdout.txt"
   for ((i = 0; i < ${#held[@]}; i++)); do
     for ((j = i + 1; j < ${#held[@]}; j++)); do echo "${held[$i]} ${held[$j]}" >> "$OUT/pairs-holdout.txt"; done
@@ -54,7 +56,8 @@ for v in $VARIANTS; do
   case $v in
     regularized) ;;
     old) opts+=(--lambda 0) ;;
-    orig) opts=(--dataset "${FAUST_ORIG:?set FAUST_ORIG for the orig variant}" --output "$run" --ground-truth identity
+    orig) [ "${VAL:-none}" = holdout ] && { echo "the orig variant trains on all 80 shapes: not with VAL=holdout" >&2; exit 2; }
+          opts=(--dataset "${FAUST_ORIG:?set FAUST_ORIG for the orig variant}" --output "$run" --ground-truth identity
                 --val-pairs 0 --cache-dir "$GFM_CACHE_DIR") ;;
     *) echo "unknown variant $v" >&2; exit 2 ;;
   esac

@@ -188,6 +188,7 @@ json resume_key(const TrainConfig& c) {
 std::string file_config(const TrainConfig& cfg, const GeomFmapsConfig& model) {
   json j = json::parse(config_to_json(model));
   j["training"] = json::parse(train_config_to_json(cfg));
+  j["ranks"] = mpi::size();  // the MPI ranks that trained it (--batch-norm rank depends on them)
   return j.dump();
 }
 
@@ -306,6 +307,12 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
       throw InputError(ckpt_path + ": the checkpoint was made with a different training configuration (differs in " +
                        fields + ")");
     }
+    // With batch norm per rank the weights depend on the ranks that share each batch.
+    if (cfg.batch_norm == BatchNormScope::Rank && stored.contains("ranks") && stored["ranks"] != mpi::size())
+      throw InputError(ckpt_path + ": the checkpoint was made on " + stored["ranks"].dump() +
+                       " MPI ranks with batch norm per rank (--batch-norm rank), whose weights depend on the ranks; "
+                       "resume it on " +
+                       stored["ranks"].dump() + " ranks (this run has " + std::to_string(mpi::size()) + ")");
     cfg.model = config_from_json(ckpt->config_json, ckpt_path);
   } else if (cfg.model.limits.conv.empty()) {
     std::vector<Pyramid> pyrs;

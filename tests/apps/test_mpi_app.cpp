@@ -341,6 +341,15 @@ TEST(MpiApp, DataParallelTrainingMatchesOneProcess) {
   ASSERT_EQ(run(app("gfm-train") + args + dir.file("six") + " --batch-norm rank", dir), 0)
       << slurp(dir.file("stderr.txt"));
   EXPECT_EQ(model_weights(dir.file("six/model.gfm")), w1);
+  // Its weights depend on the ranks, so a checkpoint of two ranks resumes on two ranks only.
+  ASSERT_EQ(run(mpirun(2) + app("gfm-train") + args + dir.file("seven") + " --batch-norm rank --stop-after 2", dir), 0)
+      << slurp(dir.file("stderr.txt"));
+  EXPECT_NE(run(app("gfm-train") + args + dir.file("seven") + " --batch-norm rank --resume", dir), 0);
+  EXPECT_NE(slurp(dir.file("stderr.txt")).find("made on 2 MPI ranks with batch norm per rank"), std::string::npos)
+      << slurp(dir.file("stderr.txt"));
+  ASSERT_EQ(run(mpirun(2) + app("gfm-train") + args + dir.file("seven") + " --batch-norm rank --resume", dir), 0)
+      << slurp(dir.file("stderr.txt"));
+  EXPECT_EQ(model_weights(dir.file("seven/model.gfm")), model_weights(dir.file("five/model.gfm")));
 }
 
 // Validation runs on rank 0 alone, which then loads (and caches) the validation shapes by

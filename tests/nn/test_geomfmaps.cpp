@@ -429,6 +429,12 @@ TEST(GeomFmaps, DataParallelWithBatchNormPerProcessIsEachProcessAlone) {
   EXPECT_LT((a - b).norm() / a.norm(), 1e-10);
   // Normalizing over the whole batch is another function of the weights.
   EXPECT_GT(std::abs(l_sync - l_local), 1e-6 * l_local);
+  // Each rank solving only its pairs (pair i on rank i % 2, as the trainer does): the same bits.
+  for (int r = 0; r < 2; ++r)
+    for (size_t i = 0; i < pairs.size(); ++i) dp[r].pairs_owned.push_back(static_cast<char>(i % 2 == size_t(r)));
+  std::vector<double> g_split;
+  EXPECT_EQ(two_rank(false, g_split), l_local);
+  EXPECT_EQ(g_split, g_local);
 }
 
 // Shapes and pairs are spread over threads; a shape that takes part in several pairs

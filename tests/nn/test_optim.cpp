@@ -329,7 +329,7 @@ TEST(Optimizers, SliceBoundsCoverTheBufferInWholeBlocks) {
 // 1 - lr * decay first) on a buffer of several blocks, so that the blocked, threaded update
 // and the slices below (the same update) follow it.
 TEST(Adam, FollowsItsFormulaOverManySteps) {
-  const std::size_t n = 3 * Optimizer<double>::kSliceAlignment + 77;
+  const std::size_t n = 9 * Optimizer<double>::kSliceAlignment + 77;  // 10 blocks: threaded above 8
   AdamOptions o;
   o.schedule = LrSchedule::exponential(1e-2, 1e-3, 40);
   o.weight_decay = 1e-2;
