@@ -602,7 +602,12 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
     // The loss is the same on every rank; each checks the gradient it holds the sums of.
     bool finite = std::isfinite(loss);
     for (size_t i = own_begin; finite && i < own_end; ++i) finite = std::isfinite(grads[i]);
-    if (split_update) finite = mpi::all_ok(finite);
+    double finite_wait = 0;  // not one of the log's collectives, but a wait all the same
+    if (split_update) {
+      Stopwatch check;
+      finite = mpi::all_ok(finite);
+      finite_wait = check.lap();
+    }
     if (!finite)
       throw NumericalError("training diverged at step " + std::to_string(step) + " (loss " + std::to_string(loss) +
                            "): the loss or a gradient is not finite; the last good checkpoint is " + ckpt_path);
@@ -619,7 +624,7 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
     std::vector<double> busy;
     if (mpi::size() > 1) {
       busy.assign(static_cast<size_t>(mpi::size()), 0.0);
-      busy[static_cast<size_t>(mpi::rank())] = whole_step.lap() - sync.seconds;
+      busy[static_cast<size_t>(mpi::rank())] = whole_step.lap() - sync.seconds - finite_wait;
       mpi::sum_in_place(busy);  // one slot per rank, the others' zero: exact
     }
     ++step;
