@@ -3,7 +3,7 @@
 #include <Spectra/SymEigsSolver.h>
 #include <omp.h>
 #include <Eigen/Eigenvalues>
-#include <Eigen/SparseCholesky>
+#include <Eigen/OrderingMethods>
 
 #include <algorithm>
 #include <cmath>
@@ -14,6 +14,7 @@
 #include <sstream>
 #include <vector>
 
+#include "gfm/spectral/sparse_ldlt.h"
 #include "gfm/util/error.h"
 #include "util/threads.h"
 
@@ -22,24 +23,23 @@ namespace gfm {
 namespace {
 
 // y = M^1/2 (W - sigma M)^-1 M^1/2 x: the shift-invert operator of S = M^-1/2 W M^-1/2.
-// Its eigenvalues are nu = 1 / (lambda - sigma). W - sigma M is factorized as L D L^T, which
-// also serves shifts inside the spectrum, where it is indefinite: by Sylvester's law of
-// inertia the number of negative pivots in D is the number of eigenvalues below sigma. There
-// is no pivoting: a near-zero pivot gives a poor operator or a wrong count, which the count
-// and residual checks downstream turn into a failed attempt.
-// W and mass come already permuted by a fill-reducing ordering (one for all shifts).
+// Its eigenvalues are nu = 1 / (lambda - sigma). W - sigma M is factorized as L D L^T
+// (supernodal, gfm/spectral/sparse_ldlt.h), which also serves shifts inside the spectrum,
+// where it is indefinite: by Sylvester's law of inertia the number of negative pivots in D is
+// the number of eigenvalues below sigma. There is no pivoting: a near-zero pivot gives a poor
+// operator or a wrong count, which the count and residual checks downstream turn into a
+// failed attempt. W and mass come already permuted by a fill-reducing ordering, W with its
+// whole diagonal stored; one symbolic analysis of that pattern serves every shift.
 class ShiftInvertOp {
  public:
   using Scalar = double;
-  ShiftInvertOp(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd& mass, double sigma)
-      : sqrt_mass_(mass.cwiseSqrt()), tmp_(mass.size()) {
+  ShiftInvertOp(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd& mass, double sigma,
+                const std::shared_ptr<const LdltPattern>& pattern)
+      : sqrt_mass_(mass.cwiseSqrt()), tmp_(mass.size()), ldlt_(pattern) {
     Eigen::SparseMatrix<double> K = W;
     for (int i = 0; i < K.rows(); ++i) K.coeffRef(i, i) -= sigma * mass(i);
-    ldlt_.compute(K);
-    if (ldlt_.info() != Eigen::Success) return;
-    const Eigen::VectorXd D = ldlt_.vectorD();  // returned by value
-    if (!D.allFinite() || (D.array() == 0).any()) return;
-    below_ = static_cast<int>((D.array() < 0).count());
+    if (!ldlt_.factorize(K)) return;
+    below_ = ldlt_.negative_pivots();
     ok_ = true;
   }
   bool ok() const { return ok_; }
@@ -50,17 +50,39 @@ class ShiftInvertOp {
     Eigen::Map<const Eigen::VectorXd> x(x_in, rows());
     Eigen::Map<Eigen::VectorXd> y(y_out, rows());
     tmp_ = sqrt_mass_.cwiseProduct(x);
-    tmp_ = ldlt_.solve(tmp_);
+    ldlt_.solve_in_place(tmp_);
     y = sqrt_mass_.cwiseProduct(tmp_);
   }
 
  private:
   Eigen::VectorXd sqrt_mass_;
   mutable Eigen::VectorXd tmp_;
-  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>, Eigen::Lower, Eigen::NaturalOrdering<int>> ldlt_;
+  SparseLdlt ldlt_;
   int below_ = -1;
   bool ok_ = false;
 };
+
+// W with every diagonal entry stored (explicit zeros where W has none), so that W - sigma M
+// keeps W's pattern.
+Eigen::SparseMatrix<double> with_whole_diagonal(const Eigen::SparseMatrix<double>& W) {
+  bool whole = true;
+  for (int i = 0; i < W.rows() && whole; ++i) {
+    bool found = false;
+    for (Eigen::SparseMatrix<double>::InnerIterator it(W, i); it; ++it) found = found || it.row() == i;
+    whole = found;
+  }
+  Eigen::SparseMatrix<double> out = W;
+  if (!whole) {
+    std::vector<Eigen::Triplet<double>> t;
+    t.reserve(static_cast<std::size_t>(W.nonZeros() + W.rows()));
+    for (int j = 0; j < W.outerSize(); ++j)
+      for (Eigen::SparseMatrix<double>::InnerIterator it(W, j); it; ++it) t.emplace_back(it.row(), it.col(), it.value());
+    for (int i = 0; i < W.rows(); ++i) t.emplace_back(i, i, 0.0);
+    out.setFromTriplets(t.begin(), t.end());
+  }
+  out.makeCompressed();
+  return out;
+}
 
 enum class Wanted { above, nearest };
 
@@ -129,8 +151,9 @@ void fix_signs(Basis& b) {
 // Rayleigh-Ritz step on the union makes the pieces' vectors M-orthogonal to each other,
 // which matters when two close eigenvalues fall on either side of a cut. Returns false
 // (reason in log) on any failure.
-bool sliced_eigs(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd& mass, int k, int slices,
-                 const EigsOptions& options, Basis& out, int& solved, std::ostream& log) {
+bool sliced_eigs(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd& mass,
+                 const std::shared_ptr<const LdltPattern>& pattern, int k, int slices, const EigsOptions& options,
+                 Basis& out, int& solved, std::ostream& log) {
   const int n = static_cast<int>(W.rows());
   const std::size_t s = static_cast<std::size_t>(slices);
   const int threads = std::min(resolve_threads(options.threads), slices);
@@ -148,7 +171,7 @@ bool sliced_eigs(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd& ma
     for (int j = 1; j <= slices; ++j) {
       const std::size_t u = static_cast<std::size_t>(j);
       try {
-        const ShiftInvertOp at_cut(W, mass, cut[u]);
+        const ShiftInvertOp at_cut(W, mass, cut[u], pattern);
         if (at_cut.ok()) counts[u] = at_cut.eigenvalues_below_shift();
       } catch (const std::exception&) {  // out of memory: reported below as a failed factorization
       }
@@ -181,7 +204,7 @@ bool sliced_eigs(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd& ma
     const std::size_t u = static_cast<std::size_t>(i);
     if (keep[u] == 0) continue;
     try {
-      ops[u] = std::make_unique<ShiftInvertOp>(W, mass, centre[u]);
+      ops[u] = std::make_unique<ShiftInvertOp>(W, mass, centre[u], pattern);
     } catch (const std::exception&) {
     }
   }
@@ -319,7 +342,9 @@ Basis laplacian_eigs(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd
   const Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int> to_permuted = to_original.inverse();
   Eigen::SparseMatrix<double> Wp;
   Wp = W.twistedBy(to_permuted);
+  Wp = with_whole_diagonal(Wp);
   const Eigen::VectorXd mass_p = to_permuted * mass;
+  const auto pattern = std::make_shared<const LdltPattern>(Wp);
 
   std::ostringstream log;
   int made = 0;
@@ -346,7 +371,7 @@ Basis laplacian_eigs(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd
     ++made;
     Basis basis;
     int solved = 0;
-    if (sliced_eigs(Wp, mass_p, k, slices, options, basis, solved, log) && accept(basis, "slices", solved))
+    if (sliced_eigs(Wp, mass_p, pattern, k, slices, options, basis, solved, log) && accept(basis, "slices", solved))
       return basis;
     if (options.verbose) std::cerr << "laplacian_eigs: sliced solve failed," << log.str() << "\n";
   }
@@ -373,7 +398,7 @@ Basis laplacian_eigs(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd
     ++attempt_index;
     if (at.ncv <= k) continue;
     ++made;
-    ShiftInvertOp op(Wp, mass_p, at.shift);
+    ShiftInvertOp op(Wp, mass_p, at.shift, pattern);
     if (!op.ok()) {
       log << " [shift " << at.shift << ": factorization of W - sigma M failed]";
       continue;
@@ -401,7 +426,7 @@ Basis laplacian_eigs(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd
       const double top = basis.evals(k - 1);
       const double below_top = top - 1e-6 * std::max(1.0, std::abs(top));
       const int found = static_cast<int>((basis.evals.array() < below_top).count());
-      const ShiftInvertOp check(Wp, mass_p, below_top);
+      const ShiftInvertOp check(Wp, mass_p, below_top, pattern);
       if (!check.ok() || check.eigenvalues_below_shift() != found) {
         log << " [shift " << at.shift << ", ncv " << at.ncv << ": found " << found << " eigenvalues below " << below_top
             << ", its inertia says " << (check.ok() ? check.eigenvalues_below_shift() : -1) << "]";

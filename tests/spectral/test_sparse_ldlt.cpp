@@ -1,0 +1,190 @@
+#include "gfm/spectral/sparse_ldlt.h"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Dense>
+#include <Eigen/SparseCholesky>
+#include <Eigen/SparseCore>
+#include <cmath>
+#include <memory>
+#include <random>
+#include <stdexcept>
+#include <vector>
+
+#include "gfm/mesh/primitives.h"
+#include "gfm/spectral/laplacian.h"
+#include "test_util.h"
+
+using namespace gfm;
+
+namespace {
+
+using SpMat = Eigen::SparseMatrix<double>;
+
+// A random symmetric matrix with both triangles stored: `edges` random off-diagonal pairs in
+// [-1, 1], and the diagonal set to (row's absolute sum + margin), minus shift. margin > 0 and
+// shift = 0 give a positive definite matrix; a shift inside the spectrum an indefinite one.
+SpMat random_symmetric(int n, int edges, double shift, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::uniform_int_distribution<int> pick(0, n - 1);
+  std::uniform_real_distribution<double> u(-1, 1);
+  std::vector<Eigen::Triplet<double>> t;
+  Eigen::VectorXd row_sum = Eigen::VectorXd::Zero(n);
+  for (int e = 0; e < edges; ++e) {
+    const int i = pick(rng), j = pick(rng);
+    if (i == j) continue;
+    const double v = u(rng);
+    t.emplace_back(i, j, v);
+    t.emplace_back(j, i, v);
+    row_sum(i) += std::abs(v);
+    row_sum(j) += std::abs(v);
+  }
+  for (int i = 0; i < n; ++i) t.emplace_back(i, i, row_sum(i) + 0.1 - shift);
+  SpMat A(n, n);
+  A.setFromTriplets(t.begin(), t.end());  // duplicates summed
+  A.makeCompressed();
+  return A;
+}
+
+// What any correct factorization of A must give: A x = b solved to rounding, the number of
+// negative pivots equal to the number of negative eigenvalues, and the product of the pivots
+// equal to det A (in log-magnitude and sign).
+void expect_factorization_of(const SpMat& A, const char* what) {
+  SCOPED_TRACE(what);
+  const int n = static_cast<int>(A.rows());
+  auto pattern = std::make_shared<const LdltPattern>(A);
+  SparseLdlt ldlt(pattern);
+  ASSERT_TRUE(ldlt.factorize(A));
+  const Eigen::MatrixXd dense(A);
+  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(dense);
+  const Eigen::VectorXd lambda = eig.eigenvalues();
+  EXPECT_EQ(ldlt.negative_pivots(), static_cast<int>((lambda.array() < 0).count()));
+  const double log_det = lambda.array().abs().log().sum();
+  EXPECT_NEAR(ldlt.pivots().array().abs().log().sum(), log_det, 1e-9 * std::max(1.0, std::abs(log_det)));
+  std::mt19937 rng(3);
+  std::normal_distribution<double> g;
+  const Eigen::VectorXd b = Eigen::VectorXd::NullaryExpr(n, [&]() { return g(rng); });
+  Eigen::VectorXd x = b;
+  ldlt.solve_in_place(x);
+  // Without pivoting the backward error of an indefinite factorization grows with the pivots'
+  // growth |L| |D| |L^T|, not with A: the bound is relative to that.
+  Eigen::SimplicialLDLT<SpMat, Eigen::Lower, Eigen::NaturalOrdering<int>> simplicial(A);
+  ASSERT_EQ(simplicial.info(), Eigen::Success);
+  const Eigen::MatrixXd L = Eigen::MatrixXd(SpMat(simplicial.matrixL()));
+  const double growth = (L.cwiseAbs() * simplicial.vectorD().cwiseAbs().asDiagonal() * L.cwiseAbs().transpose())
+                            .cwiseAbs().maxCoeff() / dense.cwiseAbs().maxCoeff();
+  const double cond = lambda.cwiseAbs().maxCoeff() / lambda.cwiseAbs().minCoeff();
+  EXPECT_LT((dense * x - b).norm() / b.norm(), 1e-14 * cond * growth)
+      << "condition number " << cond << ", growth " << growth;
+  // Non-zeros of L: those of a simplicial factorization in the same (natural) order, which
+  // a postorder of the elimination tree does not change.
+  EXPECT_EQ(pattern->factor_nonzeros(), SpMat(simplicial.matrixL()).nonZeros() - n);
+  EXPECT_GE(pattern->stored_entries(), pattern->factor_nonzeros() + n);
+}
+
+}  // namespace
+
+TEST(SparseLdlt, RandomPositiveDefiniteAndIndefiniteMatrices) {
+  for (unsigned seed = 1; seed <= 4; ++seed) {
+    expect_factorization_of(random_symmetric(120, 200, 0.0, seed), "sparse, positive definite");
+    expect_factorization_of(random_symmetric(120, 200, 1.7, seed), "sparse, indefinite");
+    expect_factorization_of(random_symmetric(60, 1500, 0.0, seed), "nearly dense, positive definite");
+    expect_factorization_of(random_symmetric(60, 1500, 9.0, seed), "nearly dense, indefinite");
+  }
+}
+
+TEST(SparseLdlt, ShapesOfTheEliminationTree) {
+  // Diagonal: n one-column supernodes, nothing below; a path (tridiagonal): one chain;
+  // two disconnected blocks: a forest; a dense matrix: one supernode.
+  const int n = 50;
+  std::vector<Eigen::Triplet<double>> diag, path, dense;
+  for (int i = 0; i < n; ++i) {
+    diag.emplace_back(i, i, 1.0 + i);
+    path.emplace_back(i, i, i % 3 == 0 ? -2.5 : 2.5);
+    if (i + 1 < n) {
+      path.emplace_back(i, i + 1, 1.0);
+      path.emplace_back(i + 1, i, 1.0);
+    }
+    for (int j = 0; j < n; ++j) dense.emplace_back(i, j, i == j ? n : 1.0 / (1 + i + j));
+  }
+  SpMat D(n, n), P(n, n), F(n, n);
+  D.setFromTriplets(diag.begin(), diag.end());
+  P.setFromTriplets(path.begin(), path.end());
+  F.setFromTriplets(dense.begin(), dense.end());
+  expect_factorization_of(D, "diagonal");
+  expect_factorization_of(P, "path, indefinite");
+  expect_factorization_of(F, "dense");
+  EXPECT_EQ(LdltPattern(D).supernodes(), n);
+  EXPECT_EQ(LdltPattern(F).supernodes(), 1);
+  // Two copies of the path side by side, the second one's indices reversed.
+  std::vector<Eigen::Triplet<double>> forest;
+  for (const auto& t : path) {
+    forest.emplace_back(t.row(), t.col(), t.value());
+    forest.emplace_back(2 * n - 1 - t.row(), 2 * n - 1 - t.col(), t.value() + 0.25);
+  }
+  SpMat T(2 * n, 2 * n);
+  T.setFromTriplets(forest.begin(), forest.end());
+  expect_factorization_of(T, "forest");
+}
+
+TEST(SparseLdlt, ShiftedMeshLaplacianCountsEigenvaluesBelowTheShift) {
+  // W - sigma M of a sphere mesh: the inertia counts the generalized eigenvalues below sigma.
+  const Mesh m = icosphere(2);
+  const SpMat W = cotangent_stiffness(m);
+  const Eigen::VectorXd mass = mass_diagonal(m, MassType::MixedVoronoi);
+  Eigen::GeneralizedSelfAdjointEigenSolver<Eigen::MatrixXd> dense(Eigen::MatrixXd(W), Eigen::MatrixXd(mass.asDiagonal()));
+  const Eigen::VectorXd lambda = dense.eigenvalues();
+  auto pattern = std::make_shared<const LdltPattern>(W);
+  for (double sigma : {-0.01, 1.0, 4.5, 13.0, 40.0}) {
+    SpMat K = W;
+    for (int i = 0; i < K.rows(); ++i) K.coeffRef(i, i) -= sigma * mass(i);
+    SparseLdlt ldlt(pattern);
+    ASSERT_TRUE(ldlt.factorize(K)) << sigma;
+    EXPECT_EQ(ldlt.negative_pivots(), static_cast<int>((lambda.array() < sigma).count())) << sigma;
+    expect_factorization_of(K, "shifted sphere Laplacian");
+  }
+}
+
+TEST(SparseLdlt, OnlyTheLowerTriangleIsRead) {
+  SpMat A = random_symmetric(80, 150, 0.7, 11);
+  SpMat lower = A.triangularView<Eigen::Lower>();
+  lower.makeCompressed();
+  SparseLdlt ldlt(std::make_shared<const LdltPattern>(lower));
+  ASSERT_TRUE(ldlt.factorize(lower));
+  const Eigen::VectorXd b = Eigen::VectorXd::LinSpaced(80, -1, 2);
+  Eigen::VectorXd x = b;
+  ldlt.solve_in_place(x);
+  EXPECT_LT((Eigen::MatrixXd(A) * x - b).norm() / b.norm(), 1e-10);
+}
+
+TEST(SparseLdlt, ReportsZeroPivotsAndRejectsAnotherPattern) {
+  // An exact zero pivot: diag(1, 0, 2), and [[1, 1], [1, 1]] whose second pivot is 1 - 1 = 0.
+  SpMat Z(3, 3);
+  Z.insert(0, 0) = 1;
+  Z.insert(1, 1) = 0;
+  Z.insert(2, 2) = 2;
+  Z.makeCompressed();
+  SparseLdlt z(std::make_shared<const LdltPattern>(Z));
+  EXPECT_FALSE(z.factorize(Z));
+  EXPECT_FALSE(z.ok());
+  double x[3] = {1, 1, 1};
+  EXPECT_THROW(z.solve_in_place(x), std::logic_error);
+  SpMat O(2, 2);
+  O.insert(0, 0) = 1;
+  O.insert(1, 0) = 1;
+  O.insert(0, 1) = 1;
+  O.insert(1, 1) = 1;
+  O.makeCompressed();
+  SparseLdlt o(std::make_shared<const LdltPattern>(O));
+  EXPECT_FALSE(o.factorize(O));
+  SpMat nan = O;
+  nan.coeffRef(1, 1) = std::nan("");
+  EXPECT_FALSE(o.factorize(nan));
+  // Another pattern, or another size, is refused.
+  SpMat A = random_symmetric(30, 40, 0.0, 5), B = random_symmetric(30, 41, 0.0, 6);
+  SparseLdlt a(std::make_shared<const LdltPattern>(A));
+  EXPECT_THROW(a.factorize(B), std::invalid_argument);
+  EXPECT_THROW(a.factorize(random_symmetric(31, 40, 0.0, 5)), std::invalid_argument);
+  EXPECT_THROW(LdltPattern(SpMat(3, 4)), std::invalid_argument);
+  EXPECT_THROW(SparseLdlt(nullptr), std::invalid_argument);
+}
