@@ -2,7 +2,7 @@
 // peer (bench/bench_peers.py: pyFM's scipy eigsh call) solves the very same problem.
 //
 //   bench_eigs MESH [--k 30,100,200] [--reps R] [--out DIR] [--export]
-//              [--subdivide N --write-mesh PATH] [--ncv N] [--shift S] [--breakdown]
+//              [--subdivide N --write-mesh PATH] [--ncv N] [--shift S] [--breakdown] [--factor]
 //
 // MESH is read, normalized to unit area (method.md), then W = cotangent_stiffness and
 // M = mass_diagonal (lumped). For each k, laplacian_eigs(W, M, k) is timed R times; one JSON
@@ -13,12 +13,19 @@
 //                  into 4; ~4^N times the faces); --write-mesh writes the result (OFF)
 //   --ncv, --shift, --slices passed to EigsOptions (0 / -0.01 / 0 = the library defaults);
 //                  --verbose reports failed attempts
-//   --breakdown    also run an instrumented copy of the solve (same operator, same Spectra
-//                  call as src/spectral/eigs.cpp's first attempt) and report where the time goes:
+//   --breakdown    also run an instrumented one-piece solve (the Spectra call of
+//                  src/spectral/eigs.cpp's one-piece attempt, with the simplicial Cholesky factor
+//                  it used before the supernodal one) and report where the time goes:
 //                  factorization of W - sigma M, the triangular solves, and the Lanczos rest.
+//   --factor       time the two factorizations of W - sigma M (shift --shift) side by side, on
+//                  one AMD ordering: gfm::SparseLdlt (supernodal; its symbolic analysis timed on
+//                  its own) and Eigen's SimplicialLDLT; R factorizations and 20 R solves each,
+//                  medians; one JSON line ({"bench":"factor",...}).
 #include <Spectra/SymEigsSolver.h>
 #include <omp.h>
+#include <Eigen/OrderingMethods>
 #include <Eigen/SparseCholesky>
+#include <memory>
 
 #include <algorithm>
 #include <chrono>
@@ -35,6 +42,7 @@
 #include "gfm/mesh/mesh.h"
 #include "gfm/spectral/eigs.h"
 #include "gfm/spectral/laplacian.h"
+#include "gfm/spectral/sparse_ldlt.h"
 #include "gfm/util/fileio.h"
 
 namespace {
@@ -107,7 +115,64 @@ void write_vector(const std::string& path, const Eigen::VectorXd& v) {
   gfm::atomic_write_string(path, s);
 }
 
-// The operator of src/spectral/eigs.cpp, with counters.
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v[v.size() / 2];
+}
+
+// --factor: supernodal against simplicial L D L^T of W - sigma M, one AMD ordering for both.
+void bench_factor(const std::string& name, const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd& mass,
+                  double sigma, int reps) {
+  Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int> to_original;
+  Eigen::AMDOrdering<int>()(W, to_original);
+  const Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int> to_permuted = to_original.inverse();
+  Eigen::SparseMatrix<double> K;
+  K = W.twistedBy(to_permuted);
+  const Eigen::VectorXd mass_p = to_permuted * mass;
+  for (int i = 0; i < K.rows(); ++i) K.coeffRef(i, i) -= sigma * mass_p(i);
+  K.makeCompressed();
+  const Eigen::VectorXd b = Eigen::VectorXd::LinSpaced(K.rows(), -1, 1);
+  std::vector<double> analyze, factor, solve, s_factor, s_solve;
+  std::shared_ptr<const gfm::LdltPattern> pattern;
+  double residual = 0, s_residual = 0;
+  Eigen::VectorXd x;
+  for (int r = 0; r < reps; ++r) {
+    double t0 = now();
+    pattern = std::make_shared<const gfm::LdltPattern>(K);
+    analyze.push_back(now() - t0);
+    gfm::SparseLdlt ldlt(pattern);
+    t0 = now();
+    if (!ldlt.factorize(K)) throw std::runtime_error("supernodal factorization failed");
+    factor.push_back(now() - t0);
+    t0 = now();
+    for (int i = 0; i < 20; ++i) {
+      x = b;
+      ldlt.solve_in_place(x);
+    }
+    solve.push_back((now() - t0) / 20);
+    residual = (K * x - b).norm() / b.norm();
+    Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>, Eigen::Lower, Eigen::NaturalOrdering<int>> simplicial;
+    t0 = now();
+    simplicial.compute(K);  // its symbolic analysis included
+    if (simplicial.info() != Eigen::Success) throw std::runtime_error("simplicial factorization failed");
+    s_factor.push_back(now() - t0);
+    t0 = now();
+    for (int i = 0; i < 20; ++i) x = simplicial.solve(b);
+    s_solve.push_back((now() - t0) / 20);
+    s_residual = (K * x - b).norm() / b.norm();
+  }
+  std::printf(
+      "{\"bench\":\"factor\",\"mesh\":\"%s\",\"n\":%ld,\"shift\":%g,\"reps\":%d,\"factor_nnz\":%ld,"
+      "\"supernodes\":%d,\"stored_entries\":%ld,\"analyze_seconds\":%.6f,\"factor_seconds\":%.6f,"
+      "\"solve_seconds\":%.6f,\"residual\":%.3g,\"simplicial_factor_seconds\":%.6f,"
+      "\"simplicial_solve_seconds\":%.6f,\"simplicial_residual\":%.3g}\n",
+      name.c_str(), static_cast<long>(K.rows()), sigma, reps, static_cast<long>(pattern->factor_nonzeros()),
+      pattern->supernodes(), static_cast<long>(pattern->stored_entries()), median(analyze), median(factor),
+      median(solve), residual, median(s_factor), median(s_solve), s_residual);
+  std::fflush(stdout);
+}
+
+// The one-piece operator of src/spectral/eigs.cpp with the simplicial factor, with counters.
 class TimedShiftInvertOp {
  public:
   using Scalar = double;
@@ -153,7 +218,7 @@ int main(int argc, char** argv) {
     std::string mesh_path, out_dir, write_mesh_path;
     std::vector<int> ks{30, 100, 200};
     int reps = 1, subdivisions = 0;
-    bool do_export = false, breakdown = false;
+    bool do_export = false, breakdown = false, factor = false;
     gfm::EigsOptions eopt;
     for (int i = 1; i < argc; ++i) {
       const std::string a = argv[i];
@@ -183,6 +248,8 @@ int main(int argc, char** argv) {
         eopt.verbose = true;
       else if (a == "--breakdown")
         breakdown = true;
+      else if (a == "--factor")
+        factor = true;
       else if (!a.empty() && a[0] == '-')
         throw std::invalid_argument("unknown option " + a);
       else
@@ -214,6 +281,10 @@ int main(int argc, char** argv) {
         write_market(out_dir + "/W.mtx", W);
         write_vector(out_dir + "/mass.txt", mass);
       }
+    }
+    if (factor) {
+      bench_factor(name, W, mass, eopt.shift, std::max(1, reps));
+      return 0;
     }
     for (int k : ks) {
       gfm::Basis b;

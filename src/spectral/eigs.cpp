@@ -33,12 +33,13 @@ namespace {
 class ShiftInvertOp {
  public:
   using Scalar = double;
+  // count_only: the factorization is made for its inertia only and L is not kept (no perform_op).
   ShiftInvertOp(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd& mass, double sigma,
-                const std::shared_ptr<const LdltPattern>& pattern)
+                const std::shared_ptr<const LdltPattern>& pattern, bool count_only = false)
       : sqrt_mass_(mass.cwiseSqrt()), tmp_(mass.size()), ldlt_(pattern) {
     Eigen::SparseMatrix<double> K = W;
     for (int i = 0; i < K.rows(); ++i) K.coeffRef(i, i) -= sigma * mass(i);
-    if (!ldlt_.factorize(K)) return;
+    if (!ldlt_.factorize(K, !count_only)) return;
     below_ = ldlt_.negative_pivots();
     ok_ = true;
   }
@@ -171,10 +172,10 @@ bool sliced_eigs(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd& ma
     for (int j = 1; j <= slices; ++j) {
       const std::size_t u = static_cast<std::size_t>(j);
       try {
-        const ShiftInvertOp at_cut(W, mass, cut[u], pattern);
+        const ShiftInvertOp at_cut(W, mass, cut[u], pattern, true);
         if (at_cut.ok()) counts[u] = at_cut.eigenvalues_below_shift();
-      } catch (const std::exception&) {  // out of memory: reported below as a failed factorization
-      }
+      } catch (const std::exception&) {  // out of memory (the pattern matches by construction):
+      }                                   // reported below as a failed factorization
     }
     for (std::size_t i = 1; i <= s; ++i) {
       below[i] = counts[i];
@@ -321,7 +322,8 @@ double residual_error(const Basis& basis, const Eigen::SparseMatrix<double>& W, 
 
 int eigs_slices(int k, const EigsOptions& options) {
   if (options.slices > 0) return std::min(options.slices, k);
-  return std::clamp((k + 10) / 20, 1, 12);
+  if (k < 30) return 1;
+  return std::clamp(2 * ((k + 25) / 50), 2, 12);
 }
 
 Basis laplacian_eigs(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd& mass, int k,
@@ -426,7 +428,7 @@ Basis laplacian_eigs(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd
       const double top = basis.evals(k - 1);
       const double below_top = top - 1e-6 * std::max(1.0, std::abs(top));
       const int found = static_cast<int>((basis.evals.array() < below_top).count());
-      const ShiftInvertOp check(Wp, mass_p, below_top, pattern);
+      const ShiftInvertOp check(Wp, mass_p, below_top, pattern, true);
       if (!check.ok() || check.eigenvalues_below_shift() != found) {
         log << " [shift " << at.shift << ", ncv " << at.ncv << ": found " << found << " eigenvalues below " << below_top
             << ", its inertia says " << (check.ok() ? check.eigenvalues_below_shift() : -1) << "]";

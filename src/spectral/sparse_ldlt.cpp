@@ -2,9 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
-#include <cstring>
 #include <stdexcept>
-#include <string>
+#include <utility>
 
 namespace gfm {
 
@@ -83,6 +82,17 @@ LdltPattern::LdltPattern(const Eigen::SparseMatrix<double>& A) {
   const std::size_t n = static_cast<std::size_t>(n_);
   outer_.assign(A.outerIndexPtr(), A.outerIndexPtr() + n + 1);
   inner_.assign(A.innerIndexPtr(), A.innerIndexPtr() + A.nonZeros());
+  {
+    // A matrix stored by its upper triangle alone would be read as its diagonal: refused.
+    bool lower = false, upper = false;
+    for (int c = 0; c < n_; ++c)
+      for (Index e = outer_[static_cast<std::size_t>(c)]; e < outer_[static_cast<std::size_t>(c) + 1]; ++e) {
+        lower = lower || inner_[static_cast<std::size_t>(e)] > c;
+        upper = upper || inner_[static_cast<std::size_t>(e)] < c;
+      }
+    if (upper && !lower)
+      throw std::invalid_argument("LdltPattern: only the upper triangle is stored; the lower one is read");
+  }
 
   // 1. Elimination tree of A as given and a postorder of it: a postordered tree keeps every
   // subtree, and every chain of single children, on consecutive columns.
@@ -161,12 +171,14 @@ LdltPattern::LdltPattern(const Eigen::SparseMatrix<double>& A) {
   factor_nonzeros_ = 0;
   for (int c : count) factor_nonzeros_ += c;
 
-  // 4. Supernodes. Fundamental ones first: column j joins column j-1's when j is its parent and
-  // L's column j-1 is column j's structure plus j. Then a supernode is merged with the one
-  // before it when that one is its child through the run's first column, if the merged block
-  // stays small or holds few explicit zeros (the relaxation of Ashcraft and Grimes; the
-  // thresholds are the usual ones: at most 4 columns, or 16 with < 80% zeros, 48 with < 10%,
-  // or < 5% zeros at any size).
+  // 4. Supernodes, in one pass over the columns. Column j joins the run ending at j-1 when j is
+  // j-1's parent and L's column j-1 is column j's structure plus j (no explicit zeros). Otherwise
+  // j starts a run, which is at once merged into the run before it when that run's last column
+  // has j as its parent and the merged block stays small or holds few explicit zeros (the
+  // relaxation of Ashcraft and Grimes; the usual thresholds: at most 4 columns, or 16 with
+  // < 80% zeros, 48 with < 10%, or < 5% zeros at any size, judged when merging; later exact
+  // extensions only lower the share of zeros). Either way a run is a chain of the tree (each
+  // column's parent is the next one), so its rows below it are those of its last column.
   struct Run {
     int first, last, below;
     double nonzeros;  // true non-zeros of L in the run's columns, diagonal included
@@ -195,8 +207,6 @@ LdltPattern::LdltPattern(const Eigen::SparseMatrix<double>& A) {
     }
     runs.push_back(next);
   }
-  // A run extended by a fundamental step after a merge keeps its merged structure: the
-  // fundamental test compares j with j-1 only, and j-1's structure is j's plus j.
 
   const std::size_t S = runs.size();
   first_.resize(S + 1);
@@ -255,7 +265,7 @@ SparseLdlt::SparseLdlt(std::shared_ptr<const LdltPattern> pattern) : p_(std::mov
   if (!p_) throw std::invalid_argument("SparseLdlt: no pattern");
 }
 
-bool SparseLdlt::factorize(const Eigen::SparseMatrix<double>& A) {
+bool SparseLdlt::factorize(const Eigen::SparseMatrix<double>& A, bool keep_factor) {
   const LdltPattern& P = *p_;
   const std::size_t n = static_cast<std::size_t>(P.n_);
   if (A.rows() != P.n_ || A.cols() != P.n_ || !A.isCompressed() ||
@@ -263,9 +273,12 @@ bool SparseLdlt::factorize(const Eigen::SparseMatrix<double>& A) {
       !std::equal(P.outer_.begin(), P.outer_.end(), A.outerIndexPtr()) ||
       !std::equal(P.inner_.begin(), P.inner_.end(), A.innerIndexPtr()))
     throw std::invalid_argument("SparseLdlt::factorize: the matrix does not have the pattern's sparsity structure");
-  ok_ = false;
+  ok_ = solvable_ = false;
   negative_ = 0;
-  values_.assign(static_cast<std::size_t>(P.stored_entries()), 0.0);
+  if (keep_factor)
+    values_.resize(static_cast<std::size_t>(P.stored_entries()));
+  else
+    std::vector<double>().swap(values_);
   d_.resize(P.n_);
   const double* a = A.valuePtr();
   const std::size_t S = static_cast<std::size_t>(P.supernodes());
@@ -325,20 +338,24 @@ bool SparseLdlt::factorize(const Eigen::SparseMatrix<double>& A) {
       updates.push_back(std::move(U));
       update_of.push_back(s);
     }
-    Eigen::Map<Eigen::MatrixXd>(values_.data() + P.offset_[s], nr, nc) = front.leftCols(nc);
+    if (keep_factor) Eigen::Map<Eigen::MatrixXd>(values_.data() + P.offset_[s], nr, nc) = front.leftCols(nc);
   }
   if (!d_.allFinite()) return false;
+  if (!keep_factor) {
+    ok_ = true;
+    return true;
+  }
   work_.resize(P.n_);
   Index widest = 0;  // rows of the tallest block
   for (std::size_t s = 0; s < S; ++s)
     widest = std::max(widest, P.first_[s + 1] - P.first_[s] + P.below_start_[s + 1] - P.below_start_[s]);
   gather_.resize(widest);
-  ok_ = true;
+  ok_ = solvable_ = true;
   return true;
 }
 
 void SparseLdlt::solve_in_place(double* x) const {
-  if (!ok_) throw std::logic_error("SparseLdlt::solve_in_place: no successful factorization");
+  if (!solvable_) throw std::logic_error("SparseLdlt::solve_in_place: no successful factorization kept");
   const LdltPattern& P = *p_;
   const std::size_t S = static_cast<std::size_t>(P.supernodes());
   for (int j = 0; j < P.n_; ++j) work_(j) = x[P.to_old_[static_cast<std::size_t>(j)]];

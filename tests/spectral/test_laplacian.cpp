@@ -274,12 +274,37 @@ TEST(Eigs, SlicedSolveIsTheSameOnOneAndTwoThreads) {
 
 TEST(Eigs, AutomaticSliceCount) {
   EXPECT_EQ(eigs_slices(20, {}), 1);
-  EXPECT_GT(eigs_slices(100, {}), 1);
-  EXPECT_GE(eigs_slices(200, {}), eigs_slices(100, {}));
+  EXPECT_EQ(eigs_slices(30, {}), 2);
+  EXPECT_EQ(eigs_slices(100, {}), 4);
+  EXPECT_EQ(eigs_slices(200, {}), 8);
+  EXPECT_EQ(eigs_slices(1000, {}), 12);
+  for (int k = 30; k <= 400; ++k) EXPECT_EQ(eigs_slices(k, {}) % 2, 0) << k;
   EigsOptions o;
   o.slices = 3;
   EXPECT_EQ(eigs_slices(200, o), 3);
   EXPECT_EQ(eigs_slices(2, o), 2);  // never more pieces than eigenpairs
+}
+
+TEST(Eigs, MatrixWithoutSomeDiagonalEntries) {
+  // A mesh plus one vertex on no triangle: its row and column of W are empty (no diagonal
+  // entry stored), a second zero eigenvalue. The solve stores the missing diagonal itself.
+  const Mesh m = icosphere(2);
+  const Eigen::SparseMatrix<double> W0 = cotangent_stiffness(m);
+  const int n = m.num_vertices() + 1;
+  std::vector<Eigen::Triplet<double>> t;
+  for (int j = 0; j < W0.outerSize(); ++j)
+    for (Eigen::SparseMatrix<double>::InnerIterator it(W0, j); it; ++it) t.emplace_back(it.row(), it.col(), it.value());
+  Eigen::SparseMatrix<double> W(n, n);
+  W.setFromTriplets(t.begin(), t.end());
+  Eigen::VectorXd mass(n);
+  mass << mass_diagonal(m), 0.01;
+  Eigen::GeneralizedSelfAdjointEigenSolver<Eigen::MatrixXd> dense(Eigen::MatrixXd(W), Eigen::MatrixXd(mass.asDiagonal()));
+  for (int k : {10, 40}) {
+    const Basis b = laplacian_eigs(W, mass, k);
+    for (int j = 0; j < k; ++j) EXPECT_NEAR(b.evals(j), dense.eigenvalues()(j), 1e-9 * std::max(1.0, b.evals(j))) << j;
+    EXPECT_LT(orthonormality_error(b, mass), 1e-8);
+    EXPECT_LT(residual_error(b, W, mass), 1e-8);
+  }
 }
 
 TEST(Eigs, RejectsBadArguments) {

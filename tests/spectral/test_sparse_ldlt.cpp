@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Dense>
+#include <Eigen/OrderingMethods>
 #include <Eigen/SparseCholesky>
 #include <Eigen/SparseCore>
 #include <cmath>
@@ -74,6 +75,7 @@ void expect_factorization_of(const SpMat& A, const char* what) {
   const double growth = (L.cwiseAbs() * simplicial.vectorD().cwiseAbs().asDiagonal() * L.cwiseAbs().transpose())
                             .cwiseAbs().maxCoeff() / dense.cwiseAbs().maxCoeff();
   const double cond = lambda.cwiseAbs().maxCoeff() / lambda.cwiseAbs().minCoeff();
+  ASSERT_LT(1e-14 * cond * growth, 1e-4) << "a test matrix too ill-conditioned for the residual to mean anything";
   EXPECT_LT((dense * x - b).norm() / b.norm(), 1e-14 * cond * growth)
       << "condition number " << cond << ", growth " << growth;
   // Non-zeros of L: those of a simplicial factorization in the same (natural) order, which
@@ -116,15 +118,46 @@ TEST(SparseLdlt, ShapesOfTheEliminationTree) {
   expect_factorization_of(F, "dense");
   EXPECT_EQ(LdltPattern(D).supernodes(), n);
   EXPECT_EQ(LdltPattern(F).supernodes(), 1);
-  // Two copies of the path side by side, the second one's indices reversed.
+  // The path's factor has one non-zero below each pivot, so no two columns share a structure
+  // exactly: its supernodes come from merging alone, with explicit zeros.
+  const LdltPattern path_pattern(P);
+  EXPECT_EQ(path_pattern.factor_nonzeros(), n - 1);
+  EXPECT_LT(path_pattern.supernodes(), n / 4);
+  EXPECT_GT(path_pattern.stored_entries(), path_pattern.factor_nonzeros() + n);
+  // Two copies of the path interleaved (one on the even indices, one on the odd ones): a forest
+  // of two trees whose postorder is not the identity.
   std::vector<Eigen::Triplet<double>> forest;
   for (const auto& t : path) {
-    forest.emplace_back(t.row(), t.col(), t.value());
-    forest.emplace_back(2 * n - 1 - t.row(), 2 * n - 1 - t.col(), t.value() + 0.25);
+    forest.emplace_back(2 * t.row(), 2 * t.col(), t.value());
+    forest.emplace_back(2 * t.row() + 1, 2 * t.col() + 1, t.value() + 0.25);
   }
   SpMat T(2 * n, 2 * n);
   T.setFromTriplets(forest.begin(), forest.end());
   expect_factorization_of(T, "forest");
+  // One row and column.
+  SpMat one(1, 1);
+  one.insert(0, 0) = -3;
+  one.makeCompressed();
+  expect_factorization_of(one, "1 by 1");
+  // A diagonal entry not stored, which elimination fills: [[2 1 0] [1 . 1] [0 1 2]], pivots 2, -1/2, 4.
+  SpMat hole(3, 3);
+  hole.insert(0, 0) = 2;
+  hole.insert(1, 0) = 1;
+  hole.insert(0, 1) = 1;
+  hole.insert(2, 1) = 1;
+  hole.insert(1, 2) = 1;
+  hole.insert(2, 2) = 2;
+  hole.makeCompressed();
+  expect_factorization_of(hole, "missing diagonal entry");
+  // Explicit zeros off the diagonal.
+  SpMat zeros = random_symmetric(90, 160, 0.9, 21);
+  for (int j = 0; j < zeros.outerSize(); j += 3)
+    for (SpMat::InnerIterator it(zeros, j); it; ++it)
+      if (it.row() != it.col()) {
+        zeros.coeffRef(it.row(), it.col()) = 0;
+        zeros.coeffRef(it.col(), it.row()) = 0;
+      }
+  expect_factorization_of(zeros, "explicit zeros");
 }
 
 TEST(SparseLdlt, ShiftedMeshLaplacianCountsEigenvaluesBelowTheShift) {
@@ -141,20 +174,98 @@ TEST(SparseLdlt, ShiftedMeshLaplacianCountsEigenvaluesBelowTheShift) {
     SparseLdlt ldlt(pattern);
     ASSERT_TRUE(ldlt.factorize(K)) << sigma;
     EXPECT_EQ(ldlt.negative_pivots(), static_cast<int>((lambda.array() < sigma).count())) << sigma;
+    SparseLdlt count(pattern);  // pivots only: the same inertia, no solve
+    ASSERT_TRUE(count.factorize(K, false));
+    EXPECT_EQ(count.negative_pivots(), ldlt.negative_pivots());
+    EXPECT_EQ(count.pivots(), ldlt.pivots());
+    Eigen::VectorXd x = Eigen::VectorXd::Ones(K.rows());
+    EXPECT_THROW(count.solve_in_place(x), std::logic_error);
     expect_factorization_of(K, "shifted sphere Laplacian");
   }
 }
 
 TEST(SparseLdlt, OnlyTheLowerTriangleIsRead) {
-  SpMat A = random_symmetric(80, 150, 0.7, 11);
+  const SpMat A = random_symmetric(80, 150, 0.7, 11);
+  const Eigen::VectorXd b = Eigen::VectorXd::LinSpaced(80, -1, 2);
+  // The lower triangle alone, and the whole matrix with junk in its upper triangle: both are
+  // the symmetric matrix of the lower triangle.
   SpMat lower = A.triangularView<Eigen::Lower>();
   lower.makeCompressed();
-  SparseLdlt ldlt(std::make_shared<const LdltPattern>(lower));
-  ASSERT_TRUE(ldlt.factorize(lower));
-  const Eigen::VectorXd b = Eigen::VectorXd::LinSpaced(80, -1, 2);
-  Eigen::VectorXd x = b;
-  ldlt.solve_in_place(x);
-  EXPECT_LT((Eigen::MatrixXd(A) * x - b).norm() / b.norm(), 1e-10);
+  SpMat junk = A;
+  for (int j = 0; j < junk.outerSize(); ++j)
+    for (SpMat::InnerIterator it(junk, j); it; ++it)
+      if (it.row() < it.col()) it.valueRef() = 100.0 + it.row();
+  for (const SpMat* M : {&lower, &junk}) {
+    SparseLdlt ldlt(std::make_shared<const LdltPattern>(*M));
+    ASSERT_TRUE(ldlt.factorize(*M));
+    Eigen::VectorXd x = b;
+    ldlt.solve_in_place(x);
+    EXPECT_LT((Eigen::MatrixXd(A) * x - b).norm() / b.norm(), 1e-10);
+  }
+  // The upper triangle alone would read as the diagonal: refused.
+  SpMat upper = A.triangularView<Eigen::Upper>();
+  upper.makeCompressed();
+  EXPECT_THROW(LdltPattern{upper}, std::invalid_argument);
+}
+
+TEST(SparseLdlt, AmdOrderedMeshMatrixInTwoThreads) {
+  // The eigen-solve's case: W - sigma M of a mesh, AMD-ordered (wide supernodes, a deep stack
+  // of updates), several shifts factorized at once on one shared pattern.
+  const Mesh m = icosphere(3);
+  const SpMat W0 = cotangent_stiffness(m);
+  const Eigen::VectorXd mass0 = mass_diagonal(m, MassType::Lumped);
+  Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int> to_original;
+  Eigen::AMDOrdering<int>()(W0, to_original);
+  const Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int> to_permuted = to_original.inverse();
+  SpMat W;
+  W = W0.twistedBy(to_permuted);
+  const Eigen::VectorXd mass = to_permuted * mass0;
+  auto pattern = std::make_shared<const LdltPattern>(W);
+  EXPECT_LT(pattern->supernodes(), W.rows() / 2);
+  const std::vector<double> shifts = {-0.01, 2.0, 6.5, 19.0};
+  std::vector<SpMat> K(shifts.size(), W);
+  for (std::size_t u = 0; u < shifts.size(); ++u)
+    for (int i = 0; i < W.rows(); ++i) K[u].coeffRef(i, i) -= shifts[u] * mass(i);
+  std::vector<Eigen::VectorXd> serial(shifts.size()), parallel(shifts.size());
+  for (std::size_t u = 0; u < shifts.size(); ++u) {
+    SparseLdlt f(pattern);
+    ASSERT_TRUE(f.factorize(K[u]));
+    serial[u] = f.pivots();
+    expect_factorization_of(K[u], "AMD-ordered shifted sphere Laplacian");
+  }
+#pragma omp parallel for num_threads(2) schedule(static, 1)
+  for (int u = 0; u < static_cast<int>(shifts.size()); ++u) {
+    SparseLdlt f(pattern);
+    if (f.factorize(K[static_cast<std::size_t>(u)])) parallel[static_cast<std::size_t>(u)] = f.pivots();
+  }
+  for (std::size_t u = 0; u < shifts.size(); ++u) EXPECT_EQ(parallel[u], serial[u]) << shifts[u];
+}
+
+TEST(SparseLdlt, OneObjectFactorizesAgain) {
+  // [[2 1] [1 1]] succeeds, [[1 1] [1 1]] (same pattern) has a zero pivot, a pivots-only
+  // factorization cannot solve: each outcome replaces the one before.
+  SpMat good(2, 2);
+  good.insert(0, 0) = 2;
+  good.insert(1, 0) = 1;
+  good.insert(0, 1) = 1;
+  good.insert(1, 1) = 1;
+  good.makeCompressed();
+  SpMat bad = good;
+  bad.coeffRef(0, 0) = 1;
+  SparseLdlt f(std::make_shared<const LdltPattern>(good));
+  double x[2] = {3, 2};
+  ASSERT_TRUE(f.factorize(good));
+  f.solve_in_place(x);
+  EXPECT_NEAR(x[0], 1, 1e-15);
+  EXPECT_NEAR(x[1], 1, 1e-15);
+  EXPECT_FALSE(f.factorize(bad));
+  EXPECT_THROW(f.solve_in_place(x), std::logic_error);
+  ASSERT_TRUE(f.factorize(good, false));
+  EXPECT_EQ(f.negative_pivots(), 0);
+  EXPECT_THROW(f.solve_in_place(x), std::logic_error);
+  ASSERT_TRUE(f.factorize(good));
+  f.solve_in_place(x);
+  EXPECT_TRUE(std::isfinite(x[0]));
 }
 
 TEST(SparseLdlt, ReportsZeroPivotsAndRejectsAnotherPattern) {

@@ -27,8 +27,11 @@ struct EigsOptions {
 };
 
 // The number of pieces laplacian_eigs cuts the wanted spectrum into: options.slices (at
-// most k) when set, otherwise about one per 20 eigenpairs (1 for k < 30, 2 for k = 30, 5 for k = 100,
-// 10 for k = 200, at most 12; measured on 5k- and 110k-vertex meshes, bench/README.md).
+// most k) when set, otherwise an even number of pieces of about 25 eigenpairs (1 for k < 30, 2 for
+// k = 30 to 74, 4 for k = 75 to 124, 8 for k = 200, at most 12). Even, because the pieces run two at
+// a time on two cores, and an odd count leaves one core idle in the last round; the count never
+// depends on the thread count, so results do not either. Measured on 5k- and 110k-vertex meshes,
+// bench/README.md.
 int eigs_slices(int k, const EigsOptions& options);
 
 // The k smallest eigenpairs of W phi = lambda M phi, with M = diag(mass) positive.

@@ -13,7 +13,8 @@ namespace gfm {
 // the columns reordered along a postorder of the elimination tree, grouped into supernodes
 // (runs of consecutive columns whose factor columns share one row structure below the run,
 // stored as one dense block), and each supernode's rows below it. Only the lower triangle of
-// the pattern is read; the diagonal counts as present. No fill-reducing ordering is applied:
+// the pattern is read (a matrix with only its upper triangle stored is refused); the diagonal
+// counts as present. No fill-reducing ordering is applied:
 // pass a matrix that is already ordered (for example by AMD). Immutable once built, so one
 // pattern serves factorizations in several threads at once.
 class LdltPattern {
@@ -22,8 +23,8 @@ class LdltPattern {
 
   int size() const { return n_; }
   int supernodes() const { return static_cast<int>(first_.size()) - 1; }
-  // Entries of the dense blocks (each block is rows by columns; L's diagonal and the unused
-  // upper triangle of a block's first rows included).
+  // Entries of the dense blocks (each block is its rows by its columns; the diagonal, where D is
+  // kept in the factorization, and the unused upper triangle of a block's first rows included).
   Eigen::Index stored_entries() const { return offset_.back(); }
   // Non-zeros of L below its diagonal, as the elimination tree gives them (before supernodes
   // add explicit zeros).
@@ -57,7 +58,9 @@ class SparseLdlt {
 
   // A must have the pattern's exact sparsity structure (compressed); throws std::invalid_argument
   // otherwise. Returns false on a zero or non-finite pivot (the factor is then unusable).
-  bool factorize(const Eigen::SparseMatrix<double>& A);
+  // keep_factor = false keeps only the pivots (for the inertia), not L: no memory for L, and
+  // solve_in_place throws.
+  bool factorize(const Eigen::SparseMatrix<double>& A, bool keep_factor = true);
   bool ok() const { return ok_; }
   int negative_pivots() const { return negative_; }
   const Eigen::VectorXd& pivots() const { return d_; }  // D, in the pattern's (postorder) numbering
@@ -72,7 +75,7 @@ class SparseLdlt {
   Eigen::VectorXd d_;
   mutable Eigen::VectorXd work_, gather_;
   int negative_ = 0;
-  bool ok_ = false;
+  bool ok_ = false, solvable_ = false;
 };
 
 }  // namespace gfm
