@@ -77,7 +77,8 @@ Eigen::SparseMatrix<double> with_whole_diagonal(const Eigen::SparseMatrix<double
     std::vector<Eigen::Triplet<double>> t;
     t.reserve(static_cast<std::size_t>(W.nonZeros() + W.rows()));
     for (int j = 0; j < W.outerSize(); ++j)
-      for (Eigen::SparseMatrix<double>::InnerIterator it(W, j); it; ++it) t.emplace_back(it.row(), it.col(), it.value());
+      for (Eigen::SparseMatrix<double>::InnerIterator it(W, j); it; ++it)
+        t.emplace_back(it.row(), it.col(), it.value());
     for (int i = 0; i < W.rows(); ++i) t.emplace_back(i, i, 0.0);
     out.setFromTriplets(t.begin(), t.end());
   }
@@ -175,7 +176,7 @@ bool sliced_eigs(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd& ma
         const ShiftInvertOp at_cut(W, mass, cut[u], pattern, true);
         if (at_cut.ok()) counts[u] = at_cut.eigenvalues_below_shift();
       } catch (const std::exception&) {  // out of memory (the pattern matches by construction):
-      }                                   // reported below as a failed factorization
+      }                                  // reported below as a failed factorization
     }
     for (std::size_t i = 1; i <= s; ++i) {
       below[i] = counts[i];

@@ -100,7 +100,8 @@ LdltPattern::LdltPattern(const Eigen::SparseMatrix<double>& A) {
   up.start.assign(n + 1, 0);
   for (int c = 0; c < n_; ++c)
     for (Index e = outer_[static_cast<std::size_t>(c)]; e < outer_[static_cast<std::size_t>(c) + 1]; ++e)
-      if (inner_[static_cast<std::size_t>(e)] > c) ++up.start[static_cast<std::size_t>(inner_[static_cast<std::size_t>(e)]) + 1];
+      if (inner_[static_cast<std::size_t>(e)] > c)
+        ++up.start[static_cast<std::size_t>(inner_[static_cast<std::size_t>(e)]) + 1];
   counts_to_offsets(up.start);
   up.items.resize(static_cast<std::size_t>(up.start.back()));
   {
@@ -118,7 +119,8 @@ LdltPattern::LdltPattern(const Eigen::SparseMatrix<double>& A) {
   std::vector<int> parent(n, -1);  // the same tree in the new numbering
   for (int j = 0; j < n_; ++j) {
     const int p = parent_old[static_cast<std::size_t>(j)];
-    parent[static_cast<std::size_t>(to_new_[static_cast<std::size_t>(j)])] = p < 0 ? -1 : to_new_[static_cast<std::size_t>(p)];
+    parent[static_cast<std::size_t>(to_new_[static_cast<std::size_t>(j)])] =
+        p < 0 ? -1 : to_new_[static_cast<std::size_t>(p)];
   }
 
   // 2. A's lower triangle in the new numbering, by column, with where each value comes from;
@@ -144,7 +146,8 @@ LdltPattern::LdltPattern(const Eigen::SparseMatrix<double>& A) {
   entry_source_.resize(static_cast<std::size_t>(entry_start_.back()));
   up.items.resize(static_cast<std::size_t>(up.start.back()));
   {
-    std::vector<Index> fill(entry_start_.begin(), entry_start_.end() - 1), fill_up(up.start.begin(), up.start.end() - 1);
+    std::vector<Index> fill(entry_start_.begin(), entry_start_.end() - 1),
+        fill_up(up.start.begin(), up.start.end() - 1);
     for (int c = 0; c < n_; ++c)
       for (Index e = outer_[static_cast<std::size_t>(c)]; e < outer_[static_cast<std::size_t>(c) + 1]; ++e) {
         if (inner_[static_cast<std::size_t>(e)] < c) continue;
@@ -300,8 +303,8 @@ bool SparseLdlt::factorize(const Eigen::SparseMatrix<double>& A, bool keep_facto
     for (Index b = 0; b < nb; ++b) local[static_cast<std::size_t>(below[b])] = static_cast<int>(nc + b);
     front.setZero(nr, nr);
     for (Index c = 0; c < nc; ++c)
-      for (Index e = P.entry_start_[static_cast<std::size_t>(f + c)]; e < P.entry_start_[static_cast<std::size_t>(f + c) + 1];
-           ++e)
+      for (Index e = P.entry_start_[static_cast<std::size_t>(f + c)];
+           e < P.entry_start_[static_cast<std::size_t>(f + c) + 1]; ++e)
         front(local[static_cast<std::size_t>(P.entry_row_[static_cast<std::size_t>(e)])], c) +=
             a[P.entry_source_[static_cast<std::size_t>(e)]];
     for (int child = 0; child < P.children_[s]; ++child) {

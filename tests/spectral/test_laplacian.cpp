@@ -298,7 +298,8 @@ TEST(Eigs, MatrixWithoutSomeDiagonalEntries) {
   W.setFromTriplets(t.begin(), t.end());
   Eigen::VectorXd mass(n);
   mass << mass_diagonal(m), 0.01;
-  Eigen::GeneralizedSelfAdjointEigenSolver<Eigen::MatrixXd> dense(Eigen::MatrixXd(W), Eigen::MatrixXd(mass.asDiagonal()));
+  Eigen::GeneralizedSelfAdjointEigenSolver<Eigen::MatrixXd> dense(Eigen::MatrixXd(W),
+                                                                  Eigen::MatrixXd(mass.asDiagonal()));
   for (int k : {10, 40}) {
     const Basis b = laplacian_eigs(W, mass, k);
     for (int j = 0; j < k; ++j) EXPECT_NEAR(b.evals(j), dense.eigenvalues()(j), 1e-9 * std::max(1.0, b.evals(j))) << j;

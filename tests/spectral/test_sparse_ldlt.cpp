@@ -72,8 +72,9 @@ void expect_factorization_of(const SpMat& A, const char* what) {
   Eigen::SimplicialLDLT<SpMat, Eigen::Lower, Eigen::NaturalOrdering<int>> simplicial(A);
   ASSERT_EQ(simplicial.info(), Eigen::Success);
   const Eigen::MatrixXd L = Eigen::MatrixXd(SpMat(simplicial.matrixL()));
-  const double growth = (L.cwiseAbs() * simplicial.vectorD().cwiseAbs().asDiagonal() * L.cwiseAbs().transpose())
-                            .cwiseAbs().maxCoeff() / dense.cwiseAbs().maxCoeff();
+  const double growth =
+      (L.cwiseAbs() * simplicial.vectorD().cwiseAbs().asDiagonal() * L.cwiseAbs().transpose()).cwiseAbs().maxCoeff() /
+      dense.cwiseAbs().maxCoeff();
   const double cond = lambda.cwiseAbs().maxCoeff() / lambda.cwiseAbs().minCoeff();
   ASSERT_LT(1e-14 * cond * growth, 1e-4) << "a test matrix too ill-conditioned for the residual to mean anything";
   EXPECT_LT((dense * x - b).norm() / b.norm(), 1e-14 * cond * growth)
@@ -165,7 +166,8 @@ TEST(SparseLdlt, ShiftedMeshLaplacianCountsEigenvaluesBelowTheShift) {
   const Mesh m = icosphere(2);
   const SpMat W = cotangent_stiffness(m);
   const Eigen::VectorXd mass = mass_diagonal(m, MassType::MixedVoronoi);
-  Eigen::GeneralizedSelfAdjointEigenSolver<Eigen::MatrixXd> dense(Eigen::MatrixXd(W), Eigen::MatrixXd(mass.asDiagonal()));
+  Eigen::GeneralizedSelfAdjointEigenSolver<Eigen::MatrixXd> dense(Eigen::MatrixXd(W),
+                                                                  Eigen::MatrixXd(mass.asDiagonal()));
   const Eigen::VectorXd lambda = dense.eigenvalues();
   auto pattern = std::make_shared<const LdltPattern>(W);
   for (double sigma : {-0.01, 1.0, 4.5, 13.0, 40.0}) {
