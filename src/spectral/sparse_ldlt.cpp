@@ -369,31 +369,40 @@ void SparseLdlt::solve_in_place(double* x) const {
   using Vec = Eigen::Map<Eigen::VectorXd>;
   using ConstVec = Eigen::Map<const Eigen::VectorXd>;
   double* y = gather_.data();
+  struct Block {
+    int first;
+    Index nc, nb, nr;
+    const int* below;
+    const double* B;
+  };
+  auto gather = [&](std::size_t s) {
+    Block b;
+    b.first = P.first_[s];
+    b.nc = P.first_[s + 1] - b.first;
+    b.nb = P.below_start_[s + 1] - P.below_start_[s];
+    b.nr = b.nc + b.nb;
+    b.below = P.below_.data() + P.below_start_[s];
+    b.B = values_.data() + P.offset_[s];
+    for (Index c = 0; c < b.nc; ++c) y[c] = work_(b.first + c);
+    for (Index i = 0; i < b.nb; ++i) y[b.nc + i] = work_(b.below[i]);
+    return b;
+  };
   // L z = b: column j of B takes y_j times itself off the rows after j.
   for (std::size_t s = 0; s < S; ++s) {
-    const int f = P.first_[s];
-    const Index nc = P.first_[s + 1] - f, nb = P.below_start_[s + 1] - P.below_start_[s], nr = nc + nb;
-    const int* below = P.below_.data() + P.below_start_[s];
-    const double* B = values_.data() + P.offset_[s];
-    for (Index c = 0; c < nc; ++c) y[c] = work_(f + c);
-    for (Index b = 0; b < nb; ++b) y[nc + b] = work_(below[b]);
-    for (Index j = 0; j < nc; ++j)
-      if (nr - j - 1 > 0) Vec(y + j + 1, nr - j - 1) -= y[j] * ConstVec(B + j * nr + j + 1, nr - j - 1);
-    for (Index c = 0; c < nc; ++c) work_(f + c) = y[c];
-    for (Index b = 0; b < nb; ++b) work_(below[b]) = y[nc + b];
+    const Block b = gather(s);
+    for (Index j = 0; j < b.nc; ++j)
+      if (b.nr - j - 1 > 0) Vec(y + j + 1, b.nr - j - 1) -= y[j] * ConstVec(b.B + j * b.nr + j + 1, b.nr - j - 1);
+    for (Index c = 0; c < b.nc; ++c) work_(b.first + c) = y[c];
+    for (Index i = 0; i < b.nb; ++i) work_(b.below[i]) = y[b.nc + i];
   }
   work_.array() /= d_.array();
   // L^T x = z, in reverse: y_j loses B's column j below the diagonal dotted with the rows after j.
   for (std::size_t s = S; s-- > 0;) {
-    const int f = P.first_[s];
-    const Index nc = P.first_[s + 1] - f, nb = P.below_start_[s + 1] - P.below_start_[s], nr = nc + nb;
-    const int* below = P.below_.data() + P.below_start_[s];
-    const double* B = values_.data() + P.offset_[s];
-    for (Index c = 0; c < nc; ++c) y[c] = work_(f + c);
-    for (Index b = 0; b < nb; ++b) y[nc + b] = work_(below[b]);
-    for (Index j = nc; j-- > 0;)
-      if (nr - j - 1 > 0) y[j] -= ConstVec(B + j * nr + j + 1, nr - j - 1).dot(ConstVec(y + j + 1, nr - j - 1));
-    for (Index c = 0; c < nc; ++c) work_(f + c) = y[c];
+    const Block b = gather(s);
+    for (Index j = b.nc; j-- > 0;)
+      if (b.nr - j - 1 > 0)
+        y[j] -= ConstVec(b.B + j * b.nr + j + 1, b.nr - j - 1).dot(ConstVec(y + j + 1, b.nr - j - 1));
+    for (Index c = 0; c < b.nc; ++c) work_(b.first + c) = y[c];
   }
   for (int j = 0; j < P.n_; ++j) x[P.to_old_[static_cast<std::size_t>(j)]] = work_(j);
 }

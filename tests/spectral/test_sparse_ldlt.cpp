@@ -47,6 +47,17 @@ SpMat random_symmetric(int n, int edges, double shift, unsigned seed) {
   return A;
 }
 
+// [[a00 a10] [a10 a11]], all four entries stored.
+SpMat two_by_two(double a00, double a10, double a11) {
+  SpMat A(2, 2);
+  A.insert(0, 0) = a00;
+  A.insert(1, 0) = a10;
+  A.insert(0, 1) = a10;
+  A.insert(1, 1) = a11;
+  A.makeCompressed();
+  return A;
+}
+
 // What any correct factorization of A must give: A x = b solved to rounding, the number of
 // negative pivots equal to the number of negative eigenvalues, and the product of the pivots
 // equal to det A (in log-magnitude and sign).
@@ -246,14 +257,7 @@ TEST(SparseLdlt, AmdOrderedMeshMatrixInTwoThreads) {
 TEST(SparseLdlt, OneObjectFactorizesAgain) {
   // [[2 1] [1 1]] succeeds, [[1 1] [1 1]] (same pattern) has a zero pivot, a pivots-only
   // factorization cannot solve: each outcome replaces the one before.
-  SpMat good(2, 2);
-  good.insert(0, 0) = 2;
-  good.insert(1, 0) = 1;
-  good.insert(0, 1) = 1;
-  good.insert(1, 1) = 1;
-  good.makeCompressed();
-  SpMat bad = good;
-  bad.coeffRef(0, 0) = 1;
+  const SpMat good = two_by_two(2, 1, 1), bad = two_by_two(1, 1, 1);
   SparseLdlt f(std::make_shared<const LdltPattern>(good));
   double x[2] = {3, 2};
   ASSERT_TRUE(f.factorize(good));
@@ -282,12 +286,7 @@ TEST(SparseLdlt, ReportsZeroPivotsAndRejectsAnotherPattern) {
   EXPECT_FALSE(z.ok());
   double x[3] = {1, 1, 1};
   EXPECT_THROW(z.solve_in_place(x), std::logic_error);
-  SpMat O(2, 2);
-  O.insert(0, 0) = 1;
-  O.insert(1, 0) = 1;
-  O.insert(0, 1) = 1;
-  O.insert(1, 1) = 1;
-  O.makeCompressed();
+  const SpMat O = two_by_two(1, 1, 1);
   SparseLdlt o(std::make_shared<const LdltPattern>(O));
   EXPECT_FALSE(o.factorize(O));
   SpMat nan = O;
