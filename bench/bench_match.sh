@@ -4,8 +4,10 @@
 #   bench/bench_match.sh gfm  SOURCE TARGET OUT.map [NAME]   # BUILD=build-bench folder with gfm-match
 #   bench/bench_match.sh pyFM SOURCE TARGET OUT.map [NAME]   # bench/.venv + bench_peers.py match
 #
-# gfm: `gfm-match SOURCE TARGET OUT.map --no-cache --zoomout 30:100:1 -q` (pyFM's schedule, not gfm's default 20:80:1) (read, normalize, two eigen-solves k = 100, WKS,
-#      functional map k = 30, ZoomOut 30:100:1, write); seconds = wall time of the whole process.
+# gfm: `gfm-match SOURCE TARGET OUT.map --no-cache --zoomout 30:100:1 --orient 0 -q` (pyFM's schedule, not
+#      gfm's default 20:80:1, and no orientation term, which pyFM's pipeline here does not use either; read,
+#      normalize, two eigen-solves k = 100, WKS, functional map k = 30, ZoomOut 30:100:1, write);
+#      seconds = wall time of the whole process.
 # pyFM: bench_peers.py match (same steps with pyFM's API); seconds = measured inside Python, from loading
 #      the meshes to writing the map (interpreter start and imports excluded).
 # Both: peak_rss_kb = "Maximum resident set size" of /usr/bin/time -v (the whole process).
@@ -22,7 +24,7 @@ trap 'rm -f "$tv"' EXIT
 case "$impl" in
   gfm)
     t0=$(date +%s.%N)
-    /usr/bin/time -v -o "$tv" "$build/gfm-match" "$src" "$tgt" "$map" --no-cache --zoomout 30:100:1 -q
+    /usr/bin/time -v -o "$tv" "$build/gfm-match" "$src" "$tgt" "$map" --no-cache --zoomout 30:100:1 --orient 0 -q
     t1=$(date +%s.%N)
     rss=$(awk -F': ' '/Maximum resident set size/ {print $2}' "$tv")
     n1=$(wc -l <"$map")
