@@ -64,24 +64,11 @@ class ShiftInvertOp {
 };
 
 // W with every diagonal entry stored (explicit zeros where W has none), so that W - sigma M
-// keeps W's pattern.
+// keeps W's pattern: a sparse sum keeps the union of its terms' patterns, zeros included.
 Eigen::SparseMatrix<double> with_whole_diagonal(const Eigen::SparseMatrix<double>& W) {
-  bool whole = true;
-  for (int i = 0; i < W.rows() && whole; ++i) {
-    bool found = false;
-    for (Eigen::SparseMatrix<double>::InnerIterator it(W, i); it; ++it) found = found || it.row() == i;
-    whole = found;
-  }
-  Eigen::SparseMatrix<double> out = W;
-  if (!whole) {
-    std::vector<Eigen::Triplet<double>> t;
-    t.reserve(static_cast<std::size_t>(W.nonZeros() + W.rows()));
-    for (int j = 0; j < W.outerSize(); ++j)
-      for (Eigen::SparseMatrix<double>::InnerIterator it(W, j); it; ++it)
-        t.emplace_back(it.row(), it.col(), it.value());
-    for (int i = 0; i < W.rows(); ++i) t.emplace_back(i, i, 0.0);
-    out.setFromTriplets(t.begin(), t.end());
-  }
+  Eigen::SparseMatrix<double> I(W.rows(), W.cols());
+  I.setIdentity();
+  Eigen::SparseMatrix<double> out = W + 0.0 * I;
   out.makeCompressed();
   return out;
 }

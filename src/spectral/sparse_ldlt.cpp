@@ -261,6 +261,7 @@ LdltPattern::LdltPattern(const Eigen::SparseMatrix<double>& A) {
   for (std::size_t s = 0; s < S; ++s) {
     const Index cols = first_[s + 1] - first_[s], rows_s = cols + (below_start_[s + 1] - below_start_[s]);
     offset_[s + 1] = offset_[s] + cols * rows_s;
+    tallest_ = std::max(tallest_, rows_s);
   }
 }
 
@@ -349,10 +350,7 @@ bool SparseLdlt::factorize(const Eigen::SparseMatrix<double>& A, bool keep_facto
     return true;
   }
   work_.resize(P.n_);
-  Index widest = 0;  // rows of the tallest block
-  for (std::size_t s = 0; s < S; ++s)
-    widest = std::max(widest, P.first_[s + 1] - P.first_[s] + P.below_start_[s + 1] - P.below_start_[s]);
-  gather_.resize(widest);
+  gather_.resize(P.tallest_);
   ok_ = solvable_ = true;
   return true;
 }

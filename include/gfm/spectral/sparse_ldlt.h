@@ -39,6 +39,7 @@ class LdltPattern {
   std::vector<Eigen::Index> below_start_;  // rows of s below its columns: below_[below_start_[s] ..]
   std::vector<int> below_;                 // ascending, in the new numbering
   std::vector<Eigen::Index> offset_;       // block of s at values[offset_[s]], column-major
+  Eigen::Index tallest_ = 0;               // rows of the tallest block (a solve's work vector)
   std::vector<int> children_;              // child supernodes of s in the supernodal tree
   // A's lower triangle, renumbered: column c (new) holds rows entry_row_[entry_start_[c] ..] with
   // the values at A.valuePtr()[entry_source_[...]]; the pattern of A is kept to check it.
