@@ -79,7 +79,7 @@ file(GLOB_RECURSE GFM_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/*.cpp)
 # -frounding-math, which must not reach the numerical code (network, training). Of the
 # geodesic code only the solvers (eval/geodesic.cpp) use CGAL; the oracle
 # (eval/geodesic_oracle.cpp) and its disk cache (eval/geodesic_cache.cpp) do not.
-set(GFM_CGAL_SOURCES ${PROJECT_SOURCE_DIR}/src/eval/geodesic.cpp ${PROJECT_SOURCE_DIR}/src/data/synth.cpp)
+set(GFM_CGAL_SOURCES ${PROJECT_SOURCE_DIR}/src/eval/geodesic.cpp ${PROJECT_SOURCE_DIR}/src/mesh/remesh.cpp)
 list(REMOVE_ITEM GFM_SOURCES ${GFM_CGAL_SOURCES})
 add_library(gfm_cgal OBJECT ${GFM_CGAL_SOURCES})
 target_include_directories(gfm_cgal PRIVATE ${PROJECT_SOURCE_DIR}/include ${PROJECT_SOURCE_DIR}/src)

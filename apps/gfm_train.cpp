@@ -147,6 +147,19 @@ int main(int argc, char** argv) {
         "--noise", [](auto& c) -> auto& { return c.noise; }, "Gaussian vertex noise sigma")
         ->check(app::non_negative);
     bind(
+        "--remesh-copies", [](auto& c) -> auto& { return c.remesh_copies; },
+        "Re-meshed copies of each training shape (made once, cached); each step takes a shape or one of its "
+        "copies")
+        ->check(CLI::Range(0, 64));
+    bind(
+        "--remesh-edge-min", [](auto& c) -> auto& { return c.remesh_edge_min; },
+        "Shortest target edge of a copy, times the shape's mean edge")
+        ->check(app::positive);
+    bind(
+        "--remesh-edge-max", [](auto& c) -> auto& { return c.remesh_edge_max; },
+        "Longest target edge of a copy, times the shape's mean edge")
+        ->check(app::positive);
+    bind(
         "--val-holdout", [](auto& c) -> auto& { return c.val_holdout; },
         "Hold the last N training shapes out of training and validate on their pairs")
         ->check(app::non_negative);

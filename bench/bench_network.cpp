@@ -9,6 +9,9 @@
 //   bench_network time SOURCE TARGET [common options]
 //       Median of R runs of: network forward, network forward + backward (output gradient R
 //       random), training step (zeroed gradients, loss + gradient, Adam step). Peak memory.
+//   bench_network shapes SOURCE TARGET [common options]
+//       Median of R network calls (forward, backward) over 1, 2, 4 and 8 shapes (SOURCE and
+//       TARGET in turn): the intercept of time against shapes is a cost per call.
 //   bench_network breakdown SOURCE TARGET [common options]
 //       The same network driven layer by layer from its public blocks (same layout, same
 //       weights, same kernels, same order of operations; checked against KPFCNN), each layer
@@ -344,6 +347,49 @@ void run_gemm(const Options& o) {
     res["gflops_1t_" + std::to_string(n)] = flops / median(one) / 1e9;
     res["gflops_2t_" + std::to_string(n)] = flops / median(two) / 1e9;
   }
+  std::printf("%s\n", res.dump().c_str());
+}
+
+// ---------------------------------------------------------------------------------------------
+// shapes: one network call (forward + backward) over 1, 2, 4 and 8 shapes (SOURCE and TARGET
+// in turn), so that a cost per call, which a data-parallel rank pays in full on half the
+// shapes, shows as the intercept of time against shapes.
+void run_shapes(const Options& o) {
+  Setup s;
+  setup(s, o);
+  gfm::nn::GeomFmaps<float> model(s.config);
+  std::vector<float> params = bench_weights<float>(model.layout());
+  std::vector<float> grads(params.size(), 0.0f);
+  gfm::nn::KPFCNN<float>& net = model.network();
+  nlohmann::json rows = nlohmann::json::array();
+  for (const int n : {1, 2, 4, 8}) {
+    std::vector<const gfm::Pyramid*> pyrs;
+    for (int q = 0; q < n; ++q) pyrs.push_back(q % 2 == 0 ? &s.p1.pyramid : &s.p2.pyramid);
+    const gfm::Pyramid batch = gfm::stack_pyramids(pyrs);
+    const Matrix<float> x0 = gfm::nn::input_features<float>(batch.levels[0].points);
+    const Matrix<float> R = random_matrix(x0.rows(), s.config.network.out_features, 7);
+    net.forward(batch, x0, params.data());  // the first call allocates; not timed
+    net.backward(nullptr, R, params.data(), grads.data());
+    std::vector<double> fwd, bwd;
+    for (int r = 0; r < o.reps; ++r) {
+      const double t0 = now();
+      net.forward(batch, x0, params.data());
+      const double t1 = now();
+      net.backward(nullptr, R, params.data(), grads.data());
+      fwd.push_back(t1 - t0);
+      bwd.push_back(now() - t1);
+    }
+    rows.push_back({{"shapes", n},
+                    {"points_level0", batch.levels[0].size()},
+                    {"forward_ms", 1e3 * median(fwd)},
+                    {"backward_ms", 1e3 * median(bwd)},
+                    {"per_shape_ms", 1e3 * (median(fwd) + median(bwd)) / n}});
+  }
+  nlohmann::json res = {{"bench", "network_shapes"},
+                        {"widths", join(o.widths)},
+                        {"threads", threads()},
+                        {"reps", o.reps},
+                        {"calls", rows}};
   std::printf("%s\n", res.dump().c_str());
 }
 
@@ -1047,7 +1093,7 @@ int main(int argc, char** argv) {
       else
         pos.push_back(a);
     }
-    if (pos.empty()) throw std::invalid_argument("usage: bench_network gemm|time|breakdown|export|double ...");
+    if (pos.empty()) throw std::invalid_argument("usage: bench_network gemm|time|shapes|breakdown|export|double ...");
     o.mode = pos[0];
 #ifdef _OPENMP
     if (o.nthreads > 0) omp_set_num_threads(o.nthreads);
@@ -1063,6 +1109,8 @@ int main(int argc, char** argv) {
       o.target = pos[2];
       if (o.mode == "time")
         run_time(o);
+      else if (o.mode == "shapes")
+        run_shapes(o);
       else if (o.mode == "breakdown")
         run_breakdown(o);
       else if (o.mode == "export")

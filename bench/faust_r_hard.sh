@@ -19,6 +19,8 @@
 #   aniso       the authors' anisotropic scaling, 0.9-1.1 per axis (--scale-jitter 0.1)
 #   allrot      rotations about every axis (--rotate-all)
 #   orient      the orientation-preserving term in the layer (--orient 1)
+#   remesh      two re-meshed copies of every training shape, at 0.8-1.25 times its mean
+#               edge (--remesh-copies 2); each step takes a shape or one of its copies
 #   auto        no training: the automatic pipeline (WKS, orientation term, ZoomOut 20:80:1)
 #   auto0       the same without the orientation term (--orient 0)
 # Every variant is scored on three pair sets (SETS, default "val hard people"): val, the 21
@@ -81,6 +83,7 @@ for v in ${VARIANTS:-base}; do
     aniso) opts=(--scale-jitter 0.1) ;;
     allrot) opts=(--rotate-all) ;;
     orient) opts=(--orient 1) ;;
+    remesh) opts=(--remesh-copies 2) ;;
     auto) run="$OUT/$v"; opts=() ;;
     auto0) run="$OUT/$v"; opts=() ;;
     *) echo "unknown variant $v" >&2; exit 2 ;;

@@ -1,9 +1,5 @@
 #include "gfm/data/synth.h"
 
-#include <CGAL/Polygon_mesh_processing/remesh.h>
-#include <CGAL/Simple_cartesian.h>
-#include <CGAL/Surface_mesh.h>
-
 #include <Eigen/Geometry>
 #include <cmath>
 #include <filesystem>
@@ -13,42 +9,13 @@
 #include "gfm/data/correspondence.h"
 #include "gfm/fmaps/nearest_neighbors.h"
 #include "gfm/mesh/primitives.h"
+#include "gfm/mesh/remesh.h"
 #include "gfm/util/error.h"
 #include "gfm/util/fileio.h"
 
 namespace gfm {
 
 namespace {
-
-using Kernel = CGAL::Simple_cartesian<double>;
-using SurfaceMesh = CGAL::Surface_mesh<Kernel::Point_3>;
-namespace PMP = CGAL::Polygon_mesh_processing;
-
-Mesh remesh(const Mesh& in, double edge_length, int iterations) {
-  SurfaceMesh sm;
-  std::vector<SurfaceMesh::Vertex_index> vh(in.num_vertices());
-  for (int i = 0; i < in.num_vertices(); ++i)
-    vh[i] = sm.add_vertex(Kernel::Point_3(in.V(i, 0), in.V(i, 1), in.V(i, 2)));
-  for (int f = 0; f < in.num_faces(); ++f)
-    if (sm.add_face(vh[in.F(f, 0)], vh[in.F(f, 1)], vh[in.F(f, 2)]) == SurfaceMesh::null_face())
-      throw InternalError("synth: base mesh is not manifold");
-  PMP::isotropic_remeshing(faces(sm), edge_length, sm, CGAL::parameters::number_of_iterations(iterations));
-  sm.collect_garbage();
-  Mesh out;
-  out.V.resize(static_cast<int>(sm.number_of_vertices()), 3);
-  for (auto v : sm.vertices()) {
-    const auto& p = sm.point(v);
-    out.V.row(static_cast<int>(v.idx())) << p.x(), p.y(), p.z();
-  }
-  out.F.resize(static_cast<int>(sm.number_of_faces()), 3);
-  int f = 0;
-  for (auto fh : sm.faces()) {
-    int c = 0;
-    for (auto v : vertices_around_face(sm.halfedge(fh), sm)) out.F(f, c++) = static_cast<int>(v.idx());
-    ++f;
-  }
-  return out;
-}
 
 // A smooth, nearly isometric deformation of the elongated base: bend about the z axis and
 // twist about the x axis, both growing along x.
@@ -122,7 +89,7 @@ std::vector<SynthShape> make_synth_family(const SynthOptions& o) {
     char name[32];
     std::snprintf(name, sizeof name, "synth_%03d", s);
     sh.name = name;
-    sh.mesh = remesh(deformed, edge, 4);
+    sh.mesh = remesh_isotropic(deformed, edge, 4, "synth: " + sh.name);
     // Ground truth: the vertex of the re-meshed shape nearest to each deformed sample point.
     Eigen::MatrixXd samples(ns, 3);
     for (int l = 0; l < ns; ++l) samples.row(l) = deformed.V.row(ids[l]);

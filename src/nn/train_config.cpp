@@ -46,6 +46,9 @@ void for_each_field(Config& c, Field&& f) {
   f("rotate_all", c.rotate_all);
   f("scale_jitter", c.scale_jitter);
   f("noise", c.noise);
+  f("remesh_copies", c.remesh_copies);
+  f("remesh_edge_min", c.remesh_edge_min);
+  f("remesh_edge_max", c.remesh_edge_max);
   f("seed", c.seed);
   f("threads", c.threads);
   f("checkpoint_every", c.checkpoint_every);
@@ -118,6 +121,9 @@ void validate_train_config(const TrainConfig& c, const std::string& where) {
   if (c.batch_pairs < 1) bad("'batch_pairs' must be >= 1");
   if (!(c.scale_jitter >= 0 && c.scale_jitter < 1)) bad("'scale_jitter' must be in [0, 1)");
   if (!(c.noise >= 0)) bad("'noise' must be >= 0");
+  if (c.remesh_copies < 0 || c.remesh_copies > 64) bad("'remesh_copies' must be in [0, 64]");
+  if (!(c.remesh_edge_min > 0.2 && c.remesh_edge_min <= c.remesh_edge_max && c.remesh_edge_max <= 5))
+    bad("'remesh_edge_min' and 'remesh_edge_max' must satisfy 0.2 < min <= max <= 5 (times the mean edge)");
   if (c.threads < 0) bad("'threads' must be >= 0");
   if (c.checkpoint_every < 1) bad("'checkpoint_every' must be >= 1");
   if (c.validate_every < 0) bad("'validate_every' must be >= 0");

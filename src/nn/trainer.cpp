@@ -19,9 +19,11 @@
 
 #include "gfm/data/correspondence.h"
 #include "gfm/data/dataset.h"
+#include "gfm/data/remeshed.h"
 #include "gfm/eval/evaluate.h"
 #include "gfm/eval/geodesic.h"
 #include "gfm/fmaps/pointmap.h"
+#include "gfm/mesh/remesh.h"
 #include "gfm/nn/optim.h"
 #include "gfm/spectral/laplacian.h"
 #include "gfm/util/error.h"
@@ -122,12 +124,17 @@ struct DataShape {
 
 // every_rank: every rank calls this for the same names (the training shapes), so that the
 // bases can be shared out; otherwise one rank alone does (the validation shapes, on rank 0).
-std::vector<DataShape> load_split(const Dataset& ds, const std::vector<std::string>& names, const TrainConfig& cfg,
-                                  const std::function<void(const std::string&)>& log, bool every_rank) {
+ShapeOptions shape_options(const TrainConfig& cfg) {
   ShapeOptions so;
   so.k = cfg.k_store;
   so.mass = cfg.mass;
   so.cache_dir = cfg.cache_dir;
+  return so;
+}
+
+std::vector<DataShape> load_split(const Dataset& ds, const std::vector<std::string>& names, const TrainConfig& cfg,
+                                  const std::function<void(const std::string&)>& log, bool every_rank) {
+  const ShapeOptions so = shape_options(cfg);
   if (every_rank && mpi::size() > 1 && !so.cache_dir.empty()) {
     // Over MPI ranks the bases are computed first, shape i on rank i % R only, into the
     // shared cache: no two ranks compute or write the same entry. Every rank then reads all.
@@ -151,6 +158,65 @@ std::vector<DataShape> load_split(const Dataset& ds, const std::vector<std::stri
     if (log && (i + 1) % 10 == 0)
       log("loaded " + std::to_string(i + 1) + " of " + std::to_string(names.size()) + " shapes");
   }
+  return out;
+}
+
+// Rounds of CGAL's re-meshing for the copies (part of their cache key).
+constexpr int kRemeshRounds = 3;
+
+// The re-meshed copies of the training shapes (cfg.remesh_copies of each): entry s * N + c is
+// copy c of shape s. Copy c of shape s is re-meshed at an edge length drawn from the stream
+// (seed, 4, s * N + c), so the copies are a function of the seed and the shapes. Over MPI
+// ranks with a cache, entry i is made first on rank i % R alone (re-meshing and basis, into
+// the shared cache) and then read by every rank; the entries are shared out over the threads.
+std::vector<DataShape> remeshed_copies(const std::vector<DataShape>& originals, const TrainConfig& cfg,
+                                       const std::function<void(const std::string&)>& log) {
+  const size_t N = static_cast<size_t>(cfg.remesh_copies);
+  std::vector<double> edge(originals.size() * N);
+  for (size_t s = 0; s < originals.size(); ++s) {
+    const double mean = mean_edge_length(originals[s].shape.mesh);
+    for (size_t c = 0; c < N; ++c) {
+      std::mt19937_64 rng = stream(cfg.seed, 4, s * N + c);
+      edge[s * N + c] = mean * (cfg.remesh_edge_min + (cfg.remesh_edge_max - cfg.remesh_edge_min) * uniform01(rng));
+    }
+  }
+  const ShapeOptions so = shape_options(cfg);
+  std::vector<DataShape> out(edge.size());
+  auto make = [&](size_t i) {
+    const DataShape& from = originals[i / N];
+    const std::string name = from.shape.name + "~" + std::to_string(i % N + 1);  // tr_reg_000~1, ~2, ...
+    RemeshedCopy copy = remeshed_copy(from.shape.mesh, from.vts, edge[i], kRemeshRounds, cfg.cache_dir,
+                                      "re-meshed copy " + name + " (of " + from.shape.path + ")");
+    DataShape d;
+    d.shape = make_shape(copy.mesh, so, name);
+    d.shape.name = name;
+    d.vts = std::move(copy.vts);
+    return d;
+  };
+  auto run = [&](bool keep) {
+    std::vector<std::exception_ptr> failed(edge.size());
+#pragma omp parallel for schedule(dynamic, 1)
+    for (long i = 0; i < static_cast<long>(edge.size()); ++i) {
+      if (!keep && !mpi::owns(i)) continue;
+      try {
+        DataShape d = make(static_cast<size_t>(i));
+        if (keep) out[static_cast<size_t>(i)] = std::move(d);
+      } catch (...) {
+        failed[static_cast<size_t>(i)] = std::current_exception();
+      }
+    }
+    for (const std::exception_ptr& e : failed)
+      if (e) std::rethrow_exception(e);
+  };
+  Stopwatch watch;
+  if (mpi::size() > 1 && !cfg.cache_dir.empty()) {
+    run(false);  // a rank that fails ends every rank (apps/app_common.h), so none waits here
+    mpi::barrier();
+  }
+  run(true);
+  if (log)
+    log("made " + std::to_string(out.size()) + " re-meshed copies (" + std::to_string(N) + " per shape) in " +
+        std::to_string(static_cast<int>(watch.lap() + 0.5)) + " s");
   return out;
 }
 
@@ -322,6 +388,15 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
     for (int v : cfg.model.limits.conv) lim += " " + std::to_string(v);
     log("neighbour limits (conv):" + lim);
   }
+  // The training shapes (n of them) and their re-meshed copies after them: a step's shape s
+  // is run as one of its items (shape_items), s itself or n + s * N + c for copy c.
+  const int n = static_cast<int>(train_shapes.size());
+  const int copies = cfg.remesh_copies;
+  if (copies > 0) {
+    log("re-meshing " + std::to_string(copies) + " copies of each training shape");
+    for (DataShape& d : remeshed_copies(train_shapes, cfg, log)) train_shapes.push_back(std::move(d));
+  }
+  const long items = static_cast<long>(train_shapes.size());
   for (auto& s : train_shapes) s.prepared = prepare_shape(s.shape, cfg.model);
   for (auto& s : val_shapes) s.prepared = prepare_shape(s.shape, cfg.model);
 
@@ -331,7 +406,6 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
     std::mt19937_64 rng = stream(cfg.seed, 1, 0);
     init_params(model.layout(), params.data(), rng);
   }
-  const int n = static_cast<int>(train_shapes.size());
   const int num_pairs = n * (n - 1);
   const long per_epoch = (num_pairs + cfg.batch_pairs - 1) / cfg.batch_pairs;
   const long total = per_epoch * cfg.epochs;
@@ -375,15 +449,23 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
   log(std::to_string(model.num_params()) + " parameters, " + std::to_string(num_pairs) + " ordered pairs, " +
       std::to_string(per_epoch) + " steps per epoch, " + std::to_string(total) + " steps");
 
-  // C_gt per ordered pair (key a * n + b), computed when a batch first needs it. A step's new
-  // ones are shared out over the threads and, over MPI ranks, the j-th on rank j % R only,
-  // the results then summed into every rank (a least-squares fit per pair is no small part of
-  // a step in the first epoch, and every rank needs every pair's).
-  std::map<long, Eigen::MatrixXd> gt_cache;
+  // C_gt per ordered pair of items (key a * items + b), computed when a batch first needs it.
+  // A step's new ones are shared out over the threads and, over MPI ranks, the j-th on rank
+  // j % R only, the results then summed into every rank (a least-squares fit per pair is no
+  // small part of a step in the first epoch, and every rank needs every pair's). Pairs of two
+  // training shapes are kept for the rest of the run; a pair with a re-meshed copy in it is
+  // kept for its step only (with N copies each pair of shapes has (N + 1)^2 of them, and one
+  // seldom comes back).
+  std::map<long, Eigen::MatrixXd> gt_cache, gt_step;
+  auto gt_of = [&](int a, int b) -> const Eigen::MatrixXd& {
+    const long key = a * items + b;
+    return a < n && b < n ? gt_cache.at(key) : gt_step.at(key);
+  };
   auto fill_gt = [&](const std::vector<std::pair<int, int>>& pairs_ab, SyncCost& sync) {
+    gt_step.clear();
     std::vector<long> fresh;
     for (const auto& [a, b] : pairs_ab) {
-      const long key = static_cast<long>(a) * n + b;
+      const long key = a * items + b;
       if (!gt_cache.count(key) && std::find(fresh.begin(), fresh.end(), key) == fresh.end()) fresh.push_back(key);
     }
     if (fresh.empty()) return;
@@ -395,8 +477,8 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
       if (!mpi::owns(j)) continue;
       const size_t ju = static_cast<size_t>(j);
       try {
-        C[ju] = ground_truth(train_shapes[static_cast<size_t>(fresh[ju] / n)],
-                             train_shapes[static_cast<size_t>(fresh[ju] % n)], k);
+        C[ju] = ground_truth(train_shapes[static_cast<size_t>(fresh[ju] / items)],
+                             train_shapes[static_cast<size_t>(fresh[ju] % items)], k);
       } catch (...) {
         failed[ju] = std::current_exception();
       }
@@ -412,7 +494,8 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
       for (size_t j = 0; j < fresh.size(); ++j)
         std::copy(all.begin() + static_cast<long>(j * kk), all.begin() + static_cast<long>((j + 1) * kk), C[j].data());
     }
-    for (size_t j = 0; j < fresh.size(); ++j) gt_cache.emplace(fresh[j], std::move(C[j]));
+    for (size_t j = 0; j < fresh.size(); ++j)
+      (fresh[j] / items < n && fresh[j] % items < n ? gt_cache : gt_step).emplace(fresh[j], std::move(C[j]));
   };
 
   // Over several ranks an elementwise optimizer (Adam) is split: each rank updates its slice
@@ -507,23 +590,31 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
     auto local = [&](int s) {
       return static_cast<int>(std::find(shape_ids.begin(), shape_ids.end(), s) - shape_ids.begin());
     };
+    // Augmentation of this step: every random number is drawn from this stream, in shape
+    // order: first which item stands for each shape (with re-meshed copies), then the moves.
+    std::mt19937_64 aug = stream(cfg.seed, 3, static_cast<std::uint64_t>(step));
+    std::vector<int> item(shape_ids.begin(), shape_ids.end());
+    if (copies > 0)
+      for (size_t q = 0; q < item.size(); ++q) {
+        const int c = static_cast<int>(aug() % static_cast<std::uint64_t>(copies + 1));  // 0: the shape itself
+        if (c > 0) item[q] = n + shape_ids[q] * copies + (c - 1);
+      }
+    auto data = [&](size_t q) -> DataShape& { return train_shapes[static_cast<size_t>(item[q])]; };
     // Over several ranks, which rank runs each of the batch's shapes through the network.
     std::vector<int> owner(shape_ids.size(), 0);
     if (mpi::size() > 1) {
       std::vector<long> points;
-      for (int s : shape_ids) points.push_back(pyramid_points(train_shapes[static_cast<size_t>(s)].prepared.pyramid));
+      for (size_t q = 0; q < item.size(); ++q) points.push_back(pyramid_points(data(q).prepared.pyramid));
       owner = deal_by_points(points, mpi::size());
     }
     auto mine = [&](size_t q) { return owner[q] == mpi::rank(); };
 
-    // Augmentation of this step: every random number is drawn here, in shape order; the
-    // moved shapes are then subsampled and get their pyramids on threads of their own.
-    std::mt19937_64 aug = stream(cfg.seed, 3, static_cast<std::uint64_t>(step));
+    // The moved shapes are subsampled and get their pyramids on threads of their own.
     const bool move = cfg.scale_jitter > 0 || cfg.noise > 0;
     std::vector<Eigen::Matrix3d> rotations;
     std::vector<Eigen::MatrixXd> moved;
-    for (int s : shape_ids) {
-      const DataShape& d = train_shapes[static_cast<size_t>(s)];
+    for (size_t q = 0; q < item.size(); ++q) {
+      const DataShape& d = data(q);
       Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
       if (cfg.rotate_all) {
         const double u1 = uniform01(aug), u2 = uniform01(aug), u3 = uniform01(aug);
@@ -553,7 +644,7 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
         const size_t qu = static_cast<size_t>(q);
         if (!mine(qu)) continue;  // another rank runs this shape through the network
         try {
-          const auto& original = train_shapes[static_cast<size_t>(shape_ids[qu])];
+          const DataShape& original = data(qu);
           jittered[qu] = prepare_shape(original.shape, moved[qu], cfg.model, &original.prepared.orientation);
         } catch (...) {
           failed[qu] = std::current_exception();
@@ -561,22 +652,24 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
       }
       for (const std::exception_ptr& e : failed)
         if (e) std::rethrow_exception(e);
-      for (size_t q = 0; q < jittered.size(); ++q)
-        shapes.push_back(mine(q) ? &jittered[q] : &train_shapes[static_cast<size_t>(shape_ids[q])].prepared);
+      for (size_t q = 0; q < jittered.size(); ++q) shapes.push_back(mine(q) ? &jittered[q] : &data(q).prepared);
     } else {
-      for (int s : shape_ids) shapes.push_back(&train_shapes[static_cast<size_t>(s)].prepared);
+      for (size_t q = 0; q < item.size(); ++q) shapes.push_back(&data(q).prepared);
     }
     // Over several ranks, the step's all-reduces are counted and timed for the log (the time
     // includes the wait for the slowest rank; bench/README.md, "Several processes").
     SyncCost sync;
     const double t_augment = watch.lap();
-    fill_gt(batch, sync);
+    std::vector<std::pair<int, int>> batch_items;
+    for (const auto& [i, j] : batch)
+      batch_items.emplace_back(item[static_cast<size_t>(local(i))], item[static_cast<size_t>(local(j))]);
+    fill_gt(batch_items, sync);
     const double t_ground_truth = watch.lap();
     std::vector<GeomFmaps<float>::Pair> pairs(batch.size());
     for (size_t q = 0; q < batch.size(); ++q) {
       pairs[q].source = local(batch[q].first);
       pairs[q].target = local(batch[q].second);
-      pairs[q].C_gt = &gt_cache.at(static_cast<long>(batch[q].first) * n + batch[q].second);
+      pairs[q].C_gt = &gt_of(batch_items[q].first, batch_items[q].second);
     }
 
     std::fill(grads.begin(), grads.end(), 0.0f);
@@ -682,7 +775,7 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
   // exact geodesic rows to be scored, which gfm-eval caches on disk and this would not.
   if (lead) {
     std::vector<const PreparedShape*> all;
-    for (const DataShape& s : train_shapes) all.push_back(&s.prepared);
+    for (int s = 0; s < n; ++s) all.push_back(&train_shapes[static_cast<size_t>(s)].prepared);  // no copies
     model.estimate_population(all, params.data());
   }
   if (lead) {

@@ -352,6 +352,23 @@ TEST(MpiApp, DataParallelTrainingMatchesOneProcess) {
   EXPECT_EQ(model_weights(dir.file("seven/model.gfm")), model_weights(dir.file("five/model.gfm")));
 }
 
+// Re-meshed copies over two ranks: each copy is re-meshed and decomposed by one rank into the
+// shared cache (one entry per copy), and the run trains the weights of one process.
+TEST(MpiApp, DataParallelTrainingWithRemeshedCopiesMatchesOneProcess) {
+  if (!have_mpirun()) GTEST_SKIP() << "no MPI in this build, or no mpirun";
+  TempDir dir;
+  const std::string args = training_args(dir, 1) + " --remesh-copies 2 --output ";
+  ASSERT_EQ(run(mpirun(2) + app("gfm-train") + args + dir.file("two"), dir), 0) << slurp(dir.file("stderr.txt"));
+  int remeshings = 0;
+  for (const std::string& name : files_in(dir.file("cache"))) remeshings += name.rfind("remesh-", 0) == 0;
+  EXPECT_EQ(remeshings, 8);  // 4 training shapes, 2 copies each
+  ASSERT_EQ(run(app("gfm-train") + args + dir.file("one"), dir), 0) << slurp(dir.file("stderr.txt"));
+  const double rel =
+      relative_difference(model_weights(dir.file("one/model.gfm")), model_weights(dir.file("two/model.gfm")));
+  std::printf("relative weight difference with re-meshed copies, 1 process vs 2 ranks, after 3 steps: %.3g\n", rel);
+  EXPECT_LT(rel, 1e-3);
+}
+
 // Validation runs on rank 0 alone, which then loads (and caches) the validation shapes by
 // itself while the other ranks go on to the first step: the run ends (no rank waits for the
 // other in a collective the other never calls), and validates the weights of one process.

@@ -5,6 +5,7 @@
 
 #include <sys/wait.h>
 #include <unistd.h>
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <csignal>
@@ -293,6 +294,46 @@ TEST(TrainApp, AugmentedTrainingResumesExactly) {
   EXPECT_EQ(weights(a + "/model.gfm"), weights(b + "/model.gfm"));
   ASSERT_EQ(run(train_args(plain, cache) + args, dir), 0) << slurp(dir.file("stderr.txt"));
   EXPECT_NE(weights(a + "/model.gfm"), weights(plain + "/model.gfm"));
+}
+
+// Re-meshed copies: made once per shape (3 training shapes, 2 copies each) into the cache,
+// read back from it by the next run, which repeats the first run's weights when stopped and
+// resumed; the copies change what is trained; a bad range is refused.
+TEST(TrainApp, RemeshedCopiesAreCachedAndTrainingResumesExactly) {
+  if (!std::filesystem::exists(app("gfm-train"))) GTEST_SKIP() << "gfm-train not built";
+  TempDir dir;
+  const std::string cache = dir.file("cache");
+  const std::string a = dir.file("a"), b = dir.file("b"), plain = dir.file("plain");
+  const std::string args = " --epochs 2 --checkpoint-every 2 --val-pairs 0 --remesh-copies 2";
+  auto remeshings = [&] {
+    int count = 0;
+    for (const auto& e : std::filesystem::directory_iterator(cache))
+      count += e.path().filename().string().rfind("remesh-", 0) == 0;
+    return count;
+  };
+  ASSERT_EQ(run(train_args(a, cache) + args, dir), 0) << slurp(dir.file("stderr.txt"));
+  EXPECT_EQ(remeshings(), 6);
+  const auto stamp = [&] {
+    std::vector<std::filesystem::file_time_type> t;
+    for (const auto& e : std::filesystem::directory_iterator(cache)) t.push_back(e.last_write_time());
+    std::sort(t.begin(), t.end());
+    return t;
+  };
+  const auto before = stamp();
+  ASSERT_EQ(run(train_args(b, cache) + args + " --stop-after 3", dir), 0) << slurp(dir.file("stderr.txt"));
+  ASSERT_EQ(run(train_args(b, cache) + args + " --resume", dir), 0) << slurp(dir.file("stderr.txt"));
+  EXPECT_EQ(stamp(), before);  // every re-meshing and basis came from the cache
+  EXPECT_EQ(weights(a + "/model.gfm"), weights(b + "/model.gfm"));
+  EXPECT_EQ(nlohmann::json::parse(slurp(a + "/config.json"))["remesh_copies"], 2);
+  ASSERT_EQ(run(train_args(plain, cache) + " --epochs 2 --val-pairs 0", dir), 0) << slurp(dir.file("stderr.txt"));
+  EXPECT_NE(weights(a + "/model.gfm"), weights(plain + "/model.gfm"));
+  // A checkpoint made with copies does not resume without them.
+  ASSERT_EQ(run(train_args(dir.file("c"), cache) + args + " --stop-after 1", dir), 0);
+  EXPECT_NE(run(train_args(dir.file("c"), cache) + " --epochs 2 --checkpoint-every 2 --val-pairs 0 --resume", dir), 0);
+  EXPECT_NE(slurp(dir.file("stderr.txt")).find("remesh_copies"), std::string::npos) << slurp(dir.file("stderr.txt"));
+  EXPECT_EQ(run(train_args(dir.file("d"), cache) + args + " --remesh-edge-min 1.5 --remesh-edge-max 1.2", dir), 2);
+  EXPECT_NE(slurp(dir.file("stderr.txt")).find("'remesh_edge_min' and 'remesh_edge_max'"), std::string::npos)
+      << slurp(dir.file("stderr.txt"));
 }
 
 TEST(TrainApp, ResumesExactlyAfterSigkill) {

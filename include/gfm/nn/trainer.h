@@ -105,6 +105,12 @@ struct TrainConfig {
                             // (for shapes in any orientation; rotate_up is then ignored)
   double scale_jitter = 0;  // anisotropic scaling in [1 - s, 1 + s] per axis (0: off)
   double noise = 0;         // Gaussian noise on the vertices, sigma (0: off)
+  // Re-meshed copies (data/remeshed.h): N copies of every training shape, each re-meshed
+  // once before training at an edge length drawn uniformly in [remesh_edge_min,
+  // remesh_edge_max] times the shape's mean edge, cached like the bases; every step takes
+  // each of its shapes as the original or one of its copies, with equal chances (0: off).
+  int remesh_copies = 0;
+  double remesh_edge_min = 0.8, remesh_edge_max = 1.25;
   // Run.
   std::uint64_t seed = 1;
   int threads = 0;             // 0 = all cores
