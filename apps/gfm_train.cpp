@@ -150,7 +150,7 @@ int main(int argc, char** argv) {
         "--remesh-copies", [](auto& c) -> auto& { return c.remesh_copies; },
         "Re-meshed copies of each training shape (made once, cached); each step takes a shape or one of its "
         "copies")
-        ->check(CLI::Range(0, 64));
+        ->check(CLI::Range(0, 16));
     bind(
         "--remesh-edge-min", [](auto& c) -> auto& { return c.remesh_edge_min; },
         "Shortest target edge of a copy, times the shape's mean edge")

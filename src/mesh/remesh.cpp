@@ -20,9 +20,8 @@ namespace PMP = CGAL::Polygon_mesh_processing;
 }  // namespace
 
 double mean_edge_length(const Mesh& mesh) {
-  // Every interior edge is seen from its two faces and a boundary edge from one; the sum over
-  // face corners counts each edge once per face, so interior edges are halved by counting
-  // only the direction (a, b) with a < b, and boundary edges whichever direction they have.
+  // Each face's three sides as (lower, higher) vertex pairs, sorted, so that an edge two faces
+  // share is one run of equal pairs, counted once.
   double sum = 0;
   long count = 0;
   std::vector<std::pair<int, int>> edges;

@@ -121,9 +121,11 @@ void validate_train_config(const TrainConfig& c, const std::string& where) {
   if (c.batch_pairs < 1) bad("'batch_pairs' must be >= 1");
   if (!(c.scale_jitter >= 0 && c.scale_jitter < 1)) bad("'scale_jitter' must be in [0, 1)");
   if (!(c.noise >= 0)) bad("'noise' must be >= 0");
-  if (c.remesh_copies < 0 || c.remesh_copies > 64) bad("'remesh_copies' must be in [0, 64]");
-  if (!(c.remesh_edge_min > 0.2 && c.remesh_edge_min <= c.remesh_edge_max && c.remesh_edge_max <= 5))
-    bad("'remesh_edge_min' and 'remesh_edge_max' must satisfy 0.2 < min <= max <= 5 (times the mean edge)");
+  // Every copy is kept in memory with its basis: N copies of edges down to 0.5 x the mean
+  // edge hold up to 4 N times the training shapes' vertices.
+  if (c.remesh_copies < 0 || c.remesh_copies > 16) bad("'remesh_copies' must be in [0, 16]");
+  if (!(c.remesh_edge_min >= 0.5 && c.remesh_edge_min <= c.remesh_edge_max && c.remesh_edge_max <= 4))
+    bad("'remesh_edge_min' and 'remesh_edge_max' must satisfy 0.5 <= min <= max <= 4 (times the mean edge)");
   if (c.threads < 0) bad("'threads' must be >= 0");
   if (c.checkpoint_every < 1) bad("'checkpoint_every' must be >= 1");
   if (c.validate_every < 0) bad("'validate_every' must be >= 0");

@@ -26,6 +26,7 @@
 #include "gfm/mesh/remesh.h"
 #include "gfm/nn/optim.h"
 #include "gfm/spectral/laplacian.h"
+#include "gfm/util/binary.h"
 #include "gfm/util/error.h"
 #include "gfm/util/fileio.h"
 #include "gfm/util/mpi.h"
@@ -165,30 +166,36 @@ std::vector<DataShape> load_split(const Dataset& ds, const std::vector<std::stri
 constexpr int kRemeshRounds = 3;
 
 // The re-meshed copies of the training shapes (cfg.remesh_copies of each): entry s * N + c is
-// copy c of shape s. Copy c of shape s is re-meshed at an edge length drawn from the stream
-// (seed, 4, s * N + c), so the copies are a function of the seed and the shapes. Over MPI
-// ranks with a cache, entry i is made first on rank i % R alone (re-meshing and basis, into
-// the shared cache) and then read by every rank; the entries are shared out over the threads.
+// copy c of shape s, named NAME~(c + 1). Its edge length is drawn from the stream (seed, 4,
+// FNV-1a of that name), so a copy depends on the seed, the shape and c only, not on N or on
+// the shape's place in the split, and the cache serves it to any run that asks for it again.
+// A copy's basis has model.k eigenpairs, all that training reads of it (ground truth and
+// spectral projection), not k_store. Over MPI ranks with a cache, entry i is made first on
+// rank i % R alone (re-meshing and basis, into the shared cache) and then read by every rank;
+// the entries are shared out over the threads.
 std::vector<DataShape> remeshed_copies(const std::vector<DataShape>& originals, const TrainConfig& cfg,
                                        const std::function<void(const std::string&)>& log) {
   const size_t N = static_cast<size_t>(cfg.remesh_copies);
+  auto copy_name = [&](size_t i) { return originals[i / N].shape.name + "~" + std::to_string(i % N + 1); };
   std::vector<double> edge(originals.size() * N);
   for (size_t s = 0; s < originals.size(); ++s) {
     const double mean = mean_edge_length(originals[s].shape.mesh);
     for (size_t c = 0; c < N; ++c) {
-      std::mt19937_64 rng = stream(cfg.seed, 4, s * N + c);
+      std::mt19937_64 rng = stream(cfg.seed, 4, fnv1a64(copy_name(s * N + c)));
       edge[s * N + c] = mean * (cfg.remesh_edge_min + (cfg.remesh_edge_max - cfg.remesh_edge_min) * uniform01(rng));
     }
   }
-  const ShapeOptions so = shape_options(cfg);
+  ShapeOptions so = shape_options(cfg);
+  so.k = cfg.model.k;
   std::vector<DataShape> out(edge.size());
   auto make = [&](size_t i) {
     const DataShape& from = originals[i / N];
-    const std::string name = from.shape.name + "~" + std::to_string(i % N + 1);  // tr_reg_000~1, ~2, ...
-    RemeshedCopy copy = remeshed_copy(from.shape.mesh, from.vts, edge[i], kRemeshRounds, cfg.cache_dir,
-                                      "re-meshed copy " + name + " (of " + from.shape.path + ")");
+    const std::string name = copy_name(i);
+    const std::string where = name + " (a re-meshed copy of " + from.shape.path + ")";
+    RemeshedCopy copy = remeshed_copy(from.shape.mesh, from.vts, edge[i], kRemeshRounds, cfg.cache_dir, where);
+    check_mesh(copy.mesh, so.policy, where);  // what every input mesh goes through
     DataShape d;
-    d.shape = make_shape(copy.mesh, so, name);
+    d.shape = make_shape(copy.mesh, so, where);
     d.shape.name = name;
     d.vts = std::move(copy.vts);
     return d;
@@ -214,9 +221,12 @@ std::vector<DataShape> remeshed_copies(const std::vector<DataShape>& originals, 
     mpi::barrier();
   }
   run(true);
+  long vertices = 0;
+  for (const DataShape& d : out) vertices += d.shape.num_vertices();
   if (log)
-    log("made " + std::to_string(out.size()) + " re-meshed copies (" + std::to_string(N) + " per shape) in " +
-        std::to_string(static_cast<int>(watch.lap() + 0.5)) + " s");
+    log("made " + std::to_string(out.size()) + " re-meshed copies (" + std::to_string(N) + " per shape, " +
+        std::to_string(vertices) + " vertices in all) in " + std::to_string(static_cast<int>(watch.lap() + 0.5)) +
+        " s");
   return out;
 }
 
@@ -388,8 +398,8 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
     for (int v : cfg.model.limits.conv) lim += " " + std::to_string(v);
     log("neighbour limits (conv):" + lim);
   }
-  // The training shapes (n of them) and their re-meshed copies after them: a step's shape s
-  // is run as one of its items (shape_items), s itself or n + s * N + c for copy c.
+  // The training shapes (n of them) and their re-meshed copies after them: a step runs each of
+  // its shapes s as one of its items (`item` below), s itself or n + s * N + c for copy c.
   const int n = static_cast<int>(train_shapes.size());
   const int copies = cfg.remesh_copies;
   if (copies > 0) {
@@ -670,6 +680,20 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
       pairs[q].source = local(batch[q].first);
       pairs[q].target = local(batch[q].second);
       pairs[q].C_gt = &gt_of(batch_items[q].first, batch_items[q].second);
+    }
+    if (hooks.batch) {
+      TrainBatch view;
+      view.step = step;
+      for (size_t q = 0; q < item.size(); ++q) {
+        view.shapes.push_back(&data(q).shape);
+        view.vts.push_back(&data(q).vts);
+      }
+      view.prepared = shapes;
+      for (const auto& p : pairs) {
+        view.pairs.emplace_back(p.source, p.target);
+        view.C_gt.push_back(p.C_gt);
+      }
+      hooks.batch(view);
     }
 
     std::fill(grads.begin(), grads.end(), 0.0f);

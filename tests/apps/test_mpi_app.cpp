@@ -352,8 +352,8 @@ TEST(MpiApp, DataParallelTrainingMatchesOneProcess) {
   EXPECT_EQ(model_weights(dir.file("seven/model.gfm")), model_weights(dir.file("five/model.gfm")));
 }
 
-// Re-meshed copies over two ranks: each copy is re-meshed and decomposed by one rank into the
-// shared cache (one entry per copy), and the run trains the weights of one process.
+// Re-meshed copies over two ranks (each copy made by one rank into the shared cache, then
+// read by both): one cache entry per copy, and the weights of one process.
 TEST(MpiApp, DataParallelTrainingWithRemeshedCopiesMatchesOneProcess) {
   if (!have_mpirun()) GTEST_SKIP() << "no MPI in this build, or no mpirun";
   TempDir dir;

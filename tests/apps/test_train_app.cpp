@@ -325,8 +325,12 @@ TEST(TrainApp, RemeshedCopiesAreCachedAndTrainingResumesExactly) {
   EXPECT_EQ(stamp(), before);  // every re-meshing and basis came from the cache
   EXPECT_EQ(weights(a + "/model.gfm"), weights(b + "/model.gfm"));
   EXPECT_EQ(nlohmann::json::parse(slurp(a + "/config.json"))["remesh_copies"], 2);
-  ASSERT_EQ(run(train_args(plain, cache) + " --epochs 2 --val-pairs 0", dir), 0) << slurp(dir.file("stderr.txt"));
-  EXPECT_NE(weights(a + "/model.gfm"), weights(plain + "/model.gfm"));
+  // Without rotations (whose angles the copies' draws shift), the copies alone change the weights.
+  const std::string still = dir.file("still");
+  ASSERT_EQ(run(train_args(still, cache) + args + " --no-rotate", dir), 0) << slurp(dir.file("stderr.txt"));
+  ASSERT_EQ(run(train_args(plain, cache) + " --epochs 2 --val-pairs 0 --no-rotate", dir), 0)
+      << slurp(dir.file("stderr.txt"));
+  EXPECT_NE(weights(still + "/model.gfm"), weights(plain + "/model.gfm"));
   // A checkpoint made with copies does not resume without them.
   ASSERT_EQ(run(train_args(dir.file("c"), cache) + args + " --stop-after 1", dir), 0);
   EXPECT_NE(run(train_args(dir.file("c"), cache) + " --epochs 2 --checkpoint-every 2 --val-pairs 0 --resume", dir), 0);

@@ -145,11 +145,25 @@ struct ValidationResult {
   double error = 0;  // mean geodesic error (x100 not applied), point map from the layer's C
 };
 
+// What one step trains on (TrainHooks::batch, called before the step's loss; for tests and
+// debugging). Each of the batch's shapes is a training shape or one of its re-meshed copies
+// (name NAME~c), with its ground truth; `prepared` is what the network gets (a moved shape's
+// own preparation when the step moves it, on the rank that runs it).
+struct TrainBatch {
+  long step = 0;  // 0-based
+  std::vector<const Shape*> shapes;
+  std::vector<const Eigen::VectorXi*> vts;
+  std::vector<const PreparedShape*> prepared;
+  std::vector<std::pair<int, int>> pairs;    // (source, target), indices into shapes
+  std::vector<const Eigen::MatrixXd*> C_gt;  // k by k, of each pair
+};
+
 struct TrainHooks {
   std::function<void(const std::string&)> log;         // messages
   std::function<void(const TrainProgress&)> progress;  // after every step
   std::function<void(const ValidationResult&)> validated;
-  long stop_after = 0;  // stop (with a checkpoint) once this many steps are done; 0 = never
+  std::function<void(const TrainBatch&)> batch;  // before every step's loss
+  long stop_after = 0;                           // stop (with a checkpoint) once this many steps are done; 0 = never
 };
 
 struct TrainResult {
