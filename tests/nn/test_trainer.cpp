@@ -88,10 +88,9 @@ TEST(Trainer, RemeshedCopiesAreTrainedWithTheirOwnGroundTruth) {
     ASSERT_EQ(b.pairs.size(), b.C_gt.size());
     for (size_t p = 0; p < b.pairs.size(); ++p) {
       const auto [a, t] = b.pairs[p];
-      const Eigen::MatrixXd expect = fmap_from_correspondences(*b.vts[static_cast<size_t>(a)],
-                                                               *b.vts[static_cast<size_t>(t)],
-                                                               b.shapes[static_cast<size_t>(a)]->basis.evecs,
-                                                               b.shapes[static_cast<size_t>(t)]->basis.evecs, k, k);
+      const Eigen::MatrixXd expect = fmap_from_correspondences(
+          *b.vts[static_cast<size_t>(a)], *b.vts[static_cast<size_t>(t)], b.shapes[static_cast<size_t>(a)]->basis.evecs,
+          b.shapes[static_cast<size_t>(t)]->basis.evecs, k, k);
       EXPECT_LT((*b.C_gt[p] - expect).norm(), 1e-12 * expect.norm()) << "step " << b.step << " pair " << p;
     }
   };
