@@ -28,16 +28,8 @@ bool read_cached_remesh(const std::string& file, const std::string& key, Mesh& o
   try {
     const std::string bytes = read_file_bytes(file);
     BinaryReader in(bytes, file);
-    if (std::memcmp(in.bytes(8, "the magic number"), kRemeshMagic, 8) != 0)
-      in.fail("not a re-meshing cache entry (bad magic)");
-    const std::uint32_t version = in.u32("the header");
-    const std::uint32_t keylen = in.u32("the header");
-    const std::string stored(in.bytes(keylen, "the key"), keylen);
-    const std::int64_t nv = in.i64("the header"), nf = in.i64("the header");
-    check_sealed_entry(in);
-    if (version != kRemeshVersion)
-      in.fail("version " + std::to_string(version) + ", expected " + std::to_string(kRemeshVersion));
-    if (stored != key) in.fail("holds the re-meshing of another key (" + stored + ")");
+    const KeyedSizes sizes = read_keyed_entry(in, kRemeshMagic, kRemeshVersion, key, "re-meshing");
+    const std::int64_t nv = sizes.size1, nf = sizes.size2;
     if (nv < 3 || nf < 1 || nv > (1 << 28) || nf > (1 << 29)) in.fail("implausible sizes in the header");
     const std::size_t expect = static_cast<std::size_t>(nv) * 3 * 8 + static_cast<std::size_t>(nf) * 3 * 4;
     if (in.remaining() != expect)
@@ -58,18 +50,13 @@ bool read_cached_remesh(const std::string& file, const std::string& key, Mesh& o
 }
 
 void write_cached_remesh(const std::string& file, const std::string& key, const Mesh& m) {
-  BinaryWriter header, payload;
-  header.bytes(kRemeshMagic, 8);
-  header.u32(kRemeshVersion);
-  header.u32(static_cast<std::uint32_t>(key.size()));
-  header.bytes(key);
-  header.i64(m.V.rows());
-  header.i64(m.F.rows());
+  BinaryWriter payload;
   const Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor> V = m.V;
   const Eigen::Matrix<std::int32_t, Eigen::Dynamic, 3, Eigen::RowMajor> F = m.F.cast<std::int32_t>();
   payload.f64s(V.data(), static_cast<std::size_t>(V.size()));
   payload.i32s(F.data(), static_cast<std::size_t>(F.size()));
-  atomic_write_string(file, sealed_entry(header, payload), Durability::cache);
+  atomic_write_string(file, keyed_entry(kRemeshMagic, kRemeshVersion, key, m.V.rows(), m.F.rows(), payload),
+                      Durability::cache);
 }
 
 }  // namespace

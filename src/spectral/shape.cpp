@@ -38,17 +38,8 @@ CacheRead read_cached_basis(const std::string& file, const std::string& key, int
   try {
     const std::string bytes = read_file_bytes(file);
     BinaryReader in(bytes, file);
-    if (std::memcmp(in.bytes(8, "the magic number"), kBasisMagic, 8) != 0)
-      in.fail("not a basis cache entry (bad magic)");
-    const std::uint32_t version = in.u32("the header");
-    const std::uint32_t keylen = in.u32("the header");
-    const std::string stored(in.bytes(keylen, "the key"), keylen);
-    const std::int64_t n = in.i64("the header"), kk = in.i64("the header");
-    check_sealed_entry(in);
-    // The header is intact from here on: a mismatch is a stale entry under this name.
-    if (version != kBasisVersion)
-      in.fail("version " + std::to_string(version) + ", expected " + std::to_string(kBasisVersion));
-    if (stored != key) in.fail("holds the basis of another key (" + stored + ")");
+    const KeyedSizes sizes = read_keyed_entry(in, kBasisMagic, kBasisVersion, key, "basis");
+    const std::int64_t n = sizes.size1, kk = sizes.size2;
     if (n != nv || kk != k)
       in.fail("holds " + std::to_string(kk) + " eigenpairs of " + std::to_string(n) + " vertices, expected " +
               std::to_string(k) + " of " + std::to_string(nv));
@@ -70,16 +61,11 @@ CacheRead read_cached_basis(const std::string& file, const std::string& key, int
 }
 
 void write_cached_basis(const std::string& file, const std::string& key, const Basis& b) {
-  BinaryWriter header, payload;
-  header.bytes(kBasisMagic, 8);
-  header.u32(kBasisVersion);
-  header.u32(static_cast<std::uint32_t>(key.size()));
-  header.bytes(key);
-  header.i64(b.evecs.rows());
-  header.i64(b.evecs.cols());
+  BinaryWriter payload;
   payload.f64s(b.evals.data(), static_cast<std::size_t>(b.evals.size()));
   payload.f64s(b.evecs.data(), static_cast<std::size_t>(b.evecs.size()));
-  atomic_write_string(file, sealed_entry(header, payload), Durability::cache);
+  atomic_write_string(file, keyed_entry(kBasisMagic, kBasisVersion, key, b.evecs.rows(), b.evecs.cols(), payload),
+                      Durability::cache);
 }
 
 }  // namespace

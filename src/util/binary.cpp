@@ -176,4 +176,33 @@ void check_sealed_entry(BinaryReader& in) {
     in.fail("payload checksum mismatch");
 }
 
+std::string keyed_entry(const char magic[8], std::uint32_t version, const std::string& key, std::int64_t size1,
+                        std::int64_t size2, const BinaryWriter& payload) {
+  BinaryWriter header;
+  header.bytes(magic, 8);
+  header.u32(version);
+  header.u32(static_cast<std::uint32_t>(key.size()));
+  header.bytes(key);
+  header.i64(size1);
+  header.i64(size2);
+  return sealed_entry(header, payload);
+}
+
+KeyedSizes read_keyed_entry(BinaryReader& in, const char magic[8], std::uint32_t version, const std::string& key,
+                            const std::string& what) {
+  if (std::memcmp(in.bytes(8, "the magic number"), magic, 8) != 0)
+    in.fail("not a " + what + " cache entry (bad magic)");
+  const std::uint32_t stored_version = in.u32("the header");
+  const std::uint32_t keylen = in.u32("the header");
+  const std::string stored(in.bytes(keylen, "the key"), keylen);
+  KeyedSizes sizes;
+  sizes.size1 = in.i64("the header");
+  sizes.size2 = in.i64("the header");
+  check_sealed_entry(in);
+  if (stored_version != version)
+    in.fail("version " + std::to_string(stored_version) + ", expected " + std::to_string(version));
+  if (stored != key) in.fail("holds the " + what + " of another key (" + stored + ")");
+  return sizes;
+}
+
 }  // namespace gfm

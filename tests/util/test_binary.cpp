@@ -118,3 +118,36 @@ TEST(Binary, SealedEntriesSeeEveryFlippedBitCutAndAppendix) {
   bad_header[5] = static_cast<char>(bad_header[5] ^ 1);
   expect_input_error([&] { check(bad_header); }, {"entry.bin", "header checksum mismatch"});
 }
+
+// A keyed entry reads back its two sizes and leaves the reader at its payload; a wrong magic,
+// version or key is named, and only after the checksums have passed.
+TEST(Binary, KeyedEntriesCheckMagicVersionAndKey) {
+  const char magic[8] = {'G', 'F', 'M', 'T', 'E', 'S', 'T', '1'};
+  BinaryWriter payload;
+  payload.f64(2.5);
+  const std::string entry = keyed_entry(magic, 7, "key-a", 11, -3, payload);
+  {
+    BinaryReader in(entry, "e.bin");
+    const KeyedSizes sizes = read_keyed_entry(in, magic, 7, "key-a", "test");
+    EXPECT_EQ(sizes.size1, 11);
+    EXPECT_EQ(sizes.size2, -3);
+    EXPECT_EQ(in.f64("the value"), 2.5);
+    EXPECT_EQ(in.remaining(), 0u);
+  }
+  auto error = [&](const std::string& bytes, const char* m, std::uint32_t version, const std::string& key) {
+    BinaryReader in(bytes, "e.bin");
+    try {
+      (void)read_keyed_entry(in, m, version, key, "test");
+    } catch (const InputError& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  const char other[8] = {'G', 'F', 'M', 'T', 'E', 'S', 'T', '2'};
+  EXPECT_EQ(error(entry, other, 7, "key-a"), "e.bin: not a test cache entry (bad magic)");
+  EXPECT_EQ(error(entry, magic, 8, "key-a"), "e.bin: version 7, expected 8");
+  EXPECT_EQ(error(entry, magic, 7, "key-b"), "e.bin: holds the test of another key (key-a)");
+  std::string damaged = entry;
+  damaged[20] ^= 1;  // inside the key: the header checksum fails before the key is compared
+  EXPECT_EQ(error(damaged, magic, 7, "key-a"), "e.bin: header checksum mismatch");
+}

@@ -103,4 +103,19 @@ std::string sealed_entry(const BinaryWriter& header, const BinaryWriter& payload
 // payload", "payload checksum mismatch", ...). Leaves `in` at the start of the payload.
 void check_sealed_entry(BinaryReader& in);
 
+// Keyed entries (the basis cache, the re-meshing cache): a sealed entry whose header is an
+// 8-byte magic, u32 version, u32 key length, the key and two i64 sizes of the format's own.
+std::string keyed_entry(const char magic[8], std::uint32_t version, const std::string& key, std::int64_t size1,
+                        std::int64_t size2, const BinaryWriter& payload);
+struct KeyedSizes {
+  std::int64_t size1 = 0, size2 = 0;
+};
+// Reads a keyed entry's header and checks it: the magic ("not a <what> cache entry (bad
+// magic)"), the checksums (check_sealed_entry), then the version and the key (once the header
+// is known to be intact, a mismatch is a stale entry under this name: "version V, expected W",
+// "holds the <what> of another key (K)"). Throws InputError naming the file; leaves `in` at
+// the payload.
+KeyedSizes read_keyed_entry(BinaryReader& in, const char magic[8], std::uint32_t version, const std::string& key,
+                            const std::string& what);
+
 }  // namespace gfm
