@@ -26,7 +26,7 @@ std::string remesh_cache_key(const Mesh& mesh, double edge_length, int iteration
 // Re-meshes `mesh` (remesh_isotropic) and carries `vts` (0-based vertices of `mesh`) over.
 // With a cache_dir, the re-meshed mesh is read from or written to remesh-<key>.bin there
 // (a sealed entry, util/binary.h, written atomically); an entry that fails its checks is
-// recomputed, with a warning. `name` leads every message.
+// recomputed, with a warning that names the entry's file. `name` leads every error.
 RemeshedCopy remeshed_copy(const Mesh& mesh, const Eigen::VectorXi& vts, double edge_length, int iterations,
                            const std::string& cache_dir, const std::string& name);
 
