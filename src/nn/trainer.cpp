@@ -171,7 +171,7 @@ constexpr int kRemeshRounds = 3;
 // the shape's place in the split, and the cache serves it to any run that asks for it again.
 // A copy's basis has model.k eigenpairs, all that training reads of it (ground truth and
 // spectral projection), not k_store. Over MPI ranks with a cache, entry i is made first on
-// rank i % R alone (re-meshing and basis, into the shared cache) and then read by every rank;
+// rank i % R alone (re-meshing and basis, into the shared cache) and read by the other ranks;
 // the entries are shared out over the threads.
 std::vector<DataShape> remeshed_copies(const std::vector<DataShape>& originals, const TrainConfig& cfg,
                                        const std::function<void(const std::string&)>& log) {
@@ -200,16 +200,18 @@ std::vector<DataShape> remeshed_copies(const std::vector<DataShape>& originals, 
     d.vts = std::move(copy.vts);
     return d;
   };
-  auto run = [&](bool keep) {
+  std::vector<char> made(edge.size(), 0);
+  auto run = [&](bool owned_only) {  // makes the entries not made yet (this rank's only, or all)
     std::vector<std::exception_ptr> failed(edge.size());
 #pragma omp parallel for schedule(dynamic, 1)
     for (long i = 0; i < static_cast<long>(edge.size()); ++i) {
-      if (!keep && !mpi::owns(i)) continue;
+      const size_t iu = static_cast<size_t>(i);
+      if (made[iu] || (owned_only && !mpi::owns(i))) continue;
       try {
-        DataShape d = make(static_cast<size_t>(i));
-        if (keep) out[static_cast<size_t>(i)] = std::move(d);
+        out[iu] = make(iu);
+        made[iu] = 1;
       } catch (...) {
-        failed[static_cast<size_t>(i)] = std::current_exception();
+        failed[iu] = std::current_exception();
       }
     }
     for (const std::exception_ptr& e : failed)
@@ -217,10 +219,10 @@ std::vector<DataShape> remeshed_copies(const std::vector<DataShape>& originals, 
   };
   Stopwatch watch;
   if (mpi::size() > 1 && !cfg.cache_dir.empty()) {
-    run(false);  // a rank that fails ends every rank (apps/app_common.h), so none waits here
+    run(true);  // a rank that fails ends every rank (apps/app_common.h), so none waits here
     mpi::barrier();
   }
-  run(true);
+  run(false);  // the other ranks' entries, from the cache
   long vertices = 0;
   for (const DataShape& d : out) vertices += d.shape.num_vertices();
   if (log)
