@@ -19,6 +19,7 @@
 #include "gfm/spectral/shape.h"
 #include "gfm/util/error.h"
 #include "gfm/util/fileio.h"
+#include "gfm/util/memory.h"
 #include "gfm/util/mpi.h"
 #include "gfm/util/names.h"
 
@@ -36,6 +37,9 @@ inline int run_main(const char* tool, const std::function<int()>& body) {
     mpi::abort_all(code);
     return code;
   };
+  // Every tool allocates and frees the same large buffers over and over (network calls,
+  // eigen-solves, ZoomOut rounds): the freed memory is kept for the next ones.
+  keep_freed_memory();
   try {
     return body();
   } catch (const InputError& e) {

@@ -29,6 +29,8 @@
 //   --calib A.off,B.off,...  shapes whose uncropped pyramids calibrate the neighbour limits
 //                            (fraction 0.8, as training does); default SOURCE and TARGET
 //   --threads T              OpenMP threads (default: the OpenMP default)
+//   --keep-freed-memory      the allocator keeps freed blocks, as the tools have it
+//                            (gfm/util/memory.h); default: glibc's own behaviour
 // Output: one JSON line on stdout per mode; breakdown also writes a markdown table (--md FILE).
 //
 // Memory: malloc/free are interposed in this executable and count the live heap bytes
@@ -69,6 +71,7 @@
 #include "gfm/nn/params.h"
 #include "gfm/pointcloud/pyramid.h"
 #include "gfm/spectral/shape.h"
+#include "gfm/util/memory.h"
 
 // ---------------------------------------------------------------------------------------------
 // Heap accounting.
@@ -248,6 +251,7 @@ struct Options {
   int reps = 5;
   int k = 30;
   int nthreads = 0;
+  bool keep_freed = false;
 };
 
 // Weights of the benchmark: the layout's initialisation (seed 1), with the batch-norm scales
@@ -1088,6 +1092,8 @@ int main(int argc, char** argv) {
         o.md = next();
       else if (a == "--threads")
         o.nthreads = std::stoi(next());
+      else if (a == "--keep-freed-memory")
+        o.keep_freed = true;
       else if (!a.empty() && a[0] == '-')
         throw std::invalid_argument("unknown option " + a);
       else
@@ -1095,6 +1101,8 @@ int main(int argc, char** argv) {
     }
     if (pos.empty()) throw std::invalid_argument("usage: bench_network gemm|time|shapes|breakdown|export|double ...");
     o.mode = pos[0];
+    if (o.keep_freed && !gfm::keep_freed_memory())
+      throw std::runtime_error("the allocator refused to keep freed memory");
 #ifdef _OPENMP
     if (o.nthreads > 0) omp_set_num_threads(o.nthreads);
 #endif
