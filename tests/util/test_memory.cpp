@@ -1,5 +1,7 @@
 #include <gtest/gtest.h>
+#include <sys/prctl.h>
 #include <sys/resource.h>
+#include <unistd.h>
 
 #include <cstdlib>
 #include <cstring>
@@ -10,7 +12,7 @@
 #include <malloc.h>
 #endif
 
-#if defined(__SANITIZE_ADDRESS__)
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
 #define GFM_TEST_OWN_ALLOCATOR 1
 #elif defined(__has_feature)
 #if __has_feature(address_sanitizer) || __has_feature(memory_sanitizer) || __has_feature(thread_sanitizer)
@@ -18,11 +20,12 @@
 #endif
 #endif
 
+#if defined(__GLIBC__) && !defined(GFM_TEST_OWN_ALLOCATOR)
 namespace {
 
-long minor_faults() {
+long minor_faults() {  // of this thread alone
   rusage u{};
-  getrusage(RUSAGE_SELF, &u);
+  getrusage(RUSAGE_THREAD, &u);
   return u.ru_minflt;
 }
 
@@ -49,19 +52,24 @@ long faults_of_reused_block(int rounds) {
 }
 
 }  // namespace
+#endif
 
-// A 64 MB block is 16,384 pages of 4 kB. Mapped afresh at each allocation, as glibc does by
-// default above its threshold, it faults on every page each time; kept, it faults no more.
+// A 64 MB block is 16,384 pages of 4 kB. Mapped afresh at each allocation, as glibc does
+// above its threshold, it faults on every page each time; kept, it faults no more.
 TEST(Memory, FreedBlocksAreKeptForTheNextAllocation) {
 #if !defined(__GLIBC__) || defined(GFM_TEST_OWN_ALLOCATOR)
   GTEST_SKIP() << "not glibc's allocator";
 #else
+  // Small pages only: transparent huge pages (on with "always" on some systems) would serve
+  // a fresh block in 2 MB pieces, with 512 times fewer faults.
+  ASSERT_EQ(prctl(PR_SET_THP_DISABLE, 1, 0, 0, 0), 0);
   // First glibc's behaviour for blocks above its threshold, set explicitly: map and unmap.
   ASSERT_EQ(mallopt(M_MMAP_MAX, 65536), 1);
   ASSERT_EQ(mallopt(M_MMAP_THRESHOLD, 128 * 1024), 1);
   ASSERT_EQ(mallopt(M_TRIM_THRESHOLD, 128 * 1024), 1);
+  const long pages = (64L << 20) / sysconf(_SC_PAGESIZE);
   const long mapped = faults_of_reused_block(3);
-  EXPECT_GT(mapped, 3 * 16384 * 9 / 10) << "a mapped block should fault on every page each time";
+  EXPECT_GT(mapped, 3 * pages * 9 / 10) << "a mapped block should fault on every page each time";
 
   ASSERT_TRUE(gfm::keep_freed_memory());
   const long kept = faults_of_reused_block(3);
