@@ -4,7 +4,9 @@
 # dataset and options, in interleaved rounds, and the steps per second after the first 20
 # steps are read from its log.jsonl (STEPS > 20), with the median time of each phase of a step
 # (log.jsonl "phase_seconds"). A command is split at spaces, so it may
-# carry a launcher and options of its own. The load average is printed before and after.
+# carry a launcher and options of its own. The load average is printed before and after, and
+# at the end each command's rate against the first command's, round by round, with their
+# median and the ratio of the mean rates.
 #
 #   bench/train_throughput.sh DATASET STEPS LABEL=COMMAND [LABEL=COMMAND ...] [-- gfm-train options]
 #
@@ -30,6 +32,8 @@ if [ -z "${OUT:-}" ]; then
   OUT=$(mktemp -d)
   trap 'rm -rf "$OUT"' EXIT
 fi
+mkdir -p "$OUT"
+: >"$OUT/rates.txt"
 CACHE=${GFM_CACHE_DIR:-$OUT/cache}
 # One untimed step fills the basis cache that all the binaries then read.
 read -r -a first <<<"${bins[0]#*=}"
@@ -42,13 +46,15 @@ for r in $(seq "$ROUNDS"); do
     run="$OUT/$label-$r"
     read -r -a cmd <<<"${b#*=}"
     "${cmd[@]}" --dataset "$DATASET" --output "$run" --cache-dir "$CACHE" --val-pairs 0 --stop-after "$STEPS" -q "$@"
-    python3 - "$label" "$r" "$run/log.jsonl" <<'EOF'
+    python3 - "$label" "$r" "$run/log.jsonl" "$OUT/rates.txt" <<'EOF'
 import json, sys
-label, r, path = sys.argv[1:]
+label, r, path = sys.argv[1:4]
 rows = [json.loads(l) for l in open(path) if '"loss"' in l]
 a, b = rows[19], rows[-1]
-line = (f"{label:>10} round {r}: {(b['step'] - a['step']) / (b['seconds'] - a['seconds']):.2f} steps/s "
-        f"(steps {a['step']}-{b['step']})")
+rate = (b['step'] - a['step']) / (b['seconds'] - a['seconds'])
+line = f"{label:>10} round {r}: {rate:.2f} steps/s (steps {a['step']}-{b['step']})"
+with open(sys.argv[4], 'a') as rates:  # for the summary over the rounds
+    rates.write(f"{label} {r} {rate}\n")
 timed = [x for x in rows[20:] if 'allreduce_seconds' in x]
 if timed:  # several ranks: the all-reduces of a step (waits for the slowest rank included)
     n = len(timed)
@@ -78,3 +84,22 @@ EOF
   done
 done
 echo "load average after: $(cut -d' ' -f1-3 /proc/loadavg)"
+# Each command against the first, round by round: on a host whose speed swings between runs a
+# minute apart, the ratio within a round (the runs next to each other) is the steadier figure.
+python3 - "$OUT/rates.txt" <<'EOF'
+import sys
+rates = {}
+for line in open(sys.argv[1]):
+    label, r, rate = line.split()
+    rates.setdefault(label, {})[int(r)] = float(rate)
+labels = list(rates)
+base = labels[0]
+for label in labels[1:]:
+    ratios = [rates[label][r] / rates[base][r] for r in sorted(rates[base]) if r in rates[label]]
+    s, n = sorted(ratios), len(ratios)
+    median = (s[(n - 1) // 2] + s[n // 2]) / 2
+    mean = lambda v: sum(v) / len(v)
+    of_means = mean(list(rates[label].values())) / mean(list(rates[base].values()))
+    print(f"{label:>10} / {base}: " + ' / '.join(f"{x:.2f}" for x in ratios) +
+          f" by round; median {median:.2f}; ratio of the mean rates {of_means:.2f}")
+EOF
