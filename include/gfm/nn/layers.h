@@ -164,16 +164,31 @@ struct BatchNorm {
 
  private:
   // Per channel, in double: the sum of x's column and its two-pass sum of squared deviations
-  // from the column's mean (x has at least one row).
+  // from the column's mean (x has at least one row). x is row-major, so both passes go row by
+  // row, in memory order, with one accumulator per channel; a column at a time would read x
+  // with a stride of C and copy every column (bench/README.md, "Batch norm's sums in memory
+  // order"). The rows are summed 128 at a time, each block's sum then added to the total, so
+  // that rounding grows with 128 + n / 128 terms, not with n.
   static void column_sums_m2(const Matrix<Scalar>& x, Eigen::VectorXd& sum, Eigen::VectorXd& m2) {
-    const double n = static_cast<double>(x.rows());
-    sum.resize(x.cols());
-    m2.resize(x.cols());
-    for (Eigen::Index j = 0; j < x.cols(); ++j) {
-      const Eigen::VectorXd column = x.col(j).template cast<double>();
-      sum(j) = column.sum();
-      m2(j) = (column.array() - sum(j) / n).square().sum();
+    const Eigen::Index n = x.rows();
+    const Eigen::RowVectorXd s = sum_rows(x, [&](Eigen::Index i) { return x.row(i).template cast<double>(); });
+    const Eigen::RowVectorXd mean = s / static_cast<double>(n);
+    const Eigen::RowVectorXd q = sum_rows(
+        x, [&](Eigen::Index i) { return (x.row(i).template cast<double>() - mean).array().square().matrix(); });
+    sum = s.transpose();
+    m2 = q.transpose();
+  }
+  template <typename RowTerm>
+  static Eigen::RowVectorXd sum_rows(const Matrix<Scalar>& x, RowTerm term) {
+    constexpr Eigen::Index kBlock = 128;
+    const Eigen::Index n = x.rows();
+    Eigen::RowVectorXd total = Eigen::RowVectorXd::Zero(x.cols()), block(x.cols());
+    for (Eigen::Index b = 0; b < n; b += kBlock) {
+      block.setZero();
+      for (Eigen::Index i = b; i < std::min(n, b + kBlock); ++i) block += term(i);
+      total += block;
     }
+    return total;
   }
   // Both set count and xhat = x - mean and return the biased variance per channel.
   Eigen::Matrix<Scalar, 1, Eigen::Dynamic> centre_local(const Matrix<Scalar>& x) {
