@@ -54,7 +54,7 @@ Eigen::MatrixXd pipeline_descriptors(const Shape& shape, const MatchOptions& o) 
 
 std::vector<Eigen::MatrixXd> pipeline_orientation_operators(const Shape& shape, const Eigen::MatrixXd& F, int k,
                                                             int count, int* reoriented) {
-  const FaceOrientation orientation = orient_faces(shape.mesh, shape.path.empty() ? shape.name : shape.path);
+  const FaceOrientation orientation = orient_faces(shape.mesh, shape.label());
   if (reoriented) *reoriented += orientation.faces_reversed;
   const OrientationOperators ops(shape.mesh, shape.basis.evecs.leftCols(k), orientation.sign);
   std::vector<Eigen::MatrixXd> out;

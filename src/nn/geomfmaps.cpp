@@ -90,7 +90,7 @@ PyramidOptions pyramid_options(const GeomFmapsConfig& config, bool crop) {
 
 void check_basis(const Shape& shape, int k) {
   if (shape.basis.size() < k)
-    throw InputError(shape.name + ": the basis has " + std::to_string(shape.basis.size()) +
+    throw InputError(shape.label() + ": the basis has " + std::to_string(shape.basis.size()) +
                      " eigenpairs, the model needs k = " + std::to_string(k));
 }
 
@@ -107,8 +107,12 @@ PreparedShape prepare_shape(const Shape& shape, const Eigen::MatrixXd& V, const 
     throw std::invalid_argument("prepare_shape: " + shape.name + ": moved vertices of the wrong size");
   PreparedShape p;
   p.name = shape.name;
-  p.sub = subsample_shape(V, shape.basis.evecs.leftCols(config.k), shape.mass, config.network.dl);
-  p.pyramid = build_pyramid(p.sub.points, pyramid_options(config, true));
+  try {  // the subsampling and the pyramid know points, not shapes: their messages get the shape's name
+    p.sub = subsample_shape(V, shape.basis.evecs.leftCols(config.k), shape.mass, config.network.dl);
+    p.pyramid = build_pyramid(p.sub.points, pyramid_options(config, true));
+  } catch (const InputError& e) {
+    throw InputError(shape.label() + ": " + e.what());
+  }
   p.evals = shape.basis.evals.head(config.k);
   if (config.orient > 0) p.orientation = orientation ? *orientation : shape_orientation(shape, config.k);
   return p;
@@ -116,7 +120,7 @@ PreparedShape prepare_shape(const Shape& shape, const Eigen::MatrixXd& V, const 
 
 SpectralOrientation shape_orientation(const Shape& shape, int k) {
   check_basis(shape, k);
-  const FaceOrientation faces = orient_faces(shape.mesh, shape.path.empty() ? shape.name : shape.path);
+  const FaceOrientation faces = orient_faces(shape.mesh, shape.label());
   return SpectralOrientation(shape.mesh, shape.basis.evecs.leftCols(k), faces.sign);
 }
 

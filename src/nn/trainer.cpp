@@ -197,6 +197,7 @@ std::vector<DataShape> remeshed_copies(const std::vector<DataShape>& originals, 
     DataShape d;
     d.shape = make_shape(copy.mesh, so, where);
     d.shape.name = name;
+    d.shape.path = where;  // every later message names the copy so, and its original
     d.vts = std::move(copy.vts);
     return d;
   };
@@ -409,18 +410,7 @@ TrainResult train(const TrainConfig& cfg_in, RunStart start, const TrainHooks& h
     for (DataShape& d : remeshed_copies(train_shapes, cfg, log)) train_shapes.push_back(std::move(d));
   }
   const long items = static_cast<long>(train_shapes.size());
-  for (size_t i = 0; i < train_shapes.size(); ++i) {
-    DataShape& s = train_shapes[i];
-    try {
-      s.prepared = prepare_shape(s.shape, cfg.model);
-    } catch (const InputError& e) {
-      if (static_cast<int>(i) < n) throw;
-      // A copy's messages name it (NAME~c); say where it comes from.
-      const DataShape& from = train_shapes[(i - static_cast<size_t>(n)) / static_cast<size_t>(copies)];
-      throw InputError(std::string(e.what()) + " (" + s.shape.name + " is a re-meshed copy of " + from.shape.path +
-                       ")");
-    }
-  }
+  for (DataShape& s : train_shapes) s.prepared = prepare_shape(s.shape, cfg.model);
   for (auto& s : val_shapes) s.prepared = prepare_shape(s.shape, cfg.model);
 
   GeomFmaps<float> model(cfg.model);

@@ -175,6 +175,29 @@ TEST(GeomFmaps, PreparedShapesCarryTheBasis) {
   EXPECT_THROW(prepare_shape(small, tiny_config()), InputError);
 }
 
+// What prepare_shape refuses names the shape (its path, else its name), whichever step of
+// the preparation refuses it: here the subsampling, whose grid would need more than 2^21 cells
+// along an axis at a cell size of 1e-7.
+TEST(GeomFmaps, PreparationErrorsNameTheShape) {
+  GeomFmapsConfig fine = tiny_config();
+  fine.network.dl = 1e-7;
+  Shape s = family().shapes[0];
+  s.name = "shape_name";
+  auto message = [&](const Shape& shape) {
+    try {
+      (void)prepare_shape(shape, fine);
+    } catch (const InputError& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  const std::string by_name = message(s);
+  EXPECT_EQ(by_name.rfind("shape_name: grid_subsample: cell size 1e-07 is too small", 0), 0u) << by_name;
+  s.path = "meshes/shape_name.off";
+  const std::string by_path = message(s);
+  EXPECT_EQ(by_path.rfind("meshes/shape_name.off: grid_subsample:", 0), 0u) << by_path;
+}
+
 // Training prepares moved copies of the shapes on several threads at once: the results
 // are those of a serial preparation, bit for bit, and the moved vertices are used.
 TEST(GeomFmaps, ShapesPreparedConcurrentlyAreTheSame) {

@@ -24,7 +24,9 @@ struct ShapeOptions {
 
 struct Shape {
   std::string name;  // file stem ("tr_reg_080")
-  std::string path;  // file it was read from ("" for in-memory shapes)
+  // The file it was read from, or for a shape made in memory what it was made from, as
+  // messages name it ("tr_reg_000~1 (a re-meshed copy of .../tr_reg_000.off)"); "" otherwise.
+  std::string path;
   Mesh mesh;         // normalized: vertex mean at 0, total area 1
   double scale = 1;  // mesh.V = (original V - mean) * scale
   double original_area = 0;
@@ -35,6 +37,8 @@ struct Shape {
   // (each is also printed to stderr as "warning: ...").
   std::vector<std::string> warnings;
   int num_vertices() const { return mesh.num_vertices(); }
+  // How error messages name the shape: its path, else its name.
+  const std::string& label() const { return path.empty() ? name : path; }
 };
 
 // Builds a shape from a mesh (normalizes it, computes M and the basis, or loads the basis
