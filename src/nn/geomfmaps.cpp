@@ -107,7 +107,7 @@ PreparedShape prepare_shape(const Shape& shape, const Eigen::MatrixXd& V, const 
     throw std::invalid_argument("prepare_shape: " + shape.name + ": moved vertices of the wrong size");
   PreparedShape p;
   p.name = shape.name;
-  try {  // the subsampling and the pyramid know points, not shapes: their messages get the shape's name
+  try {  // the subsampling and the pyramid know points, not shapes: their messages get the shape's label
     p.sub = subsample_shape(V, shape.basis.evecs.leftCols(config.k), shape.mass, config.network.dl);
     p.pyramid = build_pyramid(p.sub.points, pyramid_options(config, true));
   } catch (const InputError& e) {

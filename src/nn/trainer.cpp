@@ -191,7 +191,7 @@ std::vector<DataShape> remeshed_copies(const std::vector<DataShape>& originals, 
   auto make = [&](size_t i) {
     const DataShape& from = originals[i / N];
     const std::string name = copy_name(i);
-    const std::string where = name + " (a re-meshed copy of " + from.shape.path + ")";
+    const std::string where = name + " (a re-meshed copy of " + from.shape.label() + ")";
     RemeshedCopy copy = remeshed_copy(from.shape.mesh, from.vts, edge[i], kRemeshRounds, cfg.cache_dir, where);
     check_mesh(copy.mesh, so.policy, where);  // what every input mesh goes through
     DataShape d;
