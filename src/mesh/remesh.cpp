@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "gfm/util/error.h"
+#include "util/text.h"
 
 namespace gfm {
 
@@ -42,7 +43,7 @@ double mean_edge_length(const Mesh& mesh) {
 
 Mesh remesh_isotropic(const Mesh& in, double edge_length, int iterations, const std::string& name) {
   if (!(edge_length > 0) || !std::isfinite(edge_length))
-    throw InputError(name + ": re-meshing needs a positive edge length (got " + std::to_string(edge_length) + ")");
+    throw InputError(name + ": re-meshing needs a positive edge length (got " + format_number(edge_length) + ")");
   SurfaceMesh sm;
   std::vector<SurfaceMesh::Vertex_index> vh(static_cast<size_t>(in.num_vertices()));
   for (int i = 0; i < in.num_vertices(); ++i)

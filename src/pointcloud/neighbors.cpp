@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "gfm/util/error.h"
+#include "util/text.h"
 
 namespace gfm {
 
@@ -133,7 +134,7 @@ int PointTree::size() const { return impl_->n; }
 
 NeighborMatrix PointTree::radius_neighbors(const Eigen::MatrixXd& queries, double radius, int limit) const {
   if (!(radius > 0) || !std::isfinite(radius))
-    throw InputError("radius_neighbors: radius must be positive and finite (got " + std::to_string(radius) + ")");
+    throw InputError("radius_neighbors: radius must be positive and finite (got " + format_number(radius) + ")");
   if (limit < 0) throw InputError("radius_neighbors: limit must be >= 0 (got " + std::to_string(limit) + ")");
   check_points(queries, "query points");
   const Eigen::Index nq = queries.rows();

@@ -7,6 +7,7 @@
 
 #include "gfm/pointcloud/subsample.h"
 #include "gfm/util/error.h"
+#include "util/text.h"
 
 namespace gfm {
 
@@ -69,7 +70,7 @@ Pyramid build_pyramid(const Eigen::MatrixXd& points, const PyramidOptions& optio
 
 int count_percentile(const std::vector<int>& counts, double fraction) {
   if (!(fraction > 0 && fraction <= 1))
-    throw InputError("count_percentile: fraction must be in (0, 1] (got " + std::to_string(fraction) + ")");
+    throw InputError("count_percentile: fraction must be in (0, 1] (got " + format_number(fraction) + ")");
   if (counts.empty()) return 0;
   // m = the number of counts that must be <= n; the small relative slack keeps products
   // such as 0.07 * 100 = 7.000000000000001 from asking for one more.

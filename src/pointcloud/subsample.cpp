@@ -3,21 +3,15 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
-#include <sstream>
 #include <string>
 #include <utility>
 
 #include "gfm/util/error.h"
+#include "util/text.h"
 
 namespace gfm {
 
 namespace {
-
-std::string number(double x) {  // 6 significant digits: a cell of 1e-07 is not "0.000000"
-  std::ostringstream out;
-  out << x;
-  return out.str();
-}
 
 constexpr int kAxisBits = 21;  // three axes packed into one 63-bit key
 constexpr std::int64_t kAxisCells = std::int64_t(1) << kAxisBits;
@@ -26,7 +20,7 @@ constexpr std::int64_t kAxisCells = std::int64_t(1) << kAxisBits;
 
 GridSubsample grid_subsample(const Eigen::MatrixXd& points, double dl, const std::vector<CarriedRows>& carried) {
   if (!(dl > 0) || !std::isfinite(dl))
-    throw InputError("grid_subsample: cell size must be positive and finite (got " + number(dl) + ")");
+    throw InputError("grid_subsample: cell size must be positive and finite (got " + format_number(dl) + ")");
   if (points.cols() != 3)
     throw InputError("grid_subsample: points must be N by 3 (got " + std::to_string(points.cols()) + " columns)");
   const Eigen::Index n = points.rows();
@@ -51,9 +45,9 @@ GridSubsample grid_subsample(const Eigen::MatrixXd& points, double dl, const std
   for (int a = 0; a < 3; ++a) {
     const double cmin = points.col(a).minCoeff() / dl, cmax = points.col(a).maxCoeff() / dl;
     if (std::abs(cmin) > 0x1p62 || std::abs(cmax) > 0x1p62)
-      throw InputError("grid_subsample: coordinates are too large for cell size " + number(dl));
+      throw InputError("grid_subsample: coordinates are too large for cell size " + format_number(dl));
     if (std::floor(cmax) - std::floor(cmin) >= static_cast<double>(kAxisCells))
-      throw InputError("grid_subsample: cell size " + number(dl) + " is too small for the extent of axis " +
+      throw InputError("grid_subsample: cell size " + format_number(dl) + " is too small for the extent of axis " +
                        std::to_string(a) + " (more than 2^21 cells)");
     lo[a] = static_cast<std::int64_t>(std::floor(cmin));
     hi[a] = static_cast<std::int64_t>(std::floor(cmax));

@@ -16,6 +16,7 @@
 
 #include "gfm/spectral/sparse_ldlt.h"
 #include "gfm/util/error.h"
+#include "util/text.h"
 #include "util/threads.h"
 
 namespace gfm {
@@ -97,7 +98,7 @@ bool lanczos(ShiftInvertOp& op, double sigma, Wanted wanted, int nev, int ncv, i
   }
   const Eigen::VectorXd nu = solver.eigenvalues();
   if (wanted == Wanted::above && !(nu.array() > 0).all()) {
-    why = "shift " + std::to_string(sigma) + ": a wanted eigenvalue lies below the shift";
+    why = "shift " + format_number(sigma) + ": a wanted eigenvalue lies below the shift";
     return false;
   }
   // Ascending lambda = sigma + 1 / nu.

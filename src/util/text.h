@@ -1,4 +1,5 @@
-// Small text formatting helpers shared by the library's writers (CSV, SVG, JSON summaries).
+// Small text formatting helpers shared by the library's writers (CSV, SVG, JSON summaries) and
+// its error messages.
 #pragma once
 
 #include <cstdio>

@@ -172,6 +172,17 @@ TEST(RadiusNeighbors, ReusedTreeAndEmptyCases) {
   EXPECT_THROW(crop_neighbors(NeighborMatrix(2, 2), 5, -1), InputError);
 }
 
+// A refused radius is printed as given (6 significant digits), not rounded to "0.000000".
+TEST(RadiusNeighbors, ARefusedRadiusIsPrintedAsGiven) {
+  const Eigen::MatrixXd S = uniform(20, 11);
+  try {
+    (void)radius_neighbors(S, S, -1e-9);
+    FAIL() << "a negative radius was accepted";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("(got -1e-09)"), std::string::npos) << e.what();
+  }
+}
+
 TEST(NearestPoints, EqualsBruteForceWithTiesToLowerIndex) {
   const Eigen::MatrixXd S = uniform(1500, 9);
   const Eigen::MatrixXd Q = uniform(2100, 10, -0.3, 1.3);  // above the parallel threshold
