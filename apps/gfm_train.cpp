@@ -9,7 +9,7 @@
 #include <type_traits>
 
 #include "app_common.h"
-#include "gfm/nn/trainer.h"
+#include "gfm/train/trainer.h"
 #include "gfm/util/fileio.h"
 #include "gfm/util/names.h"
 

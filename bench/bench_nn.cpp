@@ -29,7 +29,7 @@
 #include <flann/flann.hpp>
 #endif
 
-#include "gfm/fmaps/nearest_neighbors.h"
+#include "gfm/spatial/nearest_neighbors.h"
 #include "gfm/fmaps/pointmap.h"
 #include "gfm/fmaps/zoomout.h"
 #include "gfm/match/pipeline.h"

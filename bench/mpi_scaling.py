@@ -13,7 +13,7 @@ leaves on every rank (the log, the batch's bookkeeping, imbalance and waits betw
 A(R): the collectives. T(1) = P + S and T(2) = P / 2 + S + A2 (A2 measured, waits included)
 give P and S.
 
-A step's collectives (gfm-train, src/nn/trainer.cpp and include/gfm/nn/geomfmaps.h):
+A step's collectives (gfm-train, src/train/trainer.cpp and include/gfm/nn/geomfmaps.h):
 - the gradient, 4 bytes per weight, reduce-scattered (each rank gets the sums of its slice),
   and after Adam the weights all-gathered (gfm-train logs the whole buffer for the first and
   this rank's slice, half of it at R = 2, for the second);

@@ -5,7 +5,7 @@
 #include <iostream>
 #include <sstream>
 
-#include "gfm/fmaps/nearest_neighbors.h"
+#include "gfm/spatial/nearest_neighbors.h"
 #include "gfm/mesh/remesh.h"
 #include "gfm/util/binary.h"
 #include "gfm/util/error.h"

@@ -7,7 +7,7 @@
 #include <sstream>
 
 #include "gfm/data/correspondence.h"
-#include "gfm/fmaps/nearest_neighbors.h"
+#include "gfm/spatial/nearest_neighbors.h"
 #include "gfm/mesh/primitives.h"
 #include "gfm/mesh/remesh.h"
 #include "gfm/util/error.h"

@@ -7,9 +7,7 @@
 #include <Eigen/Core>
 #include <algorithm>
 #include <cstdint>
-#include <exception>
 #include <limits>
-#include <mutex>
 #include <vector>
 
 #include "gfm/mesh/mesh.h"
@@ -21,23 +19,6 @@ constexpr double kGeodesicInf = std::numeric_limits<double>::infinity();
 
 // Throws std::invalid_argument unless 0 <= v < n; `what` names the role ("source", "pair").
 void check_geodesic_vertex(int v, int n, const char* what);
-
-// Runs body(i) for i in [0, n) on `threads` OpenMP threads; rethrows the first exception.
-template <typename Body>
-void parallel_for(int n, int threads, const Body& body) {
-  std::exception_ptr error;
-  std::mutex mu;
-#pragma omp parallel for schedule(dynamic, 1) num_threads(resolve_threads(threads))
-  for (int i = 0; i < n; ++i) {
-    try {
-      body(i);
-    } catch (...) {
-      std::lock_guard<std::mutex> lock(mu);
-      if (!error) error = std::current_exception();
-    }
-  }
-  if (error) std::rethrow_exception(error);
-}
 
 // Key of the unordered pair {a, b}: (min << 32) | max.
 inline std::uint64_t pair_key(int a, int b) {

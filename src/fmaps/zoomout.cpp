@@ -6,9 +6,9 @@
 #include <stdexcept>
 #include <vector>
 
-#include "gfm/fmaps/nearest_neighbors.h"
+#include "gfm/spatial/nearest_neighbors.h"
 #include "gfm/fmaps/pointmap.h"
-#include "gfm/pointcloud/farthest_point.h"
+#include "gfm/spatial/farthest_point.h"
 #include "gfm/util/error.h"
 
 namespace gfm {

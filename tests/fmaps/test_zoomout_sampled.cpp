@@ -1,18 +1,13 @@
-// Farthest-point sampling and sampled ZoomOut (zoomout.h): the whole-shape case is the exact
-// variant, and on samples the map is still recovered.
+// Sampled ZoomOut (zoomout.h): the whole-shape case is the exact variant, and on samples the
+// map is still recovered.
 #include <gtest/gtest.h>
-#include <omp.h>
 
-#include <limits>
 #include <random>
-#include <set>
 #include <stdexcept>
 
 #include "gfm/fmaps/pointmap.h"
 #include "gfm/fmaps/zoomout.h"
-#include "gfm/match/pipeline.h"
 #include "gfm/mesh/primitives.h"
-#include "gfm/pointcloud/farthest_point.h"
 #include "gfm/spectral/shape.h"
 #include "gfm/util/error.h"
 #include "test_util.h"
@@ -20,14 +15,6 @@
 using namespace gfm;
 
 namespace {
-
-// Brute force: the distance of every point to its nearest among the first m chosen ones.
-Eigen::VectorXd distance_to_prefix(const Eigen::MatrixXd& P, const Eigen::VectorXi& chosen, int m) {
-  Eigen::VectorXd d = Eigen::VectorXd::Constant(P.rows(), std::numeric_limits<double>::infinity());
-  for (int i = 0; i < m; ++i)
-    for (Eigen::Index j = 0; j < P.rows(); ++j) d(j) = std::min(d(j), (P.row(j) - P.row(chosen(i))).norm());
-  return d;
-}
 
 // Shape a and shape b = a with its vertices renumbered: b's vertex y is a's vertex perm(y).
 struct PermutedPair {
@@ -57,71 +44,6 @@ double accuracy(const Eigen::VectorXi& T, const Eigen::VectorXi& truth) {
 }
 
 }  // namespace
-
-TEST(FarthestPointSampling, ChoosesDistinctPointsGreedilyFromTheFirst) {
-  const Mesh m = test::bumpy_sphere(3);  // 642 vertices
-  const int n = 80;
-  const FarthestPointSample s = farthest_point_sampling(m.V, n, 5);
-  ASSERT_EQ(s.indices.size(), n);
-  ASSERT_EQ(s.radius.size(), n);
-  ASSERT_EQ(s.owner.size(), m.num_vertices());
-  EXPECT_EQ(s.indices(0), 5);
-  EXPECT_EQ(std::set<int>(s.indices.data(), s.indices.data() + n).size(), static_cast<size_t>(n));
-  for (int i = 0; i + 1 < n; ++i) {
-    // Each choice is a farthest point from the ones before it, and the covering radius is
-    // that distance.
-    const Eigen::VectorXd d = distance_to_prefix(m.V, s.indices, i + 1);
-    EXPECT_NEAR(d.maxCoeff(), s.radius(i), 1e-12) << i;
-    EXPECT_NEAR(d(s.indices(i + 1)), s.radius(i), 1e-12) << i;
-    EXPECT_LE(s.radius(i + 1), s.radius(i)) << i;
-  }
-  EXPECT_NEAR(distance_to_prefix(m.V, s.indices, n).maxCoeff(), s.radius(n - 1), 1e-12);
-  // The covering radius shrinks as samples are added (about as 1/sqrt(n) on a surface).
-  EXPECT_LT(s.radius(n - 1), 0.5 * s.radius(9));
-  EXPECT_LT(s.radius(9), 0.6 * s.radius(0));
-  // owner: the nearest chosen point of every point.
-  for (Eigen::Index j = 0; j < m.V.rows(); ++j) {
-    double best = std::numeric_limits<double>::infinity();
-    for (int i = 0; i < n; ++i) best = std::min(best, (m.V.row(j) - m.V.row(s.indices(i))).norm());
-    EXPECT_NEAR((m.V.row(j) - m.V.row(s.indices(s.owner(j)))).norm(), best, 1e-12) << j;
-  }
-  for (int i = 0; i < n; ++i) EXPECT_EQ(s.owner(s.indices(i)), i);
-}
-
-TEST(FarthestPointSampling, IsDeterministicWhateverTheThreads) {
-  const Mesh m = test::bumpy_sphere(4);  // 2562 vertices
-  const int before = omp_get_max_threads();
-  omp_set_num_threads(1);
-  const FarthestPointSample one = farthest_point_sampling(m.V, 300);
-  omp_set_num_threads(3);
-  const FarthestPointSample three = farthest_point_sampling(m.V, 300);
-  omp_set_num_threads(before);
-  const FarthestPointSample again = farthest_point_sampling(m.V, 300);
-  EXPECT_EQ(one.indices(0), 0);
-  EXPECT_EQ(one.indices, three.indices);
-  EXPECT_EQ(one.owner, three.owner);
-  EXPECT_EQ(one.indices, again.indices);
-  EXPECT_EQ(one.radius, again.radius);
-}
-
-TEST(FarthestPointSampling, AllPointsIncludingCoincidentOnes) {
-  // Six points, two pairs of them at the same place: asking for more than there are gives
-  // every point once, the coincident ones last, and a zero covering radius at the end.
-  Eigen::MatrixXd P(6, 2);
-  P << 0, 0, 1, 0, 0, 0, 5, 5, 1, 0, 2, 3;
-  const FarthestPointSample s = farthest_point_sampling(P, 10);
-  ASSERT_EQ(s.indices.size(), 6);
-  EXPECT_EQ(std::set<int>(s.indices.data(), s.indices.data() + 6).size(), 6u);
-  EXPECT_EQ(s.indices(0), 0);
-  EXPECT_EQ(s.indices(1), 3);                                                     // farthest from (0, 0)
-  EXPECT_EQ(std::set<int>({s.indices(4), s.indices(5)}), std::set<int>({2, 4}));  // the copies
-  EXPECT_EQ(s.radius(3), 0.0);
-  EXPECT_EQ(s.radius(5), 0.0);
-  EXPECT_EQ(s.owner(2), 0);  // a copy belongs to the earlier of the two
-  EXPECT_THROW(farthest_point_sampling(P, 0), std::invalid_argument);
-  EXPECT_THROW(farthest_point_sampling(P, 3, 6), std::invalid_argument);
-  EXPECT_THROW(farthest_point_sampling(Eigen::MatrixXd(0, 3), 3), std::invalid_argument);
-}
 
 TEST(ZoomOutSampled, WholeShapesReproduceTheExactVariant) {
   const PermutedPair p = permuted_pair(3, 40, 11);  // 642 vertices
@@ -188,14 +110,6 @@ TEST(ZoomOutSampled, RejectsTooFewSamplesAndMismatchedPositions) {
   EXPECT_THROW(zoomout(C0, A, B, p.b.mass, p.a.mesh.V, p.b.mesh.V, sched, -1), std::invalid_argument);
   EXPECT_THROW(zoomout(C0, A, B, p.b.mass, p.a.mesh.V.topRows(10), p.b.mesh.V, sched, 30), std::invalid_argument);
   EXPECT_NO_THROW(zoomout(C0, A, B, p.b.mass, p.a.mesh.V, p.b.mesh.V, sched, 30));
-  // The pipeline names the option.
-  MatchOptions o;
-  o.zoomout_samples = 50;  // below k1 = 80
-  EXPECT_THROW(validate_match_options(o, 100), InputError);
-  o.zoomout_samples = -2;
-  EXPECT_THROW(validate_match_options(o, 100), InputError);
-  o.zoomout_samples = 80;
-  EXPECT_NO_THROW(validate_match_options(o, 100));
 }
 
 TEST(ZoomOutSampled, AutomaticChoiceIsExactForSmallShapes) {
@@ -206,5 +120,4 @@ TEST(ZoomOutSampled, AutomaticChoiceIsExactForSmallShapes) {
   EXPECT_EQ(resolve_zoomout_samples(kZoomOutAutoSamples, big, 5000), kZoomOutDefaultSamples);
   EXPECT_EQ(resolve_zoomout_samples(0, big, big), 0);
   EXPECT_EQ(resolve_zoomout_samples(1000, 10, 10), 1000);
-  EXPECT_EQ(MatchOptions{}.zoomout_samples, kZoomOutAutoSamples);
 }

@@ -16,7 +16,7 @@
 #include "gfm/mesh/orientation.h"
 #include "gfm/nn/geomfmaps.h"
 #include "gfm/nn/model_file.h"
-#include "gfm/nn/trainer.h"
+#include "gfm/train/trainer.h"
 #include "gfm/util/error.h"
 
 namespace gfm_fuzz {

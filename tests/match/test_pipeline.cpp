@@ -68,6 +68,17 @@ TEST(Pipeline, RejectsInconsistentOptions) {
 
 // A NaN that reaches the descriptors, the learned coefficients or C stops the match with a
 // NumericalError naming the stage, where it once became a map of zeros.
+TEST(Pipeline, ZoomOutSamplesAreChecked) {
+  EXPECT_EQ(MatchOptions{}.zoomout_samples, kZoomOutAutoSamples);
+  MatchOptions o;
+  o.zoomout_samples = 50;  // below k1 = 80
+  EXPECT_THROW(validate_match_options(o, 100), InputError);
+  o.zoomout_samples = -2;
+  EXPECT_THROW(validate_match_options(o, 100), InputError);
+  o.zoomout_samples = 80;
+  EXPECT_NO_THROW(validate_match_options(o, 100));
+}
+
 TEST(Pipeline, NonFiniteValuesStopTheMatch) {
   const Shape s = make_shape(test::bumpy_sphere(2), test::with_k(40));
   MatchOptions o;

@@ -1,4 +1,4 @@
-#include "gfm/pointcloud/farthest_point.h"
+#include "gfm/spatial/farthest_point.h"
 
 #include <cmath>
 #include <limits>

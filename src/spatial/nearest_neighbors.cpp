@@ -1,4 +1,4 @@
-#include "gfm/fmaps/nearest_neighbors.h"
+#include "gfm/spatial/nearest_neighbors.h"
 
 #include <algorithm>
 #include <cmath>

@@ -4,7 +4,7 @@
 #include <string>
 #include <type_traits>
 
-#include "gfm/nn/trainer.h"
+#include "gfm/train/trainer.h"
 #include "gfm/util/error.h"
 #include "util/json_fields.h"
 

@@ -9,7 +9,7 @@
 #include <stdexcept>
 #include <string>
 
-#include "gfm/fmaps/nearest_neighbors.h"
+#include "gfm/spatial/nearest_neighbors.h"
 #include "gfm/util/error.h"
 
 namespace {

@@ -2,7 +2,7 @@
 // slot of a batch is a training shape or one of its copies; every pair's C_gt is the fit of
 // the two shapes actually used (their ground truths in their own bases); the network gets
 // those shapes' preparations; and a copy's ground truth lands next to the original's.
-#include "gfm/nn/trainer.h"
+#include "gfm/train/trainer.h"
 
 #include <gtest/gtest.h>
 

@@ -1,7 +1,7 @@
 // The training configuration's named choices (ground truth, mass matrix, optimizer): enums in
 // the library, the same strings in the JSON files as before, and errors that name the field
 // and the allowed values; the rotations of --rotate-all.
-#include "gfm/nn/trainer.h"
+#include "gfm/train/trainer.h"
 
 #include <gtest/gtest.h>
 

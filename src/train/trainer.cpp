@@ -1,4 +1,4 @@
-#include "gfm/nn/trainer.h"
+#include "gfm/train/trainer.h"
 
 #include <omp.h>
 
