@@ -74,31 +74,60 @@ if(GFM_FUZZ)
 endif()
 
 set(GFM_APPS gfm-match gfm-eval gfm-synth gfm-train)
-file(GLOB_RECURSE GFM_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/*.cpp)
+# The library's layers, lowest first (README.md, "Layout"). Each is a static library of the
+# sources in src/LAYER/, linked to the layer before it, so that a layer links against the
+# layers below it and never above; scripts/check-layers.sh reads this list and fails on an
+# include that goes upwards. The target `gfm` is their union, for the tools.
+set(GFM_LAYERS util mesh spectral spatial fmaps data pointcloud eval nn train match)
 # The two sources that use CGAL are compiled on their own: CGAL's targets add
 # -frounding-math, which must not reach the numerical code (network, training). Of the
 # geodesic code only the solvers (eval/geodesic.cpp) use CGAL; the oracle
 # (eval/geodesic_oracle.cpp) and its disk cache (eval/geodesic_cache.cpp) do not.
-set(GFM_CGAL_SOURCES ${PROJECT_SOURCE_DIR}/src/eval/geodesic.cpp ${PROJECT_SOURCE_DIR}/src/mesh/remesh.cpp)
-list(REMOVE_ITEM GFM_SOURCES ${GFM_CGAL_SOURCES})
-add_library(gfm_cgal OBJECT ${GFM_CGAL_SOURCES})
-target_include_directories(gfm_cgal PRIVATE ${PROJECT_SOURCE_DIR}/include ${PROJECT_SOURCE_DIR}/src)
-target_compile_definitions(gfm_cgal PRIVATE EIGEN_DONT_PARALLELIZE CGAL_DISABLE_ROUNDING_MATH_CHECK=ON _USE_MATH_DEFINES
-                                            CGAL_EIGEN3_ENABLED)
-target_link_libraries(gfm_cgal PRIVATE Eigen3::Eigen OpenMP::OpenMP_CXX gfm_flags CGAL::CGAL)
-add_library(gfm STATIC ${GFM_SOURCES})
-target_include_directories(gfm PUBLIC ${PROJECT_SOURCE_DIR}/include PRIVATE ${PROJECT_SOURCE_DIR}/src)
-# Eigen's own OpenMP GEMM spins on a busy machine; the toolkit parallelizes its loops itself.
-target_compile_definitions(gfm PUBLIC EIGEN_DONT_PARALLELIZE)
-target_link_libraries(gfm
-  PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX gfm_flags
-  PRIVATE gfm_cgal Spectra::Spectra OpenMeshCore nlohmann_json::nlohmann_json PkgConfig::LZ4)
-target_include_directories(gfm SYSTEM PRIVATE ${FLANN_INCLUDE_DIR})
-target_compile_definitions(gfm PRIVATE _USE_MATH_DEFINES)
+set(GFM_CGAL_SOURCES mesh/remesh.cpp eval/geodesic.cpp)
+file(GLOB folders LIST_DIRECTORIES true RELATIVE ${PROJECT_SOURCE_DIR}/src CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/*)
+foreach(folder ${folders})
+  if(IS_DIRECTORY ${PROJECT_SOURCE_DIR}/src/${folder} AND NOT folder IN_LIST GFM_LAYERS)
+    message(FATAL_ERROR "src/${folder}/ is not one of the layers in GFM_LAYERS (${GFM_LAYERS})")
+  endif()
+endforeach()
+set(below "")
+foreach(layer ${GFM_LAYERS})
+  file(GLOB sources CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/${layer}/*.cpp)
+  add_library(gfm_${layer} STATIC)
+  add_library(gfm::${layer} ALIAS gfm_${layer})
+  foreach(source ${sources})
+    file(RELATIVE_PATH rel ${PROJECT_SOURCE_DIR}/src ${source})
+    if(rel IN_LIST GFM_CGAL_SOURCES)
+      string(REPLACE "/" "_" object gfm_cgal_${rel})
+      string(REPLACE ".cpp" "" object ${object})
+      add_library(${object} OBJECT ${source})
+      target_include_directories(${object} PRIVATE ${PROJECT_SOURCE_DIR}/include ${PROJECT_SOURCE_DIR}/src)
+      target_compile_definitions(${object} PRIVATE EIGEN_DONT_PARALLELIZE CGAL_DISABLE_ROUNDING_MATH_CHECK=ON
+                                                   _USE_MATH_DEFINES CGAL_EIGEN3_ENABLED)
+      target_link_libraries(${object} PRIVATE Eigen3::Eigen OpenMP::OpenMP_CXX gfm_flags CGAL::CGAL)
+      target_link_libraries(gfm_${layer} PRIVATE ${object})
+    else()
+      target_sources(gfm_${layer} PRIVATE ${source})
+    endif()
+  endforeach()
+  target_include_directories(gfm_${layer} PUBLIC ${PROJECT_SOURCE_DIR}/include PRIVATE ${PROJECT_SOURCE_DIR}/src)
+  # Eigen's own OpenMP GEMM spins on a busy machine; the toolkit parallelizes its loops itself.
+  target_compile_definitions(gfm_${layer} PUBLIC EIGEN_DONT_PARALLELIZE PRIVATE _USE_MATH_DEFINES)
+  target_link_libraries(gfm_${layer} PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX gfm_flags ${below}
+                                     PRIVATE nlohmann_json::nlohmann_json)
+  set(below gfm_${layer})
+endforeach()
+target_link_libraries(gfm_mesh PRIVATE OpenMeshCore)
+target_link_libraries(gfm_spectral PRIVATE Spectra::Spectra)
+# FLANN is used header-only; its headers reference LZ4 (index serialisation).
+target_include_directories(gfm_pointcloud SYSTEM PRIVATE ${FLANN_INCLUDE_DIR})
+target_link_libraries(gfm_pointcloud PRIVATE PkgConfig::LZ4)
 if(MPI_CXX_FOUND)
   set_source_files_properties(src/util/mpi.cpp PROPERTIES COMPILE_DEFINITIONS GFM_WITH_MPI)
-  target_link_libraries(gfm PRIVATE MPI::MPI_CXX)
+  target_link_libraries(gfm_util PRIVATE MPI::MPI_CXX)
 endif()
+add_library(gfm INTERFACE)
+target_link_libraries(gfm INTERFACE gfm_match)
 
 # CGAL's default-constructed Eigen_sparse_matrix leaves its is-symmetric flag unset, and the
 # heat method swaps a new matrix with such a member (Surface_mesh_geodesic_distances_3::build):

@@ -14,15 +14,32 @@ set -euo pipefail
 # Spinning OpenMP threads collapse on a shared or loaded machine (bench/README.md).
 export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-passive}"
 cd "$(dirname "$0")/.."
+# Each step's wall time, printed at the end of the run (and when a step fails).
+steps=()
+run_start=$SECONDS
+step() {  # step NAME COMMAND...: runs COMMAND, keeps NAME's time
+  local name="$1" t0=$SECONDS
+  shift
+  "$@" || { steps+=("$(printf '%6d s  %s (failed)' $((SECONDS - t0)) "$name")"); report; exit 1; }
+  steps+=("$(printf '%6d s  %s' $((SECONDS - t0)) "$name")")
+}
+report() {
+  echo "== time by step =="
+  printf '%s\n' "${steps[@]}"
+  printf '%6d s  in all\n' $((SECONDS - run_start))
+}
 extra=()
 if [ "${CI:-}" = "true" ]; then
-  # Every C++ file is as .clang-format has it (scripts/format.sh formats them).
+  # Every C++ file is as .clang-format has it (scripts/format.sh formats them), and every
+  # include follows the library's layers (scripts/check-layers.sh).
   echo "== clang-format: every C++ file formatted =="
-  bash scripts/format.sh --check
+  step "clang-format check" bash scripts/format.sh --check
+  echo "== the layers: no include goes upwards =="
+  step "layers check" bash scripts/check-layers.sh
   extra+=(-DGFM_WERROR=ON -DGFM_BUILD_BENCH=ON)
 fi
-bash scripts/build.sh "${extra[@]}"
-(cd build && ctest --output-on-failure -L fast -j 2 --timeout 600)
+step "native build" bash scripts/build.sh "${extra[@]}"
+step "native suite" bash -c 'cd build && ctest --output-on-failure -L fast -j 2 --timeout 600'
 if [ "${CI:-}" = "true" ]; then
   # The native build (benchmarks included) stands for the machine's own level: an AVX-512
   # machine's native code has the x86-64-v4 instructions (and more), any other x86-64 machine
@@ -39,13 +56,14 @@ if [ "${CI:-}" = "true" ]; then
     # Tests are listed when ctest runs, not after linking: a v4 test binary cannot run here.
     cmake -S . -B "build-$level" -G Ninja -DCMAKE_BUILD_TYPE=Release -DGFM_WERROR=ON -DGFM_MARCH="$level" \
       -DCMAKE_GTEST_DISCOVER_TESTS_DISCOVERY_MODE=PRE_TEST >/dev/null
-    cmake --build "build-$level" >/dev/null || { cmake --build "build-$level"; exit 1; }
+    step "-march=$level build" bash -c "cmake --build build-$level >/dev/null || { cmake --build build-$level; exit 1; }"
   done
   # The default suite under AddressSanitizer and UndefinedBehaviorSanitizer (clang, -O1,
   # x86-64-v2, build-fuzz/), then every libFuzzer harness of tests/fuzz for a short run in the
   # same build.
   echo "== ASan+UBSan (clang, -march=x86-64-v2): the default test suite =="
-  bash scripts/sanitize.sh
+  step "ASan+UBSan build and suite" bash scripts/sanitize.sh
   echo "== libFuzzer harnesses: ${GFM_CI_FUZZ_SECONDS:-30} s each, two at a time =="
-  bash scripts/fuzz.sh "${GFM_CI_FUZZ_SECONDS:-30}"
+  step "libFuzzer runs" bash scripts/fuzz.sh "${GFM_CI_FUZZ_SECONDS:-30}"
 fi
+report

@@ -16,3 +16,7 @@ gtest_discover_tests(gfm_tests TEST_FILTER "-Slow*" NO_PRETTY_VALUES PROPERTIES 
 gtest_discover_tests(gfm_tests TEST_FILTER "Slow*" NO_PRETTY_VALUES PROPERTIES LABELS slow DISCOVERY_TIMEOUT 60)
 # The app tests run the executables: build them before the tests.
 add_dependencies(gfm_tests gfm-match gfm-eval gfm-synth gfm-train)
+# The layers' checker (scripts/check-layers.sh) passes on the tree and fails on planted upward includes.
+add_test(NAME Layers.CheckerPassesOnTheTreeAndFailsOnUpwardIncludes
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/scripts/test_check_layers.sh ${PROJECT_SOURCE_DIR})
+set_tests_properties(Layers.CheckerPassesOnTheTreeAndFailsOnUpwardIncludes PROPERTIES LABELS fast)
