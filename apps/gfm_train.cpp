@@ -50,7 +50,7 @@ int main(int argc, char** argv) {
         "Writes OUTPUT/model.gfm, OUTPUT/checkpoint.gfm (with the optimizer state), OUTPUT/log.jsonl and "
         "OUTPUT/config.json."};
     cli.get_formatter()->column_width(38);
-    nn::TrainConfig cfg;
+    TrainConfig cfg;
     cfg.cache_dir = default_cache_dir();
     std::string config_file, widths;
     bool print_config = false, resume = false, overwrite = false, no_rotate = false, rotate_all = false;
@@ -59,10 +59,10 @@ int main(int argc, char** argv) {
     // Options bound to the configuration's fields, so that --help shows each default. After
     // parsing, the options that were given are copied onto the configuration read from
     // --config: the command line overrides the file.
-    std::vector<std::function<void(nn::TrainConfig&)>> overrides;
+    std::vector<std::function<void(TrainConfig&)>> overrides;
     auto bind = [&](const std::string& name, auto field, const std::string& help) {
       CLI::Option* opt = cli.add_option(name, field(cfg), help)->capture_default_str();
-      overrides.push_back([opt, field, &cfg](nn::TrainConfig& to) {
+      overrides.push_back([opt, field, &cfg](TrainConfig& to) {
         if (opt->count() > 0) field(to) = field(cfg);
       });
       return opt;
@@ -76,7 +76,7 @@ int main(int argc, char** argv) {
                  name, [field, &cfg](const std::string& value) { field(cfg) = enum_parse<E>(value); }, help)
               ->default_str(enum_name(field(cfg)))
               ->check(CLI::IsMember(enum_names<E>()));
-      overrides.push_back([opt, field, &cfg](nn::TrainConfig& to) {
+      overrides.push_back([opt, field, &cfg](TrainConfig& to) {
         if (opt->count() > 0) field(to) = field(cfg);
       });
       return opt;
@@ -195,7 +195,7 @@ int main(int argc, char** argv) {
     }
     if (mpi::rank() != 0) log.quiet = true;  // rank 0 speaks for a data-parallel run
     if (!config_file.empty()) {
-      nn::TrainConfig from_file = nn::train_config_from_json(read_file_bytes(config_file), config_file);
+      TrainConfig from_file = train_config_from_json(read_file_bytes(config_file), config_file);
       for (const auto& apply : overrides) apply(from_file);
       cfg = from_file;
     }
@@ -205,18 +205,18 @@ int main(int argc, char** argv) {
     // The model section is checked by the same rules as a model file's.
     cfg.model = nn::config_from_json(nn::config_to_json(cfg.model), "options");
     if (print_config) {
-      std::printf("%s\n", nn::train_config_to_json(cfg).c_str());
+      std::printf("%s\n", train_config_to_json(cfg).c_str());
       return 0;
     }
-    nn::validate_train_config(cfg, config_file.empty() ? "options" : config_file);
+    validate_train_config(cfg, config_file.empty() ? "options" : config_file);
 
-    nn::TrainHooks hooks;
+    TrainHooks hooks;
     hooks.stop_after = stop_after;
     hooks.log = [&](const std::string& m) { log("%s", m.c_str()); };
     bool bar_open = false;
     const bool tty = isatty(fileno(stderr)) != 0;
     long next_line = 0;
-    hooks.progress = [&](const nn::TrainProgress& p) {
+    hooks.progress = [&](const TrainProgress& p) {
       if (log.quiet) return;
       if (!tty) {  // a log file: one line per 5% instead of a redrawn bar
         if (p.step < next_line && p.step != p.total_steps) return;
@@ -233,16 +233,16 @@ int main(int argc, char** argv) {
       std::fflush(stderr);
       bar_open = true;
     };
-    hooks.validated = [&](const nn::ValidationResult& v) {
+    hooks.validated = [&](const ValidationResult& v) {
       if (bar_open) std::fputc('\n', stderr), bar_open = false;
       log("validation at step %ld: spectral loss %.4g, mean geodesic error x100 %.3f", v.step, v.loss, 100 * v.error);
     };
-    nn::TrainResult r;
+    TrainResult r;
     try {
-      r = nn::train(cfg,
-                    resume      ? nn::RunStart::resume
-                    : overwrite ? nn::RunStart::overwrite
-                                : nn::RunStart::fresh,
+      r = train(cfg,
+                    resume      ? RunStart::resume
+                    : overwrite ? RunStart::overwrite
+                                : RunStart::fresh,
                     hooks);
     } catch (...) {
       if (bar_open) std::fputc('\n', stderr);

@@ -4,8 +4,9 @@ include(GoogleTest)
 file(GLOB_RECURSE GFM_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
 add_executable(gfm_tests ${GFM_TEST_SOURCES})
 target_link_libraries(gfm_tests PRIVATE gfm GTest::gtest_main)
-# The shared helpers (test_util.h, gradcheck.h, fmap_head.h) sit at the top of tests/.
-target_include_directories(gfm_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+# The shared helpers (test_util.h, gradcheck.h, fmap_head.h) sit at the top of tests/; the
+# library's private headers (src/) are tested too.
+target_include_directories(gfm_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/src)
 target_compile_definitions(gfm_tests PRIVATE
   GFM_SHARED_DATA="${PROJECT_SOURCE_DIR}/../shared/data"
   GFM_APP_DIR="$<TARGET_FILE_DIR:gfm-match>")

@@ -1,14 +1,13 @@
-// The training configuration: its JSON form (config.json, the checkpoint's training section,
-// gfm-train --config) and its checks.
+// The training configuration: its JSON form and its checks (train/config.h).
 #include <nlohmann/json.hpp>
 #include <string>
 #include <type_traits>
 
-#include "gfm/train/trainer.h"
+#include "gfm/train/config.h"
 #include "gfm/util/error.h"
 #include "util/json_fields.h"
 
-namespace gfm::nn {
+namespace gfm {
 
 const char* to_string(GroundTruthType type) { return enum_name(type); }
 GroundTruthType ground_truth_type_from_string(const std::string& name) { return enum_parse<GroundTruthType>(name); }
@@ -57,13 +56,13 @@ void for_each_field(Config& c, Field&& f) {
 }
 
 template <typename T>
-constexpr bool is_model = std::is_same_v<std::decay_t<T>, GeomFmapsConfig>;
+constexpr bool is_model = std::is_same_v<std::decay_t<T>, nn::GeomFmapsConfig>;
 
 json train_json(const TrainConfig& c) {
   json j;
   for_each_field(c, [&](const char* key, const auto& value) {
     if constexpr (is_model<decltype(value)>)
-      j[key] = json::parse(config_to_json(value));
+      j[key] = json::parse(nn::config_to_json(value));
     else
       j[key] = json_field_value(value);
   });
@@ -93,7 +92,7 @@ TrainConfig train_config_from_json(const std::string& text, const std::string& w
       const json& km = known.at(key);
       for (auto it = j[key].begin(); it != j[key].end(); ++it)
         if (!km.contains(it.key())) throw InputError(where + ": unknown field 'model." + it.key() + "'");
-      value = config_from_json(j[key].dump(), where + " (model)");
+      value = nn::config_from_json(j[key].dump(), where + " (model)");
     } else {
       read_json_field(j, key, value, where);
     }
@@ -131,4 +130,4 @@ void validate_train_config(const TrainConfig& c, const std::string& where) {
   if (c.validate_every < 0) bad("'validate_every' must be >= 0");
 }
 
-}  // namespace gfm::nn
+}  // namespace gfm

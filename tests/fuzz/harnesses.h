@@ -134,8 +134,8 @@ inline std::string run_config(const std::uint8_t* data, std::size_t size) {
   const std::string text(reinterpret_cast<const char*>(data) + 1, size - 1);
   try {
     if (data[0] % 2 == 0) {
-      const gfm::nn::TrainConfig c = gfm::nn::train_config_from_json(text, "train.json");
-      gfm::nn::validate_train_config(c, "train.json");
+      const gfm::TrainConfig c = gfm::train_config_from_json(text, "train.json");
+      gfm::validate_train_config(c, "train.json");
     } else {
       const gfm::nn::GeomFmapsConfig c = gfm::nn::config_from_json(text, "model config");
       gfm::nn::GeomFmaps<float> model(c);

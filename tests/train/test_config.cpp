@@ -1,7 +1,8 @@
 // The training configuration's named choices (ground truth, mass matrix, optimizer): enums in
 // the library, the same strings in the JSON files as before, and errors that name the field
 // and the allowed values; the rotations of --rotate-all.
-#include "gfm/train/trainer.h"
+#include "gfm/train/augment.h"
+#include "gfm/train/config.h"
 
 #include <gtest/gtest.h>
 
@@ -14,16 +15,13 @@
 #include "gfm/util/error.h"
 
 using namespace gfm;
-using nn::GroundTruthType;
-using nn::OptimizerType;
-using nn::TrainConfig;
 
 namespace {
 
 // The message of the InputError that reading `json` throws ("" if none).
 std::string read_error(const std::string& json) {
   try {
-    (void)nn::train_config_from_json(json, "c.json");
+    (void)train_config_from_json(json, "c.json");
   } catch (const InputError& e) {
     return e.what();
   }
@@ -35,29 +33,29 @@ std::string read_error(const std::string& json) {
 TEST(TrainConfigChoices, NamesRoundTrip) {
   for (MassType t : {MassType::Lumped, MassType::MixedVoronoi}) EXPECT_EQ(mass_type_from_string(to_string(t)), t);
   for (GroundTruthType t : {GroundTruthType::Vts, GroundTruthType::Identity})
-    EXPECT_EQ(nn::ground_truth_type_from_string(nn::to_string(t)), t);
+    EXPECT_EQ(ground_truth_type_from_string(to_string(t)), t);
   for (OptimizerType t : {OptimizerType::Adam, OptimizerType::Sgd})
-    EXPECT_EQ(nn::optimizer_type_from_string(nn::to_string(t)), t);
+    EXPECT_EQ(optimizer_type_from_string(to_string(t)), t);
   EXPECT_STREQ(to_string(MassType::Lumped), "lumped");
   EXPECT_STREQ(to_string(MassType::MixedVoronoi), "voronoi");
-  EXPECT_STREQ(nn::to_string(GroundTruthType::Vts), "vts");
-  EXPECT_STREQ(nn::to_string(GroundTruthType::Identity), "identity");
-  EXPECT_STREQ(nn::to_string(OptimizerType::Adam), "adam");
-  EXPECT_STREQ(nn::to_string(OptimizerType::Sgd), "sgd");
+  EXPECT_STREQ(to_string(GroundTruthType::Vts), "vts");
+  EXPECT_STREQ(to_string(GroundTruthType::Identity), "identity");
+  EXPECT_STREQ(to_string(OptimizerType::Adam), "adam");
+  EXPECT_STREQ(to_string(OptimizerType::Sgd), "sgd");
   EXPECT_EQ(enum_names<OptimizerType>(), (std::vector<std::string>{"adam", "sgd"}));
   EXPECT_EQ(enum_name_list<MassType>("\""), "\"lumped\" or \"voronoi\"");
   try {
-    (void)nn::optimizer_type_from_string("rmsprop");
+    (void)optimizer_type_from_string("rmsprop");
     ADD_FAILURE() << "no error for an unknown optimizer";
   } catch (const InputError& e) {
     EXPECT_STREQ(e.what(), "unknown optimizer 'rmsprop' (expected adam or sgd)");
   }
   EXPECT_THROW((void)mass_type_from_string("Lumped"), InputError);
-  EXPECT_THROW((void)nn::ground_truth_type_from_string(""), InputError);
+  EXPECT_THROW((void)ground_truth_type_from_string(""), InputError);
 }
 
 TEST(TrainConfigChoices, FilesHoldTheSameStrings) {
-  const nlohmann::json defaults = nlohmann::json::parse(nn::train_config_to_json(TrainConfig()));
+  const nlohmann::json defaults = nlohmann::json::parse(train_config_to_json(TrainConfig()));
   EXPECT_EQ(defaults["ground_truth"], "vts");
   EXPECT_EQ(defaults["mass"], "lumped");
   EXPECT_EQ(defaults["optimizer"], "adam");
@@ -66,22 +64,22 @@ TEST(TrainConfigChoices, FilesHoldTheSameStrings) {
   c.ground_truth = GroundTruthType::Identity;
   c.mass = MassType::MixedVoronoi;
   c.optimizer = OptimizerType::Sgd;
-  c.batch_norm = nn::BatchNormScope::Rank;
-  const std::string text = nn::train_config_to_json(c);
+  c.batch_norm = BatchNormScope::Rank;
+  const std::string text = train_config_to_json(c);
   const nlohmann::json j = nlohmann::json::parse(text);
   EXPECT_EQ(j["ground_truth"], "identity");
   EXPECT_EQ(j["mass"], "voronoi");
   EXPECT_EQ(j["optimizer"], "sgd");
   EXPECT_EQ(j["batch_norm"], "rank");
-  const TrainConfig back = nn::train_config_from_json(text, "c.json");
+  const TrainConfig back = train_config_from_json(text, "c.json");
   EXPECT_EQ(back.ground_truth, GroundTruthType::Identity);
   EXPECT_EQ(back.mass, MassType::MixedVoronoi);
   EXPECT_EQ(back.optimizer, OptimizerType::Sgd);
-  EXPECT_EQ(back.batch_norm, nn::BatchNormScope::Rank);
-  EXPECT_EQ(nn::train_config_to_json(back), text);
+  EXPECT_EQ(back.batch_norm, BatchNormScope::Rank);
+  EXPECT_EQ(train_config_to_json(back), text);
   // A file of an earlier build, with the strings it wrote.
   const TrainConfig old =
-      nn::train_config_from_json(R"({"ground_truth": "vts", "mass": "lumped", "optimizer": "adam"})", "old.json");
+      train_config_from_json(R"({"ground_truth": "vts", "mass": "lumped", "optimizer": "adam"})", "old.json");
   EXPECT_EQ(old.ground_truth, GroundTruthType::Vts);
   EXPECT_EQ(old.mass, MassType::Lumped);
   EXPECT_EQ(old.optimizer, OptimizerType::Adam);
@@ -111,7 +109,7 @@ TEST(RotateAll, ShoemakeRotationsAreUniform) {
   double trace = 0, trace_sq = 0;
   for (int i = 0; i < n; ++i) {
     const double u1 = u(rng), u2 = u(rng), u3 = u(rng);
-    const Eigen::Matrix3d R = nn::rotation_from_uniforms(u1, u2, u3);
+    const Eigen::Matrix3d R = rotation_from_uniforms(u1, u2, u3);
     ASSERT_LT((R.transpose() * R - Eigen::Matrix3d::Identity()).norm(), 1e-12);
     ASSERT_NEAR(R.determinant(), 1.0, 1e-12);
     mean += R / n;

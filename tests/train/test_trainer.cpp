@@ -22,7 +22,7 @@ using namespace gfm;
 TEST(Trainer, RemeshedCopiesAreTrainedWithTheirOwnGroundTruth) {
   test::TempDir dir;
   const std::string data = test::write_small_dataset(dir.file("data"), 5, 1);  // 4 training shapes
-  nn::TrainConfig cfg;
+  TrainConfig cfg;
   cfg.dataset = data;
   cfg.output = dir.file("run");
   cfg.cache_dir = dir.file("cache");
@@ -43,10 +43,10 @@ TEST(Trainer, RemeshedCopiesAreTrainedWithTheirOwnGroundTruth) {
   so.k = cfg.k_store;
   for (const std::string& name : ds.train) originals[name] = load_shape(ds.mesh_path(name), so);
 
-  nn::TrainHooks hooks;
+  TrainHooks hooks;
   int slots = 0, copies = 0, steps = 0;
   std::map<std::string, int> copy_vertices;  // a copy is the same mesh at every step
-  hooks.batch = [&](const nn::TrainBatch& b) {
+  hooks.batch = [&](const TrainBatch& b) {
     ++steps;
     ASSERT_EQ(b.shapes.size(), b.prepared.size());
     ASSERT_EQ(b.shapes.size(), b.vts.size());
@@ -94,7 +94,7 @@ TEST(Trainer, RemeshedCopiesAreTrainedWithTheirOwnGroundTruth) {
       EXPECT_LT((*b.C_gt[p] - expect).norm(), 1e-12 * expect.norm()) << "step " << b.step << " pair " << p;
     }
   };
-  const nn::TrainResult r = nn::train(cfg, nn::RunStart::fresh, hooks);
+  const TrainResult r = train(cfg, RunStart::fresh, hooks);
   EXPECT_TRUE(r.finished);
   EXPECT_EQ(steps, 12);  // 12 ordered pairs in batches of 2, two epochs
   // Each slot is the shape or one of its two copies with equal chances: about 2 in 3 copies.
