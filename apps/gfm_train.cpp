@@ -239,11 +239,7 @@ int main(int argc, char** argv) {
     };
     TrainResult r;
     try {
-      r = train(cfg,
-                    resume      ? RunStart::resume
-                    : overwrite ? RunStart::overwrite
-                                : RunStart::fresh,
-                    hooks);
+      r = train(cfg, resume ? RunStart::resume : overwrite ? RunStart::overwrite : RunStart::fresh, hooks);
     } catch (...) {
       if (bar_open) std::fputc('\n', stderr);
       throw;

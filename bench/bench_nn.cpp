@@ -29,10 +29,10 @@
 #include <flann/flann.hpp>
 #endif
 
-#include "gfm/spatial/nearest_neighbors.h"
 #include "gfm/fmaps/pointmap.h"
 #include "gfm/fmaps/zoomout.h"
 #include "gfm/match/pipeline.h"
+#include "gfm/spatial/nearest_neighbors.h"
 #include "gfm/spectral/shape.h"
 
 namespace {

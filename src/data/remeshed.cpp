@@ -5,8 +5,8 @@
 #include <iostream>
 #include <sstream>
 
-#include "gfm/spatial/nearest_neighbors.h"
 #include "gfm/mesh/remesh.h"
+#include "gfm/spatial/nearest_neighbors.h"
 #include "gfm/util/binary.h"
 #include "gfm/util/error.h"
 #include "gfm/util/fileio.h"

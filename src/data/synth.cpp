@@ -7,9 +7,9 @@
 #include <sstream>
 
 #include "gfm/data/correspondence.h"
-#include "gfm/spatial/nearest_neighbors.h"
 #include "gfm/mesh/primitives.h"
 #include "gfm/mesh/remesh.h"
+#include "gfm/spatial/nearest_neighbors.h"
 #include "gfm/util/error.h"
 #include "gfm/util/fileio.h"
 

@@ -39,8 +39,8 @@ std::string xml_escape(const std::string& s) {
 }  // namespace
 
 Curve cumulative_curve(const Eigen::VectorXd& errors, const std::string& label, double max_threshold, int count) {
-  if (count < 2) throw std::invalid_argument("cumulative_curve: count must be >= 2");
-  if (!(max_threshold > 0)) throw std::invalid_argument("cumulative_curve: max_threshold must be > 0");
+  if (count < 2) throw InputError("cumulative_curve: count must be >= 2");
+  if (!(max_threshold > 0)) throw InputError("cumulative_curve: max_threshold must be > 0");
   std::vector<double> e(errors.data(), errors.data() + errors.size());
   std::sort(e.begin(), e.end());
   Curve c;
@@ -55,10 +55,10 @@ Curve cumulative_curve(const Eigen::VectorXd& errors, const std::string& label, 
 }
 
 void write_curves_csv(const std::string& path, const std::vector<Curve>& curves) {
-  if (curves.empty()) throw std::invalid_argument("write_curves_csv: no curves");
+  if (curves.empty()) throw InputError("write_curves_csv: no curves");
   for (const auto& c : curves)
     if (c.thresholds != curves[0].thresholds || c.fraction.size() != c.thresholds.size())
-      throw std::invalid_argument("write_curves_csv: curves do not share their thresholds");
+      throw InputError("write_curves_csv: curves do not share their thresholds");
   std::ostringstream o;
   o << "threshold";
   for (const auto& c : curves) o << "," << csv_field(c.label);
@@ -129,7 +129,7 @@ std::vector<Curve> read_curves_csv(const std::string& path) {
 }
 
 void write_curves_svg(const std::string& path, const std::vector<Curve>& curves, const std::string& title) {
-  if (curves.empty()) throw std::invalid_argument("write_curves_svg: no curves");
+  if (curves.empty()) throw InputError("write_curves_svg: no curves");
   const double W = 640, H = 480, left = 70, right = 20, top = 40, bottom = 60;
   const double pw = W - left - right, ph = H - top - bottom;
   double xmax = 0;

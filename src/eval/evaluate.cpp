@@ -32,8 +32,8 @@ namespace fs = std::filesystem;
 void check_indices(const Eigen::VectorXi& v, int n, const char* what) {
   for (Eigen::Index i = 0; i < v.size(); ++i)
     if (v(i) < 0 || v(i) >= n)
-      throw std::invalid_argument(std::string("evaluate: ") + what + "[" + std::to_string(i) +
-                                  "] = " + std::to_string(v(i)) + " out of range [0, " + std::to_string(n) + ")");
+      throw InputError(std::string("evaluate: ") + what + "[" + std::to_string(i) + "] = " + std::to_string(v(i)) +
+                       " out of range [0, " + std::to_string(n) + ")");
 }
 
 double mean_of(const Eigen::VectorXd& e) { return e.size() ? e.mean() : 0.0; }
@@ -44,7 +44,7 @@ void put_vector(BinaryWriter& w, const Eigen::VectorXd& v) {
 }
 Eigen::VectorXd get_vector(BinaryReader& r) {
   const std::uint64_t n = r.u64("vector length");
-  if (n > r.remaining() / sizeof(double)) throw std::runtime_error(r.name() + ": vector longer than the message");
+  GFM_ASSERT(n <= r.remaining() / sizeof(double), r.name() + ": vector longer than the message");
   Eigen::VectorXd v(static_cast<Eigen::Index>(n));
   r.f64s(v.data(), static_cast<std::size_t>(n), "vector");
   return v;
@@ -74,7 +74,7 @@ void exchange_errors(std::vector<PairErrors>& errors, const std::vector<char>& m
     sum += o;
     while (r.remaining() > 0) {
       const std::uint64_t i = r.u64("pair index");
-      if (i >= errors.size()) throw std::runtime_error(r.name() + ": pair index out of range");
+      GFM_ASSERT(i < errors.size(), r.name() + ": pair index out of range");
       PairErrors& e = errors[static_cast<std::size_t>(i)];
       e.errors = get_vector(r);
       e.errors_sym = get_vector(r);
@@ -91,13 +91,13 @@ std::vector<PairErrors> evaluate_maps(const std::vector<MapToEvaluate>& maps, Ge
   const int n2 = target.mesh().num_vertices();
   Eigen::Index total = 0;
   for (const auto& m : maps) {
-    if (!m.T12 || !m.vts1 || !m.vts2) throw std::invalid_argument("evaluate: map, vts1 and vts2 are required");
+    if (!m.T12 || !m.vts1 || !m.vts2) throw InputError("evaluate: map, vts1 and vts2 are required");
     if (m.vts1->size() != m.vts2->size())
-      throw std::invalid_argument("evaluate: vts1 has " + std::to_string(m.vts1->size()) + " lines, vts2 " +
-                                  std::to_string(m.vts2->size()));
+      throw InputError("evaluate: vts1 has " + std::to_string(m.vts1->size()) + " lines, vts2 " +
+                       std::to_string(m.vts2->size()));
     if (m.sym1 && m.sym1->size() > 0 && m.sym1->size() != m.vts1->size())
-      throw std::invalid_argument("evaluate: sym1 has " + std::to_string(m.sym1->size()) + " lines, vts1 " +
-                                  std::to_string(m.vts1->size()));
+      throw InputError("evaluate: sym1 has " + std::to_string(m.sym1->size()) + " lines, vts1 " +
+                       std::to_string(m.vts1->size()));
     const int n1 = static_cast<int>(m.T12->size());
     check_indices(*m.T12, n2, "T12");
     check_indices(*m.vts1, n1, "vts1");

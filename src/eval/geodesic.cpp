@@ -43,7 +43,7 @@ bool build_smesh(const Eigen::MatrixXd& V, const Eigen::MatrixXi& F, SMesh& m) {
 
 SMesh build_smesh_or_throw(const Mesh& mesh) {
   SMesh m;
-  if (mesh.num_vertices() == 0 || mesh.num_faces() == 0) throw std::invalid_argument("geodesic: empty mesh");
+  if (mesh.num_vertices() == 0 || mesh.num_faces() == 0) throw InputError("geodesic: empty mesh");
   if (!build_smesh(mesh.V, mesh.F, m))
     throw InputError("geodesic: the mesh is not an oriented 2-manifold (a face could not be added)");
   return m;
@@ -68,8 +68,8 @@ Eigen::VectorXd exact_row(const SMesh& m, int source, const Eigen::VectorXi* tar
 
 void check_geodesic_vertex(int v, int n, const char* what) {
   if (v < 0 || v >= n)
-    throw std::invalid_argument(std::string("geodesic: ") + what + " vertex " + std::to_string(v) +
-                                " out of range [0, " + std::to_string(n) + ")");
+    throw InputError(std::string("geodesic: ") + what + " vertex " + std::to_string(v) + " out of range [0, " +
+                     std::to_string(n) + ")");
 }
 
 // ------------------------------------------------------------------------------ exact

@@ -11,13 +11,14 @@
 #include <vector>
 
 #include "gfm/mesh/mesh.h"
+#include "gfm/util/error.h"
 #include "util/threads.h"
 
 namespace gfm {
 
 constexpr double kGeodesicInf = std::numeric_limits<double>::infinity();
 
-// Throws std::invalid_argument unless 0 <= v < n; `what` names the role ("source", "pair").
+// Throws InputError unless 0 <= v < n; `what` names the role ("source", "pair").
 void check_geodesic_vertex(int v, int n, const char* what);
 
 // Key of the unordered pair {a, b}: (min << 32) | max.

@@ -107,7 +107,7 @@ GeodesicOracle::GeodesicOracle(const Mesh& mesh, const GeodesicOracleOptions& op
   I.mesh = mesh;
   I.opt = options;
   I.n = mesh.num_vertices();
-  if (I.n == 0 || mesh.num_faces() == 0) throw std::invalid_argument("GeodesicOracle: empty mesh");
+  if (I.n == 0 || mesh.num_faces() == 0) throw InputError("GeodesicOracle: empty mesh");
   I.graph = std::make_unique<EdgeGraph>(mesh);
   if (I.opt.method == GeodesicMethod::Exact) I.cache.open(I.opt.cache_dir, I.mesh, I.local);
 }
@@ -124,8 +124,8 @@ Eigen::VectorXd GeodesicOracle::distances(const Eigen::VectorXi& a, const Eigen:
   Impl& I = *impl_;
   const auto t0 = std::chrono::steady_clock::now();
   if (a.size() != b.size())
-    throw std::invalid_argument("GeodesicOracle::distances: " + std::to_string(a.size()) + " sources but " +
-                                std::to_string(b.size()) + " targets");
+    throw InputError("GeodesicOracle::distances: " + std::to_string(a.size()) + " sources but " +
+                     std::to_string(b.size()) + " targets");
   for (Eigen::Index i = 0; i < a.size(); ++i) {
     check_geodesic_vertex(a(i), I.n, "pair");
     check_geodesic_vertex(b(i), I.n, "pair");

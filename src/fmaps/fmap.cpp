@@ -27,14 +27,14 @@ const Eigen::MatrixXd& OrientedFmap::forward(const Eigen::MatrixXd& A, const Eig
                                              const std::vector<Eigen::MatrixXd>& P,
                                              const std::vector<Eigen::MatrixXd>& Q) {
   const Eigen::Index k1 = A.rows(), k2 = B.rows(), n = k1 * k2;
-  if (A.cols() != B.cols()) throw std::invalid_argument("OrientedFmap: A and B need the same number of columns");
+  if (A.cols() != B.cols()) throw InputError("OrientedFmap: A and B need the same number of columns");
   if (mu1.size() != k1 || mu2.size() != k2)
-    throw std::invalid_argument("OrientedFmap: eigenvalue counts must match the rows of A and B");
-  if (P.size() != Q.size()) throw std::invalid_argument("OrientedFmap: one operator per descriptor on each shape");
-  if (!(weight >= 0)) throw std::invalid_argument("OrientedFmap: the weight must be non-negative");
+    throw InputError("OrientedFmap: eigenvalue counts must match the rows of A and B");
+  if (P.size() != Q.size()) throw InputError("OrientedFmap: one operator per descriptor on each shape");
+  if (!(weight >= 0)) throw InputError("OrientedFmap: the weight must be non-negative");
   for (size_t f = 0; f < P.size(); ++f)
     if (P[f].rows() != k1 || P[f].cols() != k1 || Q[f].rows() != k2 || Q[f].cols() != k2)
-      throw std::invalid_argument("OrientedFmap: operators must be k1 by k1 and k2 by k2");
+      throw InputError("OrientedFmap: operators must be k1 by k1 and k2 by k2");
   norms_ = A.squaredNorm() + B.squaredNorm();
   op_norms_ = squared_norms(P) + squared_norms(Q);
   w_ = op_norms_ > 0 ? weight * norms_ / op_norms_ : 0.0;
@@ -111,7 +111,7 @@ void OrientedFmap::backward(const Eigen::MatrixXd& dC, Eigen::MatrixXd& dA, Eige
     return;
   }
   const Eigen::Index k1 = A_.rows(), k2 = B_.rows();
-  if (dC.rows() != k2 || dC.cols() != k1) throw std::invalid_argument("OrientedFmap::backward: dC has the wrong shape");
+  if (dC.rows() != k2 || dC.cols() != k1) throw InputError("OrientedFmap::backward: dC has the wrong shape");
   if (dA.size() == 0) dA = Eigen::MatrixXd::Zero(A_.rows(), A_.cols());
   if (dB.size() == 0) dB = Eigen::MatrixXd::Zero(B_.rows(), B_.cols());
   const Eigen::VectorXd u = llt_.solve(Eigen::Map<const Eigen::VectorXd>(dC.data(), dC.size()));

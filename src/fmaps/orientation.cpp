@@ -1,4 +1,5 @@
 #include "gfm/fmaps/orientation.h"
+#include "gfm/util/error.h"
 
 #include <algorithm>
 #include <stdexcept>
@@ -8,9 +9,8 @@ namespace gfm {
 OrientationOperators::OrientationOperators(const Mesh& mesh, const Eigen::MatrixXd& Phi,
                                            const Eigen::VectorXi& face_sign) {
   const int nf = mesh.num_faces(), k = static_cast<int>(Phi.cols());
-  if (Phi.rows() != mesh.num_vertices())
-    throw std::invalid_argument("OrientationOperators: the basis needs one row per vertex");
-  if (face_sign.size() != nf) throw std::invalid_argument("OrientationOperators: one sign per face is needed");
+  if (Phi.rows() != mesh.num_vertices()) throw InputError("OrientationOperators: the basis needs one row per vertex");
+  if (face_sign.size() != nf) throw InputError("OrientationOperators: one sign per face is needed");
   faces_ = mesh.F;
   for (int t = 0; t < nf; ++t)
     if (face_sign(t) < 0) std::swap(faces_(t, 1), faces_(t, 2));
@@ -55,13 +55,13 @@ SpectralOrientation::SpectralOrientation(const Mesh& mesh, const Eigen::MatrixXd
 }
 
 Eigen::MatrixXd SpectralOrientation::of(const Eigen::VectorXd& a) const {
-  if (a.size() != k_) throw std::invalid_argument("SpectralOrientation::of: need k coefficients");
+  if (a.size() != k_) throw InputError("SpectralOrientation::of: need k coefficients");
   const Eigen::VectorXd x = stacked_ * a;
   return Eigen::Map<const Eigen::MatrixXd>(x.data(), k_, k_);
 }
 
 Eigen::VectorXd SpectralOrientation::backward(const Eigen::MatrixXd& dX) const {
-  if (dX.rows() != k_ || dX.cols() != k_) throw std::invalid_argument("SpectralOrientation::backward: need k by k");
+  if (dX.rows() != k_ || dX.cols() != k_) throw InputError("SpectralOrientation::backward: need k by k");
   return stacked_.transpose() * Eigen::Map<const Eigen::VectorXd>(dX.data(), dX.size());
 }
 

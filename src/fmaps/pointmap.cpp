@@ -5,6 +5,7 @@
 #include <string>
 
 #include "gfm/spatial/nearest_neighbors.h"
+#include "gfm/util/error.h"
 
 namespace gfm {
 
@@ -12,7 +13,7 @@ Eigen::VectorXi pointmap_from_fmap(const Eigen::MatrixXd& C_ab, const Eigen::Mat
                                    const Eigen::MatrixXd& Phi_b) {
   const Eigen::Index kb = C_ab.rows(), ka = C_ab.cols();
   if (Phi_a.cols() < ka || Phi_b.cols() < kb)
-    throw std::invalid_argument("pointmap_from_fmap: the bases have fewer columns than the functional map");
+    throw InputError("pointmap_from_fmap: the bases have fewer columns than the functional map");
   const Eigen::MatrixXd emb_a = Phi_a.leftCols(ka) * C_ab.transpose();  // #V_a by kb
   return nearest_neighbors(emb_a, Phi_b.leftCols(kb));
 }
@@ -20,13 +21,12 @@ Eigen::VectorXi pointmap_from_fmap(const Eigen::MatrixXd& C_ab, const Eigen::Mat
 Eigen::MatrixXd fmap_from_pointmap(const Eigen::VectorXi& T_ba, const Eigen::MatrixXd& Phi_a,
                                    const Eigen::MatrixXd& Phi_b, const Eigen::VectorXd& mass_b, int ka, int kb) {
   if (T_ba.size() != Phi_b.rows() || mass_b.size() != Phi_b.rows())
-    throw std::invalid_argument("fmap_from_pointmap: the point map needs one entry per vertex of b");
-  if (Phi_a.cols() < ka || Phi_b.cols() < kb)
-    throw std::invalid_argument("fmap_from_pointmap: k exceeds the basis size");
+    throw InputError("fmap_from_pointmap: the point map needs one entry per vertex of b");
+  if (Phi_a.cols() < ka || Phi_b.cols() < kb) throw InputError("fmap_from_pointmap: k exceeds the basis size");
   Eigen::MatrixXd pulled(Phi_b.rows(), ka);  // Pi_ba Phi_a[:, :ka]
   for (Eigen::Index y = 0; y < Phi_b.rows(); ++y) {
     const int x = T_ba(y);
-    if (x < 0 || x >= Phi_a.rows()) throw std::invalid_argument("fmap_from_pointmap: point map index out of range");
+    if (x < 0 || x >= Phi_a.rows()) throw InputError("fmap_from_pointmap: point map index out of range");
     pulled.row(y) = Phi_a.row(x).head(ka);
   }
   // Materialize M_b Phi_b first: a diagonal factor inside a matrix product is otherwise
@@ -38,12 +38,12 @@ Eigen::MatrixXd fmap_from_pointmap(const Eigen::VectorXi& T_ba, const Eigen::Mat
 Eigen::MatrixXd fmap_from_correspondences(const Eigen::VectorXi& idx_a, const Eigen::VectorXi& idx_b,
                                           const Eigen::MatrixXd& Phi_a, const Eigen::MatrixXd& Phi_b, int ka, int kb) {
   if (idx_a.size() != idx_b.size() || idx_a.size() == 0)
-    throw std::invalid_argument("fmap_from_correspondences: index lists must be non-empty and of equal length");
+    throw InputError("fmap_from_correspondences: index lists must be non-empty and of equal length");
   const Eigen::Index L = idx_a.size();
   Eigen::MatrixXd Pa(L, ka), Pb(L, kb);
   for (Eigen::Index l = 0; l < L; ++l) {
     if (idx_a(l) < 0 || idx_a(l) >= Phi_a.rows() || idx_b(l) < 0 || idx_b(l) >= Phi_b.rows())
-      throw std::invalid_argument("fmap_from_correspondences: index out of range");
+      throw InputError("fmap_from_correspondences: index out of range");
     Pa.row(l) = Phi_a.row(idx_a(l)).head(ka);
     Pb.row(l) = Phi_b.row(idx_b(l)).head(kb);
   }

@@ -6,9 +6,9 @@
 #include <stdexcept>
 #include <vector>
 
-#include "gfm/spatial/nearest_neighbors.h"
 #include "gfm/fmaps/pointmap.h"
 #include "gfm/spatial/farthest_point.h"
+#include "gfm/spatial/nearest_neighbors.h"
 #include "gfm/util/error.h"
 
 namespace gfm {
@@ -27,7 +27,7 @@ ZoomOutSchedule parse_zoomout_schedule(const std::string& text) {
     try {
       size_t used = 0;
       vals[count] = std::stoi(part, &used);
-      if (used != part.size()) throw std::invalid_argument(part);
+      if (used != part.size()) throw InputError(part);
     } catch (const std::exception&) {
       throw InputError("ZoomOut schedule '" + text + "': '" + part + "' is not an integer");
     }
@@ -116,11 +116,11 @@ void check_zoomout_arguments(const Eigen::MatrixXd& C_ab, const Eigen::MatrixXd&
                              const Eigen::VectorXd& mass_b, const ZoomOutSchedule& schedule) {
   const int k0 = schedule.k0, k1 = schedule.k1;
   if (C_ab.rows() < k0 || C_ab.cols() < k0)
-    throw std::invalid_argument("zoomout: the initial map is smaller than k0 = " + std::to_string(k0));
+    throw InputError("zoomout: the initial map is smaller than k0 = " + std::to_string(k0));
   if (Phi_a.cols() < k1 || Phi_b.cols() < k1)
-    throw std::invalid_argument("zoomout: k1 = " + std::to_string(k1) + " exceeds the basis size (" +
-                                std::to_string(std::min(Phi_a.cols(), Phi_b.cols())) + ")");
-  if (mass_b.size() != Phi_b.rows()) throw std::invalid_argument("zoomout: mass_b needs one entry per vertex of b");
+    throw InputError("zoomout: k1 = " + std::to_string(k1) + " exceeds the basis size (" +
+                     std::to_string(std::min(Phi_a.cols(), Phi_b.cols())) + ")");
+  if (mass_b.size() != Phi_b.rows()) throw InputError("zoomout: mass_b needs one entry per vertex of b");
 }
 
 }  // namespace
@@ -137,10 +137,10 @@ ZoomOutResult zoomout(const Eigen::MatrixXd& C_ab, const Eigen::MatrixXd& Phi_a,
                       const ZoomOutSchedule& schedule, int samples, const std::function<void(int, int)>& progress) {
   check_zoomout_arguments(C_ab, Phi_a, Phi_b, mass_b, schedule);
   if (samples < 0 || (samples > 0 && samples < schedule.k1))
-    throw std::invalid_argument("zoomout: " + std::to_string(samples) +
-                                " samples: need 0 (exact) or at least k1 = " + std::to_string(schedule.k1));
+    throw InputError("zoomout: " + std::to_string(samples) +
+                     " samples: need 0 (exact) or at least k1 = " + std::to_string(schedule.k1));
   if (V_a.rows() != Phi_a.rows() || V_b.rows() != Phi_b.rows())
-    throw std::invalid_argument("zoomout: V_a and V_b need one row per vertex of a and of b");
+    throw InputError("zoomout: V_a and V_b need one row per vertex of a and of b");
   const bool whole_a = samples == 0 || Phi_a.rows() <= samples, whole_b = samples == 0 || Phi_b.rows() <= samples;
   if (whole_a && whole_b) return run_zoomout(C_ab, Phi_a, Phi_b, mass_b, Phi_a, Phi_b, schedule, progress);
   const int k1 = schedule.k1;

@@ -53,7 +53,7 @@ Eigen::MatrixXd LearnedModel::fmap21(const Shape& source, const Eigen::MatrixXd&
                                      const Eigen::MatrixXd& A2) const {
   const int k = impl_->config.k;
   if (A1.rows() != k || A2.rows() != k || A1.cols() != A2.cols())
-    throw std::invalid_argument("LearnedModel::fmap21: coefficients of the wrong shape");
+    throw InputError("LearnedModel::fmap21: coefficients of the wrong shape");
   const nn::GeomFmapsConfig& c = impl_->config;
   if (c.orient > 0) {
     // The layer runs from the target (A2) to the source (A1), as in training's pairs.

@@ -1,4 +1,5 @@
 #include "gfm/mesh/primitives.h"
+#include "gfm/util/error.h"
 
 #include <Eigen/Geometry>
 #include <array>
@@ -11,7 +12,7 @@
 namespace gfm {
 
 Mesh icosphere(int levels, double radius) {
-  if (levels < 0 || levels > 8) throw std::invalid_argument("icosphere: levels must be in [0, 8]");
+  if (levels < 0 || levels > 8) throw InputError("icosphere: levels must be in [0, 8]");
   const double t = (1.0 + std::sqrt(5.0)) / 2.0;
   std::vector<Eigen::Vector3d> v = {{-1, t, 0},  {1, t, 0},  {-1, -t, 0}, {1, -t, 0}, {0, -1, t},  {0, 1, t},
                                     {0, -1, -t}, {0, 1, -t}, {t, 0, -1},  {t, 0, 1},  {-t, 0, -1}, {-t, 0, 1}};
@@ -50,7 +51,7 @@ Mesh icosphere(int levels, double radius) {
 }
 
 Mesh grid_rectangle(int nx, int ny, double width, double height) {
-  if (nx < 1 || ny < 1) throw std::invalid_argument("grid_rectangle: need at least one cell per side");
+  if (nx < 1 || ny < 1) throw InputError("grid_rectangle: need at least one cell per side");
   Mesh m;
   m.V.resize((nx + 1) * (ny + 1), 3);
   for (int j = 0; j <= ny; ++j)
@@ -72,11 +73,11 @@ Mesh grid_rectangle(int nx, int ny, double width, double height) {
 }
 
 Mesh permute_vertices(const Mesh& mesh, const Eigen::VectorXi& perm) {
-  if (perm.size() != mesh.V.rows()) throw std::invalid_argument("permute_vertices: perm needs one entry per vertex");
+  if (perm.size() != mesh.V.rows()) throw InputError("permute_vertices: perm needs one entry per vertex");
   Eigen::VectorXi inv = Eigen::VectorXi::Constant(perm.size(), -1);
   for (int i = 0; i < perm.size(); ++i) {
     if (perm(i) < 0 || perm(i) >= perm.size() || inv(perm(i)) != -1)
-      throw std::invalid_argument("permute_vertices: not a permutation");
+      throw InputError("permute_vertices: not a permutation");
     inv(perm(i)) = i;
   }
   Mesh out;

@@ -104,7 +104,7 @@ PreparedShape prepare_shape(const Shape& shape, const Eigen::MatrixXd& V, const 
                             const SpectralOrientation* orientation) {
   check_basis(shape, config.k);
   if (V.rows() != shape.mesh.V.rows() || V.cols() != 3)
-    throw std::invalid_argument("prepare_shape: " + shape.name + ": moved vertices of the wrong size");
+    throw InputError("prepare_shape: " + shape.name + ": moved vertices of the wrong size");
   PreparedShape p;
   p.name = shape.name;
   try {  // the subsampling and the pyramid know points, not shapes: their messages get the shape's label

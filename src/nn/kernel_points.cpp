@@ -1,4 +1,5 @@
 #include "gfm/nn/kernel_points.h"
+#include "gfm/util/error.h"
 
 #include <Eigen/Geometry>
 #include <algorithm>
@@ -33,7 +34,7 @@ Eigen::Matrix<double, D, 1> uniform_in_ball(std::mt19937_64& rng) {
 }  // namespace
 
 Eigen::MatrixXd kernel_points(int K, std::uint64_t seed) {
-  if (K < 1) throw std::invalid_argument("kernel_points: K must be >= 1 (got " + std::to_string(K) + ")");
+  if (K < 1) throw InputError("kernel_points: K must be >= 1 (got " + std::to_string(K) + ")");
   std::mt19937_64 rng(seed);
   // Positions as K rows of 3 contiguous coordinates; z_0 stays at the origin.
   std::vector<double> z(static_cast<std::size_t>(3 * K), 0.0);

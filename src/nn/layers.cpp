@@ -1,6 +1,7 @@
 // Linear and BatchNorm's members for the two scalar types the toolkit uses: float (training and
 // matching) and double (gradient tests). include/gfm/nn/layers.h declares them extern.
 #include "gfm/nn/layers.h"
+#include "gfm/util/error.h"
 
 namespace gfm::nn {
 
@@ -11,7 +12,7 @@ void BatchNormSums::add(double n, const Eigen::VectorXd& call_mean, const Eigen:
     return;
   }
   if (call_mean.size() != mean.size() || call_m2.size() != mean.size())
-    throw std::invalid_argument("BatchNormSums: a call with another number of channels");
+    throw InputError("BatchNormSums: a call with another number of channels");
   const double total = count + n;
   const Eigen::VectorXd delta = call_mean - mean;
   mean += delta * (n / total);
@@ -20,7 +21,7 @@ void BatchNormSums::add(double n, const Eigen::VectorXd& call_mean, const Eigen:
 }
 
 Eigen::MatrixXd BatchNormSums::mean_var() const {
-  if (count < 1) throw std::invalid_argument("BatchNormSums: no points observed");
+  if (count < 1) throw InputError("BatchNormSums: no points observed");
   Eigen::MatrixXd mv(2, mean.size());
   mv.row(0) = mean.transpose();
   mv.row(1) = (m2 / count).transpose();

@@ -162,14 +162,14 @@ std::vector<TensorInfo> tensor_infos(const ParamLayout& layout) {
 
 void save_model(const std::string& path, const ModelFile& m) {
   if (const std::string problem = model_problem(m); !problem.empty())
-    throw std::invalid_argument(path + ": cannot save model: " + problem);
+    throw InputError(path + ": cannot save model: " + problem);
   json config;
   try {
     config = m.config_json.empty() ? json::object() : json::parse(m.config_json);
   } catch (const json::exception& e) {
-    throw std::invalid_argument(path + ": cannot save model: config is not valid JSON (" + e.what() + ")");
+    throw InputError(path + ": cannot save model: config is not valid JSON (" + e.what() + ")");
   }
-  if (!config.is_object()) throw std::invalid_argument(path + ": cannot save model: config is not a JSON object");
+  if (!config.is_object()) throw InputError(path + ": cannot save model: config is not a JSON object");
 
   // Payload: weights, constants (row-major float64), optimizer arrays (f32 then f64).
   BinaryWriter payload;

@@ -1,4 +1,5 @@
 #include "gfm/spatial/farthest_point.h"
+#include "gfm/util/error.h"
 
 #include <cmath>
 #include <limits>
@@ -10,12 +11,12 @@ namespace gfm {
 
 FarthestPointSample farthest_point_sampling(const Eigen::MatrixXd& points, int count, int first) {
   const Eigen::Index N = points.rows();
-  if (N == 0 || points.cols() == 0) throw std::invalid_argument("farthest_point_sampling: no points");
+  if (N == 0 || points.cols() == 0) throw InputError("farthest_point_sampling: no points");
   if (count < 1)
-    throw std::invalid_argument("farthest_point_sampling: count must be positive (got " + std::to_string(count) + ")");
+    throw InputError("farthest_point_sampling: count must be positive (got " + std::to_string(count) + ")");
   if (first < 0 || first >= N)
-    throw std::invalid_argument("farthest_point_sampling: first point " + std::to_string(first) + " out of range [0, " +
-                                std::to_string(N) + ")");
+    throw InputError("farthest_point_sampling: first point " + std::to_string(first) + " out of range [0, " +
+                     std::to_string(N) + ")");
   const int n = static_cast<int>(std::min<Eigen::Index>(count, N));
   FarthestPointSample s;
   s.indices.resize(n);

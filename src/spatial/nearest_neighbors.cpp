@@ -1,4 +1,5 @@
 #include "gfm/spatial/nearest_neighbors.h"
+#include "gfm/util/error.h"
 
 #include <algorithm>
 #include <cmath>
@@ -475,9 +476,9 @@ Eigen::VectorXi NearestNeighborSearch::find(const Eigen::Ref<const Eigen::Matrix
                                             const Eigen::Ref<const Eigen::MatrixXd>& queries,
                                             Eigen::VectorXd* sq_dist) {
   if (points.cols() != queries.cols())
-    throw std::invalid_argument("nearest_neighbors: points have " + std::to_string(points.cols()) +
-                                " columns, queries " + std::to_string(queries.cols()));
-  if (points.rows() == 0) throw std::invalid_argument("nearest_neighbors: no points");
+    throw InputError("nearest_neighbors: points have " + std::to_string(points.cols()) + " columns, queries " +
+                     std::to_string(queries.cols()));
+  if (points.rows() == 0) throw InputError("nearest_neighbors: no points");
   require_finite(points, "nearest neighbours: the points");
   require_finite(queries, "nearest neighbours: the queries");
   const Index n = points.rows(), m = queries.rows(), d = points.cols();

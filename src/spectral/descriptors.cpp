@@ -1,4 +1,5 @@
 #include "gfm/spectral/descriptors.h"
+#include "gfm/util/error.h"
 
 #include <cmath>
 #include <stdexcept>
@@ -8,7 +9,7 @@ namespace gfm {
 namespace {
 
 int usable_eigs(const Basis& basis, int num_eigs) {
-  if (basis.size() < 2) throw std::invalid_argument("descriptors need a basis of at least 2 eigenpairs");
+  if (basis.size() < 2) throw InputError("descriptors need a basis of at least 2 eigenpairs");
   return (num_eigs <= 0 || num_eigs > basis.size()) ? basis.size() : num_eigs;
 }
 
@@ -17,7 +18,7 @@ int first_nonzero(const Eigen::VectorXd& evals, int k) {
   const double tiny = 1e-8 * std::abs(evals(k - 1));
   int j = 0;
   while (j < k && evals(j) <= tiny) ++j;
-  if (j >= k) throw std::invalid_argument("descriptors: every eigenvalue is zero");
+  if (j >= k) throw InputError("descriptors: every eigenvalue is zero");
   return j;
 }
 
@@ -34,7 +35,7 @@ Eigen::MatrixXd weighted_squares(const Basis& basis, int j0, int k, Eigen::Matri
 }  // namespace
 
 Eigen::MatrixXd heat_kernel_signature(const Basis& basis, int num_times, int num_eigs) {
-  if (num_times < 1) throw std::invalid_argument("heat_kernel_signature: num_times must be positive");
+  if (num_times < 1) throw InputError("heat_kernel_signature: num_times must be positive");
   const int k = usable_eigs(basis, num_eigs);
   const int j0 = first_nonzero(basis.evals, k);
   const double lmin = basis.evals(j0), lmax = basis.evals(k - 1);
@@ -51,7 +52,7 @@ Eigen::MatrixXd heat_kernel_signature(const Basis& basis, int num_times, int num
 }
 
 Eigen::MatrixXd wave_kernel_signature(const Basis& basis, int num_energies, int num_eigs, double variance) {
-  if (num_energies < 1) throw std::invalid_argument("wave_kernel_signature: num_energies must be positive");
+  if (num_energies < 1) throw InputError("wave_kernel_signature: num_energies must be positive");
   const int k = usable_eigs(basis, num_eigs);
   const int j0 = first_nonzero(basis.evals, k);
   const double emin = std::log(basis.evals(j0)), emax = std::log(basis.evals(k - 1));

@@ -319,12 +319,11 @@ Basis laplacian_eigs(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd
                      const EigsOptions& options, EigsInfo* info) {
   const int n = static_cast<int>(W.rows());
   if (W.rows() != W.cols() || mass.size() != n)
-    throw std::invalid_argument("laplacian_eigs: W must be square and mass of the same size");
+    throw InputError("laplacian_eigs: W must be square and mass of the same size");
   if (k < 1 || k >= n)
-    throw std::invalid_argument("laplacian_eigs: k = " + std::to_string(k) +
-                                " must be in [1, #V) with #V = " + std::to_string(n));
+    throw InputError("laplacian_eigs: k = " + std::to_string(k) + " must be in [1, #V) with #V = " + std::to_string(n));
   if (!(mass.array() > 0).all()) throw NumericalError("laplacian_eigs: the mass matrix has non-positive entries");
-  if (!(options.shift < 0)) throw std::invalid_argument("laplacian_eigs: the shift must be negative");
+  if (!(options.shift < 0)) throw InputError("laplacian_eigs: the shift must be negative");
 
   // One fill-reducing ordering (AMD) serves every factorization: the problem is solved as
   // P W P^T, P mass, and the eigenvectors are permuted back.

@@ -1,4 +1,5 @@
 #include "gfm/spectral/sparse_ldlt.h"
+#include "gfm/util/error.h"
 
 #include <algorithm>
 #include <cmath>
@@ -76,8 +77,8 @@ void counts_to_offsets(std::vector<Index>& start) {
 }  // namespace
 
 LdltPattern::LdltPattern(const Eigen::SparseMatrix<double>& A) {
-  if (A.rows() != A.cols()) throw std::invalid_argument("LdltPattern: the matrix must be square");
-  if (!A.isCompressed()) throw std::invalid_argument("LdltPattern: the matrix must be compressed");
+  if (A.rows() != A.cols()) throw InputError("LdltPattern: the matrix must be square");
+  if (!A.isCompressed()) throw InputError("LdltPattern: the matrix must be compressed");
   n_ = static_cast<int>(A.rows());
   const std::size_t n = static_cast<std::size_t>(n_);
   outer_.assign(A.outerIndexPtr(), A.outerIndexPtr() + n + 1);
@@ -90,8 +91,7 @@ LdltPattern::LdltPattern(const Eigen::SparseMatrix<double>& A) {
         lower = lower || inner_[static_cast<std::size_t>(e)] > c;
         upper = upper || inner_[static_cast<std::size_t>(e)] < c;
       }
-    if (upper && !lower)
-      throw std::invalid_argument("LdltPattern: only the upper triangle is stored; the lower one is read");
+    if (upper && !lower) throw InputError("LdltPattern: only the upper triangle is stored; the lower one is read");
   }
 
   // 1. Elimination tree of A as given and a postorder of it: a postordered tree keeps every
@@ -250,8 +250,8 @@ LdltPattern::LdltPattern(const Eigen::SparseMatrix<double>& A) {
     for (int t = child_head[s]; t >= 0; t = child_next[static_cast<std::size_t>(t)])
       for (Index e = below_start_[static_cast<std::size_t>(t)]; e < below_start_[static_cast<std::size_t>(t) + 1]; ++e)
         add(below_[static_cast<std::size_t>(e)]);
-    if (static_cast<int>(rows.size()) != runs[s].below)
-      throw std::logic_error("LdltPattern: supernode structure disagrees with the column counts");
+    GFM_ASSERT(static_cast<int>(rows.size()) == runs[s].below,
+               "LdltPattern: supernode structure disagrees with the column counts");
     std::sort(rows.begin(), rows.end());
     below_.insert(below_.end(), rows.begin(), rows.end());
     below_start_[s + 1] = static_cast<Index>(below_.size());
@@ -266,7 +266,7 @@ LdltPattern::LdltPattern(const Eigen::SparseMatrix<double>& A) {
 }
 
 SparseLdlt::SparseLdlt(std::shared_ptr<const LdltPattern> pattern) : p_(std::move(pattern)) {
-  if (!p_) throw std::invalid_argument("SparseLdlt: no pattern");
+  if (!p_) throw InputError("SparseLdlt: no pattern");
 }
 
 bool SparseLdlt::factorize(const Eigen::SparseMatrix<double>& A, bool keep_factor) {
@@ -276,7 +276,7 @@ bool SparseLdlt::factorize(const Eigen::SparseMatrix<double>& A, bool keep_facto
       static_cast<std::size_t>(A.nonZeros()) != P.inner_.size() ||
       !std::equal(P.outer_.begin(), P.outer_.end(), A.outerIndexPtr()) ||
       !std::equal(P.inner_.begin(), P.inner_.end(), A.innerIndexPtr()))
-    throw std::invalid_argument("SparseLdlt::factorize: the matrix does not have the pattern's sparsity structure");
+    throw InputError("SparseLdlt::factorize: the matrix does not have the pattern's sparsity structure");
   ok_ = solvable_ = false;
   negative_ = 0;
   if (keep_factor)
@@ -356,7 +356,7 @@ bool SparseLdlt::factorize(const Eigen::SparseMatrix<double>& A, bool keep_facto
 }
 
 void SparseLdlt::solve_in_place(double* x) const {
-  if (!solvable_) throw std::logic_error("SparseLdlt::solve_in_place: no successful factorization kept");
+  GFM_ASSERT(solvable_, "SparseLdlt::solve_in_place: no successful factorization kept");
   const LdltPattern& P = *p_;
   const std::size_t S = static_cast<std::size_t>(P.supernodes());
   for (int j = 0; j < P.n_; ++j) work_(j) = x[P.to_old_[static_cast<std::size_t>(j)]];

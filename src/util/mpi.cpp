@@ -128,7 +128,7 @@ namespace {
 // Counts and displacements of the slices, as MPI's ints.
 void slice_counts(std::size_t n, std::size_t align, std::vector<int>& counts, std::vector<int>& displs) {
   if (n > static_cast<std::size_t>(std::numeric_limits<int>::max()))
-    throw std::length_error("gfm::mpi: a sliced buffer of " + std::to_string(n) + " scalars exceeds MPI's counts");
+    throw InputError("gfm::mpi: a sliced buffer of " + std::to_string(n) + " scalars exceeds MPI's counts");
   counts.assign(static_cast<size_t>(g_size), 0);
   displs.assign(static_cast<size_t>(g_size), 0);
   for (int r = 0; r < g_size; ++r) {

@@ -136,8 +136,8 @@ TEST(Evaluate, SymmetricVariantTakesTheSmallerError) {
   EXPECT_GT(direct_wins, 0);
   EXPECT_GT(mirror_wins, 0);
   EXPECT_LT(h.mean_sym, h.mean);
-  EXPECT_THROW(evaluate_map(half, gt, gt, oracle, Eigen::VectorXi::Zero(3)), std::invalid_argument);
-  EXPECT_THROW(evaluate_map(Eigen::VectorXi::Constant(n, n), gt, gt, oracle), std::invalid_argument);
+  EXPECT_THROW(evaluate_map(half, gt, gt, oracle, Eigen::VectorXi::Zero(3)), gfm::InputError);
+  EXPECT_THROW(evaluate_map(Eigen::VectorXi::Constant(n, n), gt, gt, oracle), gfm::InputError);
 }
 
 TEST(Evaluate, CurveIsMonotoneAndEndsAtOne) {
@@ -206,7 +206,7 @@ TEST(Evaluate, WritesCsvSvgJsonAtomically) {
   const std::string before = slurp(csv);
   std::vector<Curve> bad = curves;
   bad[1].thresholds.pop_back();
-  EXPECT_THROW(write_curves_csv(csv, bad), std::invalid_argument);
+  EXPECT_THROW(write_curves_csv(csv, bad), gfm::InputError);
   EXPECT_EQ(slurp(csv), before);
   EXPECT_THROW(write_curves_svg(dir.file("missing/x.svg"), curves), InputError);
   EXPECT_FALSE(has_temp_files(dir.path));

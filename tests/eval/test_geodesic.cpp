@@ -123,8 +123,8 @@ TEST(Geodesic, ExactIsSymmetricAndParallelRowsMatchSerial) {
   const Eigen::VectorXi t = (Eigen::VectorXi(3) << 5, 0, 99).finished();
   const Eigen::VectorXd sub = solver.distances(11, t);
   for (int k = 0; k < 3; ++k) EXPECT_EQ(sub(k), D(1, t(k)));
-  EXPECT_THROW(solver.distances(-1), std::invalid_argument);
-  EXPECT_THROW(solver.distances(m.num_vertices()), std::invalid_argument);
+  EXPECT_THROW(solver.distances(-1), gfm::InputError);
+  EXPECT_THROW(solver.distances(m.num_vertices()), gfm::InputError);
 }
 
 TEST(Geodesic, LocalRouteMatchesFullRowsOnSphere) {
@@ -156,9 +156,9 @@ TEST(Geodesic, OracleFarPairsUseRowsAndTrivialRoutes) {
   for (int i = 0; i < 6; ++i) EXPECT_NEAR(d(i), exact.distances(a(i))(b(i)), 1e-9);
   EXPECT_EQ(d(5), 0.0);
   EXPECT_EQ(oracle.stats().rows_computed, 1);
-  EXPECT_THROW(oracle.distances(Eigen::VectorXi::Zero(2), Eigen::VectorXi::Zero(3)), std::invalid_argument);
+  EXPECT_THROW(oracle.distances(Eigen::VectorXi::Zero(2), Eigen::VectorXi::Zero(3)), gfm::InputError);
   EXPECT_THROW(oracle.distances(Eigen::VectorXi::Constant(1, m.num_vertices()), Eigen::VectorXi::Zero(1)),
-               std::invalid_argument);
+               gfm::InputError);
 }
 
 TEST(Geodesic, HeatIsCloseToExactAtLongRange) {

@@ -90,10 +90,10 @@ TEST(PointMap, RejectsBadInput) {
   const PermutedPair p = permuted_pair(1, 10);
   Eigen::VectorXi bad = p.perm;
   bad(0) = 100000;
-  EXPECT_THROW(fmap_from_pointmap(bad, p.a.basis.evecs, p.b.basis.evecs, p.b.mass, 5, 5), std::invalid_argument);
-  EXPECT_THROW(fmap_from_pointmap(p.perm, p.a.basis.evecs, p.b.basis.evecs, p.b.mass, 50, 5), std::invalid_argument);
+  EXPECT_THROW(fmap_from_pointmap(bad, p.a.basis.evecs, p.b.basis.evecs, p.b.mass, 5, 5), gfm::InputError);
+  EXPECT_THROW(fmap_from_pointmap(p.perm, p.a.basis.evecs, p.b.basis.evecs, p.b.mass, 50, 5), gfm::InputError);
   EXPECT_THROW(pointmap_from_fmap(Eigen::MatrixXd::Identity(40, 40), p.a.basis.evecs, p.b.basis.evecs),
-               std::invalid_argument);
+               gfm::InputError);
 }
 
 TEST(ZoomOut, ParsesSchedules) {

@@ -106,9 +106,9 @@ TEST(ZoomOutSampled, RejectsTooFewSamplesAndMismatchedPositions) {
   const ZoomOutSchedule sched = parse_zoomout_schedule("6:30:3");
   const auto& A = p.a.basis.evecs;
   const auto& B = p.b.basis.evecs;
-  EXPECT_THROW(zoomout(C0, A, B, p.b.mass, p.a.mesh.V, p.b.mesh.V, sched, 29), std::invalid_argument);
-  EXPECT_THROW(zoomout(C0, A, B, p.b.mass, p.a.mesh.V, p.b.mesh.V, sched, -1), std::invalid_argument);
-  EXPECT_THROW(zoomout(C0, A, B, p.b.mass, p.a.mesh.V.topRows(10), p.b.mesh.V, sched, 30), std::invalid_argument);
+  EXPECT_THROW(zoomout(C0, A, B, p.b.mass, p.a.mesh.V, p.b.mesh.V, sched, 29), gfm::InputError);
+  EXPECT_THROW(zoomout(C0, A, B, p.b.mass, p.a.mesh.V, p.b.mesh.V, sched, -1), gfm::InputError);
+  EXPECT_THROW(zoomout(C0, A, B, p.b.mass, p.a.mesh.V.topRows(10), p.b.mesh.V, sched, 30), gfm::InputError);
   EXPECT_NO_THROW(zoomout(C0, A, B, p.b.mass, p.a.mesh.V, p.b.mesh.V, sched, 30));
 }
 

@@ -227,7 +227,7 @@ TEST(GeomFmaps, ShapesPreparedConcurrentlyAreTheSame) {
     // The moved vertices, not the shape's own, were subsampled.
     EXPECT_FALSE(gfm::test::same(a.sub.points, f.prepared[static_cast<size_t>(s)].sub.points));
   }
-  EXPECT_THROW(prepare_shape(f.shapes[0], moved[0].topRows(3), tiny_config()), std::invalid_argument);
+  EXPECT_THROW(prepare_shape(f.shapes[0], moved[0].topRows(3), tiny_config()), gfm::InputError);
 }
 
 TEST(GeomFmaps, BatchLossGradient) {
@@ -285,7 +285,7 @@ TEST(GeomFmaps, BatchLossGradientWithTheOrientationTerm) {
   GeomFmaps<double> plain(tiny_config());
   EXPECT_GT(std::abs(plain.loss(shapes, pairs, p.data()) - l), 1e-8 * l);
   const std::vector<const PreparedShape*> unprepared = {&f.prepared[0], &f.prepared[1], &f.prepared[2]};
-  EXPECT_THROW(model.loss(unprepared, pairs, p.data()), std::invalid_argument);
+  EXPECT_THROW(model.loss(unprepared, pairs, p.data()), gfm::InputError);
 }
 
 // A data-parallel step over two processes (two threads here): rank r runs the batch's shapes
@@ -377,16 +377,16 @@ TEST(GeomFmaps, DataParallelOverTwoProcessesIsTheWholeBatch) {
   }
   // A pair owned by both ranks or by neither is refused, on both; so is a list of the wrong length.
   dp[1].pairs_owned[0] = 1;
-  EXPECT_THROW(two_rank_loss(p, nullptr, nullptr), std::logic_error);
+  EXPECT_THROW(two_rank_loss(p, nullptr, nullptr), gfm::InternalError);
   dp[1].pairs_owned[0] = 0, dp[0].pairs_owned[0] = 0;
-  EXPECT_THROW(two_rank_loss(p, &g_parts, nullptr), std::logic_error);
+  EXPECT_THROW(two_rank_loss(p, &g_parts, nullptr), gfm::InternalError);
   dp[0].pairs_owned.pop_back();
-  EXPECT_THROW(two_rank_loss(p, nullptr, nullptr), std::invalid_argument);
+  EXPECT_THROW(two_rank_loss(p, nullptr, nullptr), gfm::InputError);
   dp[0].pairs_owned.clear(), dp[1].pairs_owned.clear();
 
   // A shape owned by both ranks or by neither is refused, on both.
   dp[1].owned[0] = 1;
-  EXPECT_THROW(two_rank_loss(p, nullptr, nullptr), std::logic_error);
+  EXPECT_THROW(two_rank_loss(p, nullptr, nullptr), gfm::InternalError);
 }
 
 // With batch norm per process (sync_batch_norm false) each process's shapes are normalized
@@ -493,7 +493,7 @@ TEST(GeomFmaps, ThreadCountDoesNotChangeTheBatchLoss) {
   // A C_gt of the wrong size is refused before any work is done.
   const Eigen::MatrixXd wrong = Eigen::MatrixXd::Zero(8, 7);
   pairs[3].C_gt = &wrong;
-  EXPECT_THROW(model.loss(shapes, pairs, p.data()), std::invalid_argument);
+  EXPECT_THROW(model.loss(shapes, pairs, p.data()), gfm::InputError);
 #else
   GTEST_SKIP() << "built without OpenMP";
 #endif
@@ -557,7 +557,7 @@ TEST(GeomFmaps, PopulationStatistics) {
   const std::vector<double> p = initial_params(model, 9);
   const Matrix<double> own = model.features(f.prepared[0], p.data());
   EXPECT_FALSE(model.has_population());
-  EXPECT_THROW(model.use_population(true), std::logic_error);
+  EXPECT_THROW(model.use_population(true), gfm::InternalError);
   model.estimate_population({&f.prepared[0]}, p.data());
   ASSERT_TRUE(model.has_population());
   EXPECT_EQ(model.population().size(), model.network().batch_norms().size());
@@ -567,7 +567,7 @@ TEST(GeomFmaps, PopulationStatistics) {
   std::vector<GeomFmaps<double>::Pair> pr(1);
   const Eigen::MatrixXd Cgt = ground_truth(0, 1, tiny_config().k);
   pr[0].source = 0, pr[0].target = 1, pr[0].C_gt = &Cgt;
-  EXPECT_THROW(model.loss({&f.prepared[0], &f.prepared[1]}, pr, p.data()), std::logic_error);
+  EXPECT_THROW(model.loss({&f.prepared[0], &f.prepared[1]}, pr, p.data()), gfm::InternalError);
 
   model.estimate_population({&f.prepared[0], &f.prepared[1], &f.prepared[2]}, p.data());
   model.use_population(true);

@@ -150,7 +150,7 @@ TEST(KernelPoints, DeterministicPerSeed) {
       dc += (c.row(i) - c.row(j)).norm();
     }
   EXPECT_NEAR(da, dc, 1e-2 * da);
-  EXPECT_THROW(kernel_points(0, 1), std::invalid_argument);
+  EXPECT_THROW(kernel_points(0, 1), gfm::InputError);
 }
 
 TEST(KPConv, MatchesTheFormula) {
@@ -384,30 +384,30 @@ TEST(KPConv, BadArgumentsThrow) {
   Matrix<double> out;
   const double* p = pb.params.data();
   EXPECT_THROW(pb.conv.forward(out, pb.query, pb.support, pb.nbr, Matrix<double>::Zero(40, 5), p),
-               std::invalid_argument);  // channels
+               gfm::InputError);  // channels
   EXPECT_THROW(pb.conv.forward(out, pb.query, pb.support, pb.nbr, Matrix<double>::Zero(39, 3), p),
-               std::invalid_argument);  // rows
+               gfm::InputError);  // rows
   EXPECT_THROW(pb.conv.forward(out, pb.query, pb.support, pb.nbr.topRows(3), pb.features, p),
-               std::invalid_argument);  // neighbour rows
+               gfm::InputError);  // neighbour rows
   NeighborMatrix bad = pb.nbr;
   bad(1, 0) = 41;
-  EXPECT_THROW(pb.conv.forward(out, pb.query, pb.support, bad, pb.features, p), std::invalid_argument);
+  EXPECT_THROW(pb.conv.forward(out, pb.query, pb.support, bad, pb.features, p), gfm::InputError);
   bad(1, 0) = -1;
-  EXPECT_THROW(pb.conv.forward(out, pb.query, pb.support, bad, pb.features, p), std::invalid_argument);
-  EXPECT_THROW(pb.conv.forward(out, pb.query.leftCols(2), pb.support, pb.nbr, pb.features, p), std::invalid_argument);
-  EXPECT_THROW(pb.conv.set_kernel(Eigen::MatrixXd::Zero(14, 3), 0.1), std::invalid_argument);
-  EXPECT_THROW(pb.conv.set_kernel(kernel_points(15, 1), 0.0), std::invalid_argument);
+  EXPECT_THROW(pb.conv.forward(out, pb.query, pb.support, bad, pb.features, p), gfm::InputError);
+  EXPECT_THROW(pb.conv.forward(out, pb.query.leftCols(2), pb.support, pb.nbr, pb.features, p), gfm::InputError);
+  EXPECT_THROW(pb.conv.set_kernel(Eigen::MatrixXd::Zero(14, 3), 0.1), gfm::InputError);
+  EXPECT_THROW(pb.conv.set_kernel(kernel_points(15, 1), 0.0), gfm::InputError);
 
   KPConv<double> unset;
   ParamLayout layout;
   unset.declare(layout, "u", 15, 3, 4);
-  EXPECT_THROW(unset.forward(out, pb.query, pb.support, pb.nbr, pb.features, p), std::invalid_argument);
-  EXPECT_THROW(unset.declare(layout, "v", 0, 3, 4), std::invalid_argument);
+  EXPECT_THROW(unset.forward(out, pb.query, pb.support, pb.nbr, pb.features, p), gfm::InputError);
+  EXPECT_THROW(unset.declare(layout, "v", 0, 3, 4), gfm::InputError);
 
   pb.forward(pb.features, pb.params);
   Matrix<double> df;
   std::vector<double> g(pb.layout.size(), 0.0);
-  EXPECT_THROW(pb.conv.backward(&df, Matrix<double>::Zero(pb.query.rows(), 5), p, g.data()), std::invalid_argument);
+  EXPECT_THROW(pb.conv.backward(&df, Matrix<double>::Zero(pb.query.rows(), 5), p, g.data()), gfm::InputError);
 }
 
 }  // namespace

@@ -509,7 +509,7 @@ TEST_F(ModelFileFixture, SavingReplacesTheFileAtomically) {
   // A model that cannot be saved leaves the previous file untouched.
   ModelFile nan = sample_model(false);
   nan.weights[5] = std::numeric_limits<float>::quiet_NaN();
-  EXPECT_THROW(gfm::nn::save_model(good_path, nan), std::invalid_argument);
+  EXPECT_THROW(gfm::nn::save_model(good_path, nan), gfm::InputError);
   expect_same(b, gfm::nn::load_model(good_path));
   files = 0;
   for (const auto& e : std::filesystem::directory_iterator(dir.path)) {
@@ -536,8 +536,8 @@ TEST_F(ModelFileFixture, SaveRejectsInconsistentModels) {
   auto expect_reject = [&](const ModelFile& m, const std::string& what) {
     try {
       gfm::nn::save_model(p, m);
-      ADD_FAILURE() << "expected std::invalid_argument: " << what;
-    } catch (const std::invalid_argument& e) {
+      ADD_FAILURE() << "expected gfm::InputError: " << what;
+    } catch (const gfm::InputError& e) {
       EXPECT_NE(std::string(e.what()).find(what), std::string::npos) << e.what();
     }
     EXPECT_FALSE(std::filesystem::exists(p));

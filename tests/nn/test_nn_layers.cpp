@@ -59,8 +59,8 @@ TEST(ParamLayout, OffsetsAreContiguousAndNamesUnique) {
   EXPECT_EQ(a.offset, 0u);
   EXPECT_EQ(b.offset, 6u);
   EXPECT_EQ(layout.size(), 10u);
-  EXPECT_THROW(layout.add("a", 1, 1, Init::Zero), std::invalid_argument);
-  EXPECT_THROW(layout.add("c", 0, 1, Init::Zero), std::invalid_argument);
+  EXPECT_THROW(layout.add("a", 1, 1, Init::Zero), gfm::InputError);
+  EXPECT_THROW(layout.add("c", 0, 1, Init::Zero), gfm::InputError);
 }
 
 TEST(ParamLayout, InitFollowsTheSpecAndTheSeed) {
@@ -196,10 +196,10 @@ TEST(BatchNorm, PopulationStatisticsArePooledOverCalls) {
           1e-12);
   Mat dx;
   std::vector<double> g(p.size());
-  EXPECT_THROW(bn.backward(&dx, with_fixed, p.data(), g.data()), std::logic_error);
+  EXPECT_THROW(bn.backward(&dx, with_fixed, p.data(), g.data()), gfm::InternalError);
   const Eigen::MatrixXd wrong = Eigen::MatrixXd::Zero(2, 4);
   bn.fixed = &wrong;
-  EXPECT_THROW(bn.forward(y, a, p.data()), std::invalid_argument);
+  EXPECT_THROW(bn.forward(y, a, p.data()), gfm::InputError);
 }
 
 // Batch norm with its statistics summed over two processes (two threads here), each holding
@@ -339,7 +339,7 @@ TEST(NearestUpsample, IsAGatherAndItsAdjointAScatter) {
   EXPECT_NEAR(dot(y, r), dot(x, dx), 1e-12);
   Eigen::VectorXi bad(1);
   bad << 3;
-  EXPECT_THROW(up.forward(y, x, bad), std::invalid_argument);
+  EXPECT_THROW(up.forward(y, x, bad), gfm::InputError);
 }
 
 TEST(NearestUpsample, Gradients) {
@@ -381,7 +381,7 @@ TEST(Concat, SplitsTheGradient) {
   Mat da, db;
   concat_backward(&da, &db, r, 2);
   EXPECT_NEAR(dot(y, r), dot(a, da) + dot(b, db), 1e-12);
-  EXPECT_THROW(concat_forward(y, a, Mat(3, 1)), std::invalid_argument);
+  EXPECT_THROW(concat_forward(y, a, Mat(3, 1)), gfm::InputError);
 }
 
 TEST(Layers, BackwardAccumulatesIntoExistingGradients) {
@@ -400,7 +400,7 @@ TEST(Layers, BackwardAccumulatesIntoExistingGradients) {
   EXPECT_NEAR((dx2 - 2 * dx1).norm(), 0.0, 1e-12);
   for (size_t i = 0; i < g1.size(); ++i) EXPECT_NEAR(g2[i], 2 * g1[i], 1e-12);
   Mat wrong = Mat::Zero(1, 1);
-  EXPECT_THROW(lin.backward(&wrong, r, p.data(), g1.data()), std::invalid_argument);
+  EXPECT_THROW(lin.backward(&wrong, r, p.data(), g1.data()), gfm::InputError);
 }
 
 TEST(Layers, FloatAndDoubleAgree) {

@@ -175,7 +175,7 @@ TEST(KPFCNN, OutputShapeAndDistinctKernels) {
   EXPECT_EQ(y.rows(), pyr.levels[0].size());
   EXPECT_EQ(y.cols(), 12);
   EXPECT_TRUE(y.allFinite());
-  EXPECT_THROW(net.forward(small_pyramid(400, 2, 0.1, 11), x0, p.data()), std::invalid_argument);
+  EXPECT_THROW(net.forward(small_pyramid(400, 2, 0.1, 11), x0, p.data()), gfm::InputError);
 }
 
 // Directional derivative along a random direction of all parameters, and per-coordinate

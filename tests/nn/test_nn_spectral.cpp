@@ -38,7 +38,7 @@ TEST(SpectralProjection, AdjointOfTheProjection) {
   EXPECT_NEAR((A.array() * R.array()).sum(), (F.array() * dF.array()).sum(), 1e-12);
   EXPECT_EQ(dF.topRows(3).norm(), 0.0);
   EXPECT_EQ(dF.bottomRows(2).norm(), 0.0);
-  EXPECT_THROW(proj.forward(A, F, 6, P), std::invalid_argument);
+  EXPECT_THROW(proj.forward(A, F, 6, P), gfm::InputError);
 }
 
 TEST(SpectralLoss, ValueAndGradient) {
@@ -50,7 +50,7 @@ TEST(SpectralLoss, ValueAndGradient) {
   const Eigen::VectorXd num =
       numerical_gradient([&] { return 0.25 * spectral_loss<double>(C, Cgt); }, C.data(), C.size());
   EXPECT_LT(relative_error(num, Eigen::Map<const Eigen::VectorXd>(dC.data(), dC.size())), 1e-8);
-  EXPECT_THROW(spectral_loss<double>(C, CMat(4, 4)), std::invalid_argument);
+  EXPECT_THROW(spectral_loss<double>(C, CMat(4, 4)), gfm::InputError);
 }
 
 // The whole head, d loss / d F, with both shapes in one stacked feature matrix.

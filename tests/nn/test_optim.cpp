@@ -73,9 +73,9 @@ TEST(LrSchedule, ConstantAndDefault) {
   const LrSchedule d;
   EXPECT_DOUBLE_EQ(d.lr(0), 1e-3);
   EXPECT_DOUBLE_EQ(d.lr(1000000), 1e-3);
-  EXPECT_THROW(LrSchedule::constant(0.0), std::invalid_argument);
-  EXPECT_THROW(LrSchedule::exponential(1e-3, -1.0, 10), std::invalid_argument);
-  EXPECT_THROW(LrSchedule::exponential(1e-3, 1e-4, 0), std::invalid_argument);
+  EXPECT_THROW(LrSchedule::constant(0.0), gfm::InputError);
+  EXPECT_THROW(LrSchedule::exponential(1e-3, -1.0, 10), gfm::InputError);
+  EXPECT_THROW(LrSchedule::exponential(1e-3, 1e-4, 0), gfm::InputError);
 }
 
 TEST(Adam, FirstStepMovesEachCoordinateByLrTimesSignOfGradient) {
@@ -204,8 +204,8 @@ TEST(Optimizers, RejectWrongBufferSize) {
   Adam<float> adam(layout);
   MomentumSgd<float> sgd(layout);
   std::vector<float> x(8, 0.f), g(8, 0.f);
-  EXPECT_THROW(adam.step(x.data(), g.data(), 8), std::invalid_argument);
-  EXPECT_THROW(sgd.step(x.data(), g.data(), 8), std::invalid_argument);
+  EXPECT_THROW(adam.step(x.data(), g.data(), 8), gfm::InputError);
+  EXPECT_THROW(sgd.step(x.data(), g.data(), 8), gfm::InputError);
   EXPECT_EQ(adam.size(), 9u);
   EXPECT_EQ(sgd.size(), 9u);
 }
@@ -415,10 +415,10 @@ TEST(Adam, SlicesGiveTheBitsOfTheWholeStep) {
   const std::size_t a = Optimizer<float>::kSliceAlignment, n = 2 * a + 5;
   Adam<float> adam(n);
   std::vector<float> x(n, 0.f), g(n, 1.f);
-  EXPECT_THROW(adam.step_slice(x.data(), g.data(), n, 1, a), std::invalid_argument);
-  EXPECT_THROW(adam.step_slice(x.data(), g.data(), n, 0, a + 1), std::invalid_argument);
-  EXPECT_THROW(adam.step_slice(x.data(), g.data(), n, a, n + 1), std::invalid_argument);
-  EXPECT_THROW(adam.step_slice(x.data(), g.data(), n - 1, 0, a), std::invalid_argument);
+  EXPECT_THROW(adam.step_slice(x.data(), g.data(), n, 1, a), gfm::InputError);
+  EXPECT_THROW(adam.step_slice(x.data(), g.data(), n, 0, a + 1), gfm::InputError);
+  EXPECT_THROW(adam.step_slice(x.data(), g.data(), n, a, n + 1), gfm::InputError);
+  EXPECT_THROW(adam.step_slice(x.data(), g.data(), n - 1, 0, a), gfm::InputError);
   EXPECT_EQ(adam.steps(), 0u);
   adam.step_slice(x.data(), g.data(), n, a, n);
   EXPECT_EQ(adam.steps(), 1u);
@@ -432,7 +432,7 @@ TEST(MomentumSgd, IsNotSplitOverProcesses) {
   MomentumSgd<float> sgd(layout);
   EXPECT_FALSE(sgd.elementwise());
   std::vector<float> x(9, 0.f), g(9, 1.f);
-  EXPECT_THROW(sgd.step_slice(x.data(), g.data(), 9, 0, 9), std::invalid_argument);
+  EXPECT_THROW(sgd.step_slice(x.data(), g.data(), 9, 0, 9), gfm::InputError);
 }
 
 }  // namespace

@@ -87,7 +87,7 @@ TEST(FarthestPointSampling, AllPointsIncludingCoincidentOnes) {
   EXPECT_EQ(s.radius(3), 0.0);
   EXPECT_EQ(s.radius(5), 0.0);
   EXPECT_EQ(s.owner(2), 0);  // a copy belongs to the earlier of the two
-  EXPECT_THROW(farthest_point_sampling(P, 0), std::invalid_argument);
-  EXPECT_THROW(farthest_point_sampling(P, 3, 6), std::invalid_argument);
-  EXPECT_THROW(farthest_point_sampling(Eigen::MatrixXd(0, 3), 3), std::invalid_argument);
+  EXPECT_THROW(farthest_point_sampling(P, 0), gfm::InputError);
+  EXPECT_THROW(farthest_point_sampling(P, 3, 6), gfm::InputError);
+  EXPECT_THROW(farthest_point_sampling(Eigen::MatrixXd(0, 3), 3), gfm::InputError);
 }

@@ -192,8 +192,8 @@ TEST(NearestNeighbors, LargeCoordinateOffsets) {
 }
 
 TEST(NearestNeighbors, RejectsBadShapes) {
-  EXPECT_THROW(gfm::nearest_neighbors(Eigen::MatrixXd::Zero(3, 2), Eigen::MatrixXd::Zero(3, 3)), std::invalid_argument);
-  EXPECT_THROW(gfm::nearest_neighbors(Eigen::MatrixXd(0, 2), Eigen::MatrixXd::Zero(3, 2)), std::invalid_argument);
+  EXPECT_THROW(gfm::nearest_neighbors(Eigen::MatrixXd::Zero(3, 2), Eigen::MatrixXd::Zero(3, 3)), gfm::InputError);
+  EXPECT_THROW(gfm::nearest_neighbors(Eigen::MatrixXd(0, 2), Eigen::MatrixXd::Zero(3, 2)), gfm::InputError);
 }
 
 // A NaN distance is never "less", so a search that let one through would send every query to

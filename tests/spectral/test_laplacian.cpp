@@ -35,7 +35,7 @@ Mesh test_mesh(const std::string& name) {
     return noisy;
   }
   if (name == "bumpy_sphere") return test::bumpy_sphere(2);
-  throw std::invalid_argument("no test mesh " + name);
+  throw gfm::InputError("no test mesh " + name);
 }
 
 // A test for each of kTestMeshes, named by the mesh.
@@ -312,8 +312,8 @@ TEST(Eigs, RejectsBadArguments) {
   const Mesh m = icosphere(1);
   const Eigen::SparseMatrix<double> W = cotangent_stiffness(m);
   Eigen::VectorXd mass = mass_diagonal(m);
-  EXPECT_THROW(laplacian_eigs(W, mass, m.num_vertices()), std::invalid_argument);
-  EXPECT_THROW(laplacian_eigs(W, mass, 0), std::invalid_argument);
+  EXPECT_THROW(laplacian_eigs(W, mass, m.num_vertices()), gfm::InputError);
+  EXPECT_THROW(laplacian_eigs(W, mass, 0), gfm::InputError);
   mass(3) = 0;
   EXPECT_THROW(laplacian_eigs(W, mass, 5), NumericalError);
 }

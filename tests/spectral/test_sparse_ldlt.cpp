@@ -192,7 +192,7 @@ TEST(SparseLdlt, ShiftedMeshLaplacianCountsEigenvaluesBelowTheShift) {
     EXPECT_EQ(count.negative_pivots(), ldlt.negative_pivots());
     EXPECT_EQ(count.pivots(), ldlt.pivots());
     Eigen::VectorXd x = Eigen::VectorXd::Ones(K.rows());
-    EXPECT_THROW(count.solve_in_place(x), std::logic_error);
+    EXPECT_THROW(count.solve_in_place(x), gfm::InternalError);
     expect_factorization_of(K, "shifted sphere Laplacian");
   }
 }
@@ -218,7 +218,7 @@ TEST(SparseLdlt, OnlyTheLowerTriangleIsRead) {
   // The upper triangle alone would read as the diagonal: refused.
   SpMat upper = A.triangularView<Eigen::Upper>();
   upper.makeCompressed();
-  EXPECT_THROW(LdltPattern{upper}, std::invalid_argument);
+  EXPECT_THROW(LdltPattern{upper}, gfm::InputError);
 }
 
 TEST(SparseLdlt, AmdOrderedMeshMatrixInTwoThreads) {
@@ -265,10 +265,10 @@ TEST(SparseLdlt, OneObjectFactorizesAgain) {
   EXPECT_NEAR(x[0], 1, 1e-15);
   EXPECT_NEAR(x[1], 1, 1e-15);
   EXPECT_FALSE(f.factorize(bad));
-  EXPECT_THROW(f.solve_in_place(x), std::logic_error);
+  EXPECT_THROW(f.solve_in_place(x), gfm::InternalError);
   ASSERT_TRUE(f.factorize(good, false));
   EXPECT_EQ(f.negative_pivots(), 0);
-  EXPECT_THROW(f.solve_in_place(x), std::logic_error);
+  EXPECT_THROW(f.solve_in_place(x), gfm::InternalError);
   ASSERT_TRUE(f.factorize(good));
   f.solve_in_place(x);
   EXPECT_TRUE(std::isfinite(x[0]));
@@ -285,7 +285,7 @@ TEST(SparseLdlt, ReportsZeroPivotsAndRejectsAnotherPattern) {
   EXPECT_FALSE(z.factorize(Z));
   EXPECT_FALSE(z.ok());
   double x[3] = {1, 1, 1};
-  EXPECT_THROW(z.solve_in_place(x), std::logic_error);
+  EXPECT_THROW(z.solve_in_place(x), gfm::InternalError);
   const SpMat O = two_by_two(1, 1, 1);
   SparseLdlt o(std::make_shared<const LdltPattern>(O));
   EXPECT_FALSE(o.factorize(O));
@@ -295,8 +295,8 @@ TEST(SparseLdlt, ReportsZeroPivotsAndRejectsAnotherPattern) {
   // Another pattern, or another size, is refused.
   SpMat A = random_symmetric(30, 40, 0.0, 5), B = random_symmetric(30, 41, 0.0, 6);
   SparseLdlt a(std::make_shared<const LdltPattern>(A));
-  EXPECT_THROW(a.factorize(B), std::invalid_argument);
-  EXPECT_THROW(a.factorize(random_symmetric(31, 40, 0.0, 5)), std::invalid_argument);
-  EXPECT_THROW(LdltPattern(SpMat(3, 4)), std::invalid_argument);
-  EXPECT_THROW(SparseLdlt(nullptr), std::invalid_argument);
+  EXPECT_THROW(a.factorize(B), gfm::InputError);
+  EXPECT_THROW(a.factorize(random_symmetric(31, 40, 0.0, 5)), gfm::InputError);
+  EXPECT_THROW(LdltPattern(SpMat(3, 4)), gfm::InputError);
+  EXPECT_THROW(SparseLdlt(nullptr), gfm::InputError);
 }

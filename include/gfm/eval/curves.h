@@ -5,6 +5,7 @@
 #include <Eigen/Core>
 #include <string>
 #include <vector>
+#include "gfm/util/error.h"
 
 namespace gfm {
 
@@ -19,7 +20,7 @@ Curve cumulative_curve(const Eigen::VectorXd& errors, const std::string& label =
                        int count = 101);
 
 // CSV: header "threshold,LABEL1,LABEL2,...", one row per threshold. All curves must share
-// their thresholds (std::invalid_argument otherwise). Atomic.
+// their thresholds (InputError otherwise). Atomic.
 void write_curves_csv(const std::string& path, const std::vector<Curve>& curves);
 // Reads a file written by write_curves_csv (InputError naming the file when malformed).
 std::vector<Curve> read_curves_csv(const std::string& path);

@@ -26,11 +26,12 @@
 
 #include "gfm/eval/curves.h"
 #include "gfm/eval/geodesic.h"
+#include "gfm/util/error.h"
 
 namespace gfm {
 
 // Per-line errors of one map. T12: #V1 entries (target vertices); vts1, vts2 (and sym1 if
-// non-empty): same length, 0-based. Throws std::invalid_argument on mismatched lengths or
+// non-empty): same length, 0-based. Throws InputError on mismatched lengths or
 // out-of-range indices.
 struct PairErrors {
   Eigen::VectorXd errors;      // e_l, one per ground-truth line

@@ -19,6 +19,7 @@
 #include <vector>
 
 #include "gfm/mesh/mesh.h"
+#include "gfm/util/error.h"
 
 namespace gfm {
 
@@ -177,7 +178,7 @@ class GeodesicOracle {
   GeodesicOracle& operator=(const GeodesicOracle&) = delete;
 
   // d(a[i], b[i]) for every i (a, b: same length, 0-based vertices). Throws
-  // std::invalid_argument for mismatched lengths or out-of-range vertices.
+  // InputError for mismatched lengths or out-of-range vertices.
   Eigen::VectorXd distances(const Eigen::VectorXi& a, const Eigen::VectorXi& b);
 
   const GeodesicOracleStats& stats() const;

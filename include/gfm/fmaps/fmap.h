@@ -19,6 +19,7 @@
 #include <limits>
 #include <stdexcept>
 #include <vector>
+#include "gfm/util/error.h"
 
 namespace gfm {
 
@@ -45,10 +46,9 @@ struct RegularizedFmap {
 
   // C = argmin of the objective above.
   const Mat& forward(const Mat& A_in, const Mat& B_in, const Vec& mu1, const Vec& mu2) {
-    if (A_in.cols() != B_in.cols())
-      throw std::invalid_argument("RegularizedFmap: A and B need the same number of columns");
+    if (A_in.cols() != B_in.cols()) throw InputError("RegularizedFmap: A and B need the same number of columns");
     if (mu1.size() != A_in.rows() || mu2.size() != B_in.rows())
-      throw std::invalid_argument("RegularizedFmap: eigenvalue counts must match the rows of A and B");
+      throw InputError("RegularizedFmap: eigenvalue counts must match the rows of A and B");
     A = A_in;
     B = B_in;
     const Eigen::Index k1 = A.rows(), k2 = B.rows();
@@ -80,8 +80,7 @@ struct RegularizedFmap {
   // Given dC = dL/dC (k2 by k1), accumulates dA += dL/dA and dB += dL/dB.
   void backward(const Mat& dC, Mat& dA, Mat& dB) const {
     const Eigen::Index k1 = A.rows(), k2 = B.rows();
-    if (dC.rows() != k2 || dC.cols() != k1)
-      throw std::invalid_argument("RegularizedFmap::backward: dC has the wrong shape");
+    if (dC.rows() != k2 || dC.cols() != k1) throw InputError("RegularizedFmap::backward: dC has the wrong shape");
     if (dA.size() == 0) dA = Mat::Zero(A.rows(), A.cols());
     if (dB.size() == 0) dB = Mat::Zero(B.rows(), B.cols());
     Mat U(k1, k2);  // column i = u_i = K_i^-1 g_i, K_i the system of row i (docs/method.md)

@@ -4,6 +4,7 @@
 #include <Eigen/Core>
 #include <functional>
 #include <string>
+#include "gfm/util/error.h"
 
 namespace gfm {
 
@@ -51,7 +52,7 @@ ZoomOutResult zoomout(const Eigen::MatrixXd& C_ab, const Eigen::MatrixXd& Phi_a,
 // With both shapes whole the result is that of the exact variant, bit for bit. The
 // iterations search samples by samples; only the final point map searches the full shapes.
 // samples must be 0 or at least k1 (the fit needs as many samples as basis functions);
-// throws std::invalid_argument otherwise or when V_a, V_b do not have a row per vertex.
+// throws InputError otherwise or when V_a, V_b do not have a row per vertex.
 ZoomOutResult zoomout(const Eigen::MatrixXd& C_ab, const Eigen::MatrixXd& Phi_a, const Eigen::MatrixXd& Phi_b,
                       const Eigen::VectorXd& mass_b, const Eigen::MatrixXd& V_a, const Eigen::MatrixXd& V_b,
                       const ZoomOutSchedule& schedule, int samples,

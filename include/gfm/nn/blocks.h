@@ -21,6 +21,7 @@
 #include "gfm/nn/layers.h"
 #include "gfm/nn/params.h"
 #include "gfm/pointcloud/neighbors.h"
+#include "gfm/util/error.h"
 
 namespace gfm::nn {
 
@@ -109,7 +110,7 @@ struct ResnetBBlock {
 
   void declare(ParamLayout& layout, const std::string& name, int K, Eigen::Index cin, Eigen::Index cout,
                bool is_strided) {
-    if (cout < 4) throw std::invalid_argument("ResnetBBlock '" + name + "': needs at least 4 output channels");
+    if (cout < 4) throw InputError("ResnetBBlock '" + name + "': needs at least 4 output channels");
     const Eigen::Index mid = cout / 4;
     strided = is_strided;
     project_shortcut = cin != cout;

@@ -93,8 +93,8 @@ class GeomFmaps {
   };
 
   explicit GeomFmaps(const GeomFmapsConfig& config) : config_(config), net_(config.network, layout_) {
-    if (config.k < 1) throw std::invalid_argument("GeomFmaps: k must be positive");
-    if (config.lambda < 0) throw std::invalid_argument("GeomFmaps: lambda must be >= 0");
+    if (config.k < 1) throw InputError("GeomFmaps: k must be positive");
+    if (config.lambda < 0) throw InputError("GeomFmaps: lambda must be >= 0");
   }
 
   // Not copyable: the network's layers hold pointers into the model (population statistics).
@@ -251,38 +251,38 @@ template <typename Scalar>
 double GeomFmaps<Scalar>::loss(const std::vector<const PreparedShape*>& shapes, const std::vector<Pair>& pairs,
                                const Scalar* params, Scalar* grads, const std::vector<Eigen::Matrix3d>* rotations,
                                const DataParallel* dp) {
-  if (shapes.empty() || pairs.empty()) throw std::invalid_argument("GeomFmaps::loss: empty batch");
-  if (using_population_) throw std::logic_error("GeomFmaps::loss: population statistics are for inference only");
+  if (shapes.empty() || pairs.empty()) throw InputError("GeomFmaps::loss: empty batch");
+  GFM_ASSERT(!using_population_, "GeomFmaps::loss: population statistics are for inference only");
   if (rotations && rotations->size() != shapes.size())
-    throw std::invalid_argument("GeomFmaps::loss: one rotation per shape is needed");
+    throw InputError("GeomFmaps::loss: one rotation per shape is needed");
   const int num_shapes = static_cast<int>(shapes.size());
   // Everything that can fail is checked here, before the threaded loops.
   for (const PreparedShape* s : shapes)
     if (s->sub.MPhi_sub.cols() != s->evals.size())
-      throw std::invalid_argument("GeomFmaps::loss: a shape's projection and eigenvalues disagree on k");
+      throw InputError("GeomFmaps::loss: a shape's projection and eigenvalues disagree on k");
   for (const Pair& p : pairs) {
     if (p.source < 0 || p.target < 0 || p.source >= num_shapes || p.target >= num_shapes || !p.C_gt)
-      throw std::invalid_argument("GeomFmaps::loss: a pair refers to no shape or has no C_gt");
+      throw InputError("GeomFmaps::loss: a pair refers to no shape or has no C_gt");
     if (p.C_gt->rows() != shapes[static_cast<size_t>(p.target)]->evals.size() ||
         p.C_gt->cols() != shapes[static_cast<size_t>(p.source)]->evals.size())
-      throw std::invalid_argument("GeomFmaps::loss: a pair's C_gt is not target k by source k");
+      throw InputError("GeomFmaps::loss: a pair's C_gt is not target k by source k");
   }
   for (const PreparedShape* s : shapes)
     if (s->pyramid.levels.empty() || s->sub.MPhi_sub.rows() != s->pyramid.levels[0].size())
-      throw std::invalid_argument("GeomFmaps::loss: a shape's projection does not match its subsampled points");
+      throw InputError("GeomFmaps::loss: a shape's projection does not match its subsampled points");
   if (config_.orient > 0)
     for (const PreparedShape* s : shapes)
       if (s->orientation.k() != s->evals.size())
-        throw std::invalid_argument("GeomFmaps::loss: the orientation term needs each shape's operators");
+        throw InputError("GeomFmaps::loss: the orientation term needs each shape's operators");
   if (dp && dp->owned.size() != shapes.size())
-    throw std::invalid_argument("GeomFmaps::loss: data-parallel ownership needs one flag per shape");
+    throw InputError("GeomFmaps::loss: data-parallel ownership needs one flag per shape");
   if (dp && !dp->pairs_owned.empty() && dp->pairs_owned.size() != pairs.size())
-    throw std::invalid_argument("GeomFmaps::loss: data-parallel pair ownership needs one flag per pair (or none)");
+    throw InputError("GeomFmaps::loss: data-parallel pair ownership needs one flag per pair (or none)");
   const bool split_pairs = dp && !dp->pairs_owned.empty();
   std::vector<int> mine;  // the shapes this call runs through the network
   for (int s = 0; s < num_shapes; ++s)
     if (!dp || dp->owned[static_cast<size_t>(s)]) mine.push_back(s);
-  if (mine.empty()) throw std::invalid_argument("GeomFmaps::loss: this process owns no shape of the batch");
+  if (mine.empty()) throw InputError("GeomFmaps::loss: this process owns no shape of the batch");
   const int num_mine = static_cast<int>(mine.size());
   std::vector<const Pyramid*> parts;
   std::vector<Eigen::Matrix3d> my_rotations;
@@ -301,8 +301,7 @@ double GeomFmaps<Scalar>::loss(const std::vector<const PreparedShape*>& shapes, 
   net_.set_across(dp && dp->sync_batch_norm ? &dp->sum : nullptr);
   const Matrix<Scalar> x0 = input_features<Scalar>(batch_.levels[0].points);
   const Matrix<Scalar>& F = net_.forward(batch_, x0, params);
-  if (F.rows() != batch_.levels[0].size())
-    throw std::logic_error("GeomFmaps::loss: the network returned the wrong number of rows");
+  GFM_ASSERT(F.rows() == batch_.levels[0].size(), "GeomFmaps::loss: the network returned the wrong number of rows");
   phases_.forward = watch.lap();
 
   // Spectral coefficients of every shape's features: A_s = (M_s Phi_s)_sub^T F_s (k by d).
@@ -382,9 +381,9 @@ std::vector<std::string> GeomFmaps<Scalar>::batch_norm_names() const {
       return p.ref.offset == bn->gamma.offset && p.ref.size() == bn->gamma.size();
     });
     const std::string suffix = "/gamma";
-    if (it == specs.end() || it->name.size() <= suffix.size() ||
-        it->name.compare(it->name.size() - suffix.size(), suffix.size(), suffix) != 0)
-      throw std::logic_error("GeomFmaps: a batch norm's gamma is not in the layout");
+    GFM_ASSERT(it != specs.end() && it->name.size() > suffix.size() &&
+                   it->name.compare(it->name.size() - suffix.size(), suffix.size(), suffix) == 0,
+               "GeomFmaps: a batch norm's gamma is not in the layout");
     names.push_back(it->name.substr(0, it->name.size() - suffix.size()));
   }
   return names;
@@ -392,7 +391,7 @@ std::vector<std::string> GeomFmaps<Scalar>::batch_norm_names() const {
 
 template <typename Scalar>
 void GeomFmaps<Scalar>::estimate_population(const std::vector<const PreparedShape*>& shapes, const Scalar* params) {
-  if (shapes.empty()) throw std::invalid_argument("GeomFmaps::estimate_population: no shapes");
+  if (shapes.empty()) throw InputError("GeomFmaps::estimate_population: no shapes");
   use_population(false);
   std::vector<BatchNorm<Scalar>*> bns = net_.batch_norms();
   std::vector<BatchNormSums> sums(bns.size());
@@ -413,8 +412,7 @@ void GeomFmaps<Scalar>::estimate_population(const std::vector<const PreparedShap
 template <typename Scalar>
 void GeomFmaps<Scalar>::use_population(bool on) {
   std::vector<BatchNorm<Scalar>*> bns = net_.batch_norms();
-  if (on && population_.size() != bns.size())
-    throw std::logic_error("GeomFmaps::use_population: no population statistics");
+  GFM_ASSERT(!on || population_.size() == bns.size(), "GeomFmaps::use_population: no population statistics");
   for (size_t i = 0; i < bns.size(); ++i) bns[i]->fixed = on ? &population_[i] : nullptr;
   using_population_ = on;
 }
@@ -496,8 +494,7 @@ void GeomFmaps<Scalar>::share_pair_results(std::vector<double>& losses, std::vec
   dp.sum(buffer);
   for (size_t i = 0; i < pairs.size(); ++i) {
     const double* slot = buffer.data() + start[i];
-    if (slot[0] != 1.0)
-      throw std::logic_error("GeomFmaps::loss: a pair of the batch has no single owner among the processes");
+    GFM_ASSERT(slot[0] == 1.0, "GeomFmaps::loss: a pair of the batch has no single owner among the processes");
     losses[i] = slot[1];
     if (with_grads) {
       const Eigen::MatrixXd& A = coef[static_cast<size_t>(pairs[i].source)];
@@ -524,8 +521,8 @@ void GeomFmaps<Scalar>::share_coefficients(std::vector<Eigen::MatrixXd>& coef, c
     }
   dp.sum(buffer);
   for (size_t s = 0; s < coef.size(); ++s) {
-    if (buffer[s * stride] != static_cast<double>(rows) || buffer[s * stride + 1] != static_cast<double>(cols))
-      throw std::logic_error("GeomFmaps::loss: a shape of the batch has no single owner among the processes");
+    GFM_ASSERT(buffer[s * stride] == static_cast<double>(rows) && buffer[s * stride + 1] == static_cast<double>(cols),
+               "GeomFmaps::loss: a shape of the batch has no single owner among the processes");
     coef[s] = Eigen::Map<const Eigen::MatrixXd>(buffer.data() + s * stride + 2, rows, cols);
   }
 }

@@ -3,6 +3,7 @@
 
 #include <Eigen/Core>
 #include <cstdint>
+#include "gfm/util/error.h"
 
 namespace gfm::nn {
 
@@ -15,7 +16,7 @@ namespace gfm::nn {
 // std::mt19937_64(seed) through raw 64-bit outputs and the arithmetic uses only +, -, *, /
 // and sqrt (no library transcendentals), so one (K, seed) gives the same points on every
 // platform (bit for bit where the compiler does not fuse multiply-adds). The points are
-// constants of a model (stored with it), not learned. Throws std::invalid_argument if K < 1.
+// constants of a model (stored with it), not learned. Throws InputError if K < 1.
 Eigen::MatrixXd kernel_points(int K = 15, std::uint64_t seed = 1);
 
 }  // namespace gfm::nn

@@ -25,6 +25,7 @@
 #include "gfm/nn/layers.h"
 #include "gfm/nn/params.h"
 #include "gfm/pointcloud/neighbors.h"
+#include "gfm/util/error.h"
 
 namespace gfm::nn {
 
@@ -52,11 +53,11 @@ struct KPConv {
   Eigen::Index support_rows = 0;      // Ns
 
   // Adds W ((K cin) by cout, Kaiming uniform with fan_in = K cin) to layout as name + "/W".
-  // The kernel is set separately (set_kernel). Throws std::invalid_argument if K < 1.
+  // The kernel is set separately (set_kernel). Throws InputError if K < 1.
   void declare(ParamLayout& layout, const std::string& name, int num_kernel_points, Eigen::Index cin,
                Eigen::Index cout) {
-    if (num_kernel_points < 1) throw std::invalid_argument("KPConv '" + name + "': needs at least one kernel point");
-    if (cin < 1 || cout < 1) throw std::invalid_argument("KPConv '" + name + "': channel counts must be >= 1");
+    if (num_kernel_points < 1) throw InputError("KPConv '" + name + "': needs at least one kernel point");
+    if (cin < 1 || cout < 1) throw InputError("KPConv '" + name + "': channel counts must be >= 1");
     K = num_kernel_points;
     W = layout.add(name + "/W", static_cast<Eigen::Index>(K) * cin, cout, Init::KaimingUniform,
                    static_cast<Eigen::Index>(K) * cin);
@@ -68,9 +69,9 @@ struct KPConv {
   // and the extent sigma_in > 0: kernel = unit_points * 1.5 sigma_in, sigma = sigma_in.
   void set_kernel(const Eigen::MatrixXd& unit_points, double sigma_in) {
     if (unit_points.rows() != K || unit_points.cols() != 3)
-      throw std::invalid_argument("KPConv: kernel points must be K (" + std::to_string(K) + ") by 3");
-    if (!(sigma_in > 0.0) || !std::isfinite(sigma_in)) throw std::invalid_argument("KPConv: sigma must be > 0");
-    if (!unit_points.allFinite()) throw std::invalid_argument("KPConv: kernel points must be finite");
+      throw InputError("KPConv: kernel points must be K (" + std::to_string(K) + ") by 3");
+    if (!(sigma_in > 0.0) || !std::isfinite(sigma_in)) throw InputError("KPConv: sigma must be > 0");
+    if (!unit_points.allFinite()) throw InputError("KPConv: kernel points must be finite");
     kernel = unit_points * (kKernelRadiusFactor * sigma_in);
     sigma = sigma_in;
   }
@@ -79,7 +80,7 @@ struct KPConv {
   // at query_points (Nq by 3). nbr: Nq by H neighbour indices into the support points,
   // sorted by distance, padded with the shadow index Ns (shadow entries contribute
   // nothing; any column may hold them). Caches G and the non-zero influences for backward
-  // (it does not keep pointers to the inputs). Throws std::invalid_argument on shapes that
+  // (it does not keep pointers to the inputs). Throws InputError on shapes that
   // disagree, an index outside [0, Ns], or no kernel set.
   void forward(Matrix<Scalar>& out, const Eigen::MatrixXd& query_points, const Eigen::MatrixXd& support_points,
                const NeighborMatrix& nbr, const Matrix<Scalar>& features, const Scalar* params);
@@ -100,20 +101,20 @@ void KPConv<Scalar>::forward(Matrix<Scalar>& out, const Eigen::MatrixXd& query_p
                              const Matrix<Scalar>& features, const Scalar* params) {
   const Eigen::Index nq = query_points.rows(), ns = support_points.rows(), H = nbr.cols();
   const Eigen::Index cin = in_channels(), kc = W.rows;
-  if (K < 1) throw std::invalid_argument("KPConv: forward before declare");
+  if (K < 1) throw InputError("KPConv: forward before declare");
   if (kernel.rows() != K || kernel.cols() != 3 || !(sigma > 0.0))
-    throw std::invalid_argument("KPConv: kernel not set (call set_kernel)");
+    throw InputError("KPConv: kernel not set (call set_kernel)");
   if (query_points.cols() != 3 || support_points.cols() != 3)
-    throw std::invalid_argument("KPConv: query and support points must be N by 3");
-  if (nbr.rows() != nq) throw std::invalid_argument("KPConv: neighbour list needs one row per query point");
-  if (features.rows() != ns) throw std::invalid_argument("KPConv: features need one row per support point");
+    throw InputError("KPConv: query and support points must be N by 3");
+  if (nbr.rows() != nq) throw InputError("KPConv: neighbour list needs one row per query point");
+  if (features.rows() != ns) throw InputError("KPConv: features need one row per support point");
   if (features.cols() != cin)
-    throw std::invalid_argument("KPConv: features have " + std::to_string(features.cols()) +
-                                " channels, the layer expects " + std::to_string(cin));
+    throw InputError("KPConv: features have " + std::to_string(features.cols()) + " channels, the layer expects " +
+                     std::to_string(cin));
   for (Eigen::Index t = 0; t < nbr.size(); ++t)
     if (nbr.data()[t] < 0 || nbr.data()[t] > ns)
-      throw std::invalid_argument("KPConv: neighbour index " + std::to_string(nbr.data()[t]) + " outside [0, " +
-                                  std::to_string(ns) + "] (Ns is the shadow index)");
+      throw InputError("KPConv: neighbour index " + std::to_string(nbr.data()[t]) + " outside [0, " +
+                       std::to_string(ns) + "] (Ns is the shadow index)");
 
   support_rows = ns;
   // Kernel coordinates by axis in blocks of 16, padded with far-away points (influence 0),
@@ -207,7 +208,7 @@ void KPConv<Scalar>::backward(Matrix<Scalar>* d_features, const Matrix<Scalar>& 
                               Scalar* grads) const {
   const Eigen::Index nq = G.rows(), kc = W.rows, cin = in_channels(), ns = support_rows;
   if (d_out.rows() != nq || d_out.cols() != W.cols)
-    throw std::invalid_argument("KPConv: output gradient has the wrong shape (or backward before forward)");
+    throw InputError("KPConv: output gradient has the wrong shape (or backward before forward)");
   if (grads) {
     auto dw = view(grads, W);
     detail::parallel_gemm(dw, G.transpose(), d_out, true);

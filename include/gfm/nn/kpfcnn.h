@@ -26,6 +26,7 @@
 #include "gfm/nn/kernel_points.h"
 #include "gfm/nn/params.h"
 #include "gfm/pointcloud/pyramid.h"
+#include "gfm/util/error.h"
 
 namespace gfm::nn {
 
@@ -134,11 +135,11 @@ class KPFCNN {
 template <typename Scalar>
 KPFCNN<Scalar>::KPFCNN(const NetworkConfig& config, ParamLayout& layout) : config_(config) {
   const int L = config.levels();
-  if (L < 1) throw std::invalid_argument("KPFCNN: at least one level is needed");
+  if (L < 1) throw InputError("KPFCNN: at least one level is needed");
   for (int w : config.widths)
-    if (w < 8 || w % 4 != 0) throw std::invalid_argument("KPFCNN: widths must be multiples of 4, at least 8");
+    if (w < 8 || w % 4 != 0) throw InputError("KPFCNN: widths must be multiples of 4, at least 8");
   if (config.out_features < 1 || config.in_features < 1)
-    throw std::invalid_argument("KPFCNN: in_features and out_features must be positive");
+    throw InputError("KPFCNN: in_features and out_features must be positive");
   const int K = config.kernel_size;
   simple_.declare(layout, "enc0/simple", K, config.in_features, config.widths[0] / 2);
   set_kernel(simple_.conv, 0, "enc0/simple/kpconv");
@@ -175,9 +176,9 @@ KPFCNN<Scalar>::KPFCNN(const NetworkConfig& config, ParamLayout& layout) : confi
 template <typename Scalar>
 const Matrix<Scalar>& KPFCNN<Scalar>::forward(const Pyramid& pyr, const Matrix<Scalar>& x0, const Scalar* params) {
   const int L = config_.levels();
-  if (pyr.num_levels() != L) throw std::invalid_argument("KPFCNN: the pyramid has the wrong number of levels");
+  if (pyr.num_levels() != L) throw InputError("KPFCNN: the pyramid has the wrong number of levels");
   if (x0.rows() != pyr.levels[0].size() || x0.cols() != config_.in_features)
-    throw std::invalid_argument("KPFCNN: input features do not match the level-0 points");
+    throw InputError("KPFCNN: input features do not match the level-0 points");
   skips_.assign(static_cast<size_t>(L), nullptr);
   const Matrix<Scalar>* x = &simple_.forward(x0, same_level(pyr, 0), params);
   for (int l = 0; l < L; ++l) {

@@ -25,6 +25,7 @@
 
 #include "gfm/nn/params.h"
 #include "gfm/pointcloud/neighbors.h"
+#include "gfm/util/error.h"
 
 namespace gfm::nn {
 
@@ -92,7 +93,7 @@ void prepare_grad(Matrix<Scalar>& d, Eigen::Index rows, Eigen::Index cols, const
   if (d.size() == 0) {
     d = Matrix<Scalar>::Zero(rows, cols);
   } else if (d.rows() != rows || d.cols() != cols) {
-    throw std::invalid_argument(std::string(who) + ": input gradient has the wrong shape");
+    throw InputError(std::string(who) + ": input gradient has the wrong shape");
   }
 }
 
@@ -193,7 +194,7 @@ struct BatchNorm {
   // Both set count and xhat = x - mean and return the biased variance per channel.
   Eigen::Matrix<Scalar, 1, Eigen::Dynamic> centre_local(const Matrix<Scalar>& x) {
     const Eigen::Index n = x.rows();
-    if (n < 1) throw std::invalid_argument("BatchNorm: no points");
+    if (n < 1) throw InputError("BatchNorm: no points");
     count = static_cast<double>(n);
     const Eigen::Matrix<Scalar, 1, Eigen::Dynamic> mean = x.colwise().mean();
     xhat = x.rowwise() - mean;
@@ -221,7 +222,7 @@ struct BatchNorm {
     sums[2 * static_cast<size_t>(c)] = static_cast<double>(n);
     (*across)(sums);
     count = sums[2 * static_cast<size_t>(c)];
-    if (count < 1) throw std::invalid_argument("BatchNorm: no points");
+    if (count < 1) throw InputError("BatchNorm: no points");
     Eigen::Matrix<Scalar, 1, Eigen::Dynamic> mean(c), var(c);
     for (Eigen::Index j = 0; j < c; ++j) {
       const double m = sums[static_cast<size_t>(j)] / count, v = sums[static_cast<size_t>(c + j)] / count - m * m;
@@ -302,7 +303,7 @@ struct NearestUpsample {
     input_rows = x.rows();
     y.resize(up_in.size(), x.cols());
     for (Eigen::Index i = 0; i < up_in.size(); ++i) {
-      if (up_in(i) < 0 || up_in(i) >= x.rows()) throw std::invalid_argument("NearestUpsample: index out of range");
+      if (up_in(i) < 0 || up_in(i) >= x.rows()) throw InputError("NearestUpsample: index out of range");
       y.row(i) = x.row(up_in(i));
     }
   }
@@ -316,7 +317,7 @@ struct NearestUpsample {
 // [a | b] side by side (same rows); backward splits the gradient.
 template <typename Scalar>
 void concat_forward(Matrix<Scalar>& y, const Matrix<Scalar>& a, const Matrix<Scalar>& b) {
-  if (a.rows() != b.rows()) throw std::invalid_argument("concat: inputs have different numbers of rows");
+  if (a.rows() != b.rows()) throw InputError("concat: inputs have different numbers of rows");
   y.resize(a.rows(), a.cols() + b.cols());
   y.leftCols(a.cols()) = a;
   y.rightCols(b.cols()) = b;
@@ -337,7 +338,7 @@ void concat_backward(Matrix<Scalar>* da, Matrix<Scalar>* db, const Matrix<Scalar
 // file links to that copy (explicit instantiation) instead of compiling its own.
 template <typename Scalar>
 void Linear<Scalar>::forward(Matrix<Scalar>& y, const Matrix<Scalar>& x_in, const Scalar* params) {
-  if (x_in.cols() != W.rows) throw std::invalid_argument("Linear: input has the wrong number of channels");
+  if (x_in.cols() != W.rows) throw InputError("Linear: input has the wrong number of channels");
   x = &x_in;
   y.resize(x_in.rows(), W.cols);
   detail::parallel_gemm(y, x_in, view(params, W), false);
@@ -356,7 +357,7 @@ void Linear<Scalar>::backward(Matrix<Scalar>* dx, const Matrix<Scalar>& dy, cons
 template <typename Scalar>
 void BatchNorm<Scalar>::forward(Matrix<Scalar>& y, const Matrix<Scalar>& x, const Scalar* params) {
   const Eigen::Index n = x.rows(), c = x.cols();
-  if (c != gamma.cols) throw std::invalid_argument("BatchNorm: input has the wrong number of channels");
+  if (c != gamma.cols) throw InputError("BatchNorm: input has the wrong number of channels");
   if (observe && n > 0) {
     Eigen::VectorXd sum, m2;
     column_sums_m2(x, sum, m2);
@@ -367,7 +368,7 @@ void BatchNorm<Scalar>::forward(Matrix<Scalar>& y, const Matrix<Scalar>& x, cons
   Eigen::Matrix<Scalar, 1, Eigen::Dynamic> var;
   if (fixed) {
     if (fixed->rows() != 2 || fixed->cols() != c)
-      throw std::invalid_argument("BatchNorm: population statistics of the wrong shape");
+      throw InputError("BatchNorm: population statistics of the wrong shape");
     count = static_cast<double>(n);
     xhat = x.rowwise() - fixed->row(0).template cast<Scalar>();
     var = fixed->row(1).template cast<Scalar>();
@@ -385,7 +386,7 @@ void BatchNorm<Scalar>::forward(Matrix<Scalar>& y, const Matrix<Scalar>& x, cons
 template <typename Scalar>
 void BatchNorm<Scalar>::backward(Matrix<Scalar>* dx, const Matrix<Scalar>& dy, const Scalar* params,
                                  Scalar* grads) const {
-  if (fixed) throw std::logic_error("BatchNorm: no backward with population statistics (inference only)");
+  GFM_ASSERT(!fixed, "BatchNorm: no backward with population statistics (inference only)");
   const Eigen::Index n = xhat.rows(), c = xhat.cols();
   const Eigen::Matrix<Scalar, 1, Eigen::Dynamic> sum_dy = dy.colwise().sum();
   const Eigen::Matrix<Scalar, 1, Eigen::Dynamic> sum_dy_xhat = (dy.array() * xhat.array()).colwise().sum();

@@ -35,6 +35,7 @@
 
 #include "gfm/nn/optim.h"
 #include "gfm/nn/params.h"
+#include "gfm/util/error.h"
 
 namespace gfm::nn {
 
@@ -68,7 +69,7 @@ std::vector<TensorInfo> tensor_infos(const ParamLayout& layout);
 
 // Writes `model` to `path` atomically (temporary file in the same folder, renamed into
 // place), replacing any existing file. Throws InputError naming the path when the folder
-// does not exist or the write fails, and std::invalid_argument when the model is not
+// does not exist or the write fails, and InputError when the model is not
 // consistent (config not a JSON object, tensors not tiling the weights, duplicate names,
 // NaN or Inf values); nothing is written then.
 void save_model(const std::string& path, const ModelFile& model);

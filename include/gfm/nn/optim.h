@@ -40,7 +40,7 @@ struct LrSchedule {
   std::uint64_t decay_steps = 0;
 
   static LrSchedule constant(double lr) {
-    if (!(lr > 0) || !std::isfinite(lr)) throw std::invalid_argument("LrSchedule: learning rate must be positive");
+    if (!(lr > 0) || !std::isfinite(lr)) throw InputError("LrSchedule: learning rate must be positive");
     LrSchedule s;
     s.start = lr;
     s.end = lr;
@@ -49,8 +49,8 @@ struct LrSchedule {
   }
   static LrSchedule exponential(double lr_start, double lr_end, std::uint64_t steps) {
     if (!(lr_start > 0) || !(lr_end > 0) || !std::isfinite(lr_start) || !std::isfinite(lr_end))
-      throw std::invalid_argument("LrSchedule: learning rates must be positive");
-    if (steps == 0) throw std::invalid_argument("LrSchedule: decay_steps must be positive for a decaying schedule");
+      throw InputError("LrSchedule: learning rates must be positive");
+    if (steps == 0) throw InputError("LrSchedule: decay_steps must be positive for a decaying schedule");
     LrSchedule s;
     s.start = lr_start;
     s.end = lr_end;
@@ -101,7 +101,7 @@ class Optimizer {
  public:
   virtual ~Optimizer() = default;
   // values -= update(grads): both buffers hold n = size() scalars (the layout size).
-  // Throws std::invalid_argument when n differs from size().
+  // Throws InputError when n differs from size().
   virtual void step(Scalar* values, const Scalar* grads, std::size_t n) = 0;
   // Number of scalars of the buffer this optimizer was made for.
   virtual std::size_t size() const = 0;
@@ -123,11 +123,11 @@ class Optimizer {
   // One step on scalars [begin, end) of the n-scalar buffers only: values and grads point at
   // the whole buffers. The step counter advances as in step(); state entries outside the slice
   // are left as they are (stale, on this process). begin and end must be multiples of
-  // kSliceAlignment or equal to n; throws std::invalid_argument otherwise, or when the
+  // kSliceAlignment or equal to n; throws InputError otherwise, or when the
   // optimizer is not elementwise().
   virtual void step_slice(Scalar* values, const Scalar* grads, std::size_t n, std::size_t begin, std::size_t end) {
     (void)values, (void)grads, (void)n, (void)begin, (void)end;
-    throw std::invalid_argument("this optimizer updates the whole buffer at once; it cannot update a slice");
+    throw InputError("this optimizer updates the whole buffer at once; it cannot update a slice");
   }
   // Slice boundaries are multiples of this: an elementwise optimizer runs its arithmetic in
   // blocks of this many scalars, and a slice made of whole blocks rounds as the whole step does.
@@ -137,8 +137,8 @@ class Optimizer {
 namespace detail {
 inline void check_step_size(std::size_t n, std::size_t expected, const char* who) {
   if (n != expected)
-    throw std::invalid_argument(std::string(who) + ": buffer has " + std::to_string(n) +
-                                " scalars, optimizer was made for " + std::to_string(expected));
+    throw InputError(std::string(who) + ": buffer has " + std::to_string(n) + " scalars, optimizer was made for " +
+                     std::to_string(expected));
 }
 
 // Looks up array `name` of `state` in the Scalar map and checks its length.
@@ -182,9 +182,9 @@ class Adam final : public Optimizer<Scalar> {
   // n: number of scalars of the parameter buffer (layout.size()).
   explicit Adam(std::size_t n, AdamOptions options = AdamOptions()) : opt_(std::move(options)), m_(n, 0), v_(n, 0) {
     if (!(opt_.beta1 >= 0 && opt_.beta1 < 1) || !(opt_.beta2 >= 0 && opt_.beta2 < 1))
-      throw std::invalid_argument("Adam: beta1 and beta2 must lie in [0, 1)");
-    if (!(opt_.eps > 0)) throw std::invalid_argument("Adam: eps must be positive");
-    if (!(opt_.weight_decay >= 0)) throw std::invalid_argument("Adam: weight_decay must be non-negative");
+      throw InputError("Adam: beta1 and beta2 must lie in [0, 1)");
+    if (!(opt_.eps > 0)) throw InputError("Adam: eps must be positive");
+    if (!(opt_.weight_decay >= 0)) throw InputError("Adam: weight_decay must be non-negative");
   }
   explicit Adam(const ParamLayout& layout, AdamOptions options = AdamOptions())
       : Adam(layout.size(), std::move(options)) {}
@@ -198,9 +198,8 @@ class Adam final : public Optimizer<Scalar> {
     detail::check_step_size(n, m_.size(), "Adam::step_slice");
     constexpr std::size_t a = Optimizer<Scalar>::kSliceAlignment;
     if (begin > end || end > n || (begin % a != 0 && begin != n) || (end % a != 0 && end != n))
-      throw std::invalid_argument("Adam::step_slice: slice [" + std::to_string(begin) + ", " + std::to_string(end) +
-                                  ") of " + std::to_string(n) + " scalars is not made of whole blocks of " +
-                                  std::to_string(a));
+      throw InputError("Adam::step_slice: slice [" + std::to_string(begin) + ", " + std::to_string(end) + ") of " +
+                       std::to_string(n) + " scalars is not made of whole blocks of " + std::to_string(a));
     update(values, grads, begin, end);
   }
   std::size_t size() const override { return m_.size(); }
@@ -287,9 +286,8 @@ class MomentumSgd final : public Optimizer<Scalar> {
   // The layout gives the tensor boundaries for the clipping.
   explicit MomentumSgd(const ParamLayout& layout, SgdOptions options = SgdOptions())
       : opt_(std::move(options)), velocity_(layout.size(), 0) {
-    if (!(opt_.momentum >= 0 && opt_.momentum < 1))
-      throw std::invalid_argument("MomentumSgd: momentum must lie in [0, 1)");
-    if (!(opt_.clip_norm >= 0)) throw std::invalid_argument("MomentumSgd: clip_norm must be non-negative");
+    if (!(opt_.momentum >= 0 && opt_.momentum < 1)) throw InputError("MomentumSgd: momentum must lie in [0, 1)");
+    if (!(opt_.clip_norm >= 0)) throw InputError("MomentumSgd: clip_norm must be non-negative");
     for (const auto& s : layout.specs()) tensors_.emplace_back(s.ref.offset, s.ref.size());
   }
 

@@ -17,6 +17,7 @@
 #include <stdexcept>
 #include <string>
 #include <vector>
+#include "gfm/util/error.h"
 
 namespace gfm::nn {
 
@@ -49,9 +50,9 @@ class ParamLayout {
  public:
   // Appends a rows by cols tensor. Names must be unique (they key the model file).
   ParamRef add(const std::string& name, Eigen::Index rows, Eigen::Index cols, Init init, Eigen::Index fan_in = 0) {
-    if (rows <= 0 || cols <= 0) throw std::invalid_argument("ParamLayout: tensor '" + name + "' has an empty shape");
+    if (rows <= 0 || cols <= 0) throw InputError("ParamLayout: tensor '" + name + "' has an empty shape");
     for (const auto& s : specs_)
-      if (s.name == name) throw std::invalid_argument("ParamLayout: duplicate tensor name '" + name + "'");
+      if (s.name == name) throw InputError("ParamLayout: duplicate tensor name '" + name + "'");
     ParamSpec s;
     s.name = name;
     s.ref.offset = size_;

@@ -16,6 +16,7 @@
 #include "gfm/fmaps/fmap.h"
 #include "gfm/nn/layers.h"
 #include "gfm/nn/params.h"
+#include "gfm/util/error.h"
 
 namespace gfm::nn {
 
@@ -37,7 +38,7 @@ struct SpectralProjection {
 
   void forward(Eigen::MatrixXd& A, const Matrix<Scalar>& F, Eigen::Index row_begin, const Eigen::MatrixXd& P_in) {
     if (row_begin < 0 || row_begin + P_in.rows() > F.rows())
-      throw std::invalid_argument("SpectralProjection: the shape's rows run past the feature matrix");
+      throw InputError("SpectralProjection: the shape's rows run past the feature matrix");
     P = &P_in;
     begin = row_begin;
     A.noalias() = P_in.transpose() * F.middleRows(row_begin, P_in.rows()).template cast<double>();
@@ -47,9 +48,8 @@ struct SpectralProjection {
                const Eigen::MatrixXd&& P_in) = delete;
   void backward(Matrix<Scalar>* dF, const Eigen::MatrixXd& dA) const {
     if (!dF) return;
-    if (dF->size() == 0)
-      throw std::invalid_argument("SpectralProjection::backward: size dF to the stacked features first");
-    if (!P) throw std::logic_error("SpectralProjection::backward before forward");
+    if (dF->size() == 0) throw InputError("SpectralProjection::backward: size dF to the stacked features first");
+    GFM_ASSERT(P, "SpectralProjection::backward before forward");
     dF->middleRows(begin, P->rows()) += ((*P) * dA).template cast<Scalar>();
   }
 };
@@ -59,7 +59,7 @@ template <typename Scalar>
 Scalar spectral_loss(const ColMatrix<Scalar>& C, const ColMatrix<Scalar>& C_gt, ColMatrix<Scalar>* dC = nullptr,
                      Scalar scale = Scalar(1)) {
   if (C.rows() != C_gt.rows() || C.cols() != C_gt.cols())
-    throw std::invalid_argument("spectral_loss: C and C_gt have different shapes");
+    throw InputError("spectral_loss: C and C_gt have different shapes");
   const ColMatrix<Scalar> diff = C - C_gt;
   if (dC) *dC = (Scalar(2) * scale) * diff;
   return diff.squaredNorm();

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include "gfm/util/error.h"
 
 namespace gfm {
 
@@ -21,7 +22,7 @@ struct FarthestPointSample {
 // `first`. Chooses min(count, N) rows; each next row is the one whose distance to the
 // chosen rows is largest, ties to the lowest index. Runs on the calling thread (so the
 // result depends on nothing but the arguments); O(count * N * d). Rows that coincide with a chosen row are
-// chosen last, lowest index first. Throws std::invalid_argument when count < 1, the point
+// chosen last, lowest index first. Throws InputError when count < 1, the point
 // set is empty or `first` is not one of its rows.
 FarthestPointSample farthest_point_sampling(const Eigen::MatrixXd& points, int count, int first = 0);
 

@@ -6,6 +6,7 @@
 #include <Eigen/SparseCore>
 #include <memory>
 #include <vector>
+#include "gfm/util/error.h"
 
 namespace gfm {
 
@@ -57,7 +58,7 @@ class SparseLdlt {
  public:
   explicit SparseLdlt(std::shared_ptr<const LdltPattern> pattern);
 
-  // A must have the pattern's exact sparsity structure (compressed); throws std::invalid_argument
+  // A must have the pattern's exact sparsity structure (compressed); throws InputError
   // otherwise. Returns false on a zero or non-finite pivot (the factor is then unusable).
   // keep_factor = false keeps only the pivots (for the inertia), not L: no memory for L, and
   // solve_in_place throws.

@@ -1,4 +1,7 @@
-// Error types of the toolkit. The library throws; it never exits.
+// Error types of the toolkit. The library throws; it never exits. It throws these three
+// only: InputError for what a user or a caller got wrong, NumericalError for a computation
+// that failed on valid input, InternalError (through GFM_ASSERT) for a broken invariant. The
+// tools map them to exit codes 2, 3 and 4 (apps/app_common.h).
 #pragma once
 
 #include <stdexcept>
@@ -6,8 +9,9 @@
 
 namespace gfm {
 
-// Bad input from a user: a file that is missing, unreadable or malformed, or an
-// argument out of range. The message names the file (or option) and the problem.
+// Bad input from a user or a caller: a file that is missing, unreadable or malformed, an
+// argument out of range, arrays of mismatched sizes. The message names the file (or option,
+// or function) and the problem.
 class InputError : public std::runtime_error {
  public:
   using std::runtime_error::runtime_error;
