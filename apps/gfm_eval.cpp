@@ -109,7 +109,7 @@ int main(int argc, char** argv) {
     auto add_common = [&](CLI::App* sub) {
       sub->add_option("--geodesic", geodesic, "Geodesic distances: exact (CGAL shortest paths) or heat (approximate)")
           ->capture_default_str()
-          ->check(CLI::IsMember({"exact", "heat"}));
+          ->check(CLI::IsMember(enum_names<GeodesicMethod>()));
       sub->add_option("--cache-dir", cache_dir, "Folder for cached exact geodesics ($GFM_CACHE_DIR)")
           ->capture_default_str();
       sub->add_flag("--no-cache", no_cache, "Do not read or write cached geodesics");

@@ -43,8 +43,7 @@ int main(int argc, char** argv) {
         "functional map -> ZoomOut).\nOUTPUT gets one line per source vertex: the 0-based index of the matching "
         "target vertex."};
     cli.get_formatter()->column_width(36);
-    std::string source, target, output, fmap_out, colors_prefix, zoom = "20:80:1", model_path, zoom_samples = "auto",
-                                                                 batch_norm = "shape";
+    std::string source, target, output, fmap_out, colors_prefix, zoom = "20:80:1", model_path, zoom_samples = "auto";
     std::string dataset_root, split, pairs_file, out_dir, up = "y", source_up, target_up;
     bool no_zoomout = false;
     int threads = 0;
@@ -59,11 +58,14 @@ int main(int argc, char** argv) {
         cli.add_option("--model", model_path,
                        "Trained model (gfm-train's model.gfm): learned functional map instead of descriptors")
             ->check(CLI::ExistingFile);
-    cli.add_option("--batch-norm", batch_norm,
-                   "With --model, batch norm's statistics: each shape's own (shape) or the training population's "
-                   "that the model stores (population)")
-        ->check(CLI::IsMember({"shape", "population"}))
-        ->capture_default_str()
+    BatchNormStatistics batch_norm = BatchNormStatistics::Shape;
+    cli.add_option_function<std::string>(
+           "--batch-norm",
+           [&batch_norm](const std::string& name) { batch_norm = enum_parse<BatchNormStatistics>(name); },
+           "With --model, batch norm's statistics: each shape's own (shape) or the training population's "
+           "that the model stores (population)")
+        ->check(CLI::IsMember(enum_names<BatchNormStatistics>()))
+        ->default_str(enum_name(batch_norm))
         ->needs(model_opt);
     cli.add_option("--dataset", dataset_root, "Batch mode: dataset folder (FAUST_r layout)")
         ->check(CLI::ExistingDirectory);
@@ -75,9 +77,11 @@ int main(int argc, char** argv) {
     cli.add_option("--k", match.k, "Size of the descriptor functional map")
         ->capture_default_str()
         ->check(CLI::Range(2, 1000));
-    cli.add_option("--descriptors", match.descriptors, "Descriptors: wks, hks or wks+hks")
-        ->capture_default_str()
-        ->check(CLI::IsMember({"wks", "hks", "wks+hks"}));
+    cli.add_option_function<std::string>(
+           "--descriptors", [&match](const std::string& name) { match.descriptors = enum_parse<DescriptorType>(name); },
+           "Descriptors: " + enum_name_list<DescriptorType>())
+        ->default_str(enum_name(match.descriptors))
+        ->check(CLI::IsMember(enum_names<DescriptorType>()));
     cli.add_option("--num-descriptors", match.num_descriptors, "Descriptors of each kind")
         ->capture_default_str()
         ->check(CLI::Range(1, 10000));
@@ -171,7 +175,7 @@ int main(int argc, char** argv) {
     std::unique_ptr<LearnedModel> model;
     if (!model_path.empty()) {
       model = std::make_unique<LearnedModel>(model_path);
-      model->use_population(batch_norm == "population");
+      model->use_statistics(batch_norm);
       shape_opt.k = std::max(shape_opt.k, model->k());
       if (match.zoomout && zoom_opt->count() == 0) {
         match.schedule = ZoomOutSchedule{model->k(), std::max(100, model->k()), 1};

@@ -57,12 +57,8 @@ constexpr double kInf = kGeodesicInf;
 
 // ----------------------------------------------------------------------------- oracle
 
-GeodesicMethod geodesic_method_from_string(const std::string& s) {
-  if (s == "exact") return GeodesicMethod::Exact;
-  if (s == "heat") return GeodesicMethod::Heat;
-  throw InputError("geodesic method '" + s + "': expected exact or heat");
-}
-std::string to_string(GeodesicMethod m) { return m == GeodesicMethod::Exact ? "exact" : "heat"; }
+GeodesicMethod geodesic_method_from_string(const std::string& s) { return enum_parse<GeodesicMethod>(s); }
+const char* to_string(GeodesicMethod m) { return enum_name(m); }
 
 struct GeodesicOracle::Impl {
   Mesh mesh;

@@ -19,8 +19,6 @@ void validate_match_options(const MatchOptions& o, int basis_size) {
   if (o.k > basis_size)
     throw InputError("--k " + std::to_string(o.k) + " exceeds the " + std::to_string(basis_size) +
                      " stored eigenpairs (raise --k-store)");
-  if (o.descriptors != "wks" && o.descriptors != "hks" && o.descriptors != "wks+hks")
-    throw InputError("--descriptors '" + o.descriptors + "': expected wks, hks or wks+hks");
   if (o.num_descriptors < 1) throw InputError("--num-descriptors must be positive");
   if (o.lambda < 0) throw InputError("--lambda must be non-negative");
   if (!(o.orient >= 0)) throw InputError("--orient must be non-negative");
@@ -38,9 +36,9 @@ void validate_match_options(const MatchOptions& o, int basis_size) {
 
 Eigen::MatrixXd pipeline_descriptors(const Shape& shape, const MatchOptions& o) {
   Eigen::MatrixXd F;
-  if (o.descriptors == "wks") {
+  if (o.descriptors == DescriptorType::Wks) {
     F = wave_kernel_signature(shape.basis, o.num_descriptors, o.descriptor_eigs);
-  } else if (o.descriptors == "hks") {
+  } else if (o.descriptors == DescriptorType::Hks) {
     F = heat_kernel_signature(shape.basis, o.num_descriptors, o.descriptor_eigs);
   } else {
     const Eigen::MatrixXd w = wave_kernel_signature(shape.basis, o.num_descriptors, o.descriptor_eigs);

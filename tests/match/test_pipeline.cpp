@@ -61,9 +61,8 @@ TEST(Pipeline, RejectsInconsistentOptions) {
   EXPECT_THROW(match_shapes(s, s, o), InputError);  // k1 above the stored 40
   o.schedule = parse_zoomout_schedule("35:40:1");
   EXPECT_THROW(match_shapes(s, s, o), InputError);  // k0 above k = 30
-  o.zoomout = false;
-  o.descriptors = "sift";
-  EXPECT_THROW(match_shapes(s, s, o), InputError);
+  EXPECT_THROW(enum_parse<DescriptorType>("sift"), InputError);
+  EXPECT_EQ(enum_parse<DescriptorType>("wks+hks"), DescriptorType::WksHks);
 }
 
 // A NaN that reaches the descriptors, the learned coefficients or C stops the match with a

@@ -20,6 +20,7 @@
 
 #include "gfm/mesh/mesh.h"
 #include "gfm/util/error.h"
+#include "gfm/util/names.h"
 
 namespace gfm {
 
@@ -114,9 +115,18 @@ class HeatGeodesicSolver {
 // Heat mode: one heat-method row per distinct a (the ground-truth vertex in the
 // evaluation); approximate (on the pair above: 1.04 x100 against the exact 1.18, i.e. ~12%
 // low, as expected at short range); not cached on disk (~5 s per target shape).
-enum class GeodesicMethod { Exact, Heat };
-GeodesicMethod geodesic_method_from_string(const std::string& s);  // "exact" or "heat"
-std::string to_string(GeodesicMethod m);
+enum class GeodesicMethod {
+  Exact,  // "exact"
+  Heat,   // "heat"
+};
+template <>
+struct EnumNames<GeodesicMethod> {
+  static constexpr const char* what = "geodesic method";
+  static constexpr EnumName<GeodesicMethod> values[] = {{GeodesicMethod::Exact, "exact"},
+                                                        {GeodesicMethod::Heat, "heat"}};
+};
+GeodesicMethod geodesic_method_from_string(const std::string& s);  // throws InputError for another name
+const char* to_string(GeodesicMethod m);                           // "exact" | "heat"
 
 struct GeodesicOracleOptions {
   GeodesicMethod method = GeodesicMethod::Exact;

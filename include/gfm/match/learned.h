@@ -16,6 +16,18 @@ namespace nn {
 struct GeomFmapsConfig;
 }
 
+// Batch norm's statistics at matching time (gfm-match --batch-norm).
+enum class BatchNormStatistics {
+  Shape,       // "shape": each shape's own
+  Population,  // "population": the training population's, stored in the model
+};
+template <>
+struct EnumNames<BatchNormStatistics> {
+  static constexpr const char* what = "batch-norm statistics";
+  static constexpr EnumName<BatchNormStatistics> values[] = {{BatchNormStatistics::Shape, "shape"},
+                                                             {BatchNormStatistics::Population, "population"}};
+};
+
 class LearnedModel {
  public:
   // Reads a model file; throws InputError naming the file when it is missing, damaged or
@@ -34,6 +46,7 @@ class LearnedModel {
   // InputError naming the file when the model has none (a model from before them).
   bool has_population() const;
   void use_population(bool on);
+  void use_statistics(BatchNormStatistics s) { use_population(s == BatchNormStatistics::Population); }
 
   // Spectral coefficients of a shape's learned features, A = (M Phi)_sub^T F (k by d). The
   // shape goes through the network on its own (batch-norm statistics of that shape, or the
