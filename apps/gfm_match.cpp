@@ -33,6 +33,279 @@ int parse_zoomout_samples(const std::string& text) {
   throw InputError("--zoomout-samples '" + text + "': expected auto, 0 (exact) or a sample count");
 }
 
+// The tool: its options (as parsed), their checks, the model and the shapes' options they
+// give, then one pair or a batch of pairs.
+struct MatchTool {
+  std::string source, target, output, fmap_out, colors_prefix, zoom = "20:80:1", model_path, zoom_samples = "auto";
+  std::string dataset_root, split, pairs_file, out_dir, up = "y", source_up, target_up;
+  bool no_zoomout = false;
+  int threads = 0;
+  BatchNormStatistics batch_norm = BatchNormStatistics::Shape;
+  ShapeOptions shape_opt;
+  MatchOptions match;
+  app::ShapeCli shape_cli;
+  app::Log log{"gfm-match"};
+  CLI::Option* model_opt = nullptr;
+  CLI::Option* zoom_opt = nullptr;
+  std::unique_ptr<LearnedModel> model;
+  int last_pct = -1;  // the single pair's ZoomOut progress
+
+  bool batch() const { return !dataset_root.empty(); }
+  void add_options(CLI::App& cli);
+  void check_options() const;  // before any work: the modes, the outputs, the axes
+  void prepare();              // the model and the shapes' options (the bases' sizes)
+  ProgressFn progress();
+  void match_batch();
+  void match_pair();
+};
+
+void MatchTool::add_options(CLI::App& cli) {
+  cli.add_option("SOURCE", source, "Source mesh (.off, .obj, .ply, .stl)")->check(CLI::ExistingFile);
+  cli.add_option("TARGET", target, "Target mesh")->check(CLI::ExistingFile);
+  cli.add_option("OUTPUT", output, "Point map to write (one target index per source vertex)");
+  model_opt = cli.add_option("--model", model_path,
+                             "Trained model (gfm-train's model.gfm): learned functional map instead of descriptors")
+                  ->check(CLI::ExistingFile);
+  cli.add_option_function<std::string>(
+         "--batch-norm", [this](const std::string& name) { batch_norm = enum_parse<BatchNormStatistics>(name); },
+         "With --model, batch norm's statistics: each shape's own (shape) or the training population's "
+         "that the model stores (population)")
+      ->check(CLI::IsMember(enum_names<BatchNormStatistics>()))
+      ->default_str(enum_name(batch_norm))
+      ->needs(model_opt);
+  cli.add_option("--dataset", dataset_root, "Batch mode: dataset folder (FAUST_r layout)")
+      ->check(CLI::ExistingDirectory);
+  cli.add_option("--split", split, "Batch mode: all unordered pairs of this split (train, test, all)");
+  cli.add_option("--pairs", pairs_file, "Batch mode: file of 'SOURCE TARGET' shape names, one pair per line")
+      ->check(CLI::ExistingFile);
+  cli.add_option("--out-dir", out_dir, "Batch mode: folder for the maps SOURCE_TARGET.map")
+      ->check(CLI::ExistingDirectory);
+  cli.add_option("--k", match.k, "Size of the descriptor functional map")
+      ->capture_default_str()
+      ->check(CLI::Range(2, 1000));
+  cli.add_option_function<std::string>(
+         "--descriptors", [this](const std::string& name) { match.descriptors = enum_parse<DescriptorType>(name); },
+         "Descriptors: " + enum_name_list<DescriptorType>())
+      ->default_str(enum_name(match.descriptors))
+      ->check(CLI::IsMember(enum_names<DescriptorType>()));
+  cli.add_option("--num-descriptors", match.num_descriptors, "Descriptors of each kind")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 10000));
+  cli.add_option("--descriptor-eigs", match.descriptor_eigs, "Eigenpairs the descriptors use (at most the stored ones)")
+      ->capture_default_str()
+      ->check(CLI::Range(2, 5000));
+  cli.add_option("--lambda", match.lambda, "Weight of the Laplacian-commutativity term")
+      ->capture_default_str()
+      ->check(app::non_negative);
+  cli.add_option(
+         "--orient", match.orient,
+         "Automatic pipeline: weight of the orientation-preserving term (0 = off), relative to the descriptors' "
+         "(docs/method.md)")
+      ->capture_default_str()
+      ->check(app::non_negative);
+  cli.add_option("--orient-descriptors", match.orient_descriptors,
+                 "Descriptors whose orientation operators enter the term (evenly spaced)")
+      ->capture_default_str()
+      ->check(CLI::Range(1, 10000));
+  zoom_opt = cli.add_option("--zoomout", zoom,
+                            "ZoomOut schedule k0:k1:step (with --model the default is K:100:1, K the model's k)")
+                 ->capture_default_str();
+  cli.add_option("--zoomout-samples", zoom_samples,
+                 "ZoomOut's iterations on N farthest-point samples of each shape, then one full-resolution point "
+                 "map (docs/method.md); 0 = exact (every vertex at every step); auto = exact when both shapes have "
+                 "at most " +
+                     std::to_string(kZoomOutExactMaxVertices) + " vertices, else " +
+                     std::to_string(kZoomOutDefaultSamples))
+      ->capture_default_str();
+  cli.add_flag("--no-zoomout", no_zoomout, "Skip ZoomOut (point map from the descriptor map)");
+  cli.add_option("--fmap", fmap_out, "Also write the final functional map C21 (target -> source coefficients) as text");
+  cli.add_option("--colors", colors_prefix,
+                 "Also write PREFIX.source.ply and PREFIX.target.ply: the target coloured by position, the source "
+                 "by the colour of its match");
+  cli.add_option("--up", up,
+                 "Up axis of the input shapes (x, y, z, -x, -y, -z): turned to +y before the model's features, "
+                 "which were trained with rotations about y only")
+      ->capture_default_str();
+  cli.add_option("--source-up", source_up, "Up axis of the source (single pair; default --up)");
+  cli.add_option("--target-up", target_up, "Up axis of the target (single pair; default --up)");
+  shape_cli.add(cli, shape_opt);
+  app::add_threads_option(cli, threads);
+  cli.add_flag("--quiet,-q", log.quiet, "No progress on stderr");
+}
+
+void MatchTool::check_options() const {
+  if (batch()) {
+    if (!source.empty()) throw InputError("give either SOURCE TARGET OUTPUT or --dataset (batch mode), not both");
+    if (split.empty() == pairs_file.empty()) throw InputError("batch mode needs exactly one of --split and --pairs");
+    if (out_dir.empty()) throw InputError("batch mode needs --out-dir");
+    if (!fmap_out.empty() || !colors_prefix.empty()) throw InputError("--fmap and --colors are for a single pair");
+    if (!source_up.empty() || !target_up.empty())
+      throw InputError("--source-up and --target-up are for a single pair; use --up");
+  } else if (source.empty() || target.empty() || output.empty()) {
+    throw InputError("SOURCE, TARGET and OUTPUT are required (or --dataset for batch mode); see --help");
+  } else if (mpi::size() > 1) {
+    throw InputError("a single pair is matched by one process: run it without mpirun (batch mode splits over ranks)");
+  }
+  app::require_output_folder(output, "point map");
+  {
+    const std::vector<std::string> inputs = {source, target, model_path, pairs_file};
+    app::require_not_an_input(output, "point map", inputs);
+    app::require_not_an_input(fmap_out, "functional map", inputs);
+    if (!colors_prefix.empty()) {
+      app::require_not_an_input(colors_prefix + ".source.ply", "coloured source", inputs);
+      app::require_not_an_input(colors_prefix + ".target.ply", "coloured target", inputs);
+    }
+    if (!output.empty() && !fmap_out.empty() && std::filesystem::path(output) == std::filesystem::path(fmap_out))
+      throw InputError(output + ": given as both the point map and the functional map");
+  }
+  app::require_output_folder(fmap_out, "functional map");
+  app::require_output_folder(colors_prefix + ".source.ply", "coloured meshes");
+}
+
+void MatchTool::prepare() {
+  shape_cli.finish(shape_opt);
+  if (source_up.empty()) source_up = up;
+  if (target_up.empty()) target_up = up;
+  for (const std::string* axis : {&up, &source_up, &target_up}) rotation_to_y_up(*axis);  // reject bad axes early
+  match.zoomout = !no_zoomout;
+  match.zoomout_samples = parse_zoomout_samples(zoom_samples);
+  if (match.zoomout) {
+    match.schedule = parse_zoomout_schedule(zoom);
+    shape_opt.k = std::max(shape_opt.k, match.schedule.k1);
+  }
+  shape_opt.k = std::max(shape_opt.k, match.k);
+  if (!model_path.empty()) {
+    model = std::make_unique<LearnedModel>(model_path);
+    model->use_statistics(batch_norm);
+    shape_opt.k = std::max(shape_opt.k, model->k());
+    if (match.zoomout && zoom_opt->count() == 0) {
+      match.schedule = ZoomOutSchedule{model->k(), std::max(100, model->k()), 1};
+      shape_opt.k = std::max(shape_opt.k, match.schedule.k1);
+    }
+    log("model %s: k = %d, widths %zu levels", model_path.c_str(), model->k(), model->config().network.widths.size());
+  }
+  validate_zoomout_samples(match);
+}
+
+ProgressFn MatchTool::progress() {
+  return [this](const std::string& stage, int done, int total) {
+    if (stage != "zoomout") {
+      if (!batch()) log("%s", stage.c_str());
+      return;
+    }
+    if (batch()) return;
+    const int pct = total > 0 ? 100 * done / total : 100;
+    if (pct / 25 != last_pct / 25 || done == total) {
+      log("zoomout %s: %d/%d", match.schedule.to_string().c_str(), done, total);
+      last_pct = pct;
+    }
+  };
+}
+
+// Batch mode: every pair of a split or a list, each shape read and decomposed once; pair i on
+// rank i % R.
+void MatchTool::match_batch() {
+  const ProgressFn report = progress();
+  const Dataset ds = open_dataset(dataset_root);
+  const auto pairs = split.empty() ? read_pair_list(pairs_file) : unordered_pairs(ds.split(split));
+  if (pairs.empty()) throw InputError("batch mode: no pairs to match");
+  for (const auto& [a, b] : pairs) (void)ds.mesh_path(a), (void)ds.mesh_path(b);  // every mesh exists, before any work
+  std::map<std::string, Shape> shapes;
+  std::map<std::string, Eigen::MatrixXd> coeffs;
+  auto get = [&](const std::string& name) -> const Shape& {
+    auto it = shapes.find(name);
+    if (it == shapes.end()) {
+      it = shapes.emplace(name, load_shape(ds.mesh_path(name), shape_opt)).first;
+      turn_up(it->second, up);
+      if (model) coeffs[name] = model->coefficients(it->second);
+    }
+    return it->second;
+  };
+  const std::string rank = mpi::size() > 1 ? mpi::where() + ": " : "";
+  if (mpi::rank() == 0)
+    log("batch: %zu pairs from %s%s", pairs.size(), dataset_root.c_str(),
+        mpi::size() > 1 ? (" over " + std::to_string(mpi::size()) + " MPI ranks").c_str() : "");
+  if (mpi::size() > 1 && !shape_opt.cache_dir.empty()) {
+    // The bases first, each shape's on one rank only, into the shared cache: no two ranks
+    // compute or write the same entry. The pairs then read them from the cache.
+    // A shape that one of this rank's pairs uses is kept, not read back from the cache.
+    std::vector<std::string> names;
+    std::set<std::string> used_here;
+    for (size_t i = 0; i < pairs.size(); ++i)
+      for (const std::string& n : {pairs[i].first, pairs[i].second}) {
+        if (std::find(names.begin(), names.end(), n) == names.end()) names.push_back(n);
+        if (mpi::owns(static_cast<long>(i))) used_here.insert(n);
+      }
+    for (size_t j = 0; j < names.size(); ++j) {
+      if (!mpi::owns(static_cast<long>(j))) continue;
+      if (used_here.count(names[j]))
+        (void)get(names[j]);
+      else
+        (void)load_shape(ds.mesh_path(names[j]), shape_opt);
+    }
+    mpi::barrier();
+  }
+  // Pair i is matched on rank i % R; each map is the one a single process writes.
+  for (size_t i = 0; i < pairs.size(); ++i) {
+    if (!mpi::owns(static_cast<long>(i))) continue;
+    const auto& [a, b] = pairs[i];
+    const Shape& s1 = get(a);
+    const Shape& s2 = get(b);
+    const MatchResult r = model ? match_shapes_with_model(s1, coeffs[a], s2, coeffs[b], *model, match, report)
+                                : match_shapes(s1, s2, match, report);
+    write_map((std::filesystem::path(out_dir) / (a + "_" + b + ".map")).string(), r.T12);
+    log("%s%zu/%zu %s -> %s", rank.c_str(), i + 1, pairs.size(), a.c_str(), b.c_str());
+  }
+  mpi::barrier();
+  if (mpi::rank() == 0) log("wrote %zu maps to %s", pairs.size(), out_dir.c_str());
+}
+
+void MatchTool::match_pair() {
+  const ProgressFn report = progress();
+  log("reading %s", source.c_str());
+  Shape s1 = load_shape(source, shape_opt);
+  turn_up(s1, source_up);
+  log("source: %d vertices, basis of %d %s", s1.num_vertices(), s1.basis.size(),
+      s1.basis_from_cache ? "(cached)" : "computed");
+  log("reading %s", target.c_str());
+  Shape s2 = load_shape(target, shape_opt);
+  turn_up(s2, target_up);
+  log("target: %d vertices, basis of %d %s", s2.num_vertices(), s2.basis.size(),
+      s2.basis_from_cache ? "(cached)" : "computed");
+  const MatchResult r =
+      model ? match_shapes_with_model(s1, s2, *model, match, report) : match_shapes(s1, s2, match, report);
+  const std::string refinement = !match.zoomout ? "no ZoomOut"
+                                 : r.zoomout_samples == 0
+                                     ? "ZoomOut exact"
+                                     : "ZoomOut on " + std::to_string(r.zoomout_samples) + " samples";
+  log("%s %.2fs, functional map %.3fs, refinement %.2fs (%s)", model ? "learned features" : "descriptors",
+      r.seconds_descriptors, r.seconds_fmap, r.seconds_zoomout, refinement.c_str());
+  if (r.faces_reoriented > 0)
+    log("orientation term: %d face(s) wound against their neighbours or inwards were read reversed",
+        r.faces_reoriented);
+  // Every output is staged first and all are renamed into place together at the end, so a
+  // run that fails part-way changes no file.
+  StagedOutputs outputs;
+  if (!fmap_out.empty()) outputs.stage(fmap_out, [&](const std::string& tmp) { write_matrix(tmp, r.C21); });
+  if (!colors_prefix.empty()) {
+    const Mesh m2 = read_mesh(target, shape_opt.policy), m1 = read_mesh(source, shape_opt.policy);
+    const Eigen::RowVector3d lo = s2.mesh.V.colwise().minCoeff(), hi = s2.mesh.V.colwise().maxCoeff();
+    Eigen::MatrixXd col2(s2.num_vertices(), 3), col1(s1.num_vertices(), 3);
+    const Eigen::RowVector3d range = (hi - lo).cwiseMax(1e-12);  // a flat target has a zero extent
+    for (int i = 0; i < col2.rows(); ++i) col2.row(i) = (s2.mesh.V.row(i) - lo).cwiseQuotient(range);
+    for (int i = 0; i < col1.rows(); ++i) col1.row(i) = col2.row(r.T12(i));
+    outputs.stage(colors_prefix + ".source.ply", [&](const std::string& tmp) { write_mesh(tmp, m1, col1); });
+    outputs.stage(colors_prefix + ".target.ply", [&](const std::string& tmp) { write_mesh(tmp, m2, col2); });
+  }
+  outputs.stage(output, [&](const std::string& tmp) { write_map(tmp, r.T12); });
+  outputs.commit();
+  if (!fmap_out.empty())
+    log("wrote %s (%dx%d)", fmap_out.c_str(), static_cast<int>(r.C21.rows()), static_cast<int>(r.C21.cols()));
+  if (!colors_prefix.empty())
+    log("wrote %s.source.ply and %s.target.ply", colors_prefix.c_str(), colors_prefix.c_str());
+  log("wrote %s (%d lines)", output.c_str(), static_cast<int>(r.T12.size()));
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -43,260 +316,20 @@ int main(int argc, char** argv) {
         "functional map -> ZoomOut).\nOUTPUT gets one line per source vertex: the 0-based index of the matching "
         "target vertex."};
     cli.get_formatter()->column_width(36);
-    std::string source, target, output, fmap_out, colors_prefix, zoom = "20:80:1", model_path, zoom_samples = "auto";
-    std::string dataset_root, split, pairs_file, out_dir, up = "y", source_up, target_up;
-    bool no_zoomout = false;
-    int threads = 0;
-    ShapeOptions shape_opt;
-    MatchOptions match;
-    app::ShapeCli shape_cli;
-    app::Log log{"gfm-match"};
-    cli.add_option("SOURCE", source, "Source mesh (.off, .obj, .ply, .stl)")->check(CLI::ExistingFile);
-    cli.add_option("TARGET", target, "Target mesh")->check(CLI::ExistingFile);
-    cli.add_option("OUTPUT", output, "Point map to write (one target index per source vertex)");
-    CLI::Option* model_opt =
-        cli.add_option("--model", model_path,
-                       "Trained model (gfm-train's model.gfm): learned functional map instead of descriptors")
-            ->check(CLI::ExistingFile);
-    BatchNormStatistics batch_norm = BatchNormStatistics::Shape;
-    cli.add_option_function<std::string>(
-           "--batch-norm",
-           [&batch_norm](const std::string& name) { batch_norm = enum_parse<BatchNormStatistics>(name); },
-           "With --model, batch norm's statistics: each shape's own (shape) or the training population's "
-           "that the model stores (population)")
-        ->check(CLI::IsMember(enum_names<BatchNormStatistics>()))
-        ->default_str(enum_name(batch_norm))
-        ->needs(model_opt);
-    cli.add_option("--dataset", dataset_root, "Batch mode: dataset folder (FAUST_r layout)")
-        ->check(CLI::ExistingDirectory);
-    cli.add_option("--split", split, "Batch mode: all unordered pairs of this split (train, test, all)");
-    cli.add_option("--pairs", pairs_file, "Batch mode: file of 'SOURCE TARGET' shape names, one pair per line")
-        ->check(CLI::ExistingFile);
-    cli.add_option("--out-dir", out_dir, "Batch mode: folder for the maps SOURCE_TARGET.map")
-        ->check(CLI::ExistingDirectory);
-    cli.add_option("--k", match.k, "Size of the descriptor functional map")
-        ->capture_default_str()
-        ->check(CLI::Range(2, 1000));
-    cli.add_option_function<std::string>(
-           "--descriptors", [&match](const std::string& name) { match.descriptors = enum_parse<DescriptorType>(name); },
-           "Descriptors: " + enum_name_list<DescriptorType>())
-        ->default_str(enum_name(match.descriptors))
-        ->check(CLI::IsMember(enum_names<DescriptorType>()));
-    cli.add_option("--num-descriptors", match.num_descriptors, "Descriptors of each kind")
-        ->capture_default_str()
-        ->check(CLI::Range(1, 10000));
-    cli.add_option("--descriptor-eigs", match.descriptor_eigs,
-                   "Eigenpairs the descriptors use (at most the stored ones)")
-        ->capture_default_str()
-        ->check(CLI::Range(2, 5000));
-    cli.add_option("--lambda", match.lambda, "Weight of the Laplacian-commutativity term")
-        ->capture_default_str()
-        ->check(app::non_negative);
-    cli.add_option(
-           "--orient", match.orient,
-           "Automatic pipeline: weight of the orientation-preserving term (0 = off), relative to the descriptors' "
-           "(docs/method.md)")
-        ->capture_default_str()
-        ->check(app::non_negative);
-    cli.add_option("--orient-descriptors", match.orient_descriptors,
-                   "Descriptors whose orientation operators enter the term (evenly spaced)")
-        ->capture_default_str()
-        ->check(CLI::Range(1, 10000));
-    auto* zoom_opt =
-        cli.add_option("--zoomout", zoom,
-                       "ZoomOut schedule k0:k1:step (with --model the default is K:100:1, K the model's k)")
-            ->capture_default_str();
-    cli.add_option("--zoomout-samples", zoom_samples,
-                   "ZoomOut's iterations on N farthest-point samples of each shape, then one full-resolution point "
-                   "map (docs/method.md); 0 = exact (every vertex at every step); auto = exact when both shapes have "
-                   "at most " +
-                       std::to_string(kZoomOutExactMaxVertices) + " vertices, else " +
-                       std::to_string(kZoomOutDefaultSamples))
-        ->capture_default_str();
-    cli.add_flag("--no-zoomout", no_zoomout, "Skip ZoomOut (point map from the descriptor map)");
-    cli.add_option("--fmap", fmap_out,
-                   "Also write the final functional map C21 (target -> source coefficients) as text");
-    cli.add_option("--colors", colors_prefix,
-                   "Also write PREFIX.source.ply and PREFIX.target.ply: the target coloured by position, the source "
-                   "by the colour of its match");
-    cli.add_option("--up", up,
-                   "Up axis of the input shapes (x, y, z, -x, -y, -z): turned to +y before the model's features, "
-                   "which were trained with rotations about y only")
-        ->capture_default_str();
-    cli.add_option("--source-up", source_up, "Up axis of the source (single pair; default --up)");
-    cli.add_option("--target-up", target_up, "Up axis of the target (single pair; default --up)");
-    shape_cli.add(cli, shape_opt);
-    app::add_threads_option(cli, threads);
-    cli.add_flag("--quiet,-q", log.quiet, "No progress on stderr");
+    MatchTool tool;
+    tool.add_options(cli);
     try {
       cli.parse(argc, argv);
     } catch (const CLI::ParseError& e) {
       return app::cli_exit(cli, e);
     }
-    app::apply_threads(threads);
-    const bool batch = !dataset_root.empty();
-    if (batch) {
-      if (!source.empty()) throw InputError("give either SOURCE TARGET OUTPUT or --dataset (batch mode), not both");
-      if (split.empty() == pairs_file.empty()) throw InputError("batch mode needs exactly one of --split and --pairs");
-      if (out_dir.empty()) throw InputError("batch mode needs --out-dir");
-      if (!fmap_out.empty() || !colors_prefix.empty()) throw InputError("--fmap and --colors are for a single pair");
-      if (!source_up.empty() || !target_up.empty())
-        throw InputError("--source-up and --target-up are for a single pair; use --up");
-    } else if (source.empty() || target.empty() || output.empty()) {
-      throw InputError("SOURCE, TARGET and OUTPUT are required (or --dataset for batch mode); see --help");
-    } else if (mpi::size() > 1) {
-      throw InputError("a single pair is matched by one process: run it without mpirun (batch mode splits over ranks)");
-    }
-    app::require_output_folder(output, "point map");
-    {
-      const std::vector<std::string> inputs = {source, target, model_path, pairs_file};
-      app::require_not_an_input(output, "point map", inputs);
-      app::require_not_an_input(fmap_out, "functional map", inputs);
-      if (!colors_prefix.empty()) {
-        app::require_not_an_input(colors_prefix + ".source.ply", "coloured source", inputs);
-        app::require_not_an_input(colors_prefix + ".target.ply", "coloured target", inputs);
-      }
-      if (!output.empty() && !fmap_out.empty() && std::filesystem::path(output) == std::filesystem::path(fmap_out))
-        throw InputError(output + ": given as both the point map and the functional map");
-    }
-    app::require_output_folder(fmap_out, "functional map");
-    app::require_output_folder(colors_prefix + ".source.ply", "coloured meshes");
-    shape_cli.finish(shape_opt);
-    if (source_up.empty()) source_up = up;
-    if (target_up.empty()) target_up = up;
-    for (const std::string* axis : {&up, &source_up, &target_up}) rotation_to_y_up(*axis);  // reject bad axes early
-    match.zoomout = !no_zoomout;
-    match.zoomout_samples = parse_zoomout_samples(zoom_samples);
-    if (match.zoomout) {
-      match.schedule = parse_zoomout_schedule(zoom);
-      shape_opt.k = std::max(shape_opt.k, match.schedule.k1);
-    }
-    shape_opt.k = std::max(shape_opt.k, match.k);
-    std::unique_ptr<LearnedModel> model;
-    if (!model_path.empty()) {
-      model = std::make_unique<LearnedModel>(model_path);
-      model->use_statistics(batch_norm);
-      shape_opt.k = std::max(shape_opt.k, model->k());
-      if (match.zoomout && zoom_opt->count() == 0) {
-        match.schedule = ZoomOutSchedule{model->k(), std::max(100, model->k()), 1};
-        shape_opt.k = std::max(shape_opt.k, match.schedule.k1);
-      }
-      log("model %s: k = %d, widths %zu levels", model_path.c_str(), model->k(), model->config().network.widths.size());
-    }
-    validate_zoomout_samples(match);
-    int last_pct = -1;
-    auto progress = [&](const std::string& stage, int done, int total) {
-      if (stage != "zoomout") {
-        if (!batch) log("%s", stage.c_str());
-        return;
-      }
-      if (batch) return;
-      const int pct = total > 0 ? 100 * done / total : 100;
-      if (pct / 25 != last_pct / 25 || done == total) {
-        log("zoomout %s: %d/%d", match.schedule.to_string().c_str(), done, total);
-        last_pct = pct;
-      }
-    };
-
-    if (batch) {
-      const Dataset ds = open_dataset(dataset_root);
-      const auto pairs = split.empty() ? read_pair_list(pairs_file) : unordered_pairs(ds.split(split));
-      if (pairs.empty()) throw InputError("batch mode: no pairs to match");
-      for (const auto& [a, b] : pairs)
-        (void)ds.mesh_path(a), (void)ds.mesh_path(b);  // every mesh exists, before any work
-      std::map<std::string, Shape> shapes;
-      std::map<std::string, Eigen::MatrixXd> coeffs;
-      auto get = [&](const std::string& name) -> const Shape& {
-        auto it = shapes.find(name);
-        if (it == shapes.end()) {
-          it = shapes.emplace(name, load_shape(ds.mesh_path(name), shape_opt)).first;
-          turn_up(it->second, up);
-          if (model) coeffs[name] = model->coefficients(it->second);
-        }
-        return it->second;
-      };
-      const std::string rank = mpi::size() > 1 ? mpi::where() + ": " : "";
-      if (mpi::rank() == 0)
-        log("batch: %zu pairs from %s%s", pairs.size(), dataset_root.c_str(),
-            mpi::size() > 1 ? (" over " + std::to_string(mpi::size()) + " MPI ranks").c_str() : "");
-      if (mpi::size() > 1 && !shape_opt.cache_dir.empty()) {
-        // The bases first, each shape's on one rank only, into the shared cache: no two ranks
-        // compute or write the same entry. The pairs then read them from the cache.
-        // A shape that one of this rank's pairs uses is kept, not read back from the cache.
-        std::vector<std::string> names;
-        std::set<std::string> used_here;
-        for (size_t i = 0; i < pairs.size(); ++i)
-          for (const std::string& n : {pairs[i].first, pairs[i].second}) {
-            if (std::find(names.begin(), names.end(), n) == names.end()) names.push_back(n);
-            if (mpi::owns(static_cast<long>(i))) used_here.insert(n);
-          }
-        for (size_t j = 0; j < names.size(); ++j) {
-          if (!mpi::owns(static_cast<long>(j))) continue;
-          if (used_here.count(names[j]))
-            (void)get(names[j]);
-          else
-            (void)load_shape(ds.mesh_path(names[j]), shape_opt);
-        }
-        mpi::barrier();
-      }
-      // Pair i is matched on rank i % R; each map is the one a single process writes.
-      for (size_t i = 0; i < pairs.size(); ++i) {
-        if (!mpi::owns(static_cast<long>(i))) continue;
-        const auto& [a, b] = pairs[i];
-        const Shape& s1 = get(a);
-        const Shape& s2 = get(b);
-        const MatchResult r = model ? match_shapes_with_model(s1, coeffs[a], s2, coeffs[b], *model, match, progress)
-                                    : match_shapes(s1, s2, match, progress);
-        write_map((std::filesystem::path(out_dir) / (a + "_" + b + ".map")).string(), r.T12);
-        log("%s%zu/%zu %s -> %s", rank.c_str(), i + 1, pairs.size(), a.c_str(), b.c_str());
-      }
-      mpi::barrier();
-      if (mpi::rank() == 0) log("wrote %zu maps to %s", pairs.size(), out_dir.c_str());
-      return 0;
-    }
-
-    log("reading %s", source.c_str());
-    Shape s1 = load_shape(source, shape_opt);
-    turn_up(s1, source_up);
-    log("source: %d vertices, basis of %d %s", s1.num_vertices(), s1.basis.size(),
-        s1.basis_from_cache ? "(cached)" : "computed");
-    log("reading %s", target.c_str());
-    Shape s2 = load_shape(target, shape_opt);
-    turn_up(s2, target_up);
-    log("target: %d vertices, basis of %d %s", s2.num_vertices(), s2.basis.size(),
-        s2.basis_from_cache ? "(cached)" : "computed");
-    const MatchResult r =
-        model ? match_shapes_with_model(s1, s2, *model, match, progress) : match_shapes(s1, s2, match, progress);
-    const std::string refinement = !match.zoomout ? "no ZoomOut"
-                                   : r.zoomout_samples == 0
-                                       ? "ZoomOut exact"
-                                       : "ZoomOut on " + std::to_string(r.zoomout_samples) + " samples";
-    log("%s %.2fs, functional map %.3fs, refinement %.2fs (%s)", model ? "learned features" : "descriptors",
-        r.seconds_descriptors, r.seconds_fmap, r.seconds_zoomout, refinement.c_str());
-    if (r.faces_reoriented > 0)
-      log("orientation term: %d face(s) wound against their neighbours or inwards were read reversed",
-          r.faces_reoriented);
-    // Every output is staged first and all are renamed into place together at the end, so a
-    // run that fails part-way changes no file.
-    StagedOutputs outputs;
-    if (!fmap_out.empty()) outputs.stage(fmap_out, [&](const std::string& tmp) { write_matrix(tmp, r.C21); });
-    if (!colors_prefix.empty()) {
-      const Mesh m2 = read_mesh(target, shape_opt.policy), m1 = read_mesh(source, shape_opt.policy);
-      const Eigen::RowVector3d lo = s2.mesh.V.colwise().minCoeff(), hi = s2.mesh.V.colwise().maxCoeff();
-      Eigen::MatrixXd col2(s2.num_vertices(), 3), col1(s1.num_vertices(), 3);
-      const Eigen::RowVector3d range = (hi - lo).cwiseMax(1e-12);  // a flat target has a zero extent
-      for (int i = 0; i < col2.rows(); ++i) col2.row(i) = (s2.mesh.V.row(i) - lo).cwiseQuotient(range);
-      for (int i = 0; i < col1.rows(); ++i) col1.row(i) = col2.row(r.T12(i));
-      outputs.stage(colors_prefix + ".source.ply", [&](const std::string& tmp) { write_mesh(tmp, m1, col1); });
-      outputs.stage(colors_prefix + ".target.ply", [&](const std::string& tmp) { write_mesh(tmp, m2, col2); });
-    }
-    outputs.stage(output, [&](const std::string& tmp) { write_map(tmp, r.T12); });
-    outputs.commit();
-    if (!fmap_out.empty())
-      log("wrote %s (%dx%d)", fmap_out.c_str(), static_cast<int>(r.C21.rows()), static_cast<int>(r.C21.cols()));
-    if (!colors_prefix.empty())
-      log("wrote %s.source.ply and %s.target.ply", colors_prefix.c_str(), colors_prefix.c_str());
-    log("wrote %s (%d lines)", output.c_str(), static_cast<int>(r.T12.size()));
+    app::apply_threads(tool.threads);
+    tool.check_options();
+    tool.prepare();
+    if (tool.batch())
+      tool.match_batch();
+    else
+      tool.match_pair();
     return 0;
   });
 }

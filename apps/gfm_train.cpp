@@ -40,6 +40,235 @@ std::string clock(double seconds) {
   return buf;
 }
 
+// The tool: options bound to the configuration's fields, so that --help shows each default.
+// After parsing, the options that were given are copied onto the configuration read from
+// --config: the command line overrides the file.
+struct TrainTool {
+  TrainConfig cfg;
+  std::string config_file, widths;
+  bool print_config = false, resume = false, overwrite = false, no_rotate = false, rotate_all = false;
+  long stop_after = 0;
+  app::Log log{"gfm-train"};
+  CLI::App* cli_ = nullptr;
+  std::vector<std::function<void(TrainConfig&)>> overrides;
+  // The progress bar (or, into a file, a line per 5%).
+  bool bar_open = false;
+  const bool tty = isatty(fileno(stderr)) != 0;
+  long next_line = 0;
+
+  TrainTool() { cfg.cache_dir = default_cache_dir(); }
+  void add_options(CLI::App& cli) {
+    cli_ = &cli;
+    add_run_options(cli);
+    add_model_options(cli);
+    add_augmentation_and_validation_options(cli);
+  }
+  void add_run_options(CLI::App& cli);
+  void add_model_options(CLI::App& cli);
+  void add_augmentation_and_validation_options(CLI::App& cli);
+  void configure();  // the file, then the options given over it
+  TrainHooks make_hooks();
+  void run();
+
+  // An option bound to a field of the configuration.
+  template <typename Field>
+  CLI::Option* bind(const std::string& name, Field field, const std::string& help) {
+    CLI::Option* opt = cli_->add_option(name, field(cfg), help)->capture_default_str();
+    overrides.push_back([this, opt, field](TrainConfig& to) {
+      if (opt->count() > 0) field(to) = field(cfg);
+    });
+    return opt;
+  }
+  // The same for a field that holds a named enum (gfm/util/names.h): the option takes the
+  // enum's names and shows the default by its name.
+  template <typename Field>
+  CLI::Option* bind_choice(const std::string& name, Field field, const std::string& help) {
+    using E = std::decay_t<decltype(field(cfg))>;
+    CLI::Option* opt =
+        cli_->add_option_function<std::string>(
+                name, [this, field](const std::string& value) { field(cfg) = enum_parse<E>(value); }, help)
+            ->default_str(enum_name(field(cfg)))
+            ->check(CLI::IsMember(enum_names<E>()));
+    overrides.push_back([this, opt, field](TrainConfig& to) {
+      if (opt->count() > 0) field(to) = field(cfg);
+    });
+    return opt;
+  }
+};
+
+void TrainTool::add_run_options(CLI::App& cli) {
+  cli.add_option("--config", config_file, "JSON configuration (fields left out keep their defaults)")
+      ->check(CLI::ExistingFile);
+  cli.add_flag("--print-config", print_config, "Print the configuration (defaults, file, options) and exit");
+  cli.add_flag("--resume", resume, "Continue from OUTPUT/checkpoint.gfm exactly where it stopped");
+  cli.add_flag("--overwrite", overwrite, "Start afresh in an OUTPUT that holds a run, replacing it")
+      ->excludes("--resume");
+  bind(
+      "--dataset", [](auto& c) -> auto& { return c.dataset; }, "Dataset folder (FAUST_r layout)");
+  bind(
+      "--output", [](auto& c) -> auto& { return c.output; }, "Output folder");
+  bind_choice(
+      "--ground-truth", [](auto& c) -> auto& { return c.ground_truth; },
+      "vts (corres/NAME.vts) or identity (shapes sharing one connectivity)");
+  bind(
+      "--epochs", [](auto& c) -> auto& { return c.epochs; }, "Epochs over all ordered training pairs")
+      ->check(app::positive);
+  bind(
+      "--batch-pairs", [](auto& c) -> auto& { return c.batch_pairs; }, "Pairs per step")
+      ->check(app::positive);
+  bind_choice(
+      "--batch-norm", [](auto& c) -> auto& { return c.batch_norm; },
+      "Over MPI ranks, batch norm's statistics: the whole batch's (batch; the weights of one process) or "
+      "each rank's own shapes' (rank; faster, other weights)");
+}
+
+void TrainTool::add_model_options(CLI::App& cli) {
+  std::string default_widths;
+  for (int w : cfg.model.network.widths) default_widths += (default_widths.empty() ? "" : ",") + std::to_string(w);
+  cli.add_option("--widths", widths, "Network widths per pyramid level")->default_str(default_widths);
+  bind(
+      "--out-features", [](auto& c) -> auto& { return c.model.network.out_features; }, "Features per point")
+      ->check(app::positive);
+  bind(
+      "--k", [](auto& c) -> auto& { return c.model.k; }, "Size of the functional map")
+      ->check(app::positive);
+  bind(
+      "--lambda", [](auto& c) -> auto& { return c.model.lambda; },
+      "Laplacian regularization of the fmap layer (0: the old layer)")
+      ->check(app::non_negative);
+  bind(
+      "--orient", [](auto& c) -> auto& { return c.model.orient; },
+      "Weight of the orientation-preserving term in the fmap layer, relative to the features' (0: off)")
+      ->check(app::non_negative);
+  bind(
+      "--orient-features", [](auto& c) -> auto& { return c.model.orient_features; },
+      "Learned features whose orientation operators enter the term (evenly spaced)")
+      ->check(app::positive);
+  bind(
+      "--dl", [](auto& c) -> auto& { return c.model.network.dl; }, "Level-0 grid cell (unit-area shapes)")
+      ->check(app::positive);
+  bind_choice(
+      "--optimizer", [](auto& c) -> auto& { return c.optimizer; }, "adam or sgd");
+  bind(
+      "--lr-start", [](auto& c) -> auto& { return c.lr_start; }, "Initial learning rate")
+      ->check(app::positive);
+  bind(
+      "--lr-end", [](auto& c) -> auto& { return c.lr_end; }, "Final learning rate (exponential decay)")
+      ->check(app::positive);
+}
+
+void TrainTool::add_augmentation_and_validation_options(CLI::App& cli) {
+  cli.add_flag("--no-rotate", no_rotate, "No random rotation (about the up axis, or about every axis)");
+  cli.add_flag("--rotate-all", rotate_all,
+               "Random rotations about every axis, uniform over all rotations (for shapes in any orientation)")
+      ->excludes("--no-rotate");
+  bind(
+      "--scale-jitter", [](auto& c) -> auto& { return c.scale_jitter; }, "Anisotropic scaling in [1-s, 1+s]")
+      ->check(CLI::Range(0.0, 0.99));
+  bind(
+      "--noise", [](auto& c) -> auto& { return c.noise; }, "Gaussian vertex noise sigma")
+      ->check(app::non_negative);
+  bind(
+      "--remesh-copies", [](auto& c) -> auto& { return c.remesh_copies; },
+      "Re-meshed copies of each training shape (made once, cached); each step takes a shape or one of its "
+      "copies")
+      ->check(CLI::Range(0, 16));
+  bind(
+      "--remesh-edge-min", [](auto& c) -> auto& { return c.remesh_edge_min; },
+      "Shortest target edge of a copy, times the shape's mean edge")
+      ->check(app::positive);
+  bind(
+      "--remesh-edge-max", [](auto& c) -> auto& { return c.remesh_edge_max; },
+      "Longest target edge of a copy, times the shape's mean edge")
+      ->check(app::positive);
+  bind(
+      "--val-holdout", [](auto& c) -> auto& { return c.val_holdout; },
+      "Hold the last N training shapes out of training and validate on their pairs")
+      ->check(app::non_negative);
+  bind(
+      "--val-split", [](auto& c) -> auto& { return c.val_split; },
+      "Validate on the pairs of this split instead (e.g. test, to watch a run; \"\" for none)");
+  bind(
+      "--val-pairs", [](auto& c) -> auto& { return c.val_pairs; }, "Validation pairs at most (0: none)")
+      ->check(app::non_negative);
+  bind(
+      "--validate-every", [](auto& c) -> auto& { return c.validate_every; },
+      "Validate every N epochs (0: at the end only)")
+      ->check(app::non_negative);
+  bind(
+      "--checkpoint-every", [](auto& c) -> auto& { return c.checkpoint_every; }, "Checkpoint every N steps")
+      ->check(app::positive);
+  bind(
+      "--seed", [](auto& c) -> auto& { return c.seed; }, "Seed of the weights, pair order and augmentation");
+  bind(
+      "--cache-dir", [](auto& c) -> auto& { return c.cache_dir; }, "Folder for cached bases and geodesics");
+  cli.add_option("--stop-after", stop_after,
+                 "Stop after this many steps (with a checkpoint; --resume continues; 0: no stop)")
+      ->capture_default_str()
+      ->check(app::non_negative);
+  bind(
+      "--threads", [](auto& c) -> auto& { return c.threads; }, "Worker threads (0 = all cores)")
+      ->check(CLI::Range(0, 1024));
+  cli.add_flag("--quiet,-q", log.quiet, "No progress on stderr");
+}
+
+void TrainTool::configure() {
+  if (mpi::rank() != 0) log.quiet = true;  // rank 0 speaks for a data-parallel run
+  if (!config_file.empty()) {
+    TrainConfig from_file = train_config_from_json(read_file_bytes(config_file), config_file);
+    for (const auto& apply : overrides) apply(from_file);
+    cfg = from_file;
+  }
+  if (!widths.empty()) cfg.model.network.widths = parse_widths(widths);
+  if (no_rotate) cfg.rotate_up = cfg.rotate_all = false;
+  if (rotate_all) cfg.rotate_all = true;
+  // The model section is checked by the same rules as a model file's.
+  cfg.model = nn::config_from_json(nn::config_to_json(cfg.model), "options");
+}
+
+TrainHooks TrainTool::make_hooks() {
+  TrainHooks hooks;
+  hooks.stop_after = stop_after;
+  hooks.log = [this](const std::string& m) { log("%s", m.c_str()); };
+  hooks.progress = [this](const TrainProgress& p) {
+    if (log.quiet) return;
+    if (!tty) {  // a log file: one line per 5% instead of a redrawn bar
+      if (p.step < next_line && p.step != p.total_steps) return;
+      next_line = p.step + std::max<long>(1, p.total_steps / 20);
+      log("step %ld/%ld  epoch %d/%d  loss %.4g (epoch mean %.4g)  %.2f steps/s  ETA %s", p.step, p.total_steps,
+          p.epoch + 1, p.epochs, p.loss, p.mean_loss, p.steps_per_second, clock(p.eta_seconds).c_str());
+      return;
+    }
+    const int width = 30;
+    const int filled = static_cast<int>(width * p.step / std::max<long>(1, p.total_steps));
+    std::fprintf(stderr, "\r[%.*s%*s] %ld/%ld  epoch %d/%d  loss %.4g (epoch mean %.4g)  %.2f steps/s  ETA %s ", filled,
+                 "##############################", width - filled, "", p.step, p.total_steps, p.epoch + 1, p.epochs,
+                 p.loss, p.mean_loss, p.steps_per_second, clock(p.eta_seconds).c_str());
+    std::fflush(stderr);
+    bar_open = true;
+  };
+  hooks.validated = [this](const ValidationResult& v) {
+    if (bar_open) std::fputc('\n', stderr), bar_open = false;
+    log("validation at step %ld: spectral loss %.4g, mean geodesic error x100 %.3f", v.step, v.loss, 100 * v.error);
+  };
+  return hooks;
+}
+
+void TrainTool::run() {
+  TrainResult r;
+  try {
+    r = train(cfg, resume ? RunStart::resume : overwrite ? RunStart::overwrite : RunStart::fresh, make_hooks());
+  } catch (...) {
+    if (bar_open) std::fputc('\n', stderr);
+    throw;
+  }
+  if (bar_open) std::fputc('\n', stderr);
+  if (r.finished)
+    log("done: %ld steps, model %s", r.steps, r.model_path.c_str());
+  else
+    log("stopped after %ld steps; continue with --resume", r.steps);
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -50,205 +279,20 @@ int main(int argc, char** argv) {
         "Writes OUTPUT/model.gfm, OUTPUT/checkpoint.gfm (with the optimizer state), OUTPUT/log.jsonl and "
         "OUTPUT/config.json."};
     cli.get_formatter()->column_width(38);
-    TrainConfig cfg;
-    cfg.cache_dir = default_cache_dir();
-    std::string config_file, widths;
-    bool print_config = false, resume = false, overwrite = false, no_rotate = false, rotate_all = false;
-    long stop_after = 0;
-    app::Log log{"gfm-train"};
-    // Options bound to the configuration's fields, so that --help shows each default. After
-    // parsing, the options that were given are copied onto the configuration read from
-    // --config: the command line overrides the file.
-    std::vector<std::function<void(TrainConfig&)>> overrides;
-    auto bind = [&](const std::string& name, auto field, const std::string& help) {
-      CLI::Option* opt = cli.add_option(name, field(cfg), help)->capture_default_str();
-      overrides.push_back([opt, field, &cfg](TrainConfig& to) {
-        if (opt->count() > 0) field(to) = field(cfg);
-      });
-      return opt;
-    };
-    // The same for a field that holds a named enum (gfm/util/names.h): the option takes the
-    // enum's names and shows the default by its name.
-    auto bind_choice = [&](const std::string& name, auto field, const std::string& help) {
-      using E = std::decay_t<decltype(field(cfg))>;
-      CLI::Option* opt =
-          cli.add_option_function<std::string>(
-                 name, [field, &cfg](const std::string& value) { field(cfg) = enum_parse<E>(value); }, help)
-              ->default_str(enum_name(field(cfg)))
-              ->check(CLI::IsMember(enum_names<E>()));
-      overrides.push_back([opt, field, &cfg](TrainConfig& to) {
-        if (opt->count() > 0) field(to) = field(cfg);
-      });
-      return opt;
-    };
-    cli.add_option("--config", config_file, "JSON configuration (fields left out keep their defaults)")
-        ->check(CLI::ExistingFile);
-    cli.add_flag("--print-config", print_config, "Print the configuration (defaults, file, options) and exit");
-    cli.add_flag("--resume", resume, "Continue from OUTPUT/checkpoint.gfm exactly where it stopped");
-    cli.add_flag("--overwrite", overwrite, "Start afresh in an OUTPUT that holds a run, replacing it")
-        ->excludes("--resume");
-    bind(
-        "--dataset", [](auto& c) -> auto& { return c.dataset; }, "Dataset folder (FAUST_r layout)");
-    bind(
-        "--output", [](auto& c) -> auto& { return c.output; }, "Output folder");
-    bind_choice(
-        "--ground-truth", [](auto& c) -> auto& { return c.ground_truth; },
-        "vts (corres/NAME.vts) or identity (shapes sharing one connectivity)");
-    bind(
-        "--epochs", [](auto& c) -> auto& { return c.epochs; }, "Epochs over all ordered training pairs")
-        ->check(app::positive);
-    bind(
-        "--batch-pairs", [](auto& c) -> auto& { return c.batch_pairs; }, "Pairs per step")
-        ->check(app::positive);
-    bind_choice(
-        "--batch-norm", [](auto& c) -> auto& { return c.batch_norm; },
-        "Over MPI ranks, batch norm's statistics: the whole batch's (batch; the weights of one process) or "
-        "each rank's own shapes' (rank; faster, other weights)");
-    std::string default_widths;
-    for (int w : cfg.model.network.widths) default_widths += (default_widths.empty() ? "" : ",") + std::to_string(w);
-    cli.add_option("--widths", widths, "Network widths per pyramid level")->default_str(default_widths);
-    bind(
-        "--out-features", [](auto& c) -> auto& { return c.model.network.out_features; }, "Features per point")
-        ->check(app::positive);
-    bind(
-        "--k", [](auto& c) -> auto& { return c.model.k; }, "Size of the functional map")
-        ->check(app::positive);
-    bind(
-        "--lambda", [](auto& c) -> auto& { return c.model.lambda; },
-        "Laplacian regularization of the fmap layer (0: the old layer)")
-        ->check(app::non_negative);
-    bind(
-        "--orient", [](auto& c) -> auto& { return c.model.orient; },
-        "Weight of the orientation-preserving term in the fmap layer, relative to the features' (0: off)")
-        ->check(app::non_negative);
-    bind(
-        "--orient-features", [](auto& c) -> auto& { return c.model.orient_features; },
-        "Learned features whose orientation operators enter the term (evenly spaced)")
-        ->check(app::positive);
-    bind(
-        "--dl", [](auto& c) -> auto& { return c.model.network.dl; }, "Level-0 grid cell (unit-area shapes)")
-        ->check(app::positive);
-    bind_choice(
-        "--optimizer", [](auto& c) -> auto& { return c.optimizer; }, "adam or sgd");
-    bind(
-        "--lr-start", [](auto& c) -> auto& { return c.lr_start; }, "Initial learning rate")
-        ->check(app::positive);
-    bind(
-        "--lr-end", [](auto& c) -> auto& { return c.lr_end; }, "Final learning rate (exponential decay)")
-        ->check(app::positive);
-    cli.add_flag("--no-rotate", no_rotate, "No random rotation (about the up axis, or about every axis)");
-    cli.add_flag("--rotate-all", rotate_all,
-                 "Random rotations about every axis, uniform over all rotations (for shapes in any orientation)")
-        ->excludes("--no-rotate");
-    bind(
-        "--scale-jitter", [](auto& c) -> auto& { return c.scale_jitter; }, "Anisotropic scaling in [1-s, 1+s]")
-        ->check(CLI::Range(0.0, 0.99));
-    bind(
-        "--noise", [](auto& c) -> auto& { return c.noise; }, "Gaussian vertex noise sigma")
-        ->check(app::non_negative);
-    bind(
-        "--remesh-copies", [](auto& c) -> auto& { return c.remesh_copies; },
-        "Re-meshed copies of each training shape (made once, cached); each step takes a shape or one of its "
-        "copies")
-        ->check(CLI::Range(0, 16));
-    bind(
-        "--remesh-edge-min", [](auto& c) -> auto& { return c.remesh_edge_min; },
-        "Shortest target edge of a copy, times the shape's mean edge")
-        ->check(app::positive);
-    bind(
-        "--remesh-edge-max", [](auto& c) -> auto& { return c.remesh_edge_max; },
-        "Longest target edge of a copy, times the shape's mean edge")
-        ->check(app::positive);
-    bind(
-        "--val-holdout", [](auto& c) -> auto& { return c.val_holdout; },
-        "Hold the last N training shapes out of training and validate on their pairs")
-        ->check(app::non_negative);
-    bind(
-        "--val-split", [](auto& c) -> auto& { return c.val_split; },
-        "Validate on the pairs of this split instead (e.g. test, to watch a run; \"\" for none)");
-    bind(
-        "--val-pairs", [](auto& c) -> auto& { return c.val_pairs; }, "Validation pairs at most (0: none)")
-        ->check(app::non_negative);
-    bind(
-        "--validate-every", [](auto& c) -> auto& { return c.validate_every; },
-        "Validate every N epochs (0: at the end only)")
-        ->check(app::non_negative);
-    bind(
-        "--checkpoint-every", [](auto& c) -> auto& { return c.checkpoint_every; }, "Checkpoint every N steps")
-        ->check(app::positive);
-    bind(
-        "--seed", [](auto& c) -> auto& { return c.seed; }, "Seed of the weights, pair order and augmentation");
-    bind(
-        "--cache-dir", [](auto& c) -> auto& { return c.cache_dir; }, "Folder for cached bases and geodesics");
-    cli.add_option("--stop-after", stop_after,
-                   "Stop after this many steps (with a checkpoint; --resume continues; 0: no stop)")
-        ->capture_default_str()
-        ->check(app::non_negative);
-    bind(
-        "--threads", [](auto& c) -> auto& { return c.threads; }, "Worker threads (0 = all cores)")
-        ->check(CLI::Range(0, 1024));
-    cli.add_flag("--quiet,-q", log.quiet, "No progress on stderr");
+    TrainTool tool;
+    tool.add_options(cli);
     try {
       cli.parse(argc, argv);
     } catch (const CLI::ParseError& e) {
       return app::cli_exit(cli, e);
     }
-    if (mpi::rank() != 0) log.quiet = true;  // rank 0 speaks for a data-parallel run
-    if (!config_file.empty()) {
-      TrainConfig from_file = train_config_from_json(read_file_bytes(config_file), config_file);
-      for (const auto& apply : overrides) apply(from_file);
-      cfg = from_file;
-    }
-    if (!widths.empty()) cfg.model.network.widths = parse_widths(widths);
-    if (no_rotate) cfg.rotate_up = cfg.rotate_all = false;
-    if (rotate_all) cfg.rotate_all = true;
-    // The model section is checked by the same rules as a model file's.
-    cfg.model = nn::config_from_json(nn::config_to_json(cfg.model), "options");
-    if (print_config) {
-      std::printf("%s\n", train_config_to_json(cfg).c_str());
+    tool.configure();
+    if (tool.print_config) {
+      std::printf("%s\n", train_config_to_json(tool.cfg).c_str());
       return 0;
     }
-    validate_train_config(cfg, config_file.empty() ? "options" : config_file);
-
-    TrainHooks hooks;
-    hooks.stop_after = stop_after;
-    hooks.log = [&](const std::string& m) { log("%s", m.c_str()); };
-    bool bar_open = false;
-    const bool tty = isatty(fileno(stderr)) != 0;
-    long next_line = 0;
-    hooks.progress = [&](const TrainProgress& p) {
-      if (log.quiet) return;
-      if (!tty) {  // a log file: one line per 5% instead of a redrawn bar
-        if (p.step < next_line && p.step != p.total_steps) return;
-        next_line = p.step + std::max<long>(1, p.total_steps / 20);
-        log("step %ld/%ld  epoch %d/%d  loss %.4g (epoch mean %.4g)  %.2f steps/s  ETA %s", p.step, p.total_steps,
-            p.epoch + 1, p.epochs, p.loss, p.mean_loss, p.steps_per_second, clock(p.eta_seconds).c_str());
-        return;
-      }
-      const int width = 30;
-      const int filled = static_cast<int>(width * p.step / std::max<long>(1, p.total_steps));
-      std::fprintf(stderr, "\r[%.*s%*s] %ld/%ld  epoch %d/%d  loss %.4g (epoch mean %.4g)  %.2f steps/s  ETA %s ",
-                   filled, "##############################", width - filled, "", p.step, p.total_steps, p.epoch + 1,
-                   p.epochs, p.loss, p.mean_loss, p.steps_per_second, clock(p.eta_seconds).c_str());
-      std::fflush(stderr);
-      bar_open = true;
-    };
-    hooks.validated = [&](const ValidationResult& v) {
-      if (bar_open) std::fputc('\n', stderr), bar_open = false;
-      log("validation at step %ld: spectral loss %.4g, mean geodesic error x100 %.3f", v.step, v.loss, 100 * v.error);
-    };
-    TrainResult r;
-    try {
-      r = train(cfg, resume ? RunStart::resume : overwrite ? RunStart::overwrite : RunStart::fresh, hooks);
-    } catch (...) {
-      if (bar_open) std::fputc('\n', stderr);
-      throw;
-    }
-    if (bar_open) std::fputc('\n', stderr);
-    if (r.finished)
-      log("done: %ld steps, model %s", r.steps, r.model_path.c_str());
-    else
-      log("stopped after %ld steps; continue with --resume", r.steps);
+    validate_train_config(tool.cfg, tool.config_file.empty() ? "options" : tool.config_file);
+    tool.run();
     return 0;
   });
 }
