@@ -21,7 +21,9 @@ add_executable(bench_zoomout bench_zoomout.cpp)
 target_link_libraries(bench_zoomout PRIVATE gfm)
 
 # Feature extractor and training step, side by side with PyTorch (bench/run_network_bench.sh).
-add_executable(bench_network bench_network.cpp)
+# One file per subcommand (network/main.cpp lists them).
+file(GLOB GFM_BENCH_NETWORK_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/network/*.cpp)
+add_executable(bench_network ${GFM_BENCH_NETWORK_SOURCES})
 target_link_libraries(bench_network PRIVATE gfm nlohmann_json::nlohmann_json)
 
 # ZoomOut started from the ground-truth map: the refinement's own error on a dataset.
