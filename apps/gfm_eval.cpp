@@ -87,6 +87,181 @@ std::string clock(double seconds) {
   return buf;
 }
 
+// The tool: the options of both subcommands, the checks and the oracle's options they give,
+// then one pair or a dataset's maps.
+struct EvalTool {
+  app::Log log{"gfm-eval"};
+  int threads = 0;
+  std::string geodesic = "exact", cache_dir = default_cache_dir();
+  bool no_cache = false;
+  GeodesicOracleOptions gopt;
+  Outputs out;
+  std::string map_path, source, target, source_vts, target_vts, source_sym;  // pair
+  DatasetEvalOptions dopt;                                                   // dataset
+  CLI::App* pair = nullptr;
+  CLI::App* dataset = nullptr;
+
+  void add_common(CLI::App* sub);  // options of both subcommands
+  void add_pair(CLI::App& cli);
+  void add_dataset(CLI::App& cli);
+  void check_and_configure();  // the outputs against the inputs, the oracle's options
+  Evaluation evaluate_pair();
+  Evaluation evaluate_folder();
+};
+
+void EvalTool::add_common(CLI::App* sub) {
+  sub->add_option("--geodesic", geodesic, "Geodesic distances: exact (CGAL shortest paths) or heat (approximate)")
+      ->capture_default_str()
+      ->check(CLI::IsMember(enum_names<GeodesicMethod>()));
+  sub->add_option("--cache-dir", cache_dir, "Folder for cached exact geodesics ($GFM_CACHE_DIR)")
+      ->capture_default_str();
+  sub->add_flag("--no-cache", no_cache, "Do not read or write cached geodesics");
+  sub->add_option("--local-radius", gopt.local_radius,
+                  "Pairs whose edge-path bound is below this (unit-area units) are solved on a local submesh")
+      ->capture_default_str()
+      ->check(app::non_negative);
+  sub->add_option("--json", out.json, "Write a JSON summary (means x100, per-pair rows, curves)");
+  sub->add_option("--csv", out.csv, "Write the cumulative curve(s) as CSV: threshold,LABEL[,LABEL (sym)]");
+  sub->add_option("--svg", out.svg, "Write an SVG plot of the cumulative curve(s)");
+  sub->add_option("--pairs-csv", out.pairs_csv, "Write per-pair rows as CSV");
+  sub->add_option("--label", out.label, "Name of this method's curve in the CSV/SVG/JSON")->capture_default_str();
+  sub->add_option("--title", out.title, "Title of the SVG plot")->capture_default_str();
+  sub->add_option("--compare", out.compare,
+                  "Also draw curves from an earlier --csv: LABEL=FILE.csv (its first curve, renamed) or FILE.csv "
+                  "(all its curves); repeatable")
+      ->check([](const std::string& s) {
+        const auto eq = s.find('=');
+        const std::string f = eq == std::string::npos ? s : s.substr(eq + 1);
+        return std::filesystem::is_regular_file(f) ? std::string() : "file does not exist: " + f;
+      });
+  sub->add_option("--progress-seconds", gopt.progress_seconds,
+                  "Seconds between progress lines of a long geodesic computation (local groups, full rows)")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
+  app::add_threads_option(*sub, threads);
+  sub->add_flag("--quiet,-q", log.quiet, "No progress on stderr");
+}
+
+void EvalTool::add_pair(CLI::App& cli) {
+  pair = cli.add_subcommand("pair", "Evaluate one map");
+  pair->add_option("--map", map_path, "Point map: line i = 0-based target vertex of source vertex i")
+      ->required()
+      ->check(CLI::ExistingFile);
+  pair->add_option("--source", source, "Source mesh")->required()->check(CLI::ExistingFile);
+  pair->add_option("--target", target, "Target mesh (errors are measured on it)")->required()->check(CLI::ExistingFile);
+  pair->add_option("--source-vts", source_vts, "Ground truth on the source (.vts, 1-based)")
+      ->required()
+      ->check(CLI::ExistingFile);
+  pair->add_option("--target-vts", target_vts, "Ground truth on the target (.vts, 1-based)")
+      ->required()
+      ->check(CLI::ExistingFile);
+  pair->add_option("--source-sym-vts", source_sym,
+                   "Mirrored ground truth on the source (.sym.vts): adds the symmetric score")
+      ->check(CLI::ExistingFile);
+  add_common(pair);
+}
+
+void EvalTool::add_dataset(CLI::App& cli) {
+  dataset = cli.add_subcommand("dataset", "Evaluate a folder of maps SOURCE_TARGET.map against a dataset");
+  dataset->add_option("--root", dopt.root, "Dataset root (off/, corres/, splits/)")
+      ->required()
+      ->check(CLI::ExistingDirectory);
+  dataset->add_option("--maps", dopt.maps_dir, "Folder of maps named SOURCE_TARGET.map")
+      ->required()
+      ->check(CLI::ExistingDirectory);
+  dataset
+      ->add_option("--split", dopt.split,
+                   "Evaluate the split's unordered pairs (A_B.map or B_A.map must exist); default: every .map found")
+      ->check(CLI::IsMember({"train", "test", "all"}));
+  dataset->add_flag("--allow-missing", dopt.allow_missing, "With --split: skip pairs that have no map");
+  add_common(dataset);
+}
+
+void EvalTool::check_and_configure() {
+  if (pair->parsed() && mpi::size() > 1)
+    throw InputError("gfm-eval pair does not split its work over MPI ranks: run it as one process");
+  {
+    const std::vector<std::string> inputs = {map_path, source, target, source_vts, target_vts, source_sym};
+    for (const auto& [file, what] : std::vector<std::pair<std::string, const char*>>{{out.json, "JSON summary"},
+                                                                                     {out.csv, "curve CSV"},
+                                                                                     {out.svg, "SVG plot"},
+                                                                                     {out.pairs_csv, "per-pair CSV"}})
+      app::require_not_an_input(file, what, inputs);
+  }
+  gopt.method = geodesic_method_from_string(geodesic);
+  gopt.cache_dir = no_cache ? std::string() : cache_dir;
+  gopt.threads = threads;
+  if (!log.quiet)
+    gopt.progress = [this](const std::string& stage, long done, long total, double seconds) {
+      const double rate = done / std::max(seconds, 1e-9);
+      log("%s %ld/%ld  %.2f/s  ETA %s", stage.c_str(), done, total, rate,
+          clock(static_cast<double>(total - done) / std::max(rate, 1e-9)).c_str());
+    };
+}
+
+Evaluation EvalTool::evaluate_pair() {
+  Evaluation ev;
+  const Mesh m1 = read_mesh(source);
+  log("reading %s", target.c_str());
+  const Mesh m2 = normalize_unit_area(read_mesh(target));
+  const Eigen::VectorXi T12 = read_map(map_path, m1.num_vertices(), m2.num_vertices());
+  const Eigen::VectorXi vts1 = read_gt(source_vts, m1.num_vertices()), vts2 = read_gt(target_vts, m2.num_vertices());
+  if (vts1.size() != vts2.size())
+    throw InputError(source_vts + ": has " + std::to_string(vts1.size()) + " lines but " + target_vts + " has " +
+                     std::to_string(vts2.size()));
+  Eigen::VectorXi sym1;
+  if (!source_sym.empty()) {
+    sym1 = read_gt(source_sym, m1.num_vertices());
+    if (sym1.size() != vts1.size())
+      throw InputError(source_sym + ": has " + std::to_string(sym1.size()) + " lines but " + source_vts + " has " +
+                       std::to_string(vts1.size()));
+  }
+  std::unique_ptr<GeodesicOracle> oracle_ptr;
+  try {
+    oracle_ptr = std::make_unique<GeodesicOracle>(m2, gopt);
+  } catch (const InputError& e) {
+    throw InputError(target + ": " + e.what());
+  }
+  GeodesicOracle& oracle = *oracle_ptr;
+  log("%s geodesics for %d lines%s", geodesic.c_str(), static_cast<int>(vts1.size()),
+      sym1.size() ? " (+ symmetric)" : "");
+  const PairErrors r = evaluate_map(T12, vts1, vts2, oracle, sym1);
+  const GeodesicOracleStats& s = oracle.stats();
+  log("oracle: %.2f s (local %.2f s, rows %.2f s); %ld rows computed, %ld loaded, %ld local groups (%ld pairs), "
+      "%ld trivial, %ld cached local, %ld heat rows",
+      s.seconds, s.seconds_local, s.seconds_rows, s.rows_computed, s.rows_loaded, s.local_groups, s.local_pairs,
+      s.trivial, s.from_local_cache, s.heat_rows);
+  ev.label = out.label;
+  ev.geodesic = geodesic;
+  ev.oracle = s;
+  EvaluatedPair p;
+  p.source = std::filesystem::path(source).stem().string();
+  p.target = std::filesystem::path(target).stem().string();
+  p.map_path = map_path;
+  p.lines = static_cast<int>(r.errors.size());
+  p.mean = r.mean;
+  p.mean_sym = r.mean_sym;
+  p.has_sym = r.has_sym();
+  ev.pairs.push_back(p);
+  summarize(ev, {r});
+  ev.seconds = s.seconds;
+  return ev;
+}
+
+Evaluation EvalTool::evaluate_folder() {
+  dopt.label = out.label;
+  dopt.geodesic = gopt;
+  Evaluation ev = evaluate_dataset(
+      dopt, [&](int done, int total, const std::string& msg) { log("%d/%d maps: %s", done, total, msg.c_str()); });
+  const GeodesicOracleStats& s = ev.oracle;
+  if (mpi::rank() == 0)
+    log("oracle%s: %.2f s (local %.2f s, rows %.2f s); %ld rows computed, %ld loaded, %ld local groups (%ld "
+        "pairs), %ld trivial, %ld cached local, %ld heat rows",
+        mpi::size() > 1 ? " (summed over the ranks)" : "", s.seconds, s.seconds_local, s.seconds_rows, s.rows_computed,
+        s.rows_loaded, s.local_groups, s.local_pairs, s.trivial, s.from_local_cache, s.heat_rows);
+  return ev;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -99,172 +274,22 @@ int main(int argc, char** argv) {
         ".sym.vts), and the cumulative curve for thresholds 0..0.25."};
     cli.get_formatter()->column_width(40);
     cli.require_subcommand(1);
-    app::Log log{"gfm-eval"};
-    int threads = 0;
-    std::string geodesic = "exact", cache_dir = default_cache_dir();
-    bool no_cache = false;
-    GeodesicOracleOptions gopt;
-    Outputs out;
-
-    auto add_common = [&](CLI::App* sub) {
-      sub->add_option("--geodesic", geodesic, "Geodesic distances: exact (CGAL shortest paths) or heat (approximate)")
-          ->capture_default_str()
-          ->check(CLI::IsMember(enum_names<GeodesicMethod>()));
-      sub->add_option("--cache-dir", cache_dir, "Folder for cached exact geodesics ($GFM_CACHE_DIR)")
-          ->capture_default_str();
-      sub->add_flag("--no-cache", no_cache, "Do not read or write cached geodesics");
-      sub->add_option("--local-radius", gopt.local_radius,
-                      "Pairs whose edge-path bound is below this (unit-area units) are solved on a local submesh")
-          ->capture_default_str()
-          ->check(app::non_negative);
-      sub->add_option("--json", out.json, "Write a JSON summary (means x100, per-pair rows, curves)");
-      sub->add_option("--csv", out.csv, "Write the cumulative curve(s) as CSV: threshold,LABEL[,LABEL (sym)]");
-      sub->add_option("--svg", out.svg, "Write an SVG plot of the cumulative curve(s)");
-      sub->add_option("--pairs-csv", out.pairs_csv, "Write per-pair rows as CSV");
-      sub->add_option("--label", out.label, "Name of this method's curve in the CSV/SVG/JSON")->capture_default_str();
-      sub->add_option("--title", out.title, "Title of the SVG plot")->capture_default_str();
-      sub->add_option("--compare", out.compare,
-                      "Also draw curves from an earlier --csv: LABEL=FILE.csv (its first curve, renamed) or FILE.csv "
-                      "(all its curves); repeatable")
-          ->check([](const std::string& s) {
-            const auto eq = s.find('=');
-            const std::string f = eq == std::string::npos ? s : s.substr(eq + 1);
-            return std::filesystem::is_regular_file(f) ? std::string() : "file does not exist: " + f;
-          });
-      sub->add_option("--progress-seconds", gopt.progress_seconds,
-                      "Seconds between progress lines of a long geodesic computation (local groups, full rows)")
-          ->capture_default_str()
-          ->check(CLI::NonNegativeNumber);
-      app::add_threads_option(*sub, threads);
-      sub->add_flag("--quiet,-q", log.quiet, "No progress on stderr");
-    };
-
-    std::string map_path, source, target, source_vts, target_vts, source_sym;
-    CLI::App* pair = cli.add_subcommand("pair", "Evaluate one map");
-    pair->add_option("--map", map_path, "Point map: line i = 0-based target vertex of source vertex i")
-        ->required()
-        ->check(CLI::ExistingFile);
-    pair->add_option("--source", source, "Source mesh")->required()->check(CLI::ExistingFile);
-    pair->add_option("--target", target, "Target mesh (errors are measured on it)")
-        ->required()
-        ->check(CLI::ExistingFile);
-    pair->add_option("--source-vts", source_vts, "Ground truth on the source (.vts, 1-based)")
-        ->required()
-        ->check(CLI::ExistingFile);
-    pair->add_option("--target-vts", target_vts, "Ground truth on the target (.vts, 1-based)")
-        ->required()
-        ->check(CLI::ExistingFile);
-    pair->add_option("--source-sym-vts", source_sym,
-                     "Mirrored ground truth on the source (.sym.vts): adds the symmetric score")
-        ->check(CLI::ExistingFile);
-    add_common(pair);
-
-    DatasetEvalOptions dopt;
-    CLI::App* dataset = cli.add_subcommand("dataset", "Evaluate a folder of maps SOURCE_TARGET.map against a dataset");
-    dataset->add_option("--root", dopt.root, "Dataset root (off/, corres/, splits/)")
-        ->required()
-        ->check(CLI::ExistingDirectory);
-    dataset->add_option("--maps", dopt.maps_dir, "Folder of maps named SOURCE_TARGET.map")
-        ->required()
-        ->check(CLI::ExistingDirectory);
-    dataset
-        ->add_option("--split", dopt.split,
-                     "Evaluate the split's unordered pairs (A_B.map or B_A.map must exist); default: every .map found")
-        ->check(CLI::IsMember({"train", "test", "all"}));
-    dataset->add_flag("--allow-missing", dopt.allow_missing, "With --split: skip pairs that have no map");
-    add_common(dataset);
-
+    EvalTool tool;
+    tool.add_pair(cli);
+    tool.add_dataset(cli);
     try {
       cli.parse(argc, argv);
     } catch (const CLI::ParseError& e) {
       return app::cli_exit(cli, e);
     }
-    app::apply_threads(threads);
+    app::apply_threads(tool.threads);
+    tool.check_and_configure();
     // Over MPI ranks only the dataset mode splits its work (by target shape); rank 0 alone
     // prints and writes the results.
-    if (pair->parsed() && mpi::size() > 1)
-      throw InputError("gfm-eval pair does not split its work over MPI ranks: run it as one process");
-    const bool lead = mpi::rank() == 0;
-    {
-      const std::vector<std::string> inputs = {map_path, source, target, source_vts, target_vts, source_sym};
-      for (const auto& [file, what] : std::vector<std::pair<std::string, const char*>>{{out.json, "JSON summary"},
-                                                                                       {out.csv, "curve CSV"},
-                                                                                       {out.svg, "SVG plot"},
-                                                                                       {out.pairs_csv, "per-pair CSV"}})
-        app::require_not_an_input(file, what, inputs);
-    }
-    gopt.method = geodesic_method_from_string(geodesic);
-    gopt.cache_dir = no_cache ? std::string() : cache_dir;
-    gopt.threads = threads;
-    if (!log.quiet)
-      gopt.progress = [&log](const std::string& stage, long done, long total, double seconds) {
-        const double rate = done / std::max(seconds, 1e-9);
-        log("%s %ld/%ld  %.2f/s  ETA %s", stage.c_str(), done, total, rate,
-            clock(static_cast<double>(total - done) / std::max(rate, 1e-9)).c_str());
-      };
-
-    Evaluation ev;
-    if (pair->parsed()) {
-      const Mesh m1 = read_mesh(source);
-      log("reading %s", target.c_str());
-      const Mesh m2 = normalize_unit_area(read_mesh(target));
-      const Eigen::VectorXi T12 = read_map(map_path, m1.num_vertices(), m2.num_vertices());
-      const Eigen::VectorXi vts1 = read_gt(source_vts, m1.num_vertices()),
-                            vts2 = read_gt(target_vts, m2.num_vertices());
-      if (vts1.size() != vts2.size())
-        throw InputError(source_vts + ": has " + std::to_string(vts1.size()) + " lines but " + target_vts + " has " +
-                         std::to_string(vts2.size()));
-      Eigen::VectorXi sym1;
-      if (!source_sym.empty()) {
-        sym1 = read_gt(source_sym, m1.num_vertices());
-        if (sym1.size() != vts1.size())
-          throw InputError(source_sym + ": has " + std::to_string(sym1.size()) + " lines but " + source_vts + " has " +
-                           std::to_string(vts1.size()));
-      }
-      std::unique_ptr<GeodesicOracle> oracle_ptr;
-      try {
-        oracle_ptr = std::make_unique<GeodesicOracle>(m2, gopt);
-      } catch (const InputError& e) {
-        throw InputError(target + ": " + e.what());
-      }
-      GeodesicOracle& oracle = *oracle_ptr;
-      log("%s geodesics for %d lines%s", geodesic.c_str(), static_cast<int>(vts1.size()),
-          sym1.size() ? " (+ symmetric)" : "");
-      const PairErrors r = evaluate_map(T12, vts1, vts2, oracle, sym1);
-      const GeodesicOracleStats& s = oracle.stats();
-      log("oracle: %.2f s (local %.2f s, rows %.2f s); %ld rows computed, %ld loaded, %ld local groups (%ld pairs), "
-          "%ld trivial, %ld cached local, %ld heat rows",
-          s.seconds, s.seconds_local, s.seconds_rows, s.rows_computed, s.rows_loaded, s.local_groups, s.local_pairs,
-          s.trivial, s.from_local_cache, s.heat_rows);
-      ev.label = out.label;
-      ev.geodesic = geodesic;
-      ev.oracle = s;
-      EvaluatedPair p;
-      p.source = std::filesystem::path(source).stem().string();
-      p.target = std::filesystem::path(target).stem().string();
-      p.map_path = map_path;
-      p.lines = static_cast<int>(r.errors.size());
-      p.mean = r.mean;
-      p.mean_sym = r.mean_sym;
-      p.has_sym = r.has_sym();
-      ev.pairs.push_back(p);
-      summarize(ev, {r});
-      ev.seconds = s.seconds;
-    } else {
-      dopt.label = out.label;
-      dopt.geodesic = gopt;
-      ev = evaluate_dataset(
-          dopt, [&](int done, int total, const std::string& msg) { log("%d/%d maps: %s", done, total, msg.c_str()); });
-      const GeodesicOracleStats& s = ev.oracle;
-      if (lead)
-        log("oracle%s: %.2f s (local %.2f s, rows %.2f s); %ld rows computed, %ld loaded, %ld local groups (%ld "
-            "pairs), %ld trivial, %ld cached local, %ld heat rows",
-            mpi::size() > 1 ? " (summed over the ranks)" : "", s.seconds, s.seconds_local, s.seconds_rows,
-            s.rows_computed, s.rows_loaded, s.local_groups, s.local_pairs, s.trivial, s.from_local_cache, s.heat_rows);
-    }
-    if (!lead) return 0;
+    const Evaluation ev = tool.pair->parsed() ? tool.evaluate_pair() : tool.evaluate_folder();
+    if (mpi::rank() != 0) return 0;
     for (const auto& p : ev.pairs) print_pair(p);
-    write_outputs(out, ev, log);
+    write_outputs(tool.out, ev, tool.log);
     print_summary(ev);
     return 0;
   });
