@@ -2,9 +2,11 @@
 # Fails on an include that goes against the library's layers. The layers, lowest first, are
 # the list GFM_LAYERS of CMakeLists.txt (README.md, "Layout"). A file of layer L (in
 # include/gfm/L/, src/L/ or tests/L/) may include the headers of L and of the layers before it:
-# "gfm/X/..." (a public header) or "X/..." (a header private to src/). Anything else of a
-# later layer is reported as FILE:LINE with the two layers, and the script exits with 1. The
-# tests of the tools (tests/apps/) and the fuzz harnesses (tests/fuzz/) stand above every layer.
+# "gfm/X/..." (a public header) or "X/..." (a header private to src/), in quotes or angle
+# brackets, also as "../X/...". Anything else of a later layer is reported as FILE:LINE with the
+# two layers, and the script exits with 1. The tests of the tools (tests/apps/) and the fuzz
+# harnesses (tests/fuzz/) stand above every layer. Not checked: what the shared test helpers at
+# the top of tests/ include (test_util.h makes shapes with spectral/ for tests of every layer).
 # Usage: scripts/check-layers.sh [ROOT] (default: the repository this script is in).
 set -euo pipefail
 root="${1:-$(dirname "$0")/..}"
@@ -31,16 +33,15 @@ awk -v layers="$layers" '
       nextfile
     }
   }
-  /^[ \t]*#[ \t]*include[ \t]*"/ {
+  /^[ \t]*#[ \t]*include[ \t]*["<]/ {
     target = $0
-    sub(/^[^"]*"/, "", target)
-    sub(/".*$/, "", target)
+    sub(/^[^"<]*["<]/, "", target)
+    sub(/[">].*$/, "", target)
+    shown = target
+    while (target ~ /^\.\.?\//) sub(/^\.\.?\//, "", target)  # "../X/..." from a sibling folder
     sub(/^gfm\//, "", target)
     split(target, t, "/")
     if (t[1] in rank && rank[t[1]] > rank[own]) {
-      shown = $0
-      sub(/^[^"]*"/, "", shown)
-      sub(/".*$/, "", shown)
       printf "%s:%d: includes \"%s\", of layer %s/, above %s/ (layers, lowest first: %s)\n", path, FNR, shown, t[1], own, layers
       bad = 1
     }

@@ -143,6 +143,7 @@ Trainer::Trainer(const TrainConfig& config, RunStart start, const TrainHooks& ho
   configure_model(start);
   add_copies_and_prepare();
   start_weights();
+  validation_.open_oracles();
 }
 
 // The training shapes and, on rank 0, the validation pairs' shapes.
@@ -250,6 +251,8 @@ void Trainer::draw_batch(Step& s) {
     order_ = permutation(num_pairs_, order_rng);
     order_epoch_ = s.epoch;
   }
+  s.watch = Stopwatch();  // the step's phases are timed from here (the pair order is not in them)
+  s.whole = Stopwatch();
   const long b = s.index % per_epoch_;
   for (long q = b * cfg_.batch_pairs; q < std::min<long>((b + 1) * cfg_.batch_pairs, num_pairs_); ++q)
     s.batch.push_back(ordered_pair(order_[static_cast<size_t>(q)], n_));

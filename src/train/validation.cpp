@@ -34,12 +34,13 @@ void Validation::prepare(const GeomFmapsConfig& model) {
   for (DataShape& s : shapes_) s.prepared = prepare_shape(s.shape, model);
 }
 
+void Validation::open_oracles() {
+  GeodesicOracleOptions go;
+  go.cache_dir = cache_dir_;
+  for (const DataShape& s : shapes_) oracles_.push_back(std::make_unique<GeodesicOracle>(s.shape.mesh, go));
+}
+
 ValidationResult Validation::run(GeomFmaps<float>& model, const float* params, long step) {
-  if (oracles_.empty()) {
-    GeodesicOracleOptions go;
-    go.cache_dir = cache_dir_;
-    for (const DataShape& s : shapes_) oracles_.push_back(std::make_unique<GeodesicOracle>(s.shape.mesh, go));
-  }
   ValidationResult v;
   v.step = step;
   double loss_sum = 0, err_sum = 0;

@@ -26,9 +26,11 @@ class Validation {
   bool empty() const { return pairs_.empty(); }
   // The network's preparation of every validation shape (once the model's configuration is final).
   void prepare(const GeomFmapsConfig& model);
+  // One geodesic oracle per shape (its disk cache opened), kept across calls of run(): its rows
+  // stay in memory. Called once, at the end of the run's set-up.
+  void open_oracles();
   // The mean spectral loss and the mean geodesic error of the point map from the layer's C (as
-  // gfm-match --model --no-zoomout computes it) over the pairs. One geodesic oracle per shape
-  // is kept across calls, so its rows stay in memory.
+  // gfm-match --model --no-zoomout computes it) over the pairs.
   ValidationResult run(GeomFmaps<float>& model, const float* params, long step);
 
  private:

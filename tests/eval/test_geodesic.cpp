@@ -196,7 +196,7 @@ TEST(Geodesic, HeatOracle) {
   }
   EXPECT_GT(oracle.stats().heat_rows, 0);
   EXPECT_EQ(geodesic_method_from_string("heat"), GeodesicMethod::Heat);
-  EXPECT_EQ(to_string(GeodesicMethod::Exact), "exact");
+  EXPECT_STREQ(to_string(GeodesicMethod::Exact), "exact");
 }
 
 TEST(Geodesic, OracleDiskCacheRoundTrip) {
