@@ -33,6 +33,7 @@
 #include "gfm/nn/geomfmaps.h"
 #include "gfm/nn/kpfcnn.h"
 #include "gfm/nn/optim.h"
+#include "gfm/nn/parallel_gemm.h"
 #include "gfm/nn/params.h"
 #include "gfm/pointcloud/pyramid.h"
 #include "gfm/spectral/shape.h"

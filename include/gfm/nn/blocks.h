@@ -48,22 +48,8 @@ struct UnaryBlock {
   }
   Eigen::Index out_channels() const { return linear.out_channels(); }
 
-  const Matrix<Scalar>& forward(const Matrix<Scalar>& x, const Scalar* params) {
-    linear.forward(h, x, params);
-    bn.forward(activate ? hn : out, h, params);
-    if (activate) act.forward(out, hn);
-    return out;
-  }
-  void backward(Matrix<Scalar>* dx, const Matrix<Scalar>& dout, const Scalar* params, Scalar* grads) const {
-    Matrix<Scalar> dh, dhn;
-    const Matrix<Scalar>* dbn = &dout;
-    if (activate) {
-      act.backward(&dhn, dout);
-      dbn = &dhn;
-    }
-    bn.backward(&dh, *dbn, params, grads);
-    linear.backward(dx, dh, params, grads);
-  }
+  const Matrix<Scalar>& forward(const Matrix<Scalar>& x, const Scalar* params);
+  void backward(Matrix<Scalar>* dx, const Matrix<Scalar>& dout, const Scalar* params, Scalar* grads) const;
 };
 
 template <typename Scalar>
@@ -79,18 +65,8 @@ struct SimpleBlock {
   }
   Eigen::Index out_channels() const { return bn.gamma.cols; }
 
-  const Matrix<Scalar>& forward(const Matrix<Scalar>& x, const ConvGeometry& g, const Scalar* params) {
-    conv.forward(h, *g.queries, *g.support, *g.neighbors, x, params);
-    bn.forward(hn, h, params);
-    act.forward(out, hn);
-    return out;
-  }
-  void backward(Matrix<Scalar>* dx, const Matrix<Scalar>& dout, const Scalar* params, Scalar* grads) const {
-    Matrix<Scalar> dhn, dh;
-    act.backward(&dhn, dout);
-    bn.backward(&dh, dhn, params, grads);
-    conv.backward(dx, dh, params, grads);
-  }
+  const Matrix<Scalar>& forward(const Matrix<Scalar>& x, const ConvGeometry& g, const Scalar* params);
+  void backward(Matrix<Scalar>* dx, const Matrix<Scalar>& dout, const Scalar* params, Scalar* grads) const;
 };
 
 template <typename Scalar>
@@ -124,48 +100,17 @@ struct ResnetBBlock {
 
   // g: the level's own points and neighbours (not strided), or next-level queries in this
   // level's support with the pooling neighbours (strided); the same lists drive the pool.
-  const Matrix<Scalar>& forward(const Matrix<Scalar>& x, const ConvGeometry& g, const Scalar* params) {
-    in_rows = x.rows();
-    in_cols = x.cols();
-    const Matrix<Scalar>& u1 = unary1.forward(x, params);
-    conv.forward(c, *g.queries, *g.support, *g.neighbors, u1, params);
-    conv_bn.forward(cn, c, params);
-    conv_act.forward(ca, cn);
-    const Matrix<Scalar>& main = unary2.forward(ca, params);
-    const Matrix<Scalar>* s = &x;
-    if (strided) {
-      pool.forward(pooled, x, *g.neighbors);
-      s = &pooled;
-    }
-    if (project_shortcut) s = &shortcut.forward(*s, params);
-    sum = main + *s;
-    act.forward(out, sum);
-    return out;
-  }
-  void backward(Matrix<Scalar>* dx, const Matrix<Scalar>& dout, const Scalar* params, Scalar* grads) const {
-    Matrix<Scalar> dsum, dca, dcn, dc, du1;
-    act.backward(&dsum, dout);
-    // Main branch.
-    unary2.backward(&dca, dsum, params, grads);
-    conv_act.backward(&dcn, dca);
-    conv_bn.backward(&dc, dcn, params, grads);
-    conv.backward(&du1, dc, params, grads);
-    if (dx) prepare_grad(*dx, in_rows, in_cols, "ResnetBBlock");
-    unary1.backward(dx, du1, params, grads);
-    // Shortcut branch.
-    Matrix<Scalar> ds_proj;
-    const Matrix<Scalar>* ds = &dsum;
-    if (project_shortcut) {
-      shortcut.backward(&ds_proj, dsum, params, grads);
-      ds = &ds_proj;
-    }
-    if (!dx) return;
-    if (strided) {
-      pool.backward(dx, *ds);
-    } else {
-      *dx += *ds;
-    }
-  }
+  const Matrix<Scalar>& forward(const Matrix<Scalar>& x, const ConvGeometry& g, const Scalar* params);
+  void backward(Matrix<Scalar>* dx, const Matrix<Scalar>& dout, const Scalar* params, Scalar* grads) const;
 };
+
+// The blocks' forward and backward passes are compiled for float and double once, in
+// src/nn/blocks.cpp; every other file links to that copy.
+extern template struct UnaryBlock<float>;
+extern template struct UnaryBlock<double>;
+extern template struct SimpleBlock<float>;
+extern template struct SimpleBlock<double>;
+extern template struct ResnetBBlock<float>;
+extern template struct ResnetBBlock<double>;
 
 }  // namespace gfm::nn

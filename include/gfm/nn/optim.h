@@ -39,29 +39,11 @@ struct LrSchedule {
   double end = 1e-3;
   std::uint64_t decay_steps = 0;
 
-  static LrSchedule constant(double lr) {
-    if (!(lr > 0) || !std::isfinite(lr)) throw InputError("LrSchedule: learning rate must be positive");
-    LrSchedule s;
-    s.start = lr;
-    s.end = lr;
-    s.decay_steps = 0;
-    return s;
-  }
-  static LrSchedule exponential(double lr_start, double lr_end, std::uint64_t steps) {
-    if (!(lr_start > 0) || !(lr_end > 0) || !std::isfinite(lr_start) || !std::isfinite(lr_end))
-      throw InputError("LrSchedule: learning rates must be positive");
-    if (steps == 0) throw InputError("LrSchedule: decay_steps must be positive for a decaying schedule");
-    LrSchedule s;
-    s.start = lr_start;
-    s.end = lr_end;
-    s.decay_steps = steps;
-    return s;
-  }
-  double lr(std::uint64_t step) const {
-    if (decay_steps == 0) return start;
-    if (step >= decay_steps) return end;
-    return start * std::pow(end / start, static_cast<double>(step) / static_cast<double>(decay_steps));
-  }
+  // Throws InputError unless lr is positive and finite.
+  static LrSchedule constant(double lr);
+  // Throws InputError unless both rates are positive and finite and steps > 0.
+  static LrSchedule exponential(double lr_start, double lr_end, std::uint64_t steps);
+  double lr(std::uint64_t step) const;
 };
 
 // What a checkpoint stores of an optimizer. Arrays are kept in the optimizer's own scalar
@@ -134,34 +116,6 @@ class Optimizer {
   static constexpr std::size_t kSliceAlignment = 1024;
 };
 
-namespace detail {
-inline void check_step_size(std::size_t n, std::size_t expected, const char* who) {
-  if (n != expected)
-    throw InputError(std::string(who) + ": buffer has " + std::to_string(n) + " scalars, optimizer was made for " +
-                     std::to_string(expected));
-}
-
-// Looks up array `name` of `state` in the Scalar map and checks its length.
-template <typename Scalar>
-const std::vector<Scalar>& state_array(const OptimizerState& state, const std::string& name, std::size_t n) {
-  const auto& arrays = state_arrays<Scalar>(state);
-  const auto it = arrays.find(name);
-  if (it == arrays.end()) {
-    const char* want = std::is_same_v<Scalar, float> ? "float32" : "float64";
-    throw InputError("optimizer state '" + state.kind + "': no " + want + " array '" + name + "'");
-  }
-  if (it->second.size() != n)
-    throw InputError("optimizer state '" + state.kind + "': array '" + name + "' has " +
-                     std::to_string(it->second.size()) + " entries, the parameter buffer has " + std::to_string(n));
-  return it->second;
-}
-
-inline void check_kind(const OptimizerState& state, const char* kind) {
-  if (state.kind != kind)
-    throw InputError("optimizer state is for '" + state.kind + "', cannot restore it into '" + kind + "'");
-}
-}  // namespace detail
-
 // Adam (Kingma and Ba 2015) with bias correction, and optional decoupled weight decay
 // (Loshchilov and Hutter 2019: values *= 1 - lr * weight_decay before the Adam update).
 struct AdamOptions {
@@ -179,29 +133,15 @@ struct AdamOptions {
 template <typename Scalar>
 class Adam final : public Optimizer<Scalar> {
  public:
-  // n: number of scalars of the parameter buffer (layout.size()).
-  explicit Adam(std::size_t n, AdamOptions options = AdamOptions()) : opt_(std::move(options)), m_(n, 0), v_(n, 0) {
-    if (!(opt_.beta1 >= 0 && opt_.beta1 < 1) || !(opt_.beta2 >= 0 && opt_.beta2 < 1))
-      throw InputError("Adam: beta1 and beta2 must lie in [0, 1)");
-    if (!(opt_.eps > 0)) throw InputError("Adam: eps must be positive");
-    if (!(opt_.weight_decay >= 0)) throw InputError("Adam: weight_decay must be non-negative");
-  }
+  // n: number of scalars of the parameter buffer (layout.size()). Throws InputError unless
+  // beta1, beta2 lie in [0, 1), eps > 0 and weight_decay >= 0.
+  explicit Adam(std::size_t n, AdamOptions options = AdamOptions());
   explicit Adam(const ParamLayout& layout, AdamOptions options = AdamOptions())
       : Adam(layout.size(), std::move(options)) {}
 
-  void step(Scalar* values, const Scalar* grads, std::size_t n) override {
-    detail::check_step_size(n, m_.size(), "Adam::step");
-    update(values, grads, 0, n);
-  }
+  void step(Scalar* values, const Scalar* grads, std::size_t n) override;
   bool elementwise() const override { return true; }
-  void step_slice(Scalar* values, const Scalar* grads, std::size_t n, std::size_t begin, std::size_t end) override {
-    detail::check_step_size(n, m_.size(), "Adam::step_slice");
-    constexpr std::size_t a = Optimizer<Scalar>::kSliceAlignment;
-    if (begin > end || end > n || (begin % a != 0 && begin != n) || (end % a != 0 && end != n))
-      throw InputError("Adam::step_slice: slice [" + std::to_string(begin) + ", " + std::to_string(end) + ") of " +
-                       std::to_string(n) + " scalars is not made of whole blocks of " + std::to_string(a));
-    update(values, grads, begin, end);
-  }
+  void step_slice(Scalar* values, const Scalar* grads, std::size_t n, std::size_t begin, std::size_t end) override;
   std::size_t size() const override { return m_.size(); }
   std::uint64_t steps() const override { return step_; }
   double current_lr() const override { return opt_.schedule.lr(step_); }
@@ -210,58 +150,12 @@ class Adam final : public Optimizer<Scalar> {
   const std::vector<Scalar>& first_moment() const { return m_; }
   const std::vector<Scalar>& second_moment() const { return v_; }
 
-  OptimizerState state() const override {
-    OptimizerState s;
-    s.kind = "adam";
-    s.step = step_;
-    state_arrays<Scalar>(s)["m"] = m_;
-    state_arrays<Scalar>(s)["v"] = v_;
-    return s;
-  }
-  void restore(const OptimizerState& s) override {
-    detail::check_kind(s, "adam");
-    const auto& m = detail::state_array<Scalar>(s, "m", m_.size());
-    const auto& v = detail::state_array<Scalar>(s, "v", v_.size());
-    m_ = m;
-    v_ = v;
-    step_ = s.step;
-  }
+  OptimizerState state() const override;
+  void restore(const OptimizerState& s) override;
 
  private:
-  // One step on scalars [begin, end), begin a multiple of the block: the per-step constants,
-  // then blocks of array expressions, spread over threads for large buffers. The blocks
-  // start where a whole step's do, so a slice rounds as the whole step does. The square
-  // root is the correctly rounded std::sqrt: Eigen's vectorized one may be an approximation
-  // whose use depends on the buffer's alignment, which would make a resumed run (new buffers)
-  // differ from an uninterrupted one in the last bits.
-  void update(Scalar* values, const Scalar* grads, std::size_t begin, std::size_t end) {
-    const double lr = opt_.schedule.lr(step_);
-    const double t = static_cast<double>(step_ + 1);
-    const Scalar b1 = static_cast<Scalar>(opt_.beta1);
-    const Scalar b2 = static_cast<Scalar>(opt_.beta2);
-    const Scalar c1 = static_cast<Scalar>(1.0 - opt_.beta1);
-    const Scalar c2 = static_cast<Scalar>(1.0 - opt_.beta2);
-    const Scalar step_size = static_cast<Scalar>(lr / (1.0 - std::pow(opt_.beta1, t)));
-    const Scalar inv_sqrt_bc2 = static_cast<Scalar>(1.0 / std::sqrt(1.0 - std::pow(opt_.beta2, t)));
-    const Scalar eps = static_cast<Scalar>(opt_.eps);
-    const Scalar decay = static_cast<Scalar>(1.0 - lr * opt_.weight_decay);
-    const bool decoupled = opt_.weight_decay > 0;
-    using Arr = Eigen::Array<Scalar, Eigen::Dynamic, 1>;
-    constexpr std::ptrdiff_t block = static_cast<std::ptrdiff_t>(Optimizer<Scalar>::kSliceAlignment);
-    const std::ptrdiff_t first = static_cast<std::ptrdiff_t>(begin), last = static_cast<std::ptrdiff_t>(end);
-    const std::ptrdiff_t blocks = (last - first + block - 1) / block;
-#pragma omp parallel for schedule(static) if (blocks > 8)
-    for (std::ptrdiff_t b = 0; b < blocks; ++b) {
-      const std::ptrdiff_t i0 = first + b * block, len = std::min(block, last - i0);
-      Eigen::Map<Arr> m(m_.data() + i0, len), v(v_.data() + i0, len), x(values + i0, len);
-      const Eigen::Map<const Arr> g(grads + i0, len);
-      m = b1 * m + c1 * g;
-      v = b2 * v + c2 * g * g;
-      if (decoupled) x *= decay;
-      x -= step_size * m / (v.unaryExpr([](Scalar a) { return std::sqrt(a); }) * inv_sqrt_bc2 + eps);
-    }
-    ++step_;
-  }
+  // One step on scalars [begin, end), begin a multiple of the block (src/nn/optim.cpp).
+  void update(Scalar* values, const Scalar* grads, std::size_t begin, std::size_t end);
 
   AdamOptions opt_;
   std::vector<Scalar> m_, v_;
@@ -284,51 +178,18 @@ template <typename Scalar>
 class MomentumSgd final : public Optimizer<Scalar> {
  public:
   // The layout gives the tensor boundaries for the clipping.
-  explicit MomentumSgd(const ParamLayout& layout, SgdOptions options = SgdOptions())
-      : opt_(std::move(options)), velocity_(layout.size(), 0) {
-    if (!(opt_.momentum >= 0 && opt_.momentum < 1)) throw InputError("MomentumSgd: momentum must lie in [0, 1)");
-    if (!(opt_.clip_norm >= 0)) throw InputError("MomentumSgd: clip_norm must be non-negative");
-    for (const auto& s : layout.specs()) tensors_.emplace_back(s.ref.offset, s.ref.size());
-  }
+  // Throws InputError unless momentum lies in [0, 1) and clip_norm >= 0.
+  explicit MomentumSgd(const ParamLayout& layout, SgdOptions options = SgdOptions());
 
-  void step(Scalar* values, const Scalar* grads, std::size_t n) override {
-    detail::check_step_size(n, velocity_.size(), "MomentumSgd::step");
-    const Scalar lr = static_cast<Scalar>(opt_.schedule.lr(step_));
-    const Scalar mu = static_cast<Scalar>(opt_.momentum);
-    const bool clip = opt_.clip_norm > 0 && std::isfinite(opt_.clip_norm);
-    for (const auto& [offset, count] : tensors_) {
-      Scalar scale = 1;
-      if (clip) {
-        double sq = 0;
-        for (std::size_t i = offset; i < offset + count; ++i) sq += static_cast<double>(grads[i]) * grads[i];
-        const double norm = std::sqrt(sq);
-        if (norm > opt_.clip_norm) scale = static_cast<Scalar>(opt_.clip_norm / norm);
-      }
-      for (std::size_t i = offset; i < offset + count; ++i) {
-        velocity_[i] = mu * velocity_[i] + scale * grads[i];
-        values[i] -= lr * velocity_[i];
-      }
-    }
-    ++step_;
-  }
+  void step(Scalar* values, const Scalar* grads, std::size_t n) override;
   std::size_t size() const override { return velocity_.size(); }
   std::uint64_t steps() const override { return step_; }
   double current_lr() const override { return opt_.schedule.lr(step_); }
   const SgdOptions& options() const { return opt_; }
   const std::vector<Scalar>& velocity() const { return velocity_; }
 
-  OptimizerState state() const override {
-    OptimizerState s;
-    s.kind = "momentum_sgd";
-    s.step = step_;
-    state_arrays<Scalar>(s)["velocity"] = velocity_;
-    return s;
-  }
-  void restore(const OptimizerState& s) override {
-    detail::check_kind(s, "momentum_sgd");
-    velocity_ = detail::state_array<Scalar>(s, "velocity", velocity_.size());
-    step_ = s.step;
-  }
+  OptimizerState state() const override;
+  void restore(const OptimizerState& s) override;
 
  private:
   SgdOptions opt_;
@@ -336,5 +197,11 @@ class MomentumSgd final : public Optimizer<Scalar> {
   std::vector<Scalar> velocity_;
   std::uint64_t step_ = 0;
 };
+
+// The optimizers are compiled for float and double once, in src/nn/optim.cpp.
+extern template class Adam<float>;
+extern template class Adam<double>;
+extern template class MomentumSgd<float>;
+extern template class MomentumSgd<double>;
 
 }  // namespace gfm::nn

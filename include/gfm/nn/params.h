@@ -11,10 +11,8 @@
 #pragma once
 
 #include <Eigen/Core>
-#include <cmath>
 #include <cstddef>
 #include <random>
-#include <stdexcept>
 #include <string>
 #include <vector>
 #include "gfm/util/error.h"
@@ -49,21 +47,9 @@ struct ParamSpec {
 class ParamLayout {
  public:
   // Appends a rows by cols tensor. Names must be unique (they key the model file).
-  ParamRef add(const std::string& name, Eigen::Index rows, Eigen::Index cols, Init init, Eigen::Index fan_in = 0) {
-    if (rows <= 0 || cols <= 0) throw InputError("ParamLayout: tensor '" + name + "' has an empty shape");
-    for (const auto& s : specs_)
-      if (s.name == name) throw InputError("ParamLayout: duplicate tensor name '" + name + "'");
-    ParamSpec s;
-    s.name = name;
-    s.ref.offset = size_;
-    s.ref.rows = rows;
-    s.ref.cols = cols;
-    s.init = init;
-    s.fan_in = fan_in > 0 ? fan_in : rows;
-    size_ += s.ref.size();
-    specs_.push_back(s);
-    return s.ref;
-  }
+  // Throws InputError on an empty shape or a name already taken. fan_in: Kaiming's fan-in
+  // (0: rows).
+  ParamRef add(const std::string& name, Eigen::Index rows, Eigen::Index cols, Init init, Eigen::Index fan_in = 0);
   std::size_t size() const { return size_; }
   const std::vector<ParamSpec>& specs() const { return specs_; }
 
@@ -86,26 +72,9 @@ Eigen::Map<Matrix<Scalar>> view(Scalar* buffer, const ParamRef& r) {
 // layout order (so one seed gives one set of weights on every platform: the uniform draw
 // is computed from raw 64-bit outputs, not through std::uniform_real_distribution).
 template <typename Scalar>
-void init_params(const ParamLayout& layout, Scalar* values, std::mt19937_64& rng) {
-  for (const auto& s : layout.specs()) {
-    auto v = view(values, s.ref);
-    switch (s.init) {
-      case Init::Zero:
-        v.setZero();
-        break;
-      case Init::One:
-        v.setOnes();
-        break;
-      case Init::KaimingUniform: {
-        const double bound = std::sqrt(6.0 / static_cast<double>(s.fan_in));
-        for (Eigen::Index i = 0; i < v.size(); ++i) {
-          const double u = static_cast<double>(rng() >> 11) * (1.0 / 9007199254740992.0);  // [0, 1)
-          v.data()[i] = static_cast<Scalar>((2.0 * u - 1.0) * bound);
-        }
-        break;
-      }
-    }
-  }
-}
+void init_params(const ParamLayout& layout, Scalar* values, std::mt19937_64& rng);
+// Compiled for float and double, in src/nn/params.cpp.
+extern template void init_params(const ParamLayout&, float*, std::mt19937_64&);
+extern template void init_params(const ParamLayout&, double*, std::mt19937_64&);
 
 }  // namespace gfm::nn
