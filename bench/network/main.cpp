@@ -13,10 +13,10 @@
 //       Median of R network calls (forward, backward) over 1, 2, 4 and 8 shapes (SOURCE and
 //       TARGET in turn): the intercept of time against shapes is a cost per call.
 //   bench_network breakdown SOURCE TARGET [common options]
-//       The same network driven layer by layer from its public blocks (same layout, same
-//       weights, same kernels, same order of operations; checked against KPFCNN), each layer
-//       timed, per layer kind and per layer, GEMM FLOPs and GFLOP/s; every KPConv's GEMMs are
-//       also timed alone on its cached G so that the gather / scatter part shows.
+//       The network's passes with a layer probe attached (gfm/nn/probe.h; checked to change no
+//       bit), each layer timed, per layer kind and per layer, GEMM FLOPs and GFLOP/s, beside
+//       the same passes without the probe; every KPConv's GEMMs are also timed alone on its
+//       cached G so that the gather / scatter part shows.
 //   bench_network export SOURCE TARGET --out DIR [common options]
 //       Writes the stacked pyramid of the pair, the kernels, the weights, the input features
 //       and an output gradient R (raw little-endian arrays + manifest.json) and gfm's float

@@ -41,6 +41,10 @@ KPFCNN<Scalar>::KPFCNN(const NetworkConfig& config, ParamLayout& layout) : confi
   if (config.out_features < 1 || config.in_features < 1)
     throw InputError("KPFCNN: in_features and out_features must be positive");
   const int K = config.kernel_size;
+  for (int l = 0; l < L; ++l) {
+    enc_names_.push_back("enc" + std::to_string(l));
+    dec_names_.push_back("dec" + std::to_string(l));
+  }
   simple_.declare(layout, "enc0/simple", K, config.in_features, config.widths[0] / 2);
   set_kernel(simple_.conv, 0, "enc0/simple/kpconv");
   enc_.resize(static_cast<size_t>(2 * L - 1));
@@ -89,8 +93,11 @@ const Matrix<Scalar>& KPFCNN<Scalar>::forward(const Pyramid& pyr, const Matrix<S
   if (L == 1) return dec_[0].forward(*x, params);
   for (int l = L - 2; l >= 0; --l) {
     auto& up = up_[static_cast<size_t>(l)];
-    up.up.forward(up.out, *x, pyr.levels[static_cast<size_t>(l)].upsample);
-    concat_forward(cat_[static_cast<size_t>(l)], up.out, *skips_[static_cast<size_t>(l)]);
+    const detail::ProbedPass pass(probe_, dec_names_[static_cast<size_t>(l)], false);
+    pass("upsample", "upsample+concat", [&] {
+      up.up.forward(up.out, *x, pyr.levels[static_cast<size_t>(l)].upsample);
+      concat_forward(cat_[static_cast<size_t>(l)], up.out, *skips_[static_cast<size_t>(l)]);
+    });
     x = &dec_[static_cast<size_t>(l)].forward(cat_[static_cast<size_t>(l)], params);
   }
   return *x;
@@ -108,8 +115,11 @@ void KPFCNN<Scalar>::backward(Matrix<Scalar>* dx0, const Matrix<Scalar>& dout, c
     for (int l = 0; l <= L - 2; ++l) {
       Matrix<Scalar> dcat, dup, dcoarse;
       dec_[static_cast<size_t>(l)].backward(&dcat, dcur, params, grads);
-      concat_backward(&dup, &dskip[static_cast<size_t>(l)], dcat, up_[static_cast<size_t>(l)].out.cols());
-      up_[static_cast<size_t>(l)].up.backward(&dcoarse, dup);
+      const detail::ProbedPass pass(probe_, dec_names_[static_cast<size_t>(l)], true);
+      pass("upsample", "upsample+concat", [&] {
+        concat_backward(&dup, &dskip[static_cast<size_t>(l)], dcat, up_[static_cast<size_t>(l)].out.cols());
+        up_[static_cast<size_t>(l)].up.backward(&dcoarse, dup);
+      });
       // The upsample of level l read the bottleneck (l = L-2) or dec_[l+1]'s output.
       if (l == L - 2) {
         dskip[static_cast<size_t>(L - 1)] = std::move(dcoarse);
@@ -123,7 +133,10 @@ void KPFCNN<Scalar>::backward(Matrix<Scalar>* dx0, const Matrix<Scalar>& dout, c
   Matrix<Scalar> dnext;  // d/d level-l output coming from level l+1's strided block
   for (int l = L - 1; l >= 0; --l) {
     Matrix<Scalar> dlevel = std::move(dskip[static_cast<size_t>(l)]);
-    if (dnext.size()) dlevel += dnext;
+    if (dnext.size()) {
+      const detail::ProbedPass pass(probe_, enc_names_[static_cast<size_t>(l)], true);
+      pass("skip_add", "add", [&] { dlevel += dnext; });
+    }
     Matrix<Scalar> din;
     enc_[static_cast<size_t>(2 * l)].backward(&din, dlevel, params, grads);
     if (l > 0) {
@@ -133,6 +146,14 @@ void KPFCNN<Scalar>::backward(Matrix<Scalar>* dx0, const Matrix<Scalar>& dout, c
       simple_.backward(dx0, din, params, grads);
     }
   }
+}
+
+template <typename Scalar>
+void KPFCNN<Scalar>::set_probe(LayerProbe* probe) {
+  probe_ = probe;
+  simple_.probe = probe;
+  for (auto& b : enc_) b.set_probe(probe);
+  for (auto& d : dec_) d.probe = probe;
 }
 
 template <typename Scalar>

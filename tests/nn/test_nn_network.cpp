@@ -2,6 +2,7 @@
 // layer -> spectral loss) on a small real pair: central-difference gradients in double.
 #include <gtest/gtest.h>
 
+#include <map>
 #include <random>
 #include <string>
 #ifdef _OPENMP
@@ -13,6 +14,7 @@
 #include "gfm/fmaps/pointmap.h"
 #include "gfm/nn/blocks.h"
 #include "gfm/nn/kpfcnn.h"
+#include "gfm/nn/probe.h"
 #include "gfm/nn/spectral.h"
 #include "gfm/pointcloud/pyramid.h"
 #include "gfm/pointcloud/subsample.h"
@@ -300,6 +302,91 @@ TEST(KPFCNN, FloatAndDoubleAgree) {
 
 // A small real pair: two shapes of the synthetic family (independent meshes, ground truth
 // by construction), their bases, subsampling, pyramids stacked into one batch.
+// A probe that records every call, checking that before() and after() pair up.
+class RecordingProbe final : public LayerProbe {
+ public:
+  void before(const LayerCall& call) override {
+    EXPECT_TRUE(open_.empty()) << call.name << " began inside " << open_;
+    open_ = call.name;
+  }
+  void after(const LayerCall& call) override {
+    EXPECT_EQ(open_, call.name);
+    open_.clear();
+    calls.push_back(call);
+  }
+  std::vector<LayerCall> calls;
+
+ private:
+  std::string open_;
+};
+
+TEST(KPFCNN, AProbeSeesEveryLayerAndChangesNothing) {
+  const NetworkConfig cfg = tiny_config();
+  ParamLayout layout;
+  KPFCNN<double> net(cfg, layout);
+  const Pyramid pyr = small_pyramid(400, 3, 0.1, 16);
+  Mat x0 = Mat::Ones(pyr.levels[0].size(), 4);
+  x0.rightCols(3) = pyr.levels[0].points;
+  const std::vector<double> p = init(layout, 4);
+  const Mat R = random_matrix<Mat>(x0.rows(), 12, 17);
+  auto pass = [&](std::vector<double>& g) {
+    Mat y = net.forward(pyr, x0, p.data());
+    g.assign(layout.size(), 0.0);
+    net.backward(nullptr, R, p.data(), g.data());
+    return y;
+  };
+  std::vector<double> g_plain, g_probed;
+  const Mat y_plain = pass(g_plain);
+  RecordingProbe probe;
+  net.set_probe(&probe);
+  const Mat y_probed = pass(g_probed);
+  net.set_probe(nullptr);
+  EXPECT_TRUE(y_plain == y_probed);  // bit for bit
+  EXPECT_TRUE(g_plain == g_probed);
+
+  // Every tensor "X/linear/W", "X/kpconv/W" and "X/bn/gamma" of the layout belongs to a layer
+  // X/linear, X/kpconv or X/bn called once forward and once backward, with GEMM work for the
+  // first two; and no call names a layer without tensors except the activations, pools, adds
+  // and upsamplings.
+  std::map<std::string, int> forward, backward;
+  for (const LayerCall& c : probe.calls) {
+    ++(c.backward ? backward : forward)[c.name];
+    const std::string kind = c.kind;
+    if (kind == "linear" || kind == "kpconv") {
+      EXPECT_GT(c.gemm_flops, 0) << c.name;
+      EXPECT_GT(c.rows, 0) << c.name;
+      EXPECT_GT(c.cin, 0) << c.name;
+    } else {
+      EXPECT_EQ(c.gemm_flops, 0) << c.name;
+    }
+  }
+  int tensors_seen = 0;
+  for (const auto& s : layout.specs()) {
+    const std::string layer = s.name.substr(0, s.name.rfind('/'));
+    if (s.name.size() > 5 && s.name.compare(s.name.size() - 5, 5, "/beta") == 0) continue;
+    EXPECT_EQ(forward[layer], 1) << layer;
+    EXPECT_EQ(backward[layer], 1) << layer;
+    ++tensors_seen;
+  }
+  EXPECT_EQ(tensors_seen, static_cast<int>(layout.specs().size()) - static_cast<int>(net.batch_norms().size()));
+  EXPECT_EQ(forward["dec0/upsample"], 1);
+  EXPECT_EQ(backward["dec0/upsample"], 1);
+  EXPECT_EQ(backward["enc1/skip_add"], 1);  // level 1's output gradient: its skip plus level 2's
+  EXPECT_EQ(forward["enc1/strided/maxpool"], 1);
+  // The forward calls come first, from the simple block's convolution to the last decoder
+  // unary's activation; the backward calls then go back to that convolution.
+  ASSERT_FALSE(probe.calls.empty());
+  size_t first_backward = 0;
+  while (first_backward < probe.calls.size() && !probe.calls[first_backward].backward) ++first_backward;
+  ASSERT_GT(first_backward, 0u);
+  ASSERT_LT(first_backward, probe.calls.size());
+  for (size_t i = first_backward; i < probe.calls.size(); ++i) EXPECT_TRUE(probe.calls[i].backward);
+  EXPECT_EQ(probe.calls.front().name, "enc0/simple/kpconv");
+  EXPECT_EQ(probe.calls[first_backward - 1].name, "dec0/unary/act");
+  EXPECT_EQ(probe.calls[first_backward].name, "dec0/unary/act");
+  EXPECT_EQ(probe.calls.back().name, "enc0/simple/kpconv");
+}
+
 struct SmallPair {
   Shape s1, s2;
   SubsampledShape sub1, sub2;

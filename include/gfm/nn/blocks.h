@@ -20,6 +20,7 @@
 #include "gfm/nn/kpconv.h"
 #include "gfm/nn/layers.h"
 #include "gfm/nn/params.h"
+#include "gfm/nn/probe.h"
 #include "gfm/pointcloud/neighbors.h"
 #include "gfm/util/error.h"
 
@@ -40,8 +41,11 @@ struct UnaryBlock {
   LeakyReLU<Scalar> act;
   bool activate = true;  // false: linear + BN only (the bottleneck's second unary, shortcuts)
   Matrix<Scalar> h, hn, out;
+  std::string name;              // its tensors' prefix: "dec0/unary"
+  LayerProbe* probe = nullptr;   // told of every layer call (probe.h), or none
 
-  void declare(ParamLayout& layout, const std::string& name, Eigen::Index cin, Eigen::Index cout, bool with_act) {
+  void declare(ParamLayout& layout, const std::string& block, Eigen::Index cin, Eigen::Index cout, bool with_act) {
+    name = block;
     linear.declare(layout, name + "/linear", cin, cout);
     bn.declare(layout, name + "/bn", cout);
     activate = with_act;
@@ -58,8 +62,11 @@ struct SimpleBlock {
   BatchNorm<Scalar> bn;
   LeakyReLU<Scalar> act;
   Matrix<Scalar> h, hn, out;
+  std::string name;             // its tensors' prefix: "enc0/simple"
+  LayerProbe* probe = nullptr;  // told of every layer call (probe.h), or none
 
-  void declare(ParamLayout& layout, const std::string& name, int K, Eigen::Index cin, Eigen::Index cout) {
+  void declare(ParamLayout& layout, const std::string& block, int K, Eigen::Index cin, Eigen::Index cout) {
+    name = block;
     conv.declare(layout, name + "/kpconv", K, cin, cout);
     bn.declare(layout, name + "/bn", cout);
   }
@@ -83,9 +90,12 @@ struct ResnetBBlock {
   LeakyReLU<Scalar> act;
   Matrix<Scalar> c, cn, ca, pooled, sum, out;
   Eigen::Index in_rows = 0, in_cols = 0;
+  std::string name;             // its tensors' prefix: "enc1/strided"
+  LayerProbe* probe = nullptr;  // told of every layer call (probe.h), or none; see set_probe
 
-  void declare(ParamLayout& layout, const std::string& name, int K, Eigen::Index cin, Eigen::Index cout,
+  void declare(ParamLayout& layout, const std::string& block, int K, Eigen::Index cin, Eigen::Index cout,
                bool is_strided) {
+    name = block;
     if (cout < 4) throw InputError("ResnetBBlock '" + name + "': needs at least 4 output channels");
     const Eigen::Index mid = cout / 4;
     strided = is_strided;
@@ -97,6 +107,10 @@ struct ResnetBBlock {
     if (project_shortcut) shortcut.declare(layout, name + "/shortcut", cin, cout, false);
   }
   Eigen::Index out_channels() const { return unary2.out_channels(); }
+  // The probe of this block and of its unaries.
+  void set_probe(LayerProbe* p) {
+    probe = unary1.probe = unary2.probe = shortcut.probe = p;
+  }
 
   // g: the level's own points and neighbours (not strided), or next-level queries in this
   // level's support with the pooling neighbours (strided); the same lists drive the pool.

@@ -23,6 +23,7 @@
 #include "gfm/nn/blocks.h"
 #include "gfm/nn/kernel_points.h"
 #include "gfm/nn/params.h"
+#include "gfm/nn/probe.h"
 #include "gfm/pointcloud/pyramid.h"
 
 namespace gfm::nn {
@@ -82,6 +83,10 @@ class KPFCNN {
     for (BatchNorm<Scalar>* bn : batch_norms()) bn->across = across;
   }
 
+  // Tells `probe` of every layer call of the passes that follow (probe.h); nullptr: none.
+  // Changes no result.
+  void set_probe(LayerProbe* probe);
+
   // x0: level-0 input features (N_0 by in_features). Returns N_0 by out_features.
   const Matrix<Scalar>& forward(const Pyramid& pyr, const Matrix<Scalar>& x0, const Scalar* params);
 
@@ -107,6 +112,8 @@ class KPFCNN {
   std::vector<Upsample> up_;
   std::vector<Matrix<Scalar>> cat_;
   std::vector<const Matrix<Scalar>*> skips_;
+  std::vector<std::string> enc_names_, dec_names_;  // "enc0", "dec0", ... (the probe's block names)
+  LayerProbe* probe_ = nullptr;
 };
 
 // The members above are compiled for float and double once, in src/nn/kpfcnn.cpp; every other
