@@ -74,95 +74,99 @@ void counts_to_offsets(std::vector<Index>& start) {
   for (std::size_t j = 1; j < start.size(); ++j) start[j] += start[j - 1];
 }
 
-}  // namespace
+// A matrix stored by its upper triangle alone would be read as its diagonal: refused.
+void refuse_upper_triangle_only(const std::vector<Index>& outer, const std::vector<int>& inner, int n) {
+  bool lower = false, upper = false;
+  for (int c = 0; c < n; ++c)
+    for (Index e = outer[static_cast<std::size_t>(c)]; e < outer[static_cast<std::size_t>(c) + 1]; ++e) {
+      lower = lower || inner[static_cast<std::size_t>(e)] > c;
+      upper = upper || inner[static_cast<std::size_t>(e)] < c;
+    }
+  if (upper && !lower) throw InputError("LdltPattern: only the upper triangle is stored; the lower one is read");
+}
 
-LdltPattern::LdltPattern(const Eigen::SparseMatrix<double>& A) {
-  if (A.rows() != A.cols()) throw InputError("LdltPattern: the matrix must be square");
-  if (!A.isCompressed()) throw InputError("LdltPattern: the matrix must be compressed");
-  n_ = static_cast<int>(A.rows());
-  const std::size_t n = static_cast<std::size_t>(n_);
-  outer_.assign(A.outerIndexPtr(), A.outerIndexPtr() + n + 1);
-  inner_.assign(A.innerIndexPtr(), A.innerIndexPtr() + A.nonZeros());
-  {
-    // A matrix stored by its upper triangle alone would be read as its diagonal: refused.
-    bool lower = false, upper = false;
-    for (int c = 0; c < n_; ++c)
-      for (Index e = outer_[static_cast<std::size_t>(c)]; e < outer_[static_cast<std::size_t>(c) + 1]; ++e) {
-        lower = lower || inner_[static_cast<std::size_t>(e)] > c;
-        upper = upper || inner_[static_cast<std::size_t>(e)] < c;
-      }
-    if (upper && !lower) throw InputError("LdltPattern: only the upper triangle is stored; the lower one is read");
-  }
-
-  // 1. Elimination tree of A as given and a postorder of it: a postordered tree keeps every
-  // subtree, and every chain of single children, on consecutive columns.
+// The strictly-upper pattern of the symmetric matrix whose lower triangle is stored in
+// (outer, inner): list j holds the columns c < j with an entry in row j, ascending.
+Lists strictly_upper_pattern(const std::vector<Index>& outer, const std::vector<int>& inner, int n) {
   Lists up;
-  up.start.assign(n + 1, 0);
-  for (int c = 0; c < n_; ++c)
-    for (Index e = outer_[static_cast<std::size_t>(c)]; e < outer_[static_cast<std::size_t>(c) + 1]; ++e)
-      if (inner_[static_cast<std::size_t>(e)] > c)
-        ++up.start[static_cast<std::size_t>(inner_[static_cast<std::size_t>(e)]) + 1];
+  up.start.assign(static_cast<std::size_t>(n) + 1, 0);
+  for (int c = 0; c < n; ++c)
+    for (Index e = outer[static_cast<std::size_t>(c)]; e < outer[static_cast<std::size_t>(c) + 1]; ++e)
+      if (inner[static_cast<std::size_t>(e)] > c)
+        ++up.start[static_cast<std::size_t>(inner[static_cast<std::size_t>(e)]) + 1];
   counts_to_offsets(up.start);
   up.items.resize(static_cast<std::size_t>(up.start.back()));
-  {
-    std::vector<Index> fill(up.start.begin(), up.start.end() - 1);
-    for (int c = 0; c < n_; ++c)
-      for (Index e = outer_[static_cast<std::size_t>(c)]; e < outer_[static_cast<std::size_t>(c) + 1]; ++e) {
-        const int r = inner_[static_cast<std::size_t>(e)];
-        if (r > c) up.items[static_cast<std::size_t>(fill[static_cast<std::size_t>(r)]++)] = c;
-      }
-  }
-  const std::vector<int> parent_old = elimination_tree(up, n_);
-  to_old_ = postorder(parent_old);
-  to_new_.assign(n, 0);
-  for (int j = 0; j < n_; ++j) to_new_[static_cast<std::size_t>(to_old_[static_cast<std::size_t>(j)])] = j;
-  std::vector<int> parent(n, -1);  // the same tree in the new numbering
-  for (int j = 0; j < n_; ++j) {
-    const int p = parent_old[static_cast<std::size_t>(j)];
-    parent[static_cast<std::size_t>(to_new_[static_cast<std::size_t>(j)])] =
-        p < 0 ? -1 : to_new_[static_cast<std::size_t>(p)];
-  }
+  std::vector<Index> fill(up.start.begin(), up.start.end() - 1);
+  for (int c = 0; c < n; ++c)
+    for (Index e = outer[static_cast<std::size_t>(c)]; e < outer[static_cast<std::size_t>(c) + 1]; ++e) {
+      const int r = inner[static_cast<std::size_t>(e)];
+      if (r > c) up.items[static_cast<std::size_t>(fill[static_cast<std::size_t>(r)]++)] = c;
+    }
+  return up;
+}
 
-  // 2. A's lower triangle in the new numbering, by column, with where each value comes from;
-  // and the strictly-upper pattern again, renumbered.
-  entry_start_.assign(n + 1, 0);
-  up.start.assign(n + 1, 0);
+// The forest `parent_old` in the new numbering: the parent of to_new[j] is to_new[parent_old[j]].
+std::vector<int> renumbered_tree(const std::vector<int>& parent_old, const std::vector<int>& to_new) {
+  std::vector<int> parent(parent_old.size(), -1);
+  for (std::size_t j = 0; j < parent_old.size(); ++j) {
+    const int p = parent_old[j];
+    parent[static_cast<std::size_t>(to_new[j])] = p < 0 ? -1 : to_new[static_cast<std::size_t>(p)];
+  }
+  return parent;
+}
+
+// A's lower triangle in the new numbering, by column (column c holds the rows
+// row[start[c] .. start[c+1]), each with the index in A's storage of its value).
+struct RenumberedLowerTriangle {
+  std::vector<Index> start, source;
+  std::vector<int> row;
+};
+
+// A's lower triangle in the new numbering, with where each value comes from; and the
+// strictly-upper pattern again, renumbered, into `up`.
+RenumberedLowerTriangle renumber_lower_triangle(const std::vector<Index>& outer, const std::vector<int>& inner,
+                                                const std::vector<int>& to_new, int n, Lists& up) {
+  const std::size_t N = static_cast<std::size_t>(n);
+  RenumberedLowerTriangle low;
+  low.start.assign(N + 1, 0);
+  up.start.assign(N + 1, 0);
   auto renumbered = [&](int c, Index e) {
-    int a = to_new_[static_cast<std::size_t>(inner_[static_cast<std::size_t>(e)])];
-    int b = to_new_[static_cast<std::size_t>(c)];
+    int a = to_new[static_cast<std::size_t>(inner[static_cast<std::size_t>(e)])];
+    int b = to_new[static_cast<std::size_t>(c)];
     if (a < b) std::swap(a, b);
     return std::pair<int, int>(a, b);  // row >= column
   };
-  for (int c = 0; c < n_; ++c)
-    for (Index e = outer_[static_cast<std::size_t>(c)]; e < outer_[static_cast<std::size_t>(c) + 1]; ++e) {
-      if (inner_[static_cast<std::size_t>(e)] < c) continue;
+  for (int c = 0; c < n; ++c)
+    for (Index e = outer[static_cast<std::size_t>(c)]; e < outer[static_cast<std::size_t>(c) + 1]; ++e) {
+      if (inner[static_cast<std::size_t>(e)] < c) continue;
       const auto [a, b] = renumbered(c, e);
-      ++entry_start_[static_cast<std::size_t>(b) + 1];
+      ++low.start[static_cast<std::size_t>(b) + 1];
       if (a > b) ++up.start[static_cast<std::size_t>(a) + 1];
     }
-  counts_to_offsets(entry_start_);
+  counts_to_offsets(low.start);
   counts_to_offsets(up.start);
-  entry_row_.resize(static_cast<std::size_t>(entry_start_.back()));
-  entry_source_.resize(static_cast<std::size_t>(entry_start_.back()));
+  low.row.resize(static_cast<std::size_t>(low.start.back()));
+  low.source.resize(static_cast<std::size_t>(low.start.back()));
   up.items.resize(static_cast<std::size_t>(up.start.back()));
-  {
-    std::vector<Index> fill(entry_start_.begin(), entry_start_.end() - 1),
-        fill_up(up.start.begin(), up.start.end() - 1);
-    for (int c = 0; c < n_; ++c)
-      for (Index e = outer_[static_cast<std::size_t>(c)]; e < outer_[static_cast<std::size_t>(c) + 1]; ++e) {
-        if (inner_[static_cast<std::size_t>(e)] < c) continue;
-        const auto [a, b] = renumbered(c, e);
-        const Index at = fill[static_cast<std::size_t>(b)]++;
-        entry_row_[static_cast<std::size_t>(at)] = a;
-        entry_source_[static_cast<std::size_t>(at)] = e;
-        if (a > b) up.items[static_cast<std::size_t>(fill_up[static_cast<std::size_t>(a)]++)] = b;
-      }
-  }
+  std::vector<Index> fill(low.start.begin(), low.start.end() - 1), fill_up(up.start.begin(), up.start.end() - 1);
+  for (int c = 0; c < n; ++c)
+    for (Index e = outer[static_cast<std::size_t>(c)]; e < outer[static_cast<std::size_t>(c) + 1]; ++e) {
+      if (inner[static_cast<std::size_t>(e)] < c) continue;
+      const auto [a, b] = renumbered(c, e);
+      const Index at = fill[static_cast<std::size_t>(b)]++;
+      low.row[static_cast<std::size_t>(at)] = a;
+      low.source[static_cast<std::size_t>(at)] = e;
+      if (a > b) up.items[static_cast<std::size_t>(fill_up[static_cast<std::size_t>(a)]++)] = b;
+    }
+  return low;
+}
 
-  // 3. Column counts of L (below the diagonal): row k of L is the union of the tree paths from
-  // each i < k with A(i, k) != 0 up to k.
-  std::vector<int> count(n, 0), mark(n, -1);
-  for (int k = 0; k < n_; ++k) {
+// Column counts of L (below the diagonal): row k of L is the union of the tree paths from
+// each i < k with A(i, k) != 0 up to k.
+std::vector<int> factor_column_counts(const Lists& up, const std::vector<int>& parent) {
+  const int n = static_cast<int>(parent.size());
+  std::vector<int> count(parent.size(), 0), mark(parent.size(), -1);
+  for (int k = 0; k < n; ++k) {
     mark[static_cast<std::size_t>(k)] = k;
     for (Index e = up.start[static_cast<std::size_t>(k)]; e < up.start[static_cast<std::size_t>(k) + 1]; ++e)
       for (int r = up.items[static_cast<std::size_t>(e)]; mark[static_cast<std::size_t>(r)] != k;
@@ -171,23 +175,27 @@ LdltPattern::LdltPattern(const Eigen::SparseMatrix<double>& A) {
         mark[static_cast<std::size_t>(r)] = k;
       }
   }
-  factor_nonzeros_ = 0;
-  for (int c : count) factor_nonzeros_ += c;
+  return count;
+}
 
-  // 4. Supernodes, in one pass over the columns. Column j joins the run ending at j-1 when j is
-  // j-1's parent and L's column j-1 is column j's structure plus j (no explicit zeros). Otherwise
-  // j starts a run, which is at once merged into the run before it when that run's last column
-  // has j as its parent and the merged block stays small or holds few explicit zeros (the
-  // relaxation of Ashcraft and Grimes; the usual thresholds: at most 4 columns, or 16 with
-  // < 80% zeros, 48 with < 10%, or < 5% zeros at any size, judged when merging; later exact
-  // extensions only lower the share of zeros). Either way a run is a chain of the tree (each
-  // column's parent is the next one), so its rows below it are those of its last column.
-  struct Run {
-    int first, last, below;
-    double nonzeros;  // true non-zeros of L in the run's columns, diagonal included
-  };
+// A supernode in the making: columns first .. last, with `below` rows of L below them.
+struct Run {
+  int first, last, below;
+  double nonzeros;  // true non-zeros of L in the run's columns, diagonal included
+};
+
+// Supernodes, in one pass over the columns. Column j joins the run ending at j-1 when j is
+// j-1's parent and L's column j-1 is column j's structure plus j (no explicit zeros). Otherwise
+// j starts a run, which is at once merged into the run before it when that run's last column
+// has j as its parent and the merged block stays small or holds few explicit zeros (the
+// relaxation of Ashcraft and Grimes; the usual thresholds: at most 4 columns, or 16 with
+// < 80% zeros, 48 with < 10%, or < 5% zeros at any size, judged when merging; later exact
+// extensions only lower the share of zeros). Either way a run is a chain of the tree (each
+// column's parent is the next one), so its rows below it are those of its last column.
+std::vector<Run> relaxed_supernodes(const std::vector<int>& parent, const std::vector<int>& count) {
+  const int n = static_cast<int>(parent.size());
   std::vector<Run> runs;
-  for (int j = 0; j < n_; ++j) {
+  for (int j = 0; j < n; ++j) {
     const double nz = count[static_cast<std::size_t>(j)] + 1.0;
     if (j > 0 && parent[static_cast<std::size_t>(j) - 1] == j &&
         count[static_cast<std::size_t>(j) - 1] == count[static_cast<std::size_t>(j)] + 1) {
@@ -210,31 +218,79 @@ LdltPattern::LdltPattern(const Eigen::SparseMatrix<double>& A) {
     }
     runs.push_back(next);
   }
+  return runs;
+}
 
+// The supernodal tree as child lists: the children of s are child_head[s], then
+// child_next[child_head[s]], ... (-1 ends a list), in ascending order.
+struct SupernodeChildren {
+  std::vector<int> count, head, next;
+};
+
+// The supernodal tree of `runs` (supernode s's parent holds the tree parent of its last column).
+SupernodeChildren supernode_children(const std::vector<Run>& runs, const std::vector<int>& parent) {
   const std::size_t S = runs.size();
-  first_.resize(S + 1);
-  std::vector<int> sn_of(n);
-  for (std::size_t s = 0; s < S; ++s) {
-    first_[s] = runs[s].first;
+  std::vector<int> sn_of(parent.size());
+  for (std::size_t s = 0; s < S; ++s)
     for (int j = runs[s].first; j <= runs[s].last; ++j) sn_of[static_cast<std::size_t>(j)] = static_cast<int>(s);
-  }
-  first_[S] = n_;
-  children_.assign(S, 0);
-  std::vector<int> child_head(S, -1), child_next(S, -1);
+  SupernodeChildren ch;
+  ch.count.assign(S, 0);
+  ch.head.assign(S, -1);
+  ch.next.assign(S, -1);
   for (std::size_t s = S; s-- > 0;) {
     const int p = parent[static_cast<std::size_t>(runs[s].last)];
     if (p < 0) continue;
     const std::size_t ps = static_cast<std::size_t>(sn_of[static_cast<std::size_t>(p)]);
-    ++children_[ps];
-    child_next[s] = child_head[ps];
-    child_head[ps] = static_cast<int>(s);
+    ++ch.count[ps];
+    ch.next[s] = ch.head[ps];
+    ch.head[ps] = static_cast<int>(s);
   }
+  return ch;
+}
+
+}  // namespace
+
+LdltPattern::LdltPattern(const Eigen::SparseMatrix<double>& A) {
+  if (A.rows() != A.cols()) throw InputError("LdltPattern: the matrix must be square");
+  if (!A.isCompressed()) throw InputError("LdltPattern: the matrix must be compressed");
+  n_ = static_cast<int>(A.rows());
+  const std::size_t n = static_cast<std::size_t>(n_);
+  outer_.assign(A.outerIndexPtr(), A.outerIndexPtr() + n + 1);
+  inner_.assign(A.innerIndexPtr(), A.innerIndexPtr() + A.nonZeros());
+  refuse_upper_triangle_only(outer_, inner_, n_);
+
+  // 1. Elimination tree of A as given and a postorder of it: a postordered tree keeps every
+  // subtree, and every chain of single children, on consecutive columns.
+  const std::vector<int> parent_old = elimination_tree(strictly_upper_pattern(outer_, inner_, n_), n_);
+  to_old_ = postorder(parent_old);
+  to_new_.assign(n, 0);
+  for (int j = 0; j < n_; ++j) to_new_[static_cast<std::size_t>(to_old_[static_cast<std::size_t>(j)])] = j;
+  const std::vector<int> parent = renumbered_tree(parent_old, to_new_);  // the same tree in the new numbering
+
+  // 2. A's lower triangle in the new numbering, by column, with where each value comes from;
+  // and the strictly-upper pattern again, renumbered.
+  Lists up;
+  RenumberedLowerTriangle low = renumber_lower_triangle(outer_, inner_, to_new_, n_, up);
+  entry_start_ = std::move(low.start);
+  entry_row_ = std::move(low.row);
+  entry_source_ = std::move(low.source);
+
+  // 3. Column counts of L, then 4. the supernodes.
+  const std::vector<int> count = factor_column_counts(up, parent);
+  factor_nonzeros_ = 0;
+  for (int c : count) factor_nonzeros_ += c;
+  const std::vector<Run> runs = relaxed_supernodes(parent, count);
+  const std::size_t S = runs.size();
+  first_.resize(S + 1);
+  for (std::size_t s = 0; s < S; ++s) first_[s] = runs[s].first;
+  first_[S] = n_;
+  SupernodeChildren children = supernode_children(runs, parent);
+  children_ = std::move(children.count);
 
   // 5. Each supernode's rows below it: A's entries in its columns and its children's rows
   // below them.
+  std::vector<int> mark(n, -1), rows;
   below_start_.assign(S + 1, 0);
-  std::fill(mark.begin(), mark.end(), -1);
-  std::vector<int> rows;
   for (std::size_t s = 0; s < S; ++s) {
     const int last = first_[s + 1] - 1, tag = static_cast<int>(s);
     rows.clear();
@@ -247,7 +303,7 @@ LdltPattern::LdltPattern(const Eigen::SparseMatrix<double>& A) {
     for (int c = first_[s]; c <= last; ++c)
       for (Index e = entry_start_[static_cast<std::size_t>(c)]; e < entry_start_[static_cast<std::size_t>(c) + 1]; ++e)
         add(entry_row_[static_cast<std::size_t>(e)]);
-    for (int t = child_head[s]; t >= 0; t = child_next[static_cast<std::size_t>(t)])
+    for (int t = children.head[s]; t >= 0; t = children.next[static_cast<std::size_t>(t)])
       for (Index e = below_start_[static_cast<std::size_t>(t)]; e < below_start_[static_cast<std::size_t>(t) + 1]; ++e)
         add(below_[static_cast<std::size_t>(e)]);
     GFM_ASSERT(static_cast<int>(rows.size()) == runs[s].below,
