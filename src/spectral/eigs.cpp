@@ -128,33 +128,20 @@ void fix_signs(Basis& b) {
   }
 }
 
-// Spectrum slicing. The wanted part of the spectrum is cut at points b_1 < ... < b_s, the
-// last one above lambda_{k-1}; piece 0 is [sigma, b_1), piece i is [b_i, b_i+1); `solved`
-// receives the number of pieces that held wanted eigenpairs. Each piece is
-// solved on its own, in parallel: piece 0 by shift-invert Lanczos from the shift below the
-// spectrum, the others from a shift at their centre, where the piece's eigenvalues are the
-// ones nearest the shift. A piece of m eigenpairs costs about m^2 #V in orthogonalization,
-// so s pieces do about 1/s of the work of one solve, on up to s cores. The cuts follow
-// Weyl's law for surfaces (lambda_j ~ 4 pi j / area); the inertia of each cut's
-// factorization says exactly how many eigenvalues lie below it, so every piece knows how
-// many eigenpairs it must find, and no eigenvalue can be missed or found twice. A
-// Rayleigh-Ritz step on the union makes the pieces' vectors M-orthogonal to each other,
-// which matters when two close eigenvalues fall on either side of a cut. Returns false
-// (reason in log) on any failure.
-bool sliced_eigs(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd& mass,
-                 const std::shared_ptr<const LdltPattern>& pattern, int k, int slices, const EigsOptions& options,
-                 Basis& out, int& solved, std::ostream& log) {
-  const int n = static_cast<int>(W.rows());
+// The cuts of sliced_eigs: cut[0] = shift, then `slices` of them, evenly spaced up to `top`,
+// which is aimed 5% above Weyl's estimate of lambda_{k-1} and then moved until the count below
+// it is at least k and not much more (eigenvalues above lambda_{k-1} are found only to be
+// dropped). below[i]: the number of eigenvalues below cut[i], from the inertia of a
+// factorization at cut[i] (below[0] = 0). Returns false (reason in log) on failure.
+bool place_cuts(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd& mass,
+                const std::shared_ptr<const LdltPattern>& pattern, int k, int slices, double shift, int threads,
+                std::vector<double>& cut, std::vector<int>& below, std::ostream& log) {
   const std::size_t s = static_cast<std::size_t>(slices);
-  const int threads = std::min(resolve_threads(options.threads), slices);
-  // The cuts: s of them, evenly spaced up to `top`, which is aimed 5% above Weyl's estimate
-  // of lambda_{k-1} and then moved until the count below it is at least k and not much more
-  // (eigenvalues above lambda_{k-1} are found only to be dropped).
   double top = 1.05 * 4 * M_PI * k / mass.sum();
-  std::vector<double> cut(s + 1);
-  std::vector<int> below(s + 1, 0);  // eigenvalues below each cut
+  cut.assign(s + 1, 0.0);
+  below.assign(s + 1, 0);
   for (int tries = 0;; ++tries) {
-    cut[0] = options.shift;
+    cut[0] = shift;
     for (std::size_t i = 1; i <= s; ++i) cut[i] = top * static_cast<double>(i) / static_cast<double>(s);
     std::vector<int> counts(s + 1, -1);
 #pragma omp parallel for schedule(dynamic, 1) num_threads(threads)
@@ -174,21 +161,25 @@ bool sliced_eigs(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd& ma
       }
     }
     const bool enough = below[s] >= k, tight = below[s] <= k + k / 4 + 8;
-    if ((enough && tight) || (enough && tries == 4)) break;
+    if ((enough && tight) || (enough && tries == 4)) return true;
     if (tries == 4) {
       log << " [slices: only " << below[s] << " eigenvalues below " << top << "]";
       return false;
     }
     top *= 1.05 * k / std::max(1, below[s]);  // the count grows about linearly with lambda
   }
+}
 
-  // Piece i holds the eigenpairs below[i] .. below[i+1]-1; `keep` of them are wanted.
-  std::vector<std::unique_ptr<ShiftInvertOp>> ops(s);
-  std::vector<double> centre(s);
-  std::vector<int> keep(s);
-  centre[0] = options.shift;
-  for (std::size_t i = 1; i < s; ++i) centre[i] = 0.5 * (cut[i] + cut[i + 1]);
-  for (std::size_t i = 0; i < s; ++i) keep[i] = std::min(below[i + 1], k) - std::min(below[i], k);
+// The shift-invert operators of the pieces that hold wanted eigenpairs (keep[i] > 0), at
+// their centres, factorized in parallel. Returns false (reason in log) when one fails, or when
+// there are eigenvalues below the lowest piece's shift.
+bool factorize_pieces(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd& mass,
+                      const std::shared_ptr<const LdltPattern>& pattern, const std::vector<double>& centre,
+                      const std::vector<int>& keep, int threads, std::vector<std::unique_ptr<ShiftInvertOp>>& ops,
+                      std::ostream& log) {
+  const int slices = static_cast<int>(keep.size());
+  const std::size_t s = keep.size();
+  ops.resize(s);
 #pragma omp parallel for schedule(dynamic, 1) num_threads(threads)
   for (int i = 0; i < slices; ++i) {
     const std::size_t u = static_cast<std::size_t>(i);
@@ -204,74 +195,64 @@ bool sliced_eigs(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd& ma
       return false;
     }
   if (ops[0]->eigenvalues_below_shift() != 0) {
-    log << " [slices: eigenvalues below the shift " << options.shift << "]";
+    log << " [slices: eigenvalues below the shift " << centre[0] << "]";
     return false;
   }
+  return true;
+}
 
-  std::vector<Eigen::VectorXd> lambda(s);
-  std::vector<Eigen::MatrixXd> Y(s);
-  std::vector<std::string> why(s);
-  std::vector<char> ok(s, 1);
-#pragma omp parallel for schedule(dynamic, 1) num_threads(threads)
-  for (int i = 0; i < slices; ++i) {
-    const std::size_t u = static_cast<std::size_t>(i);
-    const int m = below[u + 1] - below[u];  // the piece's eigenvalues
-    if (keep[u] == 0) continue;
-    try {
-      // Every eigenvalue of the piece is computed, with a margin beyond it that lets its
-      // outermost ones converge as fast as the rest; the ones inside [cut_i, cut_i+1) must
-      // be exactly as many as the inertia says, so none is missed or found twice. Lanczos
-      // finds the copies of an exactly repeated eigenvalue (symmetric meshes) only through
-      // rounding and can miss one: then the piece is solved again with twice the margin
-      // (from another start vector).
-      for (int attempt = 0; attempt < 2; ++attempt) {
-        const int nev = std::min(n - 1, m + (std::max(4, m / 8) << attempt));
-        Eigen::VectorXd start;
-        if (attempt > 0) {
-          std::mt19937_64 rng(0x5eed + u);
-          std::uniform_real_distribution<double> uniform(-0.5, 0.5);
-          start = Eigen::VectorXd::NullaryExpr(n, [&]() { return uniform(rng); });
-        }
-        Eigen::VectorXd l;
-        Eigen::MatrixXd y;
-        if (!lanczos(*ops[u], centre[u], u == 0 ? Wanted::above : Wanted::nearest, nev, default_ncv(nev, n),
-                     options.max_restarts, options.tol, start, l, y, why[u]))
-          continue;
-        std::vector<int> inside;  // ascending, as l is
-        for (int j = 0; j < nev; ++j)
-          if (l(j) >= cut[u] && l(j) < cut[u + 1]) inside.push_back(j);
-        if (static_cast<int>(inside.size()) != m) {
-          why[u] = "found " + std::to_string(inside.size()) + " eigenvalues in the piece, its inertia says " +
-                   std::to_string(m);
-          continue;
-        }
-        lambda[u].resize(keep[u]);
-        Y[u].resize(n, keep[u]);
-        for (int j = 0; j < keep[u]; ++j) {
-          lambda[u](j) = l(inside[static_cast<std::size_t>(j)]);
-          Y[u].col(j) = y.col(inside[static_cast<std::size_t>(j)]);
-        }
-        why[u].clear();
-        break;
-      }
-      ok[u] = why[u].empty();
-    } catch (const std::exception& e) {
-      ok[u] = 0;
-      why[u] = e.what();
+// Piece `piece` of sliced_eigs: the m eigenvalues of S in [lo, hi), by Lanczos on op (shift
+// `centre`; the lowest piece wants the ones just above it, the others the ones nearest it);
+// the lowest `keep` of them into lambda and Y. On failure, why holds the reason.
+void solve_piece(ShiftInvertOp& op, std::size_t piece, double centre, double lo, double hi, int m, int keep, int n,
+                 const EigsOptions& options, Eigen::VectorXd& lambda, Eigen::MatrixXd& Y, std::string& why) {
+  // Every eigenvalue of the piece is computed, with a margin beyond it that lets its
+  // outermost ones converge as fast as the rest; the ones inside [cut_i, cut_i+1) must
+  // be exactly as many as the inertia says, so none is missed or found twice. Lanczos
+  // finds the copies of an exactly repeated eigenvalue (symmetric meshes) only through
+  // rounding and can miss one: then the piece is solved again with twice the margin
+  // (from another start vector).
+  for (int attempt = 0; attempt < 2; ++attempt) {
+    const int nev = std::min(n - 1, m + (std::max(4, m / 8) << attempt));
+    Eigen::VectorXd start;
+    if (attempt > 0) {
+      std::mt19937_64 rng(0x5eed + piece);
+      std::uniform_real_distribution<double> uniform(-0.5, 0.5);
+      start = Eigen::VectorXd::NullaryExpr(n, [&]() { return uniform(rng); });
     }
-    ops[u].reset();
+    Eigen::VectorXd l;
+    Eigen::MatrixXd y;
+    if (!lanczos(op, centre, piece == 0 ? Wanted::above : Wanted::nearest, nev, default_ncv(nev, n),
+                 options.max_restarts, options.tol, start, l, y, why))
+      continue;
+    std::vector<int> inside;  // ascending, as l is
+    for (int j = 0; j < nev; ++j)
+      if (l(j) >= lo && l(j) < hi) inside.push_back(j);
+    if (static_cast<int>(inside.size()) != m) {
+      why =
+          "found " + std::to_string(inside.size()) + " eigenvalues in the piece, its inertia says " + std::to_string(m);
+      continue;
+    }
+    lambda.resize(keep);
+    Y.resize(n, keep);
+    for (int j = 0; j < keep; ++j) {
+      lambda(j) = l(inside[static_cast<std::size_t>(j)]);
+      Y.col(j) = y.col(inside[static_cast<std::size_t>(j)]);
+    }
+    why.clear();
+    break;
   }
-  for (std::size_t i = 0; i < s; ++i)
-    if (!ok[i]) {
-      log << " [slice " << i << " of " << slices << ": " << why[i] << "]";
-      return false;
-    }
-  std::vector<int> first(s + 1);
-  for (std::size_t i = 0; i <= s; ++i) first[i] = std::min(below[i], k);
+}
 
+// The pieces' eigenvectors Y[i] (of S; piece i holds eigenpairs first[i] .. first[i+1]-1 of
+// the k wanted) united, and made M-orthogonal to each other by a Rayleigh-Ritz step, into out.
+// Returns false (reason in log) when the step fails.
+bool unite_pieces(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd& mass, int k,
+                  const std::vector<int>& first, const std::vector<Eigen::MatrixXd>& Y, Basis& out, std::ostream& log) {
+  const int n = static_cast<int>(W.rows());
   // Union of the pieces, back to W phi = lambda M phi: phi = M^-1/2 y.
   Eigen::MatrixXd Phi(n, k);
-  for (std::size_t u = 0; u < s; ++u)
+  for (std::size_t u = 0; u < Y.size(); ++u)
     if (first[u + 1] > first[u]) Phi.middleCols(first[u], first[u + 1] - first[u]) = Y[u];
   Phi = mass.cwiseSqrt().cwiseInverse().asDiagonal() * Phi;
   // Rayleigh-Ritz: H x = theta G x with H = Phi^T W Phi, G = Phi^T M Phi (G ~ I).
@@ -287,6 +268,66 @@ bool sliced_eigs(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd& ma
   }
   out.evals = rr.eigenvalues();
   out.evecs = Phi * rr.eigenvectors();
+  return true;
+}
+// Spectrum slicing. The wanted part of the spectrum is cut at points b_1 < ... < b_s, the
+// last one above lambda_{k-1}; piece 0 is [sigma, b_1), piece i is [b_i, b_i+1); `solved`
+// receives the number of pieces that held wanted eigenpairs. Each piece is
+// solved on its own, in parallel: piece 0 by shift-invert Lanczos from the shift below the
+// spectrum, the others from a shift at their centre, where the piece's eigenvalues are the
+// ones nearest the shift. A piece of m eigenpairs costs about m^2 #V in orthogonalization,
+// so s pieces do about 1/s of the work of one solve, on up to s cores. The cuts follow
+// Weyl's law for surfaces (lambda_j ~ 4 pi j / area); the inertia of each cut's
+// factorization says exactly how many eigenvalues lie below it, so every piece knows how
+// many eigenpairs it must find, and no eigenvalue can be missed or found twice. A
+// Rayleigh-Ritz step on the union makes the pieces' vectors M-orthogonal to each other,
+// which matters when two close eigenvalues fall on either side of a cut. Returns false
+// (reason in log) on any failure.
+bool sliced_eigs(const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd& mass,
+                 const std::shared_ptr<const LdltPattern>& pattern, int k, int slices, const EigsOptions& options,
+                 Basis& out, int& solved, std::ostream& log) {
+  const int n = static_cast<int>(W.rows());
+  const std::size_t s = static_cast<std::size_t>(slices);
+  const int threads = std::min(resolve_threads(options.threads), slices);
+  std::vector<double> cut;
+  std::vector<int> below;  // eigenvalues below each cut
+  if (!place_cuts(W, mass, pattern, k, slices, options.shift, threads, cut, below, log)) return false;
+
+  // Piece i holds the eigenpairs below[i] .. below[i+1]-1; `keep` of them are wanted.
+  std::vector<std::unique_ptr<ShiftInvertOp>> ops;
+  std::vector<double> centre(s);
+  std::vector<int> keep(s);
+  centre[0] = options.shift;
+  for (std::size_t i = 1; i < s; ++i) centre[i] = 0.5 * (cut[i] + cut[i + 1]);
+  for (std::size_t i = 0; i < s; ++i) keep[i] = std::min(below[i + 1], k) - std::min(below[i], k);
+  if (!factorize_pieces(W, mass, pattern, centre, keep, threads, ops, log)) return false;
+
+  std::vector<Eigen::VectorXd> lambda(s);
+  std::vector<Eigen::MatrixXd> Y(s);
+  std::vector<std::string> why(s);
+  std::vector<char> ok(s, 1);
+#pragma omp parallel for schedule(dynamic, 1) num_threads(threads)
+  for (int i = 0; i < slices; ++i) {
+    const std::size_t u = static_cast<std::size_t>(i);
+    const int m = below[u + 1] - below[u];  // the piece's eigenvalues
+    if (keep[u] == 0) continue;
+    try {
+      solve_piece(*ops[u], u, centre[u], cut[u], cut[u + 1], m, keep[u], n, options, lambda[u], Y[u], why[u]);
+      ok[u] = why[u].empty();
+    } catch (const std::exception& e) {
+      ok[u] = 0;
+      why[u] = e.what();
+    }
+    ops[u].reset();
+  }
+  for (std::size_t i = 0; i < s; ++i)
+    if (!ok[i]) {
+      log << " [slice " << i << " of " << slices << ": " << why[i] << "]";
+      return false;
+    }
+  std::vector<int> first(s + 1);
+  for (std::size_t i = 0; i <= s; ++i) first[i] = std::min(below[i], k);
+  if (!unite_pieces(W, mass, k, first, Y, out, log)) return false;
   solved = static_cast<int>(std::count_if(keep.begin(), keep.end(), [](int c) { return c > 0; }));
   return true;
 }
