@@ -144,6 +144,219 @@ struct Section {
   std::uint64_t bytes = 0;
 };
 
+// ---- Reading a model file: the header, the manifest, its tables of sections, the payload. ----
+
+// The fixed-size header after the magic: the format version, the manifest's length and checksum.
+struct Header {
+  std::uint32_t version = 0;
+  std::uint64_t manifest_bytes = 0;
+  std::uint64_t manifest_hash = 0;
+};
+
+Header read_header(const std::string& path, const std::string& bytes) {
+  const std::size_t size = bytes.size();
+  if (size == 0) throw InputError(path + ": empty file, not a gfm model file");
+  if (std::memcmp(bytes.data(), kMagic, std::min(size, sizeof(kMagic))) != 0)
+    throw InputError(path + ": not a gfm model file (bad magic)");
+  if (size < kHeaderBytes)
+    throw InputError(path + ": truncated in the header (" + std::to_string(size) + " bytes, the header alone is " +
+                     std::to_string(kHeaderBytes) + ")");
+  BinaryReader header(bytes, path);
+  header.seek(sizeof(kMagic), "the header");
+  Header h;
+  h.version = header.u32("the header");
+  if (h.version != kVersion)
+    throw InputError(path + ": unsupported model format version " + std::to_string(h.version) +
+                     " (this build reads version " + std::to_string(kVersion) + ")");
+  h.manifest_bytes = header.u64("the header");
+  h.manifest_hash = header.u64("the header");
+  return h;
+}
+
+// The manifest's text (its length and checksum against the header's) parsed as JSON.
+json parse_manifest(const std::string& path, const std::string& bytes, const Header& h) {
+  const std::size_t size = bytes.size();
+  if (h.manifest_bytes > size - kHeaderBytes)
+    throw InputError(path + ": truncated in the manifest (the header announces " + std::to_string(h.manifest_bytes) +
+                     " bytes of manifest, only " + std::to_string(size - kHeaderBytes) + " follow the header)");
+  const char* manifest_text = bytes.data() + kHeaderBytes;
+  if (fnv1a64(manifest_text, h.manifest_bytes) != h.manifest_hash)
+    throw InputError(path + ": corrupted file: manifest checksum mismatch");
+  try {
+    return json::parse(manifest_text, manifest_text + h.manifest_bytes);
+  } catch (const json::exception& e) {
+    throw InputError(path + ": manifest is not valid JSON (" + e.what() + ")");
+  }
+}
+
+// The manifest's top-level fields besides the tables: the config, and the payload's length and
+// checksum.
+struct ManifestTop {
+  std::string config_json;
+  std::uint64_t payload_bytes = 0;
+  std::uint64_t payload_hash = 0;
+};
+
+ManifestTop read_manifest_top(const ManifestReader& rd, const json& manifest, std::uint32_t version) {
+  if (!manifest.is_object()) rd.fail("not a JSON object");
+  if (const std::string f = rd.str(manifest, "format", ""); f != kFormatName)
+    rd.fail("format is '" + f + "', expected '" + kFormatName + "'");
+  if (const std::uint64_t v = rd.uint(manifest, "version", ""); v != version)
+    rd.fail("version " + std::to_string(v) + " differs from the header's " + std::to_string(version));
+  if (const std::string s = rd.str(manifest, "scalar", ""); s != "float32")
+    rd.fail("unsupported scalar type '" + s + "' (this build reads float32)");
+  const json& config = rd.field(manifest, "config", "");
+  if (!config.is_object()) rd.fail("'config' is not a JSON object");
+  ManifestTop top;
+  const json& payload_info = rd.field(manifest, "payload", "");
+  top.payload_bytes = rd.uint(payload_info, "bytes", "payload");
+  if (!parse_hex64(rd.str(payload_info, "fnv1a64", "payload"), top.payload_hash))
+    rd.fail("'payload.fnv1a64' is not 16 hexadecimal digits");
+  top.config_json = config.dump();
+  return top;
+}
+
+// The sections the manifest names, each checked to lie inside the payload as it is read, and
+// all kept (a truncated payload is reported in the first section it cuts).
+struct SectionReader {
+  const ManifestReader& rd;
+  std::uint64_t payload_bytes;
+  std::vector<Section> sections;
+
+  Section read(const json& obj, const std::string& where, const std::string& what) {
+    Section s;
+    s.what = what;
+    s.offset = rd.uint(obj, "offset", where);
+    s.bytes = rd.uint(obj, "bytes", where);
+    if (s.offset > payload_bytes || s.bytes > payload_bytes - s.offset)
+      rd.fail(what + " (bytes " + std::to_string(s.offset) + " to " + std::to_string(s.offset + s.bytes) +
+              ") lies outside the payload (" + std::to_string(payload_bytes) + " bytes)");
+    sections.push_back(s);
+    return s;
+  }
+};
+
+std::vector<TensorInfo> read_tensor_table(const ManifestReader& rd, const json& manifest) {
+  std::vector<TensorInfo> out;
+  const json& tensors = rd.array(manifest, "tensors", "");
+  for (std::size_t i = 0; i < tensors.size(); ++i) {
+    const std::string where = "tensors[" + std::to_string(i) + "]";
+    TensorInfo t;
+    t.name = rd.str(tensors[i], "name", where);
+    t.rows = rd.dim(tensors[i], "rows", where, false);
+    t.cols = rd.dim(tensors[i], "cols", where, false);
+    t.offset = rd.uint(tensors[i], "offset", where);
+    out.push_back(t);
+  }
+  return out;
+}
+
+struct ConstantInfo {
+  std::string name;
+  Eigen::Index rows, cols;
+  Section s;
+};
+
+std::vector<ConstantInfo> read_constant_table(const ManifestReader& rd, const json& manifest, SectionReader& sections) {
+  std::vector<ConstantInfo> constants;
+  const json& cj = rd.array(manifest, "constants", "");
+  for (std::size_t i = 0; i < cj.size(); ++i) {
+    const std::string where = "constants[" + std::to_string(i) + "]";
+    ConstantInfo c{rd.str(cj[i], "name", where), rd.dim(cj[i], "rows", where, true), rd.dim(cj[i], "cols", where, true),
+                   Section()};
+    if (const std::string d = rd.str(cj[i], "dtype", where); d != "float64")
+      rd.fail(where + ": unsupported dtype '" + d + "' (expected float64)");
+    c.s = sections.read(cj[i], where, "constant '" + c.name + "'");
+    if (c.s.bytes % 8 != 0 || c.s.bytes / 8 != static_cast<std::uint64_t>(c.rows) * static_cast<std::uint64_t>(c.cols))
+      rd.fail("constant '" + c.name + "' is " + shape(c.rows, c.cols) + " but its section holds " +
+              std::to_string(c.s.bytes) + " bytes");
+    for (const ConstantInfo& prev : constants)
+      if (prev.name == c.name) rd.fail("duplicate constant name '" + c.name + "'");
+    constants.push_back(c);
+  }
+  return constants;
+}
+
+struct ArrayInfo {
+  std::string name;
+  bool f64;
+  Section s;
+};
+
+// The arrays of the manifest's "optimizer" object `oj`.
+std::vector<ArrayInfo> read_optimizer_arrays(const ManifestReader& rd, const json& oj, SectionReader& sections) {
+  std::vector<ArrayInfo> arrays;
+  const json& aj = rd.array(oj, "arrays", "optimizer");
+  for (std::size_t i = 0; i < aj.size(); ++i) {
+    const std::string where = "optimizer.arrays[" + std::to_string(i) + "]";
+    ArrayInfo a{rd.str(aj[i], "name", where), false, Section()};
+    const std::string d = rd.str(aj[i], "dtype", where);
+    if (d != "float32" && d != "float64") rd.fail(where + ": unsupported dtype '" + d + "'");
+    a.f64 = d == "float64";
+    a.s = sections.read(aj[i], where, "optimizer array '" + a.name + "'");
+    if (a.s.bytes % (a.f64 ? 8 : 4) != 0)
+      rd.fail("optimizer array '" + a.name + "': " + std::to_string(a.s.bytes) + " bytes is not a whole number of " +
+              d);
+    for (const ArrayInfo& prev : arrays)
+      if (prev.name == a.name && prev.f64 == a.f64) rd.fail("duplicate optimizer array '" + a.name + "' (" + d + ")");
+    arrays.push_back(a);
+  }
+  return arrays;
+}
+
+// The payload's length (`available` bytes follow the manifest), then its checksum.
+void check_payload(const std::string& path, const char* payload, std::uint64_t available, const ManifestTop& top,
+                   std::vector<Section> sections) {
+  if (available < top.payload_bytes) {
+    std::sort(sections.begin(), sections.end(), [](const Section& a, const Section& b) { return a.offset < b.offset; });
+    std::string where = "the payload";
+    for (const Section& s : sections)
+      if (s.offset + s.bytes > available) {
+        where = s.what;
+        break;
+      }
+    throw InputError(path + ": truncated in " + where + " (the payload should be " + std::to_string(top.payload_bytes) +
+                     " bytes, the file holds " + std::to_string(available) + ")");
+  }
+  if (available > top.payload_bytes)
+    throw InputError(path + ": corrupted file: " + std::to_string(available - top.payload_bytes) +
+                     " unexpected bytes after the payload");
+  if (fnv1a64(payload, top.payload_bytes) != top.payload_hash)
+    throw InputError(path + ": corrupted file: payload checksum mismatch");
+}
+
+// The weights, constants and optimizer arrays out of the payload into m (whose m.optimizer is
+// set when there are arrays).
+void read_contents(const std::string& path, const char* payload, std::uint64_t payload_bytes, const Section& weights,
+                   const std::vector<ConstantInfo>& constants, const std::vector<ArrayInfo>& arrays, ModelFile& m) {
+  if (weights.bytes % 4 != 0)
+    throw InputError(path + ": the weight buffer is " + std::to_string(weights.bytes) +
+                     " bytes, not a whole number of float32");
+  // Every section lies inside the payload (checked with the manifest).
+  BinaryReader in(payload, payload_bytes, path);
+  m.weights.resize(weights.bytes / 4);
+  in.seek(weights.offset, "the weight buffer");
+  in.f32s(m.weights.data(), m.weights.size(), "the weight buffer");
+  for (const ConstantInfo& c : constants) {
+    Eigen::MatrixXd v(c.rows, c.cols);
+    in.seek(c.s.offset, "a constant");
+    for (Eigen::Index i = 0; i < c.rows; ++i)
+      for (Eigen::Index j = 0; j < c.cols; ++j) v(i, j) = in.f64("a constant");
+    m.constants[c.name] = std::move(v);
+  }
+  for (const ArrayInfo& a : arrays) {
+    in.seek(a.s.offset, "an optimizer array");
+    if (a.f64) {
+      auto& dst = m.optimizer->f64[a.name];
+      dst.resize(a.s.bytes / 8);
+      in.f64s(dst.data(), dst.size(), "an optimizer array");
+    } else {
+      auto& dst = m.optimizer->f32[a.name];
+      dst.resize(a.s.bytes / 4);
+      in.f32s(dst.data(), dst.size(), "an optimizer array");
+    }
+  }
+}
 }  // namespace
 
 std::vector<TensorInfo> tensor_infos(const ParamLayout& layout) {
@@ -240,182 +453,31 @@ void save_model(const std::string& path, const ModelFile& m) {
 
 ModelFile load_model(const std::string& path) {
   const std::string bytes = read_file_bytes(path);
-  const std::size_t size = bytes.size();
-
-  // Header.
-  if (size == 0) throw InputError(path + ": empty file, not a gfm model file");
-  if (std::memcmp(bytes.data(), kMagic, std::min(size, sizeof(kMagic))) != 0)
-    throw InputError(path + ": not a gfm model file (bad magic)");
-  if (size < kHeaderBytes)
-    throw InputError(path + ": truncated in the header (" + std::to_string(size) + " bytes, the header alone is " +
-                     std::to_string(kHeaderBytes) + ")");
-  BinaryReader header(bytes, path);
-  header.seek(sizeof(kMagic), "the header");
-  const std::uint32_t version = header.u32("the header");
-  if (version != kVersion)
-    throw InputError(path + ": unsupported model format version " + std::to_string(version) +
-                     " (this build reads version " + std::to_string(kVersion) + ")");
-  const std::uint64_t manifest_bytes = header.u64("the header");
-  const std::uint64_t manifest_hash = header.u64("the header");
-
-  // Manifest.
-  if (manifest_bytes > size - kHeaderBytes)
-    throw InputError(path + ": truncated in the manifest (the header announces " + std::to_string(manifest_bytes) +
-                     " bytes of manifest, only " + std::to_string(size - kHeaderBytes) + " follow the header)");
-  const char* manifest_text = bytes.data() + kHeaderBytes;
-  if (fnv1a64(manifest_text, manifest_bytes) != manifest_hash)
-    throw InputError(path + ": corrupted file: manifest checksum mismatch");
-  json manifest;
-  try {
-    manifest = json::parse(manifest_text, manifest_text + manifest_bytes);
-  } catch (const json::exception& e) {
-    throw InputError(path + ": manifest is not valid JSON (" + e.what() + ")");
-  }
+  const Header header = read_header(path, bytes);
+  json manifest = parse_manifest(path, bytes, header);
   const ManifestReader rd{path};
-  if (!manifest.is_object()) rd.fail("not a JSON object");
-  if (const std::string f = rd.str(manifest, "format", ""); f != kFormatName)
-    rd.fail("format is '" + f + "', expected '" + kFormatName + "'");
-  if (const std::uint64_t v = rd.uint(manifest, "version", ""); v != version)
-    rd.fail("version " + std::to_string(v) + " differs from the header's " + std::to_string(version));
-  if (const std::string s = rd.str(manifest, "scalar", ""); s != "float32")
-    rd.fail("unsupported scalar type '" + s + "' (this build reads float32)");
-  const json& config = rd.field(manifest, "config", "");
-  if (!config.is_object()) rd.fail("'config' is not a JSON object");
-  const json& payload_info = rd.field(manifest, "payload", "");
-  const std::uint64_t payload_bytes = rd.uint(payload_info, "bytes", "payload");
-  std::uint64_t payload_hash = 0;
-  if (!parse_hex64(rd.str(payload_info, "fnv1a64", "payload"), payload_hash))
-    rd.fail("'payload.fnv1a64' is not 16 hexadecimal digits");
-
-  std::vector<Section> sections;
-  auto read_section = [&](const json& obj, const std::string& where, const std::string& what) {
-    Section s;
-    s.what = what;
-    s.offset = rd.uint(obj, "offset", where);
-    s.bytes = rd.uint(obj, "bytes", where);
-    if (s.offset > payload_bytes || s.bytes > payload_bytes - s.offset)
-      rd.fail(what + " (bytes " + std::to_string(s.offset) + " to " + std::to_string(s.offset + s.bytes) +
-              ") lies outside the payload (" + std::to_string(payload_bytes) + " bytes)");
-    sections.push_back(s);
-    return s;
-  };
+  const ManifestTop top = read_manifest_top(rd, manifest, header.version);
+  SectionReader sections{rd, top.payload_bytes, {}};
 
   ModelFile m;
   m.path = path;
-  m.config_json = config.dump();
-
-  // Tensors and weights.
-  const json& tensors = rd.array(manifest, "tensors", "");
-  for (std::size_t i = 0; i < tensors.size(); ++i) {
-    const std::string where = "tensors[" + std::to_string(i) + "]";
-    TensorInfo t;
-    t.name = rd.str(tensors[i], "name", where);
-    t.rows = rd.dim(tensors[i], "rows", where, false);
-    t.cols = rd.dim(tensors[i], "cols", where, false);
-    t.offset = rd.uint(tensors[i], "offset", where);
-    m.tensors.push_back(t);
-  }
-  const Section weights = read_section(rd.field(manifest, "weights", ""), "weights", "the weight buffer");
-
-  struct ConstantInfo {
-    std::string name;
-    Eigen::Index rows, cols;
-    Section s;
-  };
-  std::vector<ConstantInfo> constants;
-  const json& cj = rd.array(manifest, "constants", "");
-  for (std::size_t i = 0; i < cj.size(); ++i) {
-    const std::string where = "constants[" + std::to_string(i) + "]";
-    ConstantInfo c{rd.str(cj[i], "name", where), rd.dim(cj[i], "rows", where, true), rd.dim(cj[i], "cols", where, true),
-                   Section()};
-    if (const std::string d = rd.str(cj[i], "dtype", where); d != "float64")
-      rd.fail(where + ": unsupported dtype '" + d + "' (expected float64)");
-    c.s = read_section(cj[i], where, "constant '" + c.name + "'");
-    if (c.s.bytes % 8 != 0 || c.s.bytes / 8 != static_cast<std::uint64_t>(c.rows) * static_cast<std::uint64_t>(c.cols))
-      rd.fail("constant '" + c.name + "' is " + shape(c.rows, c.cols) + " but its section holds " +
-              std::to_string(c.s.bytes) + " bytes");
-    for (const ConstantInfo& prev : constants)
-      if (prev.name == c.name) rd.fail("duplicate constant name '" + c.name + "'");
-    constants.push_back(c);
-  }
-
-  struct ArrayInfo {
-    std::string name;
-    bool f64;
-    Section s;
-  };
+  m.config_json = top.config_json;
+  m.tensors = read_tensor_table(rd, manifest);
+  const Section weights = sections.read(rd.field(manifest, "weights", ""), "weights", "the weight buffer");
+  const std::vector<ConstantInfo> constants = read_constant_table(rd, manifest, sections);
   std::vector<ArrayInfo> arrays;
   if (manifest.contains("optimizer")) {
     const json& oj = manifest["optimizer"];
     OptimizerState st;
     st.kind = rd.str(oj, "kind", "optimizer");
     st.step = rd.uint(oj, "step", "optimizer");
-    const json& aj = rd.array(oj, "arrays", "optimizer");
-    for (std::size_t i = 0; i < aj.size(); ++i) {
-      const std::string where = "optimizer.arrays[" + std::to_string(i) + "]";
-      ArrayInfo a{rd.str(aj[i], "name", where), false, Section()};
-      const std::string d = rd.str(aj[i], "dtype", where);
-      if (d != "float32" && d != "float64") rd.fail(where + ": unsupported dtype '" + d + "'");
-      a.f64 = d == "float64";
-      a.s = read_section(aj[i], where, "optimizer array '" + a.name + "'");
-      if (a.s.bytes % (a.f64 ? 8 : 4) != 0)
-        rd.fail("optimizer array '" + a.name + "': " + std::to_string(a.s.bytes) + " bytes is not a whole number of " +
-                d);
-      for (const ArrayInfo& prev : arrays)
-        if (prev.name == a.name && prev.f64 == a.f64) rd.fail("duplicate optimizer array '" + a.name + "' (" + d + ")");
-      arrays.push_back(a);
-    }
+    arrays = read_optimizer_arrays(rd, oj, sections);
     m.optimizer = st;
   }
 
-  // Payload: length, then checksum.
-  const std::uint64_t available = size - kHeaderBytes - manifest_bytes;
-  if (available < payload_bytes) {
-    std::sort(sections.begin(), sections.end(), [](const Section& a, const Section& b) { return a.offset < b.offset; });
-    std::string where = "the payload";
-    for (const Section& s : sections)
-      if (s.offset + s.bytes > available) {
-        where = s.what;
-        break;
-      }
-    throw InputError(path + ": truncated in " + where + " (the payload should be " + std::to_string(payload_bytes) +
-                     " bytes, the file holds " + std::to_string(available) + ")");
-  }
-  if (available > payload_bytes)
-    throw InputError(path + ": corrupted file: " + std::to_string(available - payload_bytes) +
-                     " unexpected bytes after the payload");
-  const char* payload = manifest_text + manifest_bytes;
-  if (fnv1a64(payload, payload_bytes) != payload_hash)
-    throw InputError(path + ": corrupted file: payload checksum mismatch");
-
-  // Contents.
-  if (weights.bytes % 4 != 0)
-    throw InputError(path + ": the weight buffer is " + std::to_string(weights.bytes) +
-                     " bytes, not a whole number of float32");
-  // Every section lies inside the payload (checked with the manifest).
-  BinaryReader in(payload, payload_bytes, path);
-  m.weights.resize(weights.bytes / 4);
-  in.seek(weights.offset, "the weight buffer");
-  in.f32s(m.weights.data(), m.weights.size(), "the weight buffer");
-  for (const ConstantInfo& c : constants) {
-    Eigen::MatrixXd v(c.rows, c.cols);
-    in.seek(c.s.offset, "a constant");
-    for (Eigen::Index i = 0; i < c.rows; ++i)
-      for (Eigen::Index j = 0; j < c.cols; ++j) v(i, j) = in.f64("a constant");
-    m.constants[c.name] = std::move(v);
-  }
-  for (const ArrayInfo& a : arrays) {
-    in.seek(a.s.offset, "an optimizer array");
-    if (a.f64) {
-      auto& dst = m.optimizer->f64[a.name];
-      dst.resize(a.s.bytes / 8);
-      in.f64s(dst.data(), dst.size(), "an optimizer array");
-    } else {
-      auto& dst = m.optimizer->f32[a.name];
-      dst.resize(a.s.bytes / 4);
-      in.f32s(dst.data(), dst.size(), "an optimizer array");
-    }
-  }
+  const char* payload = bytes.data() + kHeaderBytes + header.manifest_bytes;
+  check_payload(path, payload, bytes.size() - kHeaderBytes - header.manifest_bytes, top, sections.sections);
+  read_contents(path, payload, top.payload_bytes, weights, constants, arrays, m);
   if (const std::string problem = model_problem(m); !problem.empty()) throw InputError(path + ": " + problem);
   return m;
 }
