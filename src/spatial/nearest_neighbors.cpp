@@ -297,6 +297,142 @@ void move_to_nearest_centre(const Clusters& cl, Index h, const float* ch, BlockW
   }
 }
 
+// The seeds of a search without a hint: K = cluster_count(n) points of a fixed pseudo-random
+// sample (a partial Fisher-Yates shuffle), their ids and their float rows [s, |s|^2].
+struct Seeds {
+  std::vector<Index> ids;
+  RowMatrixXf rows;
+};
+
+Seeds sample_seeds(const ConstRef& points, const Eigen::RowVectorXd& mu, Index d) {
+  const Index n = points.rows();
+  const Index K = cluster_count(n);
+  std::vector<Index> all(n);
+  for (Index j = 0; j < n; ++j) all[j] = j;
+  std::uint64_t state = 0x9e3779b97f4a7c15ull;
+  for (Index k = 0; k < K; ++k) {
+    state = state * 6364136223846793005ull + 1442695040888963407ull;
+    const Index r = k + static_cast<Index>((state >> 33) % static_cast<std::uint64_t>(n - k));
+    std::swap(all[k], all[r]);
+  }
+  Seeds seeds;
+  seeds.ids.assign(all.begin(), all.begin() + K);
+  seeds.rows.resize(K, d + 1);
+  for (Index k = 0; k < K; ++k) {
+    const Eigen::RowVectorXd c = points.row(seeds.ids[k]) - mu;
+    seeds.rows.row(k).head(d) = c.cast<float>();
+    seeds.rows(k, d) = static_cast<float>(c.squaredNorm());
+  }
+  return seeds;
+}
+
+// The float rows [-2x, 1] of the queries q0 .. q0+nq-1, into fs.Q.
+void write_query_rows(const ConstRef& queries, const Eigen::RowVectorXd& mu, FloatScores& fs, Index q0, Index nq) {
+  const Index d = fs.d;
+  for (Index i = 0; i < d; ++i)
+    for (Index q = q0; q < q0 + nq; ++q) fs.Q(q, i) = static_cast<float>(-2.0 * (queries(q, i) - mu(i)));
+  fs.Q.col(d).segment(q0, nq).setOnes();
+}
+
+// The float rows of the points j0 .. j0+nj-1 into fs.P, and the nearest seed of each (its
+// cluster); G is scratch.
+void cluster_by_nearest_seed(const ConstRef& points, const Eigen::RowVectorXd& mu, const Seeds& seeds, FloatScores& fs,
+                             Index j0, Index nj, Eigen::MatrixXf& G, std::vector<int>& cluster) {
+  const Index d = fs.d;
+  for (Index i = 0; i < d; ++i)
+    for (Index j = j0; j < j0 + nj; ++j) fs.P(j, i) = static_cast<float>(points(j, i) - mu(i));
+  for (Index j = j0; j < j0 + nj; ++j) fs.P(j, d) = static_cast<float>(fs.pn(j));
+  G.noalias() = seeds.rows.leftCols(d) * fs.P.block(j0, 0, nj, d).transpose();
+  for (Index t = 0; t < nj; ++t) {
+    Index k;
+    (seeds.rows.col(d) - 2 * G.col(t)).minCoeff(&k);
+    cluster[j0 + t] = static_cast<int>(k);
+  }
+}
+
+// The float rows of the queries q0 .. q0+nq-1 into fs.Q, and the nearest seed point of each;
+// G is scratch.
+void find_nearest_seeds(const ConstRef& queries, const Eigen::RowVectorXd& mu, const Seeds& seeds, FloatScores& fs,
+                        Index q0, Index nq, Eigen::MatrixXf& G, std::vector<int>& nearest_seed) {
+  write_query_rows(queries, mu, fs, q0, nq);
+  G.noalias() = seeds.rows * fs.Q.middleRows(q0, nq).transpose();
+  for (Index t = 0; t < nq; ++t) {
+    Index k;
+    G.col(t).minCoeff(&k);
+    nearest_seed[q0 + t] = static_cast<int>(seeds.ids[k]);
+  }
+}
+
+// Clusters renumbered without the empty ones; the n points and the m queries (each in the
+// cluster of near_point[q]) listed by cluster; cl's per-cluster arrays sized.
+void sort_by_cluster(std::vector<int>& cluster, const int* near_point, Index n, Index m, Index d, Clusters& cl) {
+  Index nids = 0;
+  for (const int c : cluster) nids = std::max<Index>(nids, c + 1);
+  std::vector<Index> count(nids, 0), renumber(nids, -1);
+  for (const int c : cluster) ++count[c];
+  for (Index c = 0; c < nids; ++c)
+    if (count[c]) renumber[c] = cl.K++;
+  for (int& c : cluster) c = static_cast<int>(renumber[c]);
+  const Index K = cl.K;
+  const auto sort_by = [K](Index len, const auto& key, std::vector<Index>& st, std::vector<Index>& ord) {
+    st.assign(K + 1, 0);
+    for (Index i = 0; i < len; ++i) ++st[key(i) + 1];
+    for (Index k = 0; k < K; ++k) st[k + 1] += st[k];
+    std::vector<Index> fill(st.begin(), st.end() - 1);
+    ord.resize(len);
+    for (Index i = 0; i < len; ++i) ord[fill[key(i)]++] = i;
+  };
+  sort_by(
+      n, [&](Index j) { return cluster[j]; }, cl.start, cl.order);
+  sort_by(
+      m, [&](Index q) { return cluster[near_point[q]]; }, cl.qstart, cl.qorder);
+  cl.Cf.resize(K, d + 1);
+  cl.Cq.resize(K, d + 1);
+  cl.cbase.resize(K);
+  cl.radius.resize(K);
+}
+
+// Cluster k's float rows in cluster order (from the points with a hint, else copied from fs.P),
+// its centre (the mean of the float rows, in double) and its radius (the float rows are within
+// u |p| <= u R of the points, which the radius absorbs).
+void place_cluster(const ConstRef& points, const Eigen::RowVectorXd& mu, const FloatScores& fs, bool hinted, Index k,
+                   Clusters& cl) {
+  const Index d = fs.d, t0 = cl.start[k], t1 = cl.start[k + 1];
+  Eigen::RowVectorXd ctr = Eigen::RowVectorXd::Zero(d);
+  for (Index t = t0; t < t1; ++t) {
+    const Index j = cl.order[t];
+    if (hinted) {
+      cl.Ps.row(t).head(d) = (points.row(j) - mu).cast<float>();
+      cl.Ps(t, d) = static_cast<float>(fs.pn(j));
+    } else {
+      cl.Ps.row(t) = fs.P.row(j);
+    }
+    ctr += cl.Ps.row(t).head(d).cast<double>();
+  }
+  ctr /= static_cast<double>(t1 - t0);
+  double r2 = 0;
+  for (Index t = t0; t < t1; ++t) r2 = std::max(r2, (cl.Ps.row(t).head(d).cast<double>() - ctr).squaredNorm());
+  cl.radius(k) = std::sqrt(r2) * (1 + 1e-12) + 1.01 * 0x1p-24 * fs.R + 1e-9 * fs.R;
+  cl.cbase(k) = ctr.squaredNorm() - fs.bound_at(ctr.norm());
+  cl.Cf.row(k).head(d) = ctr.cast<float>();
+  cl.Cf(k, d) = static_cast<float>(ctr.squaredNorm());
+  cl.Cq.row(k).head(d) = (-2.0 * ctr).cast<float>();
+  cl.Cq(k, d) = 1.0f;
+}
+
+// The home clusters h0 .. h0+ng-1: the scores of all centres against theirs (into CC), then for
+// each the blocks of `block` queries it is home to, decided, and the k-means step of its points.
+void search_home_clusters(const Clusters& cl, const FloatScores& fs, const Decider& decide, Index h0, Index ng,
+                          Index block, Eigen::MatrixXf& CC, BlockWork& w, std::vector<int>& next_cluster,
+                          Eigen::VectorXi& idx, Eigen::VectorXd& best) {
+  CC.noalias() = cl.Cf * cl.Cq.middleRows(h0, ng).transpose();
+  for (Index h = h0; h < h0 + ng; ++h) {
+    const float* ch = CC.col(h - h0).data();
+    for (Index a = cl.qstart[h]; a < cl.qstart[h + 1]; a += block)
+      decide_block(cl, fs, decide, h, ch, a, std::min(block, cl.qstart[h + 1] - a), w, idx, best);
+    move_to_nearest_centre(cl, h, ch, w, next_cluster);
+  }
+}
 // Exact pruning by balls around clusters of the points.
 //
 // The clusters come from `cluster` (one id per point: the previous search's), or, without a
@@ -323,26 +459,10 @@ void nn_clustered(const ConstRef& points, const Eigen::RowVectorXd& mu, FloatSco
   constexpr Index kChunk = 256, kBlock = 64, kGroup = 16;
   const Index pchunks = (n + kChunk - 1) / kChunk, qchunks = (m + kChunk - 1) / kChunk;
 
-  std::vector<Index> seed_ids;  // without a hint: the seed points s, and [s, |s|^2]
-  RowMatrixXf seeds;
+  Seeds seeds;                    // without a hint: the seed points
   std::vector<int> nearest_seed;  // without a hint: the nearest seed point of every query
   if (!hint) {
-    const Index K = cluster_count(n);
-    std::vector<Index> all(n);
-    for (Index j = 0; j < n; ++j) all[j] = j;
-    std::uint64_t state = 0x9e3779b97f4a7c15ull;
-    for (Index k = 0; k < K; ++k) {
-      state = state * 6364136223846793005ull + 1442695040888963407ull;
-      const Index r = k + static_cast<Index>((state >> 33) % static_cast<std::uint64_t>(n - k));
-      std::swap(all[k], all[r]);
-    }
-    seed_ids.assign(all.begin(), all.begin() + K);
-    seeds.resize(K, d + 1);
-    for (Index k = 0; k < K; ++k) {
-      const Eigen::RowVectorXd c = points.row(seed_ids[k]) - mu;
-      seeds.row(k).head(d) = c.cast<float>();
-      seeds(k, d) = static_cast<float>(c.squaredNorm());
-    }
+    seeds = sample_seeds(points, mu, d);
     cluster.assign(n, 0);
     nearest_seed.resize(m);
   }
@@ -351,34 +471,7 @@ void nn_clustered(const ConstRef& points, const Eigen::RowVectorXd& mu, FloatSco
   Clusters cl;
   cl.Ps.resize(n, d + 1);
   std::vector<int> next_cluster(n);
-  // Clusters renumbered without the empty ones; points and queries listed by cluster.
-  const auto sort_by_cluster = [&] {
-    Index nids = 0;
-    for (const int c : cluster) nids = std::max<Index>(nids, c + 1);
-    std::vector<Index> count(nids, 0), renumber(nids, -1);
-    for (const int c : cluster) ++count[c];
-    for (Index c = 0; c < nids; ++c)
-      if (count[c]) renumber[c] = cl.K++;
-    for (int& c : cluster) c = static_cast<int>(renumber[c]);
-    const Index K = cl.K;
-    const auto sort_by = [K](Index len, const auto& key, std::vector<Index>& st, std::vector<Index>& ord) {
-      st.assign(K + 1, 0);
-      for (Index i = 0; i < len; ++i) ++st[key(i) + 1];
-      for (Index k = 0; k < K; ++k) st[k + 1] += st[k];
-      std::vector<Index> fill(st.begin(), st.end() - 1);
-      ord.resize(len);
-      for (Index i = 0; i < len; ++i) ord[fill[key(i)]++] = i;
-    };
-    sort_by(
-        n, [&](Index j) { return cluster[j]; }, cl.start, cl.order);
-    sort_by(
-        m, [&](Index q) { return cluster[near_point[q]]; }, cl.qstart, cl.qorder);
-    cl.Cf.resize(K, d + 1);
-    cl.Cq.resize(K, d + 1);
-    cl.cbase.resize(K);
-    cl.radius.resize(K);
-  };
-  if (hint) sort_by_cluster();
+  if (hint) sort_by_cluster(cluster, near_point, n, m, d, cl);
 
 #pragma omp parallel
   {
@@ -388,65 +481,26 @@ void nn_clustered(const ConstRef& points, const Eigen::RowVectorXd& mu, FloatSco
 #pragma omp for schedule(dynamic)
       for (Index c = 0; c < pchunks + qchunks; ++c) {
         if (c < pchunks) {
-          const Index j0 = c * kChunk, nj = std::min(kChunk, n - j0);
-          for (Index i = 0; i < d; ++i)
-            for (Index j = j0; j < j0 + nj; ++j) fs.P(j, i) = static_cast<float>(points(j, i) - mu(i));
-          for (Index j = j0; j < j0 + nj; ++j) fs.P(j, d) = static_cast<float>(fs.pn(j));
-          G.noalias() = seeds.leftCols(d) * fs.P.block(j0, 0, nj, d).transpose();
-          for (Index t = 0; t < nj; ++t) {
-            Index k;
-            (seeds.col(d) - 2 * G.col(t)).minCoeff(&k);
-            cluster[j0 + t] = static_cast<int>(k);
-          }
+          const Index j0 = c * kChunk;
+          cluster_by_nearest_seed(points, mu, seeds, fs, j0, std::min(kChunk, n - j0), G, cluster);
         } else {
-          const Index q0 = (c - pchunks) * kChunk, nq = std::min(kChunk, m - q0);
-          for (Index i = 0; i < d; ++i)
-            for (Index q = q0; q < q0 + nq; ++q) fs.Q(q, i) = static_cast<float>(-2.0 * (queries(q, i) - mu(i)));
-          fs.Q.col(d).segment(q0, nq).setOnes();
-          G.noalias() = seeds * fs.Q.middleRows(q0, nq).transpose();
-          for (Index t = 0; t < nq; ++t) {
-            Index k;
-            G.col(t).minCoeff(&k);
-            nearest_seed[q0 + t] = static_cast<int>(seed_ids[k]);
-          }
+          const Index q0 = (c - pchunks) * kChunk;
+          find_nearest_seeds(queries, mu, seeds, fs, q0, std::min(kChunk, m - q0), G, nearest_seed);
         }
       }
 #pragma omp single
-      sort_by_cluster();
+      sort_by_cluster(cluster, near_point, n, m, d, cl);
     }
-    // 2. Float rows in cluster order, centres (means of the float rows, in double) and radii
-    // (the float rows are within u |p| <= u R of the points, which the radius absorbs); with a
-    // hint, also the float rows of the queries.
+    // 2. Float rows in cluster order, centres and radii; with a hint, also the float rows of
+    // the queries.
 #pragma omp for schedule(dynamic, 8)
     for (Index c = 0; c < cl.K + (hint ? qchunks : 0); ++c) {
       if (c >= cl.K) {
-        const Index q0 = (c - cl.K) * kChunk, nq = std::min(kChunk, m - q0);
-        for (Index i = 0; i < d; ++i)
-          for (Index q = q0; q < q0 + nq; ++q) fs.Q(q, i) = static_cast<float>(-2.0 * (queries(q, i) - mu(i)));
-        fs.Q.col(d).segment(q0, nq).setOnes();
+        const Index q0 = (c - cl.K) * kChunk;
+        write_query_rows(queries, mu, fs, q0, std::min(kChunk, m - q0));
         continue;
       }
-      const Index k = c, t0 = cl.start[k], t1 = cl.start[k + 1];
-      Eigen::RowVectorXd ctr = Eigen::RowVectorXd::Zero(d);
-      for (Index t = t0; t < t1; ++t) {
-        const Index j = cl.order[t];
-        if (hint) {
-          cl.Ps.row(t).head(d) = (points.row(j) - mu).cast<float>();
-          cl.Ps(t, d) = static_cast<float>(fs.pn(j));
-        } else {
-          cl.Ps.row(t) = fs.P.row(j);
-        }
-        ctr += cl.Ps.row(t).head(d).cast<double>();
-      }
-      ctr /= static_cast<double>(t1 - t0);
-      double r2 = 0;
-      for (Index t = t0; t < t1; ++t) r2 = std::max(r2, (cl.Ps.row(t).head(d).cast<double>() - ctr).squaredNorm());
-      cl.radius(k) = std::sqrt(r2) * (1 + 1e-12) + 1.01 * 0x1p-24 * fs.R + 1e-9 * fs.R;
-      cl.cbase(k) = ctr.squaredNorm() - fs.bound_at(ctr.norm());
-      cl.Cf.row(k).head(d) = ctr.cast<float>();
-      cl.Cf(k, d) = static_cast<float>(ctr.squaredNorm());
-      cl.Cq.row(k).head(d) = (-2.0 * ctr).cast<float>();
-      cl.Cq(k, d) = 1.0f;
+      place_cluster(points, mu, fs, hint != nullptr, c, cl);
     }
     // 3. kGroup clusters at a time: the scores of all centres against theirs, then for each
     // cluster the blocks of the queries it is home to and the k-means step of its points.
@@ -455,14 +509,8 @@ void nn_clustered(const ConstRef& points, const Eigen::RowVectorXd& mu, FloatSco
     Eigen::MatrixXf CC;
 #pragma omp for schedule(dynamic) nowait
     for (Index g = 0; g < (cl.K + kGroup - 1) / kGroup; ++g) {
-      const Index h0 = g * kGroup, ng = std::min(kGroup, cl.K - h0);
-      CC.noalias() = cl.Cf * cl.Cq.middleRows(h0, ng).transpose();
-      for (Index h = h0; h < h0 + ng; ++h) {
-        const float* ch = CC.col(h - h0).data();
-        for (Index a = cl.qstart[h]; a < cl.qstart[h + 1]; a += kBlock)
-          decide_block(cl, fs, decide, h, ch, a, std::min(kBlock, cl.qstart[h + 1] - a), w, idx, best);
-        move_to_nearest_centre(cl, h, ch, w, next_cluster);
-      }
+      const Index h0 = g * kGroup;
+      search_home_clusters(cl, fs, decide, h0, std::min(kGroup, cl.K - h0), kBlock, CC, w, next_cluster, idx, best);
     }
   }
   cluster.swap(next_cluster);
