@@ -317,12 +317,25 @@ MeshSoup read_obj(const std::string& path, const std::string& bytes) {
 
 namespace {
 
+// An element of a PLY header: its name, its count, and its properties.
+struct PlyElement {
+  std::string name;
+  long long count = 0;
+  long long min_bytes = 0;  // binary: the fixed part of one element
+  struct Property {
+    bool list = false;
+    int size = 0;       // a scalar's, or a list's count
+    int item_size = 0;  // a list's items
+    bool count_signed = false;
+  };
+  std::vector<Property> properties;
+};
+
 // Every list of a PLY body against what follows it (OpenMesh reserves and reads a list's
 // declared count of items whatever the file holds): ASCII, the values on the list's line;
-// binary, the bytes left. Elements is check_ply_counts's list (name, count, properties).
-template <typename Elements>
+// binary, the bytes left.
 void check_ply_lists(const std::string& path, const std::string& bytes, size_t start, const std::string& format,
-                     const Elements& elements) {
+                     const std::vector<PlyElement>& elements) {
   size_t pos = start;
   long long element_index = 0;
   auto fail = [&](const std::string& what) {
@@ -387,44 +400,84 @@ void check_ply_lists(const std::string& path, const std::string& bytes, size_t s
   }
 }
 
-}  // namespace
+// OpenMesh takes "PLY" and a magic word after blank space too: every .ply header is
+// checked here, and the first word must be exactly "ply".
+void check_ply_magic(const std::string& path, const std::string& bytes) {
+  std::istringstream first(bytes.substr(0, 64));
+  std::string magic;
+  first >> magic;
+  if (magic != "ply") throw InputError(path + ": not a PLY file (first word is " + quoted(magic) + ", expected ply)");
+}
 
-void check_ply_counts(const std::string& path, const std::string& bytes) {
-  // OpenMesh takes "PLY" and a magic word after blank space too: every .ply header is
-  // checked here, and the first word must be exactly "ply".
-  {
-    std::istringstream first(bytes.substr(0, 64));
-    std::string magic;
-    first >> magic;
-    if (magic != "ply") throw InputError(path + ": not a PLY file (first word is " + quoted(magic) + ", expected ply)");
+// Bytes of a PLY scalar type.
+int ply_type_size(const std::string& path, const std::string& t) {
+  if (t == "char" || t == "uchar" || t == "int8" || t == "uint8") return 1;
+  if (t == "short" || t == "ushort" || t == "int16" || t == "uint16") return 2;
+  if (t == "int" || t == "uint" || t == "float" || t == "int32" || t == "uint32" || t == "float32") return 4;
+  if (t == "double" || t == "float64") return 8;
+  throw InputError(path + ": PLY header: unknown property type " + quoted(t));
+}
+
+// What a PLY header declares, and where it ends: `body` is the position of the end_header
+// line's newline.
+struct PlyHeader {
+  std::string format;
+  std::vector<PlyElement> elements;
+  size_t body = std::string::npos;
+};
+
+// The fields of a ply, format, element or property line (keyword `word`, the rest in ls) into
+// h. `at` starts an error message with the file and line.
+void read_ply_keyword_fields(const std::string& path, const std::string& at, const std::string& word,
+                             std::istringstream& ls, PlyHeader& h) {
+  // OpenMesh loops without end on a format it does not know, and a line that lacks a
+  // field makes it take the next line's first word for it.
+  if (word == "ply") {
+    // the magic word, alone on its line
+  } else if (word == "format") {
+    std::string version;
+    ls >> h.format >> version;
+    if (h.format != "ascii" && h.format != "binary_little_endian" && h.format != "binary_big_endian")
+      throw InputError(at + "unknown format " + quoted(h.format) +
+                       " (ascii, binary_little_endian or binary_big_endian)");
+    if (version != "1.0") throw InputError(at + "unsupported version " + quoted(version) + " (1.0 expected)");
+  } else if (word == "element") {
+    PlyElement e;
+    std::string count;
+    ls >> e.name >> count;
+    if (!parse_int(count, e.count) || e.count < 0 || e.count > INT_MAX)
+      throw InputError(path + ": PLY header: bad count " + quoted(count) + " for element " + quoted(e.name));
+    h.elements.push_back(e);
+  } else {
+    PlyElement& e = h.elements.back();
+    std::string type, name;
+    ls >> type;
+    if (type == "list") {
+      std::string count_type, item_type;
+      ls >> count_type >> item_type >> name;
+      const int count_size = ply_type_size(path, count_type), item_size = ply_type_size(path, item_type);
+      if (count_type.find("float") != std::string::npos || count_type == "double")
+        throw InputError(at + "a list counted by " + quoted(count_type) + " (an integer type expected)");
+      // A face lists at least three corners.
+      e.min_bytes += count_size + (e.name == "face" ? 3 * item_size : 0);
+      e.properties.push_back({true, count_size, item_size, count_type[0] != 'u'});
+    } else {
+      ls >> name;
+      e.min_bytes += ply_type_size(path, type);
+      e.properties.push_back({false, ply_type_size(path, type), 0, false});
+    }
+    if (name.empty()) throw InputError(at + "a property without a name");
   }
-  std::string line, format;
-  struct Element {
-    std::string name;
-    long long count = 0;
-    long long min_bytes = 0;  // binary: the fixed part of one element
-    struct Property {
-      bool list = false;
-      int size = 0;       // a scalar's, or a list's count
-      int item_size = 0;  // a list's items
-      bool count_signed = false;
-    };
-    std::vector<Property> properties;
-  };
-  std::vector<Element> elements;
-  auto type_size = [&](const std::string& t) -> int {
-    if (t == "char" || t == "uchar" || t == "int8" || t == "uint8") return 1;
-    if (t == "short" || t == "ushort" || t == "int16" || t == "uint16") return 2;
-    if (t == "int" || t == "uint" || t == "float" || t == "int32" || t == "uint32" || t == "float32") return 4;
-    if (t == "double" || t == "float64") return 8;
-    throw InputError(path + ": PLY header: unknown property type " + quoted(t));
-  };
-  // The header: the lines up to the one whose first word is end_header, as OpenMesh reads it.
+}
+
+// The header: the lines up to the one whose first word is end_header, as OpenMesh reads it.
+PlyHeader read_ply_header(const std::string& path, const std::string& bytes) {
+  PlyHeader h;
   int lineno = 0;
-  size_t pos = 0, body = std::string::npos;
+  size_t pos = 0;
   while (pos < bytes.size()) {
     const size_t end = std::min(bytes.find('\n', pos), bytes.size());
-    line = bytes.substr(pos, end - pos);
+    const std::string line = bytes.substr(pos, end - pos);
     pos = end + 1;
     ++lineno;
     const std::string at = path + ":" + std::to_string(lineno) + ": PLY header: ";
@@ -439,77 +492,57 @@ void check_ply_counts(const std::string& path, const std::string& bytes) {
     std::string word;
     if (!(ls >> word)) continue;  // a blank line
     if (word == "end_header") {
-      body = end;
+      h.body = end;
       break;
     }
     if (word == "comment" || word == "obj_info") continue;
     if (word != "ply" && word != "format" && word != "element" && word != "property")
       throw InputError(at + "unknown keyword " + quoted(word) + " (expected format, element, property or comment)");
-    if (word == "property" && elements.empty()) throw InputError(at + "a property before any element");
-    // OpenMesh loops without end on a format it does not know, and a line that lacks a
-    // field makes it take the next line's first word for it.
-    if (word == "ply") {
-      // the magic word, alone on its line
-    } else if (word == "format") {
-      std::string version;
-      ls >> format >> version;
-      if (format != "ascii" && format != "binary_little_endian" && format != "binary_big_endian")
-        throw InputError(at + "unknown format " + quoted(format) +
-                         " (ascii, binary_little_endian or binary_big_endian)");
-      if (version != "1.0") throw InputError(at + "unsupported version " + quoted(version) + " (1.0 expected)");
-    } else if (word == "element") {
-      Element e;
-      std::string count;
-      ls >> e.name >> count;
-      if (!parse_int(count, e.count) || e.count < 0 || e.count > INT_MAX)
-        throw InputError(path + ": PLY header: bad count " + quoted(count) + " for element " + quoted(e.name));
-      elements.push_back(e);
-    } else {
-      std::string type, name;
-      ls >> type;
-      if (type == "list") {
-        std::string count_type, item_type;
-        ls >> count_type >> item_type >> name;
-        const int count_size = type_size(count_type), item_size = type_size(item_type);
-        if (count_type.find("float") != std::string::npos || count_type == "double")
-          throw InputError(at + "a list counted by " + quoted(count_type) + " (an integer type expected)");
-        // A face lists at least three corners.
-        elements.back().min_bytes += count_size + (elements.back().name == "face" ? 3 * item_size : 0);
-        elements.back().properties.push_back({true, count_size, item_size, count_type[0] != 'u'});
-      } else {
-        ls >> name;
-        elements.back().min_bytes += type_size(type);
-        elements.back().properties.push_back({false, type_size(type), 0, false});
-      }
-      if (name.empty()) throw InputError(at + "a property without a name");
-    }
+    if (word == "property" && h.elements.empty()) throw InputError(at + "a property before any element");
+    read_ply_keyword_fields(path, at, word, ls, h);
     // OpenMesh reads these lines by fields, not by line: whatever follows would be taken for
     // the next keyword.
     if (std::string extra; ls >> extra)
       throw InputError(at + "unexpected " + quoted(extra) + " after the " + word + " line's fields");
   }
-  if (body == std::string::npos) throw InputError(path + ": PLY header has no end_header line");
+  if (h.body == std::string::npos) throw InputError(path + ": PLY header has no end_header line");
+  return h;
+}
+
+// The body's size against the elements the header declares: at least each element's fixed
+// part in binary, a value and a newline in ASCII, where the non-blank lines must also be as
+// many as the elements.
+void check_ply_body_size(const std::string& path, const std::string& bytes, const PlyHeader& h) {
+  const size_t body = h.body;
   const size_t body_bytes = body >= bytes.size() ? 0 : bytes.size() - body - 1;
   long long total = 0, need = 0;
   std::string declared;
-  for (const auto& e : elements) {
+  for (const auto& e : h.elements) {
     total += e.count;
-    need += e.count * (format == "ascii" ? 2 : e.min_bytes);  // ASCII: a value and a newline at least
+    need += e.count * (h.format == "ascii" ? 2 : e.min_bytes);  // ASCII: a value and a newline at least
     declared += (declared.empty() ? "" : ", ") + std::to_string(e.count) + " " + e.name;
   }
   if (need > static_cast<long long>(body_bytes))
     throw InputError(path + ": PLY header declares " + declared + " elements, more than the " +
                      std::to_string(body_bytes) + " bytes after the header can hold (truncated file?)");
-  if (format == "ascii") {
+  if (h.format == "ascii") {
     long long lines = 0;
     std::istringstream b(body + 1 >= bytes.size() ? std::string() : bytes.substr(body + 1));
-    while (std::getline(b, line))
+    for (std::string line; std::getline(b, line);)
       if (line.find_first_not_of(" \t\r") != std::string::npos) ++lines;
     if (lines < total)
       throw InputError(path + ": truncated: the PLY header declares " + declared + " elements (" +
                        std::to_string(total) + " lines), the file holds " + std::to_string(lines) + " lines");
   }
-  check_ply_lists(path, bytes, body + 1, format, elements);
+}
+
+}  // namespace
+
+void check_ply_counts(const std::string& path, const std::string& bytes) {
+  check_ply_magic(path, bytes);
+  const PlyHeader header = read_ply_header(path, bytes);
+  check_ply_body_size(path, bytes, header);
+  check_ply_lists(path, bytes, header.body + 1, header.format, header.elements);
 }
 
 void check_stl_counts(const std::string& path, const std::string& bytes) {
