@@ -211,125 +211,153 @@ class TimedShiftInvertOp {
   Eigen::SimplicialLLT<Eigen::SparseMatrix<double>> llt_;
 };
 
+struct Options {
+  std::string mesh_path, out_dir, write_mesh_path;
+  std::vector<int> ks{30, 100, 200};
+  int reps = 1, subdivisions = 0;
+  bool do_export = false, breakdown = false, factor = false;
+  gfm::EigsOptions eopt;
+};
+
+Options parse_options(int argc, char** argv) {
+  Options o;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    auto next = [&]() -> std::string {
+      if (i + 1 >= argc) throw std::invalid_argument(a + " needs a value");
+      return argv[++i];
+    };
+    if (a == "--k")
+      o.ks = parse_int_list(next());
+    else if (a == "--reps")
+      o.reps = std::max(0, std::stoi(next()));  // 0: --breakdown only
+    else if (a == "--out")
+      o.out_dir = next();
+    else if (a == "--export")
+      o.do_export = true;
+    else if (a == "--subdivide")
+      o.subdivisions = std::stoi(next());
+    else if (a == "--write-mesh")
+      o.write_mesh_path = next();
+    else if (a == "--ncv")
+      o.eopt.ncv = std::stoi(next());
+    else if (a == "--shift")
+      o.eopt.shift = std::stod(next());
+    else if (a == "--slices")
+      o.eopt.slices = std::stoi(next());
+    else if (a == "--verbose")
+      o.eopt.verbose = true;
+    else if (a == "--breakdown")
+      o.breakdown = true;
+    else if (a == "--factor")
+      o.factor = true;
+    else if (!a.empty() && a[0] == '-')
+      throw std::invalid_argument("unknown option " + a);
+    else
+      o.mesh_path = a;
+  }
+  if (o.mesh_path.empty())
+    throw std::invalid_argument("usage: bench_eigs MESH [--k 30,100,200] [--reps R] [--out DIR] ...");
+  return o;
+}
+
+// The mesh, subdivided --subdivide times (and written to --write-mesh).
+gfm::Mesh load_mesh(const Options& o) {
+  gfm::MeshCheckPolicy policy;
+  gfm::Mesh mesh = gfm::read_mesh(o.mesh_path, policy);
+  for (int s = 0; s < o.subdivisions; ++s) mesh = subdivide(mesh);
+  if (!o.write_mesh_path.empty()) {
+    gfm::write_mesh(o.write_mesh_path, mesh);
+    std::fprintf(stderr, "bench_eigs: wrote %s (%d vertices, %d faces)\n", o.write_mesh_path.c_str(),
+                 mesh.num_vertices(), mesh.num_faces());
+  }
+  return mesh;
+}
+
+// laplacian_eigs(W, mass, k) timed --reps times, one JSON line each; returns the last basis.
+gfm::Basis time_eigs(const std::string& name, const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd& mass, int k,
+                     double assembly, const Options& o) {
+  const int n = static_cast<int>(W.rows());
+  gfm::Basis b;
+  for (int r = 0; r < o.reps; ++r) {
+    const double t0 = now();
+    gfm::EigsInfo info;
+    b = gfm::laplacian_eigs(W, mass, k, o.eopt, &info);
+    const double secs = now() - t0;
+    std::printf(
+        "{\"bench\":\"eigs\",\"impl\":\"gfm\",\"mesh\":\"%s\",\"n\":%d,\"k\":%d,\"ncv\":%d,\"shift\":%g,"
+        "\"slices\":%d,\"attempts\":%d,\"threads\":%d,\"seconds\":%.6f,\"assembly_seconds\":%.6f,"
+        "\"lambda_max\":%.10g}\n",
+        name.c_str(), n, k, o.eopt.ncv, o.eopt.shift, info.slices, info.attempts, omp_get_max_threads(), secs, assembly,
+        b.evals(k - 1));
+    std::fflush(stdout);
+    if (!o.out_dir.empty() && r == 0) write_vector(o.out_dir + "/evals_gfm_k" + std::to_string(k) + ".txt", b.evals);
+  }
+  return b;
+}
+
+// --breakdown: the instrumented one-piece solve for k, and the checks of b (with --reps 0,
+// b is taken from that solve).
+void eigs_breakdown(const std::string& name, const Eigen::SparseMatrix<double>& W, const Eigen::VectorXd& mass, int k,
+                    const Options& o, gfm::Basis& b) {
+  const gfm::EigsOptions& eopt = o.eopt;
+  const int n = static_cast<int>(W.rows());
+  const int ncv = std::min(n, eopt.ncv > 0 ? eopt.ncv : std::max(2 * k + 1, k + 30));
+  const double t0 = now();
+  TimedShiftInvertOp op(W, mass, eopt.shift);
+  Spectra::SymEigsSolver<TimedShiftInvertOp> solver(op, k, ncv);
+  solver.init();
+  const double t1 = now();
+  solver.compute(Spectra::SortRule::LargestAlge, eopt.max_restarts, eopt.tol, Spectra::SortRule::SmallestAlge);
+  const double total = now() - t0, lanczos = now() - t1;
+  const double t2 = now();
+  if (o.reps == 0) {  // the checks need a basis: take the instrumented solver's
+    const Eigen::VectorXd nu = solver.eigenvalues();
+    const Eigen::MatrixXd Y = solver.eigenvectors();
+    b.evals = (eopt.shift + nu.reverse().array().inverse()).matrix();
+    b.evecs = mass.cwiseSqrt().cwiseInverse().asDiagonal() * Y.rowwise().reverse();
+  }
+  const double ortho = gfm::orthonormality_error(b, mass), resid = gfm::residual_error(b, W, mass);
+  const double checks = now() - t2;
+  std::printf(
+      "{\"bench\":\"eigs_breakdown\",\"impl\":\"gfm\",\"mesh\":\"%s\",\"n\":%d,\"k\":%d,\"ncv\":%d,"
+      "\"shift\":%g,\"seconds\":%.6f,\"analyze_seconds\":%.6f,\"factor_seconds\":%.6f,\"factor_nnz\":%ld,"
+      "\"solves\":%ld,\"solve_seconds\":%.6f,\"lanczos_other_seconds\":%.6f,\"restarts\":%ld,"
+      "\"converged\":%d,\"checks_seconds\":%.6f,\"ortho_error\":%.3g,\"residual\":%.3g}\n",
+      name.c_str(), n, k, ncv, eopt.shift, total, op.analyze_seconds, op.factor_seconds, op.factor_nnz, op.solves,
+      op.solve_seconds, lanczos - op.solve_seconds, static_cast<long>(solver.num_iterations()),
+      solver.info() == Spectra::CompInfo::Successful ? 1 : 0, checks, ortho, resid);
+  std::fflush(stdout);
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   try {
-    std::string mesh_path, out_dir, write_mesh_path;
-    std::vector<int> ks{30, 100, 200};
-    int reps = 1, subdivisions = 0;
-    bool do_export = false, breakdown = false, factor = false;
-    gfm::EigsOptions eopt;
-    for (int i = 1; i < argc; ++i) {
-      const std::string a = argv[i];
-      auto next = [&]() -> std::string {
-        if (i + 1 >= argc) throw std::invalid_argument(a + " needs a value");
-        return argv[++i];
-      };
-      if (a == "--k")
-        ks = parse_int_list(next());
-      else if (a == "--reps")
-        reps = std::max(0, std::stoi(next()));  // 0: --breakdown only
-      else if (a == "--out")
-        out_dir = next();
-      else if (a == "--export")
-        do_export = true;
-      else if (a == "--subdivide")
-        subdivisions = std::stoi(next());
-      else if (a == "--write-mesh")
-        write_mesh_path = next();
-      else if (a == "--ncv")
-        eopt.ncv = std::stoi(next());
-      else if (a == "--shift")
-        eopt.shift = std::stod(next());
-      else if (a == "--slices")
-        eopt.slices = std::stoi(next());
-      else if (a == "--verbose")
-        eopt.verbose = true;
-      else if (a == "--breakdown")
-        breakdown = true;
-      else if (a == "--factor")
-        factor = true;
-      else if (!a.empty() && a[0] == '-')
-        throw std::invalid_argument("unknown option " + a);
-      else
-        mesh_path = a;
-    }
-    if (mesh_path.empty())
-      throw std::invalid_argument("usage: bench_eigs MESH [--k 30,100,200] [--reps R] [--out DIR] ...");
+    const Options o = parse_options(argc, argv);
+    const gfm::Mesh mesh = load_mesh(o);
+    const std::string name = std::filesystem::path(o.write_mesh_path.empty() ? o.mesh_path : o.write_mesh_path).stem();
 
-    gfm::MeshCheckPolicy policy;
-    gfm::Mesh mesh = gfm::read_mesh(mesh_path, policy);
-    for (int s = 0; s < subdivisions; ++s) mesh = subdivide(mesh);
-    if (!write_mesh_path.empty()) {
-      gfm::write_mesh(write_mesh_path, mesh);
-      std::fprintf(stderr, "bench_eigs: wrote %s (%d vertices, %d faces)\n", write_mesh_path.c_str(),
-                   mesh.num_vertices(), mesh.num_faces());
-    }
-    const std::string name = std::filesystem::path(write_mesh_path.empty() ? mesh_path : write_mesh_path).stem();
-
-    double t0 = now();
+    const double t0 = now();
     const gfm::Mesh unit = gfm::normalize_unit_area(mesh);
     const Eigen::SparseMatrix<double> W = gfm::cotangent_stiffness(unit);
     const Eigen::VectorXd mass = gfm::mass_diagonal(unit);
     const double assembly = now() - t0;
-    const int n = unit.num_vertices();
 
-    if (!out_dir.empty()) {
-      std::filesystem::create_directories(out_dir);
-      if (do_export) {
-        write_market(out_dir + "/W.mtx", W);
-        write_vector(out_dir + "/mass.txt", mass);
+    if (!o.out_dir.empty()) {
+      std::filesystem::create_directories(o.out_dir);
+      if (o.do_export) {
+        write_market(o.out_dir + "/W.mtx", W);
+        write_vector(o.out_dir + "/mass.txt", mass);
       }
     }
-    if (factor) {
-      bench_factor(name, W, mass, eopt.shift, std::max(1, reps));
+    if (o.factor) {
+      bench_factor(name, W, mass, o.eopt.shift, std::max(1, o.reps));
       return 0;
     }
-    for (int k : ks) {
-      gfm::Basis b;
-      for (int r = 0; r < reps; ++r) {
-        t0 = now();
-        gfm::EigsInfo info;
-        b = gfm::laplacian_eigs(W, mass, k, eopt, &info);
-        const double secs = now() - t0;
-        std::printf(
-            "{\"bench\":\"eigs\",\"impl\":\"gfm\",\"mesh\":\"%s\",\"n\":%d,\"k\":%d,\"ncv\":%d,\"shift\":%g,"
-            "\"slices\":%d,\"attempts\":%d,\"threads\":%d,\"seconds\":%.6f,\"assembly_seconds\":%.6f,"
-            "\"lambda_max\":%.10g}\n",
-            name.c_str(), n, k, eopt.ncv, eopt.shift, info.slices, info.attempts, omp_get_max_threads(), secs, assembly,
-            b.evals(k - 1));
-        std::fflush(stdout);
-        if (!out_dir.empty() && r == 0) write_vector(out_dir + "/evals_gfm_k" + std::to_string(k) + ".txt", b.evals);
-      }
-      if (breakdown) {
-        const int ncv = std::min(n, eopt.ncv > 0 ? eopt.ncv : std::max(2 * k + 1, k + 30));
-        t0 = now();
-        TimedShiftInvertOp op(W, mass, eopt.shift);
-        Spectra::SymEigsSolver<TimedShiftInvertOp> solver(op, k, ncv);
-        solver.init();
-        const double t1 = now();
-        solver.compute(Spectra::SortRule::LargestAlge, eopt.max_restarts, eopt.tol, Spectra::SortRule::SmallestAlge);
-        const double total = now() - t0, lanczos = now() - t1;
-        const double t2 = now();
-        if (reps == 0) {  // the checks need a basis: take the instrumented solver's
-          const Eigen::VectorXd nu = solver.eigenvalues();
-          const Eigen::MatrixXd Y = solver.eigenvectors();
-          b.evals = (eopt.shift + nu.reverse().array().inverse()).matrix();
-          b.evecs = mass.cwiseSqrt().cwiseInverse().asDiagonal() * Y.rowwise().reverse();
-        }
-        const double ortho = gfm::orthonormality_error(b, mass), resid = gfm::residual_error(b, W, mass);
-        const double checks = now() - t2;
-        std::printf(
-            "{\"bench\":\"eigs_breakdown\",\"impl\":\"gfm\",\"mesh\":\"%s\",\"n\":%d,\"k\":%d,\"ncv\":%d,"
-            "\"shift\":%g,\"seconds\":%.6f,\"analyze_seconds\":%.6f,\"factor_seconds\":%.6f,\"factor_nnz\":%ld,"
-            "\"solves\":%ld,\"solve_seconds\":%.6f,\"lanczos_other_seconds\":%.6f,\"restarts\":%ld,"
-            "\"converged\":%d,\"checks_seconds\":%.6f,\"ortho_error\":%.3g,\"residual\":%.3g}\n",
-            name.c_str(), n, k, ncv, eopt.shift, total, op.analyze_seconds, op.factor_seconds, op.factor_nnz, op.solves,
-            op.solve_seconds, lanczos - op.solve_seconds, static_cast<long>(solver.num_iterations()),
-            solver.info() == Spectra::CompInfo::Successful ? 1 : 0, checks, ortho, resid);
-        std::fflush(stdout);
-      }
+    for (int k : o.ks) {
+      gfm::Basis b = time_eigs(name, W, mass, k, assembly, o);
+      if (o.breakdown) eigs_breakdown(name, W, mass, k, o, b);
     }
     return 0;
   } catch (const std::exception& e) {

@@ -166,46 +166,37 @@ double median_time(int reps, F&& f) {
   return t[t.size() / 2];
 }
 
-}  // namespace
-
-int main(int argc, char** argv) {
+struct Options {
   std::string fa = "/work/shared/data/FAUST_r/off/tr_reg_080.off", fb = "/work/shared/data/FAUST_r/off/tr_reg_081.off";
   std::string cache = "/tmp/gfm_bench_cache";
   int reps = 3;
   bool legacy = true, use_flann = true;
+};
+
+Options parse_options(int argc, char** argv) {
+  Options o;
   std::vector<std::string> pos;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--cache" && i + 1 < argc)
-      cache = argv[++i];
+      o.cache = argv[++i];
     else if (a == "--reps" && i + 1 < argc)
-      reps = std::max(1, std::atoi(argv[++i]));
+      o.reps = std::max(1, std::atoi(argv[++i]));
     else if (a == "--no-legacy")
-      legacy = false;
+      o.legacy = false;
     else if (a == "--no-flann")
-      use_flann = false;
+      o.use_flann = false;
     else
       pos.push_back(a);
   }
-  if (pos.size() == 2) fa = pos[0], fb = pos[1];
-  int threads = 1;
-#ifdef _OPENMP
-  threads = omp_get_max_threads();
-#endif
-  std::printf("threads: %d\n", threads);
+  if (pos.size() == 2) o.fa = pos[0], o.fb = pos[1];
+  return o;
+}
 
-  gfm::ShapeOptions so;
-  so.cache_dir = cache;
-  const gfm::Shape s1 = gfm::load_shape(fa, so), s2 = gfm::load_shape(fb, so);
-  std::printf("shapes: %s (%d vertices), %s (%d vertices)\n", s1.name.c_str(), s1.num_vertices(), s2.name.c_str(),
-              s2.num_vertices());
-
-  const gfm::MatchOptions mo;
-  const gfm::MatchResult mr = gfm::match_shapes(s1, s2, mo);
-  std::printf("match_shapes (defaults, schedule %s): zoomout %.3f s (descriptors %.3f s, fmap %.3f s)\n",
-              mo.schedule.to_string().c_str(), mr.seconds_zoomout, mr.seconds_descriptors, mr.seconds_fmap);
-
-  // ZoomOut side by side. Pipeline convention: a = target (s2), b = source (s1).
+// 2. ZoomOut side by side, gfm::zoomout and the loop with legacy_nn (best of runs); returns
+// gfm::zoomout's map. Pipeline convention: a = target (s2), b = source (s1).
+Eigen::VectorXi compare_zoomout(const gfm::Shape& s1, const gfm::Shape& s2, const gfm::MatchOptions& mo,
+                                const gfm::MatchResult& mr, const Options& o) {
   const Eigen::MatrixXd &Phi_a = s2.basis.evecs, &Phi_b = s1.basis.evecs;
   const int k0 = mo.schedule.k0, k1 = mo.schedule.k1;
   Eigen::VectorXi T_new, T_old;
@@ -222,81 +213,120 @@ int main(int argc, char** argv) {
     t_old = std::min(t_old > 0 ? t_old : 1e30, now() - t0);
     c_old = std::min(c_old, cpu_now() - c0);
   };
-  const int zreps = legacy ? 1 : reps;
+  const int zreps = o.legacy ? 1 : o.reps;
   for (int r = 0; r < zreps; ++r) {
     run_new();
-    if (legacy) run_old();
+    if (o.legacy) run_old();
     run_new();
   }
   std::printf("zoomout %d->%d step 1 (best of runs): current %.3f s wall (%.3f s cpu)", k0, k1, t_new, c_new);
-  if (legacy)
+  if (o.legacy)
     std::printf(", legacy %.3f s wall (%.3f s cpu), speed-up %.1fx; final maps differ at %d of %d vertices", t_old,
                 c_old, t_old / t_new, static_cast<int>((T_new.array() != T_old.array()).count()),
                 static_cast<int>(T_new.size()));
   std::printf("\n");
-  {  // where the time of the current ZoomOut goes, with and without the state between searches
-    gfm::NearestNeighborSearch search;
-    double t_search = 0, t_fresh = 0;
-    auto timed_search = [&](const Eigen::MatrixXd& P, const Eigen::MatrixXd& Q) {
-      const double t0 = now();
-      Eigen::VectorXi r = search.find(P, Q);
-      t_search += now() - t0;
-      return r;
-    };
-    auto timed_fresh = [&](const Eigen::MatrixXd& P, const Eigen::MatrixXd& Q) {
-      const double t0 = now();
-      Eigen::VectorXi r = gfm::nearest_neighbors(P, Q);
-      t_fresh += now() - t0;
-      return r;
-    };
+  return T_new;
+}
+
+// Where the time of the current ZoomOut goes, with and without the state between searches
+// (T_new: gfm::zoomout's map, which the loop must reproduce).
+void zoomout_breakdown(const gfm::Shape& s1, const gfm::Shape& s2, const gfm::MatchOptions& mo,
+                       const gfm::MatchResult& mr, const Eigen::VectorXi& T_new) {
+  const Eigen::MatrixXd &Phi_a = s2.basis.evecs, &Phi_b = s1.basis.evecs;
+  const int k0 = mo.schedule.k0, k1 = mo.schedule.k1;
+  gfm::NearestNeighborSearch search;
+  double t_search = 0, t_fresh = 0;
+  auto timed_search = [&](const Eigen::MatrixXd& P, const Eigen::MatrixXd& Q) {
     const double t0 = now();
-    const Eigen::VectorXi T = zoomout_with(timed_search, mr.C21_init, Phi_a, Phi_b, s1.mass, k0, k1);
-    const double t_all = now() - t0;
-    const Eigen::VectorXi T_fresh = zoomout_with(timed_fresh, mr.C21_init, Phi_a, Phi_b, s1.mass, k0, k1);
-    std::printf("zoomout breakdown (current): total %.3f s, NearestNeighborSearch %.3f s, rest %.3f s%s\n", t_all,
-                t_search, t_all - t_search,
-                (T.array() == T_new.array()).all() ? "" : " (map differs from gfm::zoomout!)");
-    std::printf("  the same searches with a fresh nearest_neighbors call each: %.3f s%s\n", t_fresh,
-                (T_fresh.array() == T.array()).all() ? "" : " (map differs!)");
+    Eigen::VectorXi r = search.find(P, Q);
+    t_search += now() - t0;
+    return r;
+  };
+  auto timed_fresh = [&](const Eigen::MatrixXd& P, const Eigen::MatrixXd& Q) {
+    const double t0 = now();
+    Eigen::VectorXi r = gfm::nearest_neighbors(P, Q);
+    t_fresh += now() - t0;
+    return r;
+  };
+  const double t0 = now();
+  const Eigen::VectorXi T = zoomout_with(timed_search, mr.C21_init, Phi_a, Phi_b, s1.mass, k0, k1);
+  const double t_all = now() - t0;
+  const Eigen::VectorXi T_fresh = zoomout_with(timed_fresh, mr.C21_init, Phi_a, Phi_b, s1.mass, k0, k1);
+  std::printf("zoomout breakdown (current): total %.3f s, NearestNeighborSearch %.3f s, rest %.3f s%s\n", t_all,
+              t_search, t_all - t_search,
+              (T.array() == T_new.array()).all() ? "" : " (map differs from gfm::zoomout!)");
+  std::printf("  the same searches with a fresh nearest_neighbors call each: %.3f s%s\n", t_fresh,
+              (T_fresh.array() == T.array()).all() ? "" : " (map differs!)");
+}
+
+// 3. nearest_neighbors alone on the points P and queries Q at one d: one table row; returns
+// the current implementation's mismatches against the double brute force.
+int time_nearest_neighbors(int d, const Eigen::MatrixXd& P, const Eigen::MatrixXd& Q, const Options& o) {
+  Eigen::VectorXd ref_dist;
+  const Eigen::VectorXi ref = reference_nn(P, Q, ref_dist);
+  Eigen::VectorXi got, old, fl;
+  double tc = 0, tl = 0, tf = -1, tfb = -1, cc = 1e30, cl = 1e30;
+  for (int r = 0; r < 2; ++r) {  // interleave to share the machine's noise
+    double c0 = cpu_now();
+    const double a = median_time(o.reps, [&] { got = gfm::nearest_neighbors(P, Q); });
+    cc = std::min(cc, (cpu_now() - c0) / o.reps);
+    c0 = cpu_now();
+    tc = r ? std::min(tc, a) : a;
+    if (o.legacy) {
+      const double b = median_time(o.reps, [&] { old = legacy_nn(P, Q); });
+      tl = r ? std::min(tl, b) : b;
+      cl = std::min(cl, (cpu_now() - c0) / o.reps);
+    }
   }
+#ifdef GFM_BENCH_FLANN
+  if (o.use_flann) tf = median_time(1, [&] { fl = flann_nn(P, Q, &tfb); });
+#endif
+  if (!o.legacy) cl = 0;
+  int ties = 0;
+  const int bad = count_mismatches(got, ref, ref_dist, P, Q, &ties);
+  std::printf("%5d %8d %8d %9.1fms %9.1fms %9.1fms %9.1fms %9.1fms %9.1fms  current %d/%d", d,
+              static_cast<int>(P.rows()), static_cast<int>(Q.rows()), 1e3 * tc, 1e3 * tl, 1e3 * cc, 1e3 * cl, 1e3 * tf,
+              1e3 * tfb, bad, ties);
+  if (o.legacy) std::printf(", legacy %d", count_mismatches(old, ref, ref_dist, P, Q));
+  if (fl.size()) std::printf(", flann %d", count_mismatches(fl, ref, ref_dist, P, Q));
+  std::printf("\n");
+  return bad;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const Options o = parse_options(argc, argv);
+  int threads = 1;
+#ifdef _OPENMP
+  threads = omp_get_max_threads();
+#endif
+  std::printf("threads: %d\n", threads);
+
+  gfm::ShapeOptions so;
+  so.cache_dir = o.cache;
+  const gfm::Shape s1 = gfm::load_shape(o.fa, so), s2 = gfm::load_shape(o.fb, so);
+  std::printf("shapes: %s (%d vertices), %s (%d vertices)\n", s1.name.c_str(), s1.num_vertices(), s2.name.c_str(),
+              s2.num_vertices());
+
+  const gfm::MatchOptions mo;
+  const gfm::MatchResult mr = gfm::match_shapes(s1, s2, mo);
+  std::printf("match_shapes (defaults, schedule %s): zoomout %.3f s (descriptors %.3f s, fmap %.3f s)\n",
+              mo.schedule.to_string().c_str(), mr.seconds_zoomout, mr.seconds_descriptors, mr.seconds_fmap);
+
+  const Eigen::VectorXi T_new = compare_zoomout(s1, s2, mo, mr, o);
+  zoomout_breakdown(s1, s2, mo, mr, T_new);
 
   // nearest_neighbors alone on the final map's embeddings.
   std::printf("%5s %8s %8s %10s %10s %10s %10s %10s %10s  %s\n", "d", "n", "m", "current", "legacy", "cpu:cur",
               "cpu:leg", "flann", "flannbuild", "check (mismatches / exact ties vs double brute force)");
+  const Eigen::MatrixXd &Phi_a = s2.basis.evecs, &Phi_b = s1.basis.evecs;
   int total_bad = 0;
   for (const int d : {30, 60, 100}) {
     if (d > mr.C21.rows()) continue;
     const Eigen::MatrixXd P = Phi_a.leftCols(d) * mr.C21.topLeftCorner(d, d).transpose();
     const Eigen::MatrixXd Q = Phi_b.leftCols(d);
-    Eigen::VectorXd ref_dist;
-    const Eigen::VectorXi ref = reference_nn(P, Q, ref_dist);
-    Eigen::VectorXi got, old, fl;
-    double tc = 0, tl = 0, tf = -1, tfb = -1, cc = 1e30, cl = 1e30;
-    for (int r = 0; r < 2; ++r) {  // interleave to share the machine's noise
-      double c0 = cpu_now();
-      const double a = median_time(reps, [&] { got = gfm::nearest_neighbors(P, Q); });
-      cc = std::min(cc, (cpu_now() - c0) / reps);
-      c0 = cpu_now();
-      tc = r ? std::min(tc, a) : a;
-      if (legacy) {
-        const double b = median_time(reps, [&] { old = legacy_nn(P, Q); });
-        tl = r ? std::min(tl, b) : b;
-        cl = std::min(cl, (cpu_now() - c0) / reps);
-      }
-    }
-#ifdef GFM_BENCH_FLANN
-    if (use_flann) tf = median_time(1, [&] { fl = flann_nn(P, Q, &tfb); });
-#endif
-    if (!legacy) cl = 0;
-    int ties = 0;
-    const int bad = count_mismatches(got, ref, ref_dist, P, Q, &ties);
-    total_bad += bad;
-    std::printf("%5d %8d %8d %9.1fms %9.1fms %9.1fms %9.1fms %9.1fms %9.1fms  current %d/%d", d,
-                static_cast<int>(P.rows()), static_cast<int>(Q.rows()), 1e3 * tc, 1e3 * tl, 1e3 * cc, 1e3 * cl,
-                1e3 * tf, 1e3 * tfb, bad, ties);
-    if (legacy) std::printf(", legacy %d", count_mismatches(old, ref, ref_dist, P, Q));
-    if (fl.size()) std::printf(", flann %d", count_mismatches(fl, ref, ref_dist, P, Q));
-    std::printf("\n");
+    total_bad += time_nearest_neighbors(d, P, Q, o);
   }
   std::printf(total_bad ? "FAILED: current nearest_neighbors disagrees with the reference\n"
                         : "OK: current nearest_neighbors agrees with the double brute force\n");
