@@ -1,0 +1,101 @@
+// The small model and the three synthetic shapes that the GeomFmaps tests share
+// (test_geomfmaps.cpp, test_geomfmaps_data_parallel.cpp).
+#pragma once
+
+#include <Eigen/Core>
+#include <random>
+#include <vector>
+
+#include "gfm/data/synth.h"
+#include "gfm/fmaps/pointmap.h"
+#include "gfm/nn/geomfmaps.h"
+#include "single_thread.h"
+
+namespace gfm::nn::geomfmaps_test {
+
+inline GeomFmapsConfig tiny_config() {
+  GeomFmapsConfig c;
+  c.network.widths = {8, 16, 32};
+  c.network.out_features = 16;
+  c.network.dl = 0.08;
+  c.k = 8;
+  return c;
+}
+
+struct Family {
+  std::vector<Shape> shapes;
+  std::vector<PreparedShape> prepared;
+  std::vector<std::vector<int>> vts;
+};
+
+// Three shapes of the synthetic family (independent meshes, ground truth by construction).
+inline const Family& family() {
+  static const Family f = [] {
+    SynthOptions so;
+    so.num_shapes = 3;
+    so.num_test = 1;
+    so.base_levels = 3;
+    so.edge_length = 0.08;
+    so.num_samples = 200;
+    Family fam;
+    ShapeOptions opt;
+    opt.k = 20;
+    for (const SynthShape& s : make_synth_family(so)) {
+      fam.shapes.push_back(make_shape(s.mesh, opt, s.name));
+      fam.vts.push_back(s.vts);
+    }
+    for (const Shape& s : fam.shapes) fam.prepared.push_back(prepare_shape(s, tiny_config()));
+    return fam;
+  }();
+  return f;
+}
+
+inline Eigen::MatrixXd ground_truth(int a, int b, int k) {
+  const Family& f = family();
+  const auto to_vec = [](const std::vector<int>& v) {
+    return Eigen::Map<const Eigen::VectorXi>(v.data(), static_cast<Eigen::Index>(v.size())).eval();
+  };
+  return fmap_from_correspondences(to_vec(f.vts[static_cast<size_t>(a)]), to_vec(f.vts[static_cast<size_t>(b)]),
+                                   f.shapes[static_cast<size_t>(a)].basis.evecs,
+                                   f.shapes[static_cast<size_t>(b)].basis.evecs, k, k);
+}
+
+template <typename Scalar>
+std::vector<Scalar> initial_params(const GeomFmaps<Scalar>& model, std::uint64_t seed) {
+  std::vector<Scalar> p(model.num_params());
+  std::mt19937_64 rng(seed);
+  init_params(model.layout(), p.data(), rng);
+  return p;
+}
+
+using test::SingleThread;
+
+// The relative gap between the gradient g of the batch loss along a random direction of all
+// weights and the central difference of the loss along it, on one thread.
+inline double directional_gradient_gap(GeomFmaps<double>& model, const std::vector<const PreparedShape*>& shapes,
+                                       const std::vector<GeomFmaps<double>::Pair>& pairs, const std::vector<double>& p,
+                                       const std::vector<double>& g, std::uint64_t seed,
+                                       const std::vector<Eigen::Matrix3d>* rot = nullptr) {
+  const SingleThread one;
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> nd;
+  std::vector<double> v(p.size());
+  double gv = 0;
+  for (size_t i = 0; i < p.size(); ++i) gv += g[i] * (v[i] = nd(rng));
+  // The network is piecewise smooth (LeakyReLU, max-pool, KPConv's hat influences): a step
+  // that moves one of its many activations across a kink spoils the difference quotient.
+  // With h = 1e-6 that happened in a GCC x86-64-v2 build; h = 1e-8 makes it a hundred times
+  // less likely, and double's rounding still leaves the quotient good to about 1e-8.
+  const double h = 1e-8;
+  std::vector<double> pp = p, pm = p;
+  for (size_t i = 0; i < p.size(); ++i) {
+    pp[i] += h * v[i];
+    pm[i] -= h * v[i];
+  }
+  const double num =
+      (model.loss(shapes, pairs, pp.data(), nullptr, rot) - model.loss(shapes, pairs, pm.data(), nullptr, rot)) /
+      (2 * h);
+  return std::abs(num - gv) / std::abs(gv);
+}
+
+}  // namespace gfm::nn::geomfmaps_test
