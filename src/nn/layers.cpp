@@ -287,6 +287,57 @@ void concat_backward(Matrix<Scalar>* da, Matrix<Scalar>* db, const Matrix<Scalar
   }
 }
 
+template <typename Scalar>
+void Bias<Scalar>::forward(Matrix<Scalar>& x, const Scalar* params) const {
+  if (x.cols() != b.cols) throw InputError("Bias: input has the wrong number of channels");
+  x.rowwise() += view(params, b).row(0);
+}
+
+template <typename Scalar>
+void Bias<Scalar>::backward(const Matrix<Scalar>& dy, Scalar* grads) const {
+  view(grads, b) += dy.colwise().sum();
+}
+
+namespace {
+
+// splitmix64's finalizer: a well-mixed 64-bit function of a counter.
+std::uint64_t mix(std::uint64_t z) {
+  z += 0x9e3779b97f4a7c15ULL;
+  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+  z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+  return z ^ (z >> 31);
+}
+
+}  // namespace
+
+template <typename Scalar>
+void Dropout<Scalar>::forward(Matrix<Scalar>& y, const Matrix<Scalar>& x, bool training, std::uint64_t seed) {
+  if (!(p >= 0 && p < 1)) throw InputError("Dropout: p must lie in [0, 1)");
+  active = training && p > 0;
+  if (!active) {
+    y = x;
+    return;
+  }
+  const std::uint64_t key = mix(seed);
+  const Scalar keep = static_cast<Scalar>(1.0 / (1.0 - p));
+  scale.resize(x.rows(), x.cols());
+  for (Eigen::Index i = 0; i < scale.size(); ++i) {
+    const double u = static_cast<double>(mix(key ^ static_cast<std::uint64_t>(i)) >> 11) * (1.0 / 9007199254740992.0);
+    scale.data()[i] = u < p ? Scalar(0) : keep;
+  }
+  y = (x.array() * scale.array()).matrix();
+}
+
+template <typename Scalar>
+void Dropout<Scalar>::backward(Matrix<Scalar>* dx, const Matrix<Scalar>& dy) const {
+  if (!dx) return;
+  prepare_grad(*dx, dy.rows(), dy.cols(), "Dropout");
+  if (active)
+    dx->array() += dy.array() * scale.array();
+  else
+    *dx += dy;
+}
+
 #define GFM_NN_INSTANTIATE(Scalar)                                                             \
   template void prepare_grad(Matrix<Scalar>&, Eigen::Index, Eigen::Index, const char*);        \
   template struct Linear<Scalar>;                                                              \
@@ -294,6 +345,8 @@ void concat_backward(Matrix<Scalar>* da, Matrix<Scalar>* db, const Matrix<Scalar
   template struct LeakyReLU<Scalar>;                                                           \
   template struct MaxPool<Scalar>;                                                             \
   template struct NearestUpsample<Scalar>;                                                     \
+  template struct Bias<Scalar>;                                                                \
+  template struct Dropout<Scalar>;                                                             \
   template void concat_forward(Matrix<Scalar>&, const Matrix<Scalar>&, const Matrix<Scalar>&); \
   template void concat_backward(Matrix<Scalar>*, Matrix<Scalar>*, const Matrix<Scalar>&, Eigen::Index);
 GFM_NN_INSTANTIATE(float)

@@ -12,6 +12,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <cstdint>
 #include <functional>
 #include <string>
 #include <vector>
@@ -127,6 +128,36 @@ struct MaxPool {
   void backward(Matrix<Scalar>* dx, const Matrix<Scalar>& dy) const;
 };
 
+// y = x + b, b one learned shift per channel (1 by C). Starts uniform in +-1/sqrt(fan_in), as
+// PyTorch's linear layers start their bias (the DiffusionNet backbone's linear layers have one).
+template <typename Scalar>
+struct Bias {
+  ParamRef b;
+
+  void declare(ParamLayout& layout, const std::string& name, Eigen::Index channels, Eigen::Index fan_in) {
+    b = layout.add(name + "/b", 1, channels, Init::KaimingUniform, 6 * fan_in);  // sqrt(6 / 6n) = 1/sqrt(n)
+  }
+  // In place: x += b. Throws InputError on a channel count that is not C.
+  void forward(Matrix<Scalar>& x, const Scalar* params) const;
+  // db += the column sums of dy (the input gradient is dy itself).
+  void backward(const Matrix<Scalar>& dy, Scalar* grads) const;
+};
+
+// Inverted dropout: while training, y = x .* m / (1 - p), each m_ij 0 with probability p and 1
+// otherwise; at inference y = x. m is a function of the call's seed and the entry's index alone
+// (a counter-based generator), so a step is reproducible whatever the threads.
+template <typename Scalar>
+struct Dropout {
+  double p = 0.5;
+  bool active = false;   // the last forward was a training call
+  Matrix<Scalar> scale;  // cached: m / (1 - p) per entry
+
+  // Throws InputError unless 0 <= p < 1.
+  void forward(Matrix<Scalar>& y, const Matrix<Scalar>& x, bool training, std::uint64_t seed);
+  // dx += dy .* m / (1 - p) (dy at inference).
+  void backward(Matrix<Scalar>* dx, const Matrix<Scalar>& dy) const;
+};
+
 // Nearest upsampling: y_i = x_{up(i)} (up: for each fine point, its nearest coarse point).
 template <typename Scalar>
 struct NearestUpsample {
@@ -152,10 +183,14 @@ extern template struct BatchNorm<float>;
 extern template struct LeakyReLU<float>;
 extern template struct MaxPool<float>;
 extern template struct NearestUpsample<float>;
+extern template struct Bias<float>;
+extern template struct Dropout<float>;
 extern template struct Linear<double>;
 extern template struct BatchNorm<double>;
 extern template struct LeakyReLU<double>;
 extern template struct MaxPool<double>;
 extern template struct NearestUpsample<double>;
+extern template struct Bias<double>;
+extern template struct Dropout<double>;
 
 }  // namespace gfm::nn

@@ -1,0 +1,138 @@
+// The DiffusionNet block (nn/diffusion_net.h) and the two layers it adds, bias and dropout:
+// central differences in double over every weight and the input, dropout's masks.
+#include <gtest/gtest.h>
+
+#include <random>
+#include <vector>
+
+#include "gfm/mesh/primitives.h"
+#include "gfm/nn/diffusion_net.h"
+#include "gfm/spectral/shape.h"
+#include "gradcheck.h"
+#include "single_thread.h"
+
+namespace gfm::nn {
+namespace {
+
+using namespace gfm::test;
+using Mat = Matrix<double>;
+
+// A sphere and a plane, each with its basis and gradient operator, stacked in that order.
+struct TwoSurfaces {
+  Shape sphere, plane;
+  DiffusionBasis<double> sphere_basis, plane_basis;
+  GradientOperator<double> sphere_gradient, plane_gradient;
+  static Shape shape(const Mesh& m) {
+    ShapeOptions o;
+    o.k = 12;
+    return make_shape(m, o);
+  }
+  TwoSurfaces()
+      : sphere(shape(icosphere(1))),
+        plane(shape(grid_rectangle(5, 4, 1.0, 0.8))),
+        sphere_basis(sphere.basis.evecs, sphere.mass, sphere.basis.evals, 10),
+        plane_basis(plane.basis.evecs, plane.mass, plane.basis.evals, 8),
+        sphere_gradient(vertex_gradient(sphere.mesh, tangent_frames(sphere.mesh))),
+        plane_gradient(vertex_gradient(plane.mesh, tangent_frames(plane.mesh))) {}
+  BatchOperators<double> ops() const {
+    BatchOperators<double> o;
+    o.diffusion = {{0, &sphere_basis}, {sphere_basis.rows(), &plane_basis}};
+    o.gradient = {{0, &sphere_gradient}, {sphere_basis.rows(), &plane_gradient}};
+    return o;
+  }
+  Eigen::Index rows() const { return sphere_basis.rows() + plane_basis.rows(); }
+};
+
+TEST(DiffusionNetBlock, GradientsByCentralDifferences) {
+  SingleThread one;
+  const TwoSurfaces s;
+  const BatchOperators<double> ops = s.ops();
+  ParamLayout layout;
+  DiffusionNetBlock<double> block;
+  block.declare(layout, "block0", 4);
+  std::vector<double> p(layout.size());
+  std::mt19937_64 rng(3);
+  init_params(layout, p.data(), rng);
+  for (Eigen::Index c = 0; c < 4; ++c) p[block.diffusion.theta.offset + static_cast<size_t>(c)] = 0.002 * (c + 1);
+  Mat x = random_matrix<Mat>(s.rows(), 4, 4);
+  const Mat R = random_matrix<Mat>(s.rows(), 4, 5);
+  const DropoutDraw draw{true, 77};  // a fixed mask: the loss is a smooth function of the weights
+  block.forward(x, ops, p.data(), draw);
+  std::vector<double> g(p.size(), 0.0);
+  Mat dx;
+  block.backward(&dx, R, p.data(), g.data());
+  auto loss = [&] { return dot(R, block.forward(x, ops, p.data(), draw)); };
+  const Eigen::Index np = static_cast<Eigen::Index>(p.size());
+  const Eigen::VectorXd num_p = numerical_gradient(loss, p.data(), np);
+  const Eigen::Map<const Eigen::VectorXd> ana_p(g.data(), np);
+  EXPECT_LT(relative_error(num_p, ana_p), 1e-6);
+  // Every tensor receives a gradient (none is cut off from the loss).
+  for (const auto& spec : layout.specs()) {
+    double norm = 0;
+    for (size_t i = 0; i < spec.ref.size(); ++i) norm += std::abs(g[spec.ref.offset + i]);
+    EXPECT_GT(norm, 0) << spec.name;
+  }
+  const Eigen::VectorXd num_x = numerical_gradient(loss, x.data(), x.size());
+  EXPECT_LT(relative_error(num_x, Eigen::Map<const Eigen::VectorXd>(dx.data(), dx.size())), 1e-6);
+}
+
+TEST(DiffusionNetBlock, AtInferenceDropoutIsOffAndTheSeedDoesNotMatter) {
+  const TwoSurfaces s;
+  ParamLayout layout;
+  DiffusionNetBlock<double> block;
+  block.declare(layout, "block0", 3);
+  std::vector<double> p(layout.size());
+  std::mt19937_64 rng(8);
+  init_params(layout, p.data(), rng);
+  const Mat x = random_matrix<Mat>(s.rows(), 3, 9);
+  const Mat y1 = block.forward(x, s.ops(), p.data(), {false, 1});
+  const Mat y2 = block.forward(x, s.ops(), p.data(), {false, 2});
+  EXPECT_TRUE(y1 == y2);
+  const Mat t1 = block.forward(x, s.ops(), p.data(), {true, 1});
+  const Mat t1_again = block.forward(x, s.ops(), p.data(), {true, 1});
+  const Mat t2 = block.forward(x, s.ops(), p.data(), {true, 2});
+  EXPECT_TRUE(t1 == t1_again);
+  EXPECT_FALSE(t1 == t2);
+  EXPECT_FALSE(t1 == y1);
+}
+
+TEST(Dropout, DropsAboutPAndKeepsTheMean) {
+  Dropout<double> dropout;
+  dropout.p = 0.3;
+  const Mat x = Mat::Ones(200, 50);
+  Mat y;
+  dropout.forward(y, x, true, 12345);
+  const double dropped = static_cast<double>((y.array() == 0).count()) / static_cast<double>(y.size());
+  EXPECT_NEAR(dropped, 0.3, 0.02);  // 10,000 draws: a standard deviation of 0.005
+  EXPECT_NEAR(y.mean(), 1.0, 0.03);
+  EXPECT_TRUE(((y.array() == 0) || (y.array() - 1.0 / 0.7).abs() < 1e-15).all());
+  // The backward pass uses the forward's mask.
+  Mat dx;
+  dropout.backward(&dx, x);
+  EXPECT_TRUE(dx == y);
+  dropout.p = 1.0;
+  EXPECT_THROW(dropout.forward(y, x, true, 1), InputError);
+}
+
+TEST(Bias, AddsAShiftPerChannelAndSumsItsGradient) {
+  ParamLayout layout;
+  Bias<double> bias;
+  bias.declare(layout, "lin", 3, 10);
+  std::vector<double> p = {0.5, -1.0, 2.0}, g(3, 0.0);
+  Mat x = Mat::Zero(4, 3);
+  bias.forward(x, p.data());
+  EXPECT_EQ(x(3, 2), 2.0);
+  EXPECT_EQ(x(0, 1), -1.0);
+  bias.backward(Mat::Ones(4, 3), g.data());
+  EXPECT_EQ(g, std::vector<double>({4.0, 4.0, 4.0}));
+  // PyTorch's bias start: uniform in +-1/sqrt(fan_in).
+  std::vector<double> init(layout.size());
+  std::mt19937_64 rng(1);
+  init_params(layout, init.data(), rng);
+  for (double v : init) EXPECT_LE(std::abs(v), 1.0 / std::sqrt(10.0));
+  Mat wrong = Mat::Zero(2, 4);
+  EXPECT_THROW(bias.forward(wrong, p.data()), InputError);
+}
+
+}  // namespace
+}  // namespace gfm::nn
