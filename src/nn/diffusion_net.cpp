@@ -2,7 +2,10 @@
 // (gradient tests). include/gfm/nn/diffusion_net.h states the block.
 #include "gfm/nn/diffusion_net.h"
 
+#include <cstdint>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include "gfm/util/error.h"
 
@@ -68,7 +71,87 @@ void DiffusionNetBlock<Scalar>::backward(Matrix<Scalar>* dx, const Matrix<Scalar
   *dx += dx_local;
 }
 
+template <typename Scalar>
+SurfaceOperators<Scalar>::SurfaceOperators(const Shape& shape, int k)
+    : basis(shape.basis.evecs, shape.mass, shape.basis.evals, k),
+      gradient(vertex_gradient(shape.mesh, tangent_frames(shape.mesh))) {}
+
+template <typename Scalar>
+BatchOperators<Scalar> stack(const std::vector<const SurfaceOperators<Scalar>*>& shapes) {
+  BatchOperators<Scalar> ops;
+  Eigen::Index begin = 0;
+  for (const SurfaceOperators<Scalar>* s : shapes) {
+    ops.diffusion.push_back({begin, &s->basis});
+    ops.gradient.push_back({begin, &s->gradient});
+    begin += s->rows();
+  }
+  return ops;
+}
+
+namespace {
+
+// A linear layer with PyTorch's default start: W and b uniform in +-1/sqrt(fan_in).
+template <typename Scalar>
+void declare_linear(ParamLayout& layout, const std::string& name, Linear<Scalar>& linear, Bias<Scalar>& bias,
+                    Eigen::Index cin, Eigen::Index cout) {
+  linear.W = layout.add(name + "/W", cin, cout, Init::KaimingUniform, 6 * cin);
+  bias.declare(layout, name, cout, cin);
+}
+
+// Block b's dropout seed: splitmix64's increment keeps the blocks' masks apart.
+std::uint64_t block_seed(std::uint64_t seed, size_t b) { return seed + 0x9e3779b97f4a7c15ULL * (b + 1); }
+
+}  // namespace
+
+template <typename Scalar>
+DiffusionNet<Scalar>::DiffusionNet(const DiffusionNetConfig& config, ParamLayout& layout) : config_(config) {
+  if (config.in_features < 1 || config.width < 1 || config.out_features < 1 || config.blocks < 1)
+    throw InputError("DiffusionNet: in_features, width, out_features and blocks must be positive");
+  declare_linear(layout, "first", first_, first_bias_, config.in_features, config.width);
+  blocks_.resize(static_cast<size_t>(config.blocks));
+  for (size_t b = 0; b < blocks_.size(); ++b)
+    blocks_[b].declare(layout, "block" + std::to_string(b), config.width, config.dropout);
+  declare_linear(layout, "last", last_, last_bias_, config.width, config.out_features);
+}
+
+template <typename Scalar>
+const Matrix<Scalar>& DiffusionNet<Scalar>::forward(const Matrix<Scalar>& x0, const BatchOperators<Scalar>& ops,
+                                                    const Scalar* params, const DropoutDraw& draw) {
+  if (x0.cols() != config_.in_features)
+    throw InputError("DiffusionNet: input has " + std::to_string(x0.cols()) + " features, the network expects " +
+                     std::to_string(config_.in_features));
+  first_.forward(x_, x0, params);
+  first_bias_.forward(x_, params);
+  const Matrix<Scalar>* x = &x_;
+  for (size_t b = 0; b < blocks_.size(); ++b)
+    x = &blocks_[b].forward(*x, ops, params, {draw.training, block_seed(draw.seed, b)});
+  last_.forward(out_, *x, params);
+  last_bias_.forward(out_, params);
+  return out_;
+}
+
+template <typename Scalar>
+void DiffusionNet<Scalar>::backward(Matrix<Scalar>* dx0, const Matrix<Scalar>& dout, const Scalar* params,
+                                    Scalar* grads) const {
+  last_bias_.backward(dout, grads);
+  Matrix<Scalar> d;
+  last_.backward(&d, dout, params, grads);
+  for (size_t b = blocks_.size(); b-- > 0;) {
+    Matrix<Scalar> d_in;
+    blocks_[b].backward(&d_in, d, params, grads);
+    d = std::move(d_in);
+  }
+  first_bias_.backward(d, grads);
+  first_.backward(dx0, d, params, grads);
+}
+
 template struct DiffusionNetBlock<float>;
 template struct DiffusionNetBlock<double>;
+template struct SurfaceOperators<float>;
+template struct SurfaceOperators<double>;
+template BatchOperators<float> stack(const std::vector<const SurfaceOperators<float>*>&);
+template BatchOperators<double> stack(const std::vector<const SurfaceOperators<double>*>&);
+template class DiffusionNet<float>;
+template class DiffusionNet<double>;
 
 }  // namespace gfm::nn

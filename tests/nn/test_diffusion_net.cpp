@@ -5,8 +5,12 @@
 #include <random>
 #include <vector>
 
+#include <Eigen/Geometry>
+
+#include "gfm/data/synth.h"
 #include "gfm/mesh/primitives.h"
 #include "gfm/nn/diffusion_net.h"
+#include "gfm/spectral/descriptors.h"
 #include "gfm/spectral/shape.h"
 #include "gradcheck.h"
 #include "single_thread.h"
@@ -132,6 +136,86 @@ TEST(Bias, AddsAShiftPerChannelAndSumsItsGradient) {
   for (double v : init) EXPECT_LE(std::abs(v), 1.0 / std::sqrt(10.0));
   Mat wrong = Mat::Zero(2, 4);
   EXPECT_THROW(bias.forward(wrong, p.data()), InputError);
+}
+
+TEST(DiffusionNet, GradientsOfTheWholeNetwork) {
+  SingleThread one;
+  const TwoSurfaces s;
+  const BatchOperators<double> ops = s.ops();
+  DiffusionNetConfig config;
+  config.in_features = 3;
+  config.width = 4;
+  config.blocks = 2;
+  config.out_features = 5;
+  ParamLayout layout;
+  DiffusionNet<double> net(config, layout);
+  std::vector<double> p(layout.size());
+  std::mt19937_64 rng(21);
+  init_params(layout, p.data(), rng);
+  for (const auto& spec : layout.specs())  // times > 0, away from the kink of max(theta, 0)
+    if (spec.name.size() > 5 && spec.name.compare(spec.name.size() - 5, 5, "/time") == 0)
+      for (size_t i = 0; i < spec.ref.size(); ++i) p[spec.ref.offset + i] = 0.001 * static_cast<double>(i + 1);
+  Mat x = random_matrix<Mat>(s.rows(), 3, 22);
+  const Mat R = random_matrix<Mat>(s.rows(), 5, 23);
+  const DropoutDraw draw{true, 5};
+  net.forward(x, ops, p.data(), draw);
+  std::vector<double> g(p.size(), 0.0);
+  Mat dx;
+  net.backward(&dx, R, p.data(), g.data());
+  auto loss = [&] { return dot(R, net.forward(x, ops, p.data(), draw)); };
+  const Eigen::Index np = static_cast<Eigen::Index>(p.size());
+  EXPECT_LT(relative_error(numerical_gradient(loss, p.data(), np), Eigen::Map<const Eigen::VectorXd>(g.data(), np)),
+            1e-6);
+  EXPECT_LT(relative_error(numerical_gradient(loss, x.data(), x.size()),
+                           Eigen::Map<const Eigen::VectorXd>(dx.data(), dx.size())),
+            1e-6);
+}
+
+TEST(DiffusionNet, OnWaveKernelSignaturesIgnoresARigidMotion) {
+  // WKS, the basis, the mass and the gradient operators are all intrinsic or move with the
+  // surface: a shape and its rotated, shifted copy get the same features.
+  SynthOptions so;
+  so.num_shapes = 2;
+  so.num_test = 1;
+  so.base_levels = 3;
+  so.edge_length = 0.08;
+  so.num_samples = 10;
+  const Mesh mesh = make_synth_family(so)[0].mesh;
+  Mesh moved = mesh;
+  const Eigen::Matrix3d Rot = Eigen::AngleAxisd(2.1, Eigen::Vector3d(0.3, -1.0, 0.5).normalized()).toRotationMatrix();
+  moved.V = (mesh.V * Rot.transpose()).rowwise() + Eigen::RowVector3d(1.0, 2.0, -3.0);
+  ShapeOptions o;
+  o.k = 30;
+  const Shape a = make_shape(mesh, o), b = make_shape(moved, o);
+  const SurfaceOperators<double> oa(a, 24), ob(b, 24);
+  DiffusionNetConfig config;
+  config.in_features = 16;
+  config.width = 8;
+  config.blocks = 2;
+  config.out_features = 6;
+  ParamLayout layout;
+  DiffusionNet<double> net(config, layout);
+  std::vector<double> p(layout.size());
+  std::mt19937_64 rng(31);
+  init_params(layout, p.data(), rng);
+  for (const auto& spec : layout.specs())
+    if (spec.name.size() > 5 && spec.name.compare(spec.name.size() - 5, 5, "/time") == 0)
+      for (size_t i = 0; i < spec.ref.size(); ++i) p[spec.ref.offset + i] = 0.002 * static_cast<double>(i + 1);
+  const Mat wa = wave_kernel_signature(a.basis, 16), wb = wave_kernel_signature(b.basis, 16);
+  ASSERT_LT((wa - wb).norm(), 1e-8 * wa.norm());
+  const Mat ya = net.forward(wa, stack<double>({&oa}), p.data(), {});
+  const Mat yb = net.forward(wb, stack<double>({&ob}), p.data(), {});
+  EXPECT_LT((ya - yb).norm(), 1e-7 * ya.norm());
+  // xyz input is not invariant: the same network on the coordinates tells the copies apart.
+  DiffusionNetConfig xyz = config;
+  xyz.in_features = 3;
+  ParamLayout layout3;
+  DiffusionNet<double> net3(xyz, layout3);
+  std::vector<double> p3(layout3.size());
+  init_params(layout3, p3.data(), rng);
+  const Mat za = net3.forward(mesh.V * (1.0 / std::sqrt(surface_area(mesh))), stack<double>({&oa}), p3.data(), {});
+  const Mat zb = net3.forward(moved.V * (1.0 / std::sqrt(surface_area(moved))), stack<double>({&ob}), p3.data(), {});
+  EXPECT_GT((za - zb).norm(), 1e-3 * za.norm());
 }
 
 }  // namespace

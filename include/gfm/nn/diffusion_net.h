@@ -18,6 +18,7 @@
 #include "gfm/nn/gradient_features.h"
 #include "gfm/nn/layers.h"
 #include "gfm/nn/params.h"
+#include "gfm/spectral/shape.h"
 
 namespace gfm::nn {
 
@@ -55,8 +56,59 @@ struct DiffusionNetBlock {
   void backward(Matrix<Scalar>* dx, const Matrix<Scalar>& dout, const Scalar* params, Scalar* grads) const;
 };
 
+// A shape's operators for the backbone, in the layer's scalar type: its first k eigenpairs and
+// its vertex gradients in tangent frames. Made once per shape.
+template <typename Scalar>
+struct SurfaceOperators {
+  DiffusionBasis<Scalar> basis;
+  GradientOperator<Scalar> gradient;
+  // From a shape (its normalized mesh, mass and basis) and k <= the basis's size. Throws
+  // InputError on a k the basis does not have, or a mesh without frames (tangent_frames).
+  SurfaceOperators(const Shape& shape, int k);
+  Eigen::Index rows() const { return basis.rows(); }
+};
+
+// The operators of the shapes of a batch, stacked in the given order.
+template <typename Scalar>
+BatchOperators<Scalar> stack(const std::vector<const SurfaceOperators<Scalar>*>& shapes);
+
+// The backbone (DiffusionNet's defaults): a linear layer from the input features to the width,
+// `blocks` DiffusionNet blocks, and a linear layer to the output features.
+struct DiffusionNetConfig {
+  int in_features = 128;  // e.g. WKS energies
+  int width = 128;        // C
+  int blocks = 4;
+  int out_features = 128;
+  double dropout = 0.5;
+};
+
+template <typename Scalar>
+class DiffusionNet {
+ public:
+  DiffusionNet(const DiffusionNetConfig& config, ParamLayout& layout);
+  const DiffusionNetConfig& config() const { return config_; }
+
+  // x0: one row per vertex of the stacked shapes, in_features channels. Block b's dropout seed
+  // is draw.seed mixed with b. Returns out_features per vertex.
+  const Matrix<Scalar>& forward(const Matrix<Scalar>& x0, const BatchOperators<Scalar>& ops, const Scalar* params,
+                                const DropoutDraw& draw);
+  // Accumulates parameter gradients; dx0 (optional) receives d/d input features.
+  void backward(Matrix<Scalar>* dx0, const Matrix<Scalar>& dout, const Scalar* params, Scalar* grads) const;
+
+ private:
+  DiffusionNetConfig config_;
+  Linear<Scalar> first_, last_;
+  Bias<Scalar> first_bias_, last_bias_;
+  std::vector<DiffusionNetBlock<Scalar>> blocks_;
+  Matrix<Scalar> x_, out_;
+};
+
 // Compiled for float and double once, in src/nn/diffusion_net.cpp.
 extern template struct DiffusionNetBlock<float>;
 extern template struct DiffusionNetBlock<double>;
+extern template struct SurfaceOperators<float>;
+extern template struct SurfaceOperators<double>;
+extern template class DiffusionNet<float>;
+extern template class DiffusionNet<double>;
 
 }  // namespace gfm::nn
