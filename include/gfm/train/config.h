@@ -77,7 +77,7 @@ struct TrainConfig {
   double lr_start = 1e-3, lr_end = 1e-4;          // exponential decay over the whole run
   double momentum = 0.98;
   double clip_norm = 100;
-  int epochs = 6;  // 6: 3.06 / 1.91 on FAUST_r in 16.5 min (README)
+  int epochs = 6;  // 6: 3.06 / 1.91 on FAUST_r in 16.5 min (docs/results.md)
   int batch_pairs = 4;
   // Over several MPI ranks (one process: no effect). "rank" drops the 74 sums of batch norm's
   // statistics from every step, each a wait for the slower rank (bench/README.md, "Several
