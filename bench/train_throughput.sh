@@ -17,7 +17,7 @@
 #   bench/train_throughput.sh FAUST_r 120 "t1=build/gfm-train --threads 1" "t2=build/gfm-train --threads 2" \
 #     "r2=mpirun --oversubscribe -np 2 build/gfm-train --threads 1"
 set -euo pipefail
-# mpirun refuses root without these (README, "Several processes").
+# mpirun refuses root without these (README, "Threads and several processes (MPI)").
 export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
 export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-passive}"
 DATASET=${1:?usage: bench/train_throughput.sh DATASET STEPS LABEL=BIN... [-- options]}
