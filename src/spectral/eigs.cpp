@@ -194,6 +194,10 @@ bool factorize_pieces(const Eigen::SparseMatrix<double>& W, const Eigen::VectorX
       log << " [slices: the factorization at " << centre[i] << " failed]";
       return false;
     }
+  if (keep[0] == 0) {  // a shift at or above the first cut: the lowest piece holds nothing
+    log << " [slices: no eigenvalue between the shift " << centre[0] << " and the first cut]";
+    return false;
+  }
   if (ops[0]->eigenvalues_below_shift() != 0) {
     log << " [slices: eigenvalues below the shift " << centre[0] << "]";
     return false;

@@ -242,6 +242,24 @@ TEST(Eigs, SlicedSolveWhenWeylsLawIsFarOff) {
   }
 }
 
+TEST(Eigs, SlicedSolveWithNoEigenvalueInItsLowestPiece) {
+  // W + 60 M has no eigenvalue below 60: the cuts placed from the counts leave the lowest
+  // piece empty. The sliced attempt gives up (it used to read that piece's missing operator)
+  // and the one-piece solve finds the spectrum.
+  const Mesh m = icosphere(2);
+  const Eigen::VectorXd mass = mass_diagonal(m);
+  const Eigen::VectorXd dense = dense_generalized_eigs(m, MassType::Lumped);
+  const Eigen::SparseMatrix<double> M(mass.asDiagonal());
+  const Eigen::SparseMatrix<double> W = cotangent_stiffness(m) + 60.0 * M;
+  EigsOptions o;
+  o.slices = 4;
+  EigsInfo info;
+  const Basis b = laplacian_eigs(W, mass, 20, o, &info);
+  EXPECT_EQ(info.slices, 1) << info.log;
+  for (int j = 0; j < 20; ++j) EXPECT_NEAR(b.evals(j), dense(j) + 60.0, 1e-8 * 60.0) << j;
+  EXPECT_LT(orthonormality_error(b, mass), 1e-10);
+}
+
 TEST(Eigs, SlicedSolveForAllButOneEigenpair) {
   // k = #V - 1: the pieces together hold the whole spectrum but the top eigenvalue.
   const Mesh m = icosphere(1);
