@@ -446,7 +446,7 @@ void read_ply_keyword_fields(const std::string& path, const std::string& at, con
     std::string count;
     ls >> e.name >> count;
     if (!parse_int(count, e.count) || e.count < 0 || e.count > INT_MAX)
-      throw InputError(path + ": PLY header: bad count " + quoted(count) + " for element " + quoted(e.name));
+      throw InputError(at + "bad count " + quoted(count) + " for element " + quoted(e.name));
     h.elements.push_back(e);
   } else {
     PlyElement& e = h.elements.back();
@@ -506,6 +506,8 @@ PlyHeader read_ply_header(const std::string& path, const std::string& bytes) {
       throw InputError(at + "unexpected " + quoted(extra) + " after the " + word + " line's fields");
   }
   if (h.body == std::string::npos) throw InputError(path + ": PLY header has no end_header line");
+  // Without one, the body's encoding is unknown (OpenMesh would guess).
+  if (h.format.empty()) throw InputError(path + ": PLY header has no format line");
   return h;
 }
 

@@ -199,6 +199,10 @@ TEST(MeshFormats, PlyHeadersAreCheckedLineByLine) {
   EXPECT_NE(word.find("word.ply:3: PLY header: unknown keyword 'elemnt'"), std::string::npos) << word;
   const std::string format = error_of(dir.write("format.ply", "ply\nformat utf8 1.0\n" + xyz + tail));
   EXPECT_NE(format.find("unknown format 'utf8'"), std::string::npos) << format;
+  const std::string none = error_of(dir.write("none.ply", "ply\n" + xyz + tail));
+  EXPECT_NE(none.find("none.ply: PLY header has no format line"), std::string::npos) << none;
+  const std::string count = error_of(dir.write("count.ply", "ply\nformat ascii 1.0\nelement vertex -4\n" + tail));
+  EXPECT_NE(count.find("count.ply:3: PLY header: bad count '-4' for element 'vertex'"), std::string::npos) << count;
   const std::string version = error_of(dir.write("version.ply", "ply\nformat ascii 2.0\n" + xyz + tail));
   EXPECT_NE(version.find("unsupported version '2.0'"), std::string::npos) << version;
   const std::string unnamed =
