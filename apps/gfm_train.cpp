@@ -73,11 +73,7 @@ struct TrainTool {
   // An option bound to a field of the configuration.
   template <typename Field>
   CLI::Option* bind(const std::string& name, Field field, const std::string& help) {
-    CLI::Option* opt = cli_->add_option(name, field(cfg), help)->capture_default_str();
-    overrides.push_back([this, opt, field](TrainConfig& to) {
-      if (opt->count() > 0) field(to) = field(cfg);
-    });
-    return opt;
+    return overriding(cli_->add_option(name, field(cfg), help)->capture_default_str(), field);
   }
   // The same for a field that holds a named enum (gfm/util/names.h): the option takes the
   // enum's names and shows the default by its name.
@@ -89,6 +85,11 @@ struct TrainTool {
                 name, [this, field](const std::string& value) { field(cfg) = enum_parse<E>(value); }, help)
             ->default_str(enum_name(field(cfg)))
             ->check(CLI::IsMember(enum_names<E>()));
+    return overriding(opt, field);
+  }
+  // A given option's value then overrides the configuration file's (configure()).
+  template <typename Field>
+  CLI::Option* overriding(CLI::Option* opt, Field field) {
     overrides.push_back([this, opt, field](TrainConfig& to) {
       if (opt->count() > 0) field(to) = field(cfg);
     });

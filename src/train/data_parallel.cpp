@@ -30,14 +30,19 @@ long pyramid_points(const Pyramid& p) {
   return n;
 }
 
-std::vector<int> batch_shapes(const std::vector<int>& order, long b, int batch_pairs, int n) {
+std::vector<std::pair<int, int>> batch_pairs_of(const std::vector<int>& order, long b, int batch_pairs, int n) {
   const long num_pairs = static_cast<long>(order.size());
+  std::vector<std::pair<int, int>> pairs;
+  for (long q = b * batch_pairs; q < std::min<long>((b + 1) * batch_pairs, num_pairs); ++q)
+    pairs.push_back(ordered_pair(order[static_cast<size_t>(q)], n));
+  return pairs;
+}
+
+std::vector<int> shapes_of(const std::vector<std::pair<int, int>>& pairs) {
   std::vector<int> ids;
-  for (long q = b * batch_pairs; q < std::min<long>((b + 1) * batch_pairs, num_pairs); ++q) {
-    const auto [i, j] = ordered_pair(order[static_cast<size_t>(q)], n);
+  for (const auto& [i, j] : pairs)
     for (int s : {i, j})
       if (std::find(ids.begin(), ids.end(), s) == ids.end()) ids.push_back(s);
-  }
   return ids;
 }
 
@@ -48,7 +53,7 @@ void check_batches_fill_ranks(std::uint64_t seed, int epochs, int n, int batch_p
     std::mt19937_64 order_rng = stream(seed, kPairOrder, static_cast<std::uint64_t>(e));
     const std::vector<int> order = permutation(num_pairs, order_rng);
     for (long b = 0; b < per_epoch; ++b) {
-      const size_t shapes = batch_shapes(order, b, batch_pairs, n).size();
+      const size_t shapes = shapes_of(batch_pairs_of(order, b, batch_pairs, n)).size();
       if (static_cast<int>(shapes) < ranks)
         throw InputError("batch " + std::to_string(b) + " of epoch " + std::to_string(e + 1) + " has " +
                          std::to_string(shapes) + " shapes for " + std::to_string(ranks) +

@@ -45,8 +45,10 @@ inline std::pair<int, int> ordered_pair(int pid, int n) {
   return {i, j};
 }
 
-// The distinct shapes of batch b (of batch_pairs pairs) of a pair order, in order of first use.
-std::vector<int> batch_shapes(const std::vector<int>& order, long b, int batch_pairs, int n);
+// The pairs of batch b (of batch_pairs pairs) of a pair order.
+std::vector<std::pair<int, int>> batch_pairs_of(const std::vector<int>& order, long b, int batch_pairs, int n);
+// The distinct shapes of some pairs, in order of first use.
+std::vector<int> shapes_of(const std::vector<std::pair<int, int>>& pairs);
 
 // Throws InputError unless every batch of every epoch has at least `ranks` distinct shapes
 // (the batch's shapes are dealt out to the ranks, at least one to each).

@@ -253,10 +253,8 @@ void Trainer::draw_batch(Step& s) {
   }
   s.watch = Stopwatch();  // the step's phases are timed from here (the pair order is not in them)
   s.whole = Stopwatch();
-  const long b = s.index % per_epoch_;
-  for (long q = b * cfg_.batch_pairs; q < std::min<long>((b + 1) * cfg_.batch_pairs, num_pairs_); ++q)
-    s.batch.push_back(ordered_pair(order_[static_cast<size_t>(q)], n_));
-  s.shape_ids = batch_shapes(order_, b, cfg_.batch_pairs, n_);
+  s.batch = batch_pairs_of(order_, s.index % per_epoch_, cfg_.batch_pairs, n_);
+  s.shape_ids = shapes_of(s.batch);
 }
 
 // Phase "augment": which item stands for each shape, which rank runs it, and its moves. Every
