@@ -10,6 +10,7 @@
 #include "gfm/nn/layers.h"
 #include "gfm/nn/parallel_gemm.h"
 #include "gfm/util/error.h"
+#include "nn/stacked_rows.h"
 
 namespace gfm::nn {
 
@@ -64,15 +65,7 @@ void LearnedDiffusion<Scalar>::forward(Matrix<Scalar>& y, const Matrix<Scalar>& 
   if (x.cols() != C)
     throw InputError("LearnedDiffusion: features have " + std::to_string(x.cols()) + " channels, the layer " +
                      std::to_string(C));
-  Eigen::Index next = 0;
-  for (const ShapeRows<Scalar>& s : shapes) {
-    if (!s.basis) throw InputError("LearnedDiffusion: a shape without a basis");
-    if (s.begin != next) throw InputError("LearnedDiffusion: the shapes' rows do not tile the features in order");
-    next += s.basis->rows();
-  }
-  if (next != x.rows())
-    throw InputError("LearnedDiffusion: the shapes cover " + std::to_string(next) + " rows, the features have " +
-                     std::to_string(x.rows()));
+  detail::check_rows_tile("LearnedDiffusion", shapes, x.rows(), [](const ShapeRows<Scalar>& s) { return s.basis; });
   shapes_ = shapes;
   rows_ = x.rows();
   spectra_.resize(shapes.size());

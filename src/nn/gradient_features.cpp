@@ -8,6 +8,7 @@
 
 #include "gfm/nn/layers.h"
 #include "gfm/util/error.h"
+#include "nn/stacked_rows.h"
 
 namespace gfm::nn {
 
@@ -26,16 +27,8 @@ void SpatialGradientFeatures<Scalar>::forward(Matrix<Scalar>& y, const Matrix<Sc
   if (x.cols() != C)
     throw InputError("SpatialGradientFeatures: features have " + std::to_string(x.cols()) + " channels, the block " +
                      std::to_string(C));
-  Eigen::Index next = 0;
-  for (const GradientRows<Scalar>& s : shapes) {
-    if (!s.gradient) throw InputError("SpatialGradientFeatures: a shape without a gradient operator");
-    if (s.begin != next)
-      throw InputError("SpatialGradientFeatures: the shapes' rows do not tile the features in order");
-    next += s.gradient->rows();
-  }
-  if (next != x.rows())
-    throw InputError("SpatialGradientFeatures: the shapes cover " + std::to_string(next) + " rows, the features have " +
-                     std::to_string(x.rows()));
+  detail::check_rows_tile("SpatialGradientFeatures", shapes, x.rows(),
+                          [](const GradientRows<Scalar>& s) { return s.gradient; });
   shapes_ = shapes;
   u_.resize(x.rows(), C);
   w_.resize(x.rows(), C);

@@ -47,6 +47,13 @@ struct TwoSurfaces {
   Eigen::Index rows() const { return sphere_basis.rows() + plane_basis.rows(); }
 };
 
+// Every diffusion time of a layout to step, 2 step, 3 step, ... (per tensor).
+void set_diffusion_times(const ParamLayout& layout, std::vector<double>& p, double step) {
+  for (const auto& spec : layout.specs())
+    if (spec.name.size() > 5 && spec.name.compare(spec.name.size() - 5, 5, "/time") == 0)
+      for (size_t i = 0; i < spec.ref.size(); ++i) p[spec.ref.offset + i] = step * static_cast<double>(i + 1);
+}
+
 TEST(DiffusionNetBlock, GradientsByCentralDifferences) {
   SingleThread one;
   const TwoSurfaces s;
@@ -152,9 +159,7 @@ TEST(DiffusionNet, GradientsOfTheWholeNetwork) {
   std::vector<double> p(layout.size());
   std::mt19937_64 rng(21);
   init_params(layout, p.data(), rng);
-  for (const auto& spec : layout.specs())  // times > 0, away from the kink of max(theta, 0)
-    if (spec.name.size() > 5 && spec.name.compare(spec.name.size() - 5, 5, "/time") == 0)
-      for (size_t i = 0; i < spec.ref.size(); ++i) p[spec.ref.offset + i] = 0.001 * static_cast<double>(i + 1);
+  set_diffusion_times(layout, p, 0.001);  // times > 0, away from the kink of max(theta, 0)
   Mat x = random_matrix<Mat>(s.rows(), 3, 22);
   const Mat R = random_matrix<Mat>(s.rows(), 5, 23);
   const DropoutDraw draw{true, 5};
@@ -198,9 +203,7 @@ TEST(DiffusionNet, OnWaveKernelSignaturesIgnoresARigidMotion) {
   std::vector<double> p(layout.size());
   std::mt19937_64 rng(31);
   init_params(layout, p.data(), rng);
-  for (const auto& spec : layout.specs())
-    if (spec.name.size() > 5 && spec.name.compare(spec.name.size() - 5, 5, "/time") == 0)
-      for (size_t i = 0; i < spec.ref.size(); ++i) p[spec.ref.offset + i] = 0.002 * static_cast<double>(i + 1);
+  set_diffusion_times(layout, p, 0.002);
   const Mat wa = wave_kernel_signature(a.basis, 16), wb = wave_kernel_signature(b.basis, 16);
   ASSERT_LT((wa - wb).norm(), 1e-8 * wa.norm());
   const Mat ya = net.forward(wa, stack<double>({&oa}), p.data(), {});
