@@ -41,8 +41,8 @@ struct UnaryBlock {
   LeakyReLU<Scalar> act;
   bool activate = true;  // false: linear + BN only (the bottleneck's second unary, shortcuts)
   Matrix<Scalar> h, hn, out;
-  std::string name;              // its tensors' prefix: "dec0/unary"
-  LayerProbe* probe = nullptr;   // told of every layer call (probe.h), or none
+  std::string name;             // its tensors' prefix: "dec0/unary"
+  LayerProbe* probe = nullptr;  // told of every layer call (probe.h), or none
 
   void declare(ParamLayout& layout, const std::string& block, Eigen::Index cin, Eigen::Index cout, bool with_act) {
     name = block;
@@ -108,9 +108,7 @@ struct ResnetBBlock {
   }
   Eigen::Index out_channels() const { return unary2.out_channels(); }
   // The probe of this block and of its unaries.
-  void set_probe(LayerProbe* p) {
-    probe = unary1.probe = unary2.probe = shortcut.probe = p;
-  }
+  void set_probe(LayerProbe* p) { probe = unary1.probe = unary2.probe = shortcut.probe = p; }
 
   // g: the level's own points and neighbours (not strided), or next-level queries in this
   // level's support with the pooling neighbours (strided); the same lists drive the pool.
