@@ -11,6 +11,26 @@
 
 namespace gfm::nn {
 
+namespace {
+
+// splitmix64's increment keeps the streams of different keys (shapes, blocks) apart.
+constexpr std::uint64_t kGolden = 0x9e3779b97f4a7c15ULL;
+
+// splitmix64's finalizer.
+std::uint64_t scramble(std::uint64_t z) {
+  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+  z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+  return z ^ (z >> 31);
+}
+
+// The seed of shape s's masks.
+std::uint64_t mask_seed(const DropoutDraw& draw, size_t s) {
+  const std::uint64_t key = draw.keys.empty() ? s : draw.keys.at(s);
+  return scramble(draw.seed + kGolden * (key + 1));
+}
+
+}  // namespace
+
 template <typename Scalar>
 void DiffusionNetBlock<Scalar>::declare(ParamLayout& layout, const std::string& block, Eigen::Index width,
                                         double dropout_p) {
@@ -41,7 +61,10 @@ const Matrix<Scalar>& DiffusionNetBlock<Scalar>::forward(const Matrix<Scalar>& x
   linear1.forward(a, h, params);
   bias1.forward(a, params);
   relu.forward(r, a);
-  dropout.forward(z, r, draw.training, draw.seed);
+  std::vector<MaskRows> runs;
+  for (size_t s = 0; s < ops.diffusion.size(); ++s) runs.push_back({ops.diffusion[s].begin, mask_seed(draw, s)});
+  if (runs.empty()) runs.push_back({0, draw.seed});
+  dropout.forward(z, r, draw.training, runs);
   linear2.forward(out, z, params);
   bias2.forward(out, params);
   out += x;
@@ -76,6 +99,23 @@ SurfaceOperators<Scalar>::SurfaceOperators(const Shape& shape, int k)
     : basis(shape.basis.evecs, shape.mass, shape.basis.evals, k),
       gradient(vertex_gradient(shape.mesh, tangent_frames(shape.mesh))) {}
 
+namespace {
+
+Mesh moved_mesh(const Shape& shape, const Eigen::MatrixXd& V) {
+  if (V.rows() != shape.mesh.V.rows() || V.cols() != 3)
+    throw InputError(shape.label() + ": moved vertices of the wrong size");
+  return Mesh{V, shape.mesh.F};
+}
+
+}  // namespace
+
+template <typename Scalar>
+SurfaceOperators<Scalar>::SurfaceOperators(const Shape& shape, const Eigen::MatrixXd& V, int k)
+    : basis(shape.basis.evecs, shape.mass, shape.basis.evals, k), gradient([&] {
+        const Mesh mesh = moved_mesh(shape, V);
+        return vertex_gradient(mesh, tangent_frames(mesh));
+      }()) {}
+
 template <typename Scalar>
 BatchOperators<Scalar> stack(const std::vector<const SurfaceOperators<Scalar>*>& shapes) {
   BatchOperators<Scalar> ops;
@@ -98,8 +138,8 @@ void declare_linear(ParamLayout& layout, const std::string& name, Linear<Scalar>
   bias.declare(layout, name, cout, cin);
 }
 
-// Block b's dropout seed: splitmix64's increment keeps the blocks' masks apart.
-std::uint64_t block_seed(std::uint64_t seed, size_t b) { return seed + 0x9e3779b97f4a7c15ULL * (b + 1); }
+// Block b's dropout seed.
+std::uint64_t block_seed(std::uint64_t seed, size_t b) { return scramble(seed + kGolden * (b + 1)); }
 
 }  // namespace
 
@@ -124,7 +164,7 @@ const Matrix<Scalar>& DiffusionNet<Scalar>::forward(const Matrix<Scalar>& x0, co
   first_bias_.forward(x_, params);
   const Matrix<Scalar>* x = &x_;
   for (size_t b = 0; b < blocks_.size(); ++b)
-    x = &blocks_[b].forward(*x, ops, params, {draw.training, block_seed(draw.seed, b)});
+    x = &blocks_[b].forward(*x, ops, params, {draw.training, block_seed(draw.seed, b), draw.keys});
   last_.forward(out_, *x, params);
   last_bias_.forward(out_, params);
   return out_;

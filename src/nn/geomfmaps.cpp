@@ -1,133 +1,8 @@
 #include "gfm/nn/geomfmaps.h"
 
-#include <nlohmann/json.hpp>
-
-#include "gfm/mesh/orientation.h"
 #include "gfm/util/error.h"
-#include "util/json_fields.h"
 
 namespace gfm::nn {
-
-namespace {
-
-// The configuration's fields, in one list for both directions (util/json_fields.h).
-template <typename Config, typename Field>
-void for_each_field(Config& c, Field&& f) {
-  f("widths", c.network.widths);
-  f("in_features", c.network.in_features);
-  f("out_features", c.network.out_features);
-  f("kernel_size", c.network.kernel_size);
-  f("kernel_seed", c.network.kernel_seed);
-  f("dl", c.network.dl);
-  f("k", c.k);
-  f("lambda", c.lambda);
-  f("orient", c.orient);
-  f("orient_features", c.orient_features);
-  f("conv_limits", c.limits.conv);
-  f("pool_limits", c.limits.pool);
-}
-
-}  // namespace
-
-std::string config_to_json(const GeomFmapsConfig& c) {
-  nlohmann::json j;
-  for_each_field(c, [&](const char* key, const auto& value) { j[key] = json_field_value(value); });
-  return j.dump();
-}
-
-GeomFmapsConfig config_from_json(const std::string& text, const std::string& where) {
-  nlohmann::json j;
-  try {
-    j = nlohmann::json::parse(text);
-  } catch (const nlohmann::json::exception& e) {
-    throw InputError(where + ": not valid JSON (" + e.what() + ")");
-  }
-  if (!j.is_object()) throw InputError(where + ": the configuration must be a JSON object");
-  GeomFmapsConfig c;
-  for_each_field(c, [&](const char* key, auto& value) { read_json_field(j, key, value, where); });
-  // Upper bounds well above any sensible model, so that a damaged or hostile configuration
-  // is refused by name before the network allocates its weights.
-  if (c.network.widths.empty()) throw InputError(where + ": 'widths' must list at least one level");
-  if (c.network.widths.size() > 12)
-    throw InputError(where + ": 'widths' lists " + std::to_string(c.network.widths.size()) + " levels (at most 12)");
-  for (int w : c.network.widths)
-    if (w < 8 || w > 8192 || w % 4 != 0)
-      throw InputError(where + ": every width must be a multiple of 4 from 8 to 8192 (got " + std::to_string(w) + ")");
-  if (c.network.out_features < 1 || c.network.out_features > 4096)
-    throw InputError(where + ": 'out_features' must be from 1 to 4096");
-  if (c.network.in_features != 4) throw InputError(where + ": 'in_features' must be 4 ([1, x, y, z])");
-  if (c.network.kernel_size < 1 || c.network.kernel_size > 200)
-    throw InputError(where + ": 'kernel_size' must be from 1 to 200 (KPConv uses 15)");
-  if (!(c.network.dl > 0 && c.network.dl <= 10))
-    throw InputError(where + ": 'dl' must be in (0, 10] (unit-area shapes)");
-  if (c.k < 1 || c.k > 5000) throw InputError(where + ": 'k' must be from 1 to 5000");
-  if (!(c.lambda >= 0 && c.lambda <= 1e6)) throw InputError(where + ": 'lambda' must be in [0, 1e6]");
-  if (!(c.orient >= 0 && c.orient <= 1e6)) throw InputError(where + ": 'orient' must be in [0, 1e6]");
-  if (c.orient_features < 1 || c.orient_features > 4096)
-    throw InputError(where + ": 'orient_features' must be from 1 to 4096");
-  for (const auto* list : {&c.limits.conv, &c.limits.pool})
-    for (int n : *list)
-      if (n < 1 || n > 10000)
-        throw InputError(where + ": '" + (list == &c.limits.conv ? "conv" : "pool") +
-                         "_limits' entries must be from 1 to 10000 neighbours (got " + std::to_string(n) + ")");
-  const size_t L = c.network.widths.size();
-  if (!c.limits.conv.empty() && c.limits.conv.size() != L)
-    throw InputError(where + ": 'conv_limits' needs one entry per level (" + std::to_string(L) + ")");
-  if (!c.limits.pool.empty() && c.limits.pool.size() + 1 != L)
-    throw InputError(where + ": 'pool_limits' needs one entry per level but the last (" + std::to_string(L - 1) + ")");
-  return c;
-}
-
-namespace {
-
-PyramidOptions pyramid_options(const GeomFmapsConfig& config, bool crop) {
-  PyramidOptions o;
-  o.dl = config.network.dl;
-  o.levels = config.levels();
-  if (crop) o.limits = config.limits;
-  return o;
-}
-
-void check_basis(const Shape& shape, int k) {
-  if (shape.basis.size() < k)
-    throw InputError(shape.label() + ": the basis has " + std::to_string(shape.basis.size()) +
-                     " eigenpairs, the model needs k = " + std::to_string(k));
-}
-
-}  // namespace
-
-PreparedShape prepare_shape(const Shape& shape, const GeomFmapsConfig& config) {
-  return prepare_shape(shape, shape.mesh.V, config);
-}
-
-PreparedShape prepare_shape(const Shape& shape, const Eigen::MatrixXd& V, const GeomFmapsConfig& config,
-                            const SpectralOrientation* orientation) {
-  check_basis(shape, config.k);
-  if (V.rows() != shape.mesh.V.rows() || V.cols() != 3)
-    throw InputError("prepare_shape: " + shape.name + ": moved vertices of the wrong size");
-  PreparedShape p;
-  p.name = shape.name;
-  try {  // the subsampling and the pyramid know points, not shapes: their messages get the shape's label
-    p.sub = subsample_shape(V, shape.basis.evecs.leftCols(config.k), shape.mass, config.network.dl);
-    p.pyramid = build_pyramid(p.sub.points, pyramid_options(config, true));
-  } catch (const InputError& e) {
-    throw InputError(shape.label() + ": " + e.what());
-  }
-  p.evals = shape.basis.evals.head(config.k);
-  if (config.orient > 0) p.orientation = orientation ? *orientation : shape_orientation(shape, config.k);
-  return p;
-}
-
-SpectralOrientation shape_orientation(const Shape& shape, int k) {
-  check_basis(shape, k);
-  const FaceOrientation faces = orient_faces(shape.mesh, shape.label());
-  return SpectralOrientation(shape.mesh, shape.basis.evecs.leftCols(k), faces.sign);
-}
-
-Pyramid uncropped_pyramid(const Shape& shape, const GeomFmapsConfig& config) {
-  const GridSubsample sub = grid_subsample(shape.mesh.V, config.network.dl);
-  return build_pyramid(sub.points, pyramid_options(config, false));
-}
 
 template <typename Scalar>
 GeomFmaps<Scalar>::OrientedLayer::OrientedLayer(const GeomFmapsConfig& config, const PreparedShape& source,
@@ -158,7 +33,7 @@ void GeomFmaps<Scalar>::OrientedLayer::backward(const Eigen::MatrixXd& dC, Eigen
 template <typename Scalar>
 double GeomFmaps<Scalar>::loss(const std::vector<const PreparedShape*>& shapes, const std::vector<Pair>& pairs,
                                const Scalar* params, Scalar* grads, const std::vector<Eigen::Matrix3d>* rotations,
-                               const DataParallel* dp) {
+                               const DataParallel* dp, std::optional<std::uint64_t> dropout_seed) {
   if (shapes.empty() || pairs.empty()) throw InputError("GeomFmaps::loss: empty batch");
   GFM_ASSERT(!using_population_, "GeomFmaps::loss: population statistics are for inference only");
   if (rotations && rotations->size() != shapes.size())
@@ -175,9 +50,7 @@ double GeomFmaps<Scalar>::loss(const std::vector<const PreparedShape*>& shapes, 
         p.C_gt->cols() != shapes[static_cast<size_t>(p.source)]->evals.size())
       throw InputError("GeomFmaps::loss: a pair's C_gt is not target k by source k");
   }
-  for (const PreparedShape* s : shapes)
-    if (s->pyramid.levels.empty() || s->sub.MPhi_sub.rows() != s->pyramid.levels[0].size())
-      throw InputError("GeomFmaps::loss: a shape's projection does not match its subsampled points");
+  for (const PreparedShape* s : shapes) backbone_->check(*s);
   if (config_.orient > 0)
     for (const PreparedShape* s : shapes)
       if (s->orientation.k() != s->evals.size())
@@ -192,24 +65,26 @@ double GeomFmaps<Scalar>::loss(const std::vector<const PreparedShape*>& shapes, 
     if (!dp || dp->owned[static_cast<size_t>(s)]) mine.push_back(s);
   if (mine.empty()) throw InputError("GeomFmaps::loss: this process owns no shape of the batch");
   const int num_mine = static_cast<int>(mine.size());
-  std::vector<const Pyramid*> parts;
+  std::vector<const PreparedShape*> parts;
   std::vector<Eigen::Matrix3d> my_rotations;
+  BatchDraw draw;
   for (int s : mine) {
-    parts.push_back(&shapes[static_cast<size_t>(s)]->pyramid);
+    parts.push_back(shapes[static_cast<size_t>(s)]);
     if (rotations) my_rotations.push_back((*rotations)[static_cast<size_t>(s)]);
+    draw.keys.push_back(static_cast<std::uint64_t>(s));
   }
+  if (rotations) draw.rotations = &my_rotations;
+  draw.training = dropout_seed.has_value();
+  draw.seed = dropout_seed.value_or(0);
   phases_ = Phases();
   Stopwatch watch;
-  batch_ = stack_pyramids(parts);
-  if (rotations) rotate(batch_, my_rotations);
   struct AcrossGuard {  // batch norm back to per-call statistics, whatever happens
-    KPFCNN<Scalar>& net;
+    Backbone<Scalar>& net;
     ~AcrossGuard() { net.set_across(nullptr); }
-  } guard{net_};
-  net_.set_across(dp && dp->sync_batch_norm ? &dp->sum : nullptr);
-  const Matrix<Scalar> x0 = input_features<Scalar>(batch_.levels[0].points);
-  const Matrix<Scalar>& F = net_.forward(batch_, x0, params);
-  GFM_ASSERT(F.rows() == batch_.levels[0].size(), "GeomFmaps::loss: the network returned the wrong number of rows");
+  } guard{*backbone_};
+  backbone_->set_across(dp && dp->sync_batch_norm ? &dp->sum : nullptr);
+  const Matrix<Scalar>& F = backbone_->forward(parts, draw, params);
+  const std::vector<Eigen::Index>& offsets = backbone_->offsets();
   phases_.forward = watch.lap();
 
   // Spectral coefficients of every shape's features: A_s = (M_s Phi_s)_sub^T F_s (k by d).
@@ -218,7 +93,7 @@ double GeomFmaps<Scalar>::loss(const std::vector<const PreparedShape*>& shapes, 
 #pragma omp parallel for schedule(dynamic, 1)
   for (int m = 0; m < num_mine; ++m) {
     const size_t su = static_cast<size_t>(mine[static_cast<size_t>(m)]);
-    proj[su].forward(coef[su], F, batch_.levels[0].offsets[static_cast<size_t>(m)], shapes[su]->sub.MPhi_sub);
+    proj[su].forward(coef[su], F, offsets[static_cast<size_t>(m)], shapes[su]->sub.MPhi_sub);
   }
   if (dp) share_coefficients(coef, *dp);
   phases_.coefficients = watch.lap();
@@ -266,7 +141,7 @@ double GeomFmaps<Scalar>::loss(const std::vector<const PreparedShape*>& shapes, 
       }
       proj[static_cast<size_t>(s)].backward(&dF, dcoef);  // the shape's own rows only
     }
-    net_.backward(nullptr, dF, params, grads);
+    backbone_->backward(dF, params, grads);
     phases_.backward = watch.lap();
   }
   return total / static_cast<double>(num_pairs);
@@ -283,7 +158,7 @@ Eigen::MatrixXd GeomFmaps<Scalar>::fmap(const PreparedShape& source, const Prepa
 template <typename Scalar>
 std::vector<std::string> GeomFmaps<Scalar>::batch_norm_names() const {
   std::vector<std::string> names;
-  for (const BatchNorm<Scalar>* bn : net_.batch_norms()) {
+  for (const BatchNorm<Scalar>* bn : backbone_->batch_norms()) {
     const auto& specs = layout_.specs();
     const auto it = std::find_if(specs.begin(), specs.end(), [&](const ParamSpec& p) {
       return p.ref.offset == bn->gamma.offset && p.ref.size() == bn->gamma.size();
@@ -301,7 +176,7 @@ template <typename Scalar>
 void GeomFmaps<Scalar>::estimate_population(const std::vector<const PreparedShape*>& shapes, const Scalar* params) {
   if (shapes.empty()) throw InputError("GeomFmaps::estimate_population: no shapes");
   use_population(false);
-  std::vector<BatchNorm<Scalar>*> bns = net_.batch_norms();
+  std::vector<BatchNorm<Scalar>*> bns = backbone_->batch_norms();
   std::vector<BatchNormSums> sums(bns.size());
   for (size_t i = 0; i < bns.size(); ++i) bns[i]->observe = &sums[i];
   try {
@@ -319,7 +194,7 @@ void GeomFmaps<Scalar>::estimate_population(const std::vector<const PreparedShap
 
 template <typename Scalar>
 void GeomFmaps<Scalar>::use_population(bool on) {
-  std::vector<BatchNorm<Scalar>*> bns = net_.batch_norms();
+  std::vector<BatchNorm<Scalar>*> bns = backbone_->batch_norms();
   GFM_ASSERT(!on || population_.size() == bns.size(), "GeomFmaps::use_population: no population statistics");
   for (size_t i = 0; i < bns.size(); ++i) bns[i]->fixed = on ? &population_[i] : nullptr;
   using_population_ = on;
@@ -328,10 +203,8 @@ void GeomFmaps<Scalar>::use_population(bool on) {
 template <typename Scalar>
 ModelFile GeomFmaps<Scalar>::to_model_file(const Scalar* params) const {
   ModelFile m = make_model_file(layout_, params, config_to_json(config_));
-  const auto convs = net_.convolutions();
-  const auto& names = net_.convolution_names();
-  for (size_t i = 0; i < convs.size(); ++i)
-    m.constants[names[i] + "/kernel_points"] = convs[i]->kernel / (kKernelRadiusFactor * convs[i]->sigma);
+  if (!config_.kpconv()) m.version = 2;
+  backbone_->write_constants(m);
   if (!population_.empty()) {
     const std::vector<std::string> bn_names = batch_norm_names();
     for (size_t i = 0; i < bn_names.size(); ++i) m.constants[bn_names[i] + "/population"] = population_[i];
@@ -343,20 +216,12 @@ template <typename Scalar>
 void GeomFmaps<Scalar>::load_model_file(const ModelFile& m, std::vector<Scalar>& params) {
   params.resize(layout_.size());
   copy_weights(m, layout_, params.data());
-  auto convs = net_.convolutions();
-  const auto& names = net_.convolution_names();
-  for (size_t i = 0; i < convs.size(); ++i) {
-    const auto it = m.constants.find(names[i] + "/kernel_points");
-    if (it == m.constants.end()) throw InputError(m.path + ": model file has no kernel points for " + names[i]);
-    if (it->second.rows() != convs[i]->K || it->second.cols() != 3)
-      throw InputError(m.path + ": kernel points of " + names[i] + " have the wrong shape");
-    convs[i]->set_kernel(it->second, convs[i]->sigma);
-  }
+  backbone_->read_constants(m);
   // Population statistics: all of them or none.
   use_population(false);
   population_.clear();
   const std::vector<std::string> bn_names = batch_norm_names();
-  const std::vector<BatchNorm<Scalar>*> bns = net_.batch_norms();
+  const std::vector<BatchNorm<Scalar>*> bns = backbone_->batch_norms();
   size_t found = 0;
   for (const std::string& name : bn_names) found += m.constants.count(name + "/population");
   if (found == 0) return;
@@ -432,16 +297,6 @@ void GeomFmaps<Scalar>::share_coefficients(std::vector<Eigen::MatrixXd>& coef, c
     GFM_ASSERT(buffer[s * stride] == static_cast<double>(rows) && buffer[s * stride + 1] == static_cast<double>(cols),
                "GeomFmaps::loss: a shape of the batch has no single owner among the processes");
     coef[s] = Eigen::Map<const Eigen::MatrixXd>(buffer.data() + s * stride + 2, rows, cols);
-  }
-}
-
-template <typename Scalar>
-void GeomFmaps<Scalar>::rotate(Pyramid& pyr, const std::vector<Eigen::Matrix3d>& rotations) {
-  for (auto& level : pyr.levels) {
-    for (size_t s = 0; s < rotations.size(); ++s) {
-      auto block = level.points.middleRows(level.offsets[s], level.lengths[s]);
-      block = (block * rotations[s].transpose()).eval();
-    }
   }
 }
 

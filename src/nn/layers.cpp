@@ -312,18 +312,33 @@ std::uint64_t mix(std::uint64_t z) {
 
 template <typename Scalar>
 void Dropout<Scalar>::forward(Matrix<Scalar>& y, const Matrix<Scalar>& x, bool training, std::uint64_t seed) {
+  forward(y, x, training, std::vector<MaskRows>{{0, seed}});
+}
+
+template <typename Scalar>
+void Dropout<Scalar>::forward(Matrix<Scalar>& y, const Matrix<Scalar>& x, bool training,
+                              const std::vector<MaskRows>& runs) {
   if (!(p >= 0 && p < 1)) throw InputError("Dropout: p must lie in [0, 1)");
+  if (runs.empty() || runs[0].begin != 0) throw InputError("Dropout: the runs of rows must start at row 0");
+  for (size_t j = 1; j < runs.size(); ++j)
+    if (runs[j].begin < runs[j - 1].begin || runs[j].begin > x.rows())
+      throw InputError("Dropout: the runs of rows must be in order and within the rows");
   active = training && p > 0;
   if (!active) {
     y = x;
     return;
   }
-  const std::uint64_t key = mix(seed);
   const Scalar keep = static_cast<Scalar>(1.0 / (1.0 - p));
   scale.resize(x.rows(), x.cols());
-  for (Eigen::Index i = 0; i < scale.size(); ++i) {
-    const double u = static_cast<double>(mix(key ^ static_cast<std::uint64_t>(i)) >> 11) * (1.0 / 9007199254740992.0);
-    scale.data()[i] = u < p ? Scalar(0) : keep;
+  for (size_t j = 0; j < runs.size(); ++j) {
+    const std::uint64_t key = mix(runs[j].seed);
+    const Eigen::Index first = runs[j].begin * x.cols();
+    const Eigen::Index last = (j + 1 < runs.size() ? runs[j + 1].begin : x.rows()) * x.cols();
+    for (Eigen::Index i = first; i < last; ++i) {
+      const std::uint64_t counter = static_cast<std::uint64_t>(i - first);
+      const double u = static_cast<double>(mix(key ^ counter) >> 11) * (1.0 / 9007199254740992.0);
+      scale.data()[i] = u < p ? Scalar(0) : keep;
+    }
   }
   y = (x.array() * scale.array()).matrix();
 }

@@ -25,7 +25,11 @@ namespace {
 using json = nlohmann::ordered_json;
 
 constexpr char kMagic[8] = {'G', 'F', 'M', 'M', 'O', 'D', 'E', 'L'};
+// The format versions this build reads and writes: 1, and 2 for a model whose configuration
+// names a backbone other than KPConv (so that a build from before backbones refuses it by its
+// version rather than by a missing tensor). The layout is the same.
 constexpr std::uint32_t kVersion = 1;
+constexpr std::uint32_t kLatestVersion = 2;
 constexpr std::size_t kHeaderBytes = 8 + 4 + 8 + 8;
 constexpr const char* kFormatName = "gfm-model";
 
@@ -46,6 +50,8 @@ std::string shape(Eigen::Index rows, Eigen::Index cols) { return std::to_string(
 
 // Consistency of a model in memory; returns "" or the first problem found.
 std::string model_problem(const ModelFile& m) {
+  if (m.version < kVersion || m.version > kLatestVersion)
+    return "format version " + std::to_string(m.version) + " is not one this build writes";
   std::set<std::string> names;
   std::size_t next = 0;
   for (std::size_t i = 0; i < m.tensors.size(); ++i) {
@@ -165,9 +171,10 @@ Header read_header(const std::string& path, const std::string& bytes) {
   header.seek(sizeof(kMagic), "the header");
   Header h;
   h.version = header.u32("the header");
-  if (h.version != kVersion)
+  if (h.version < kVersion || h.version > kLatestVersion)
     throw InputError(path + ": unsupported model format version " + std::to_string(h.version) +
-                     " (this build reads version " + std::to_string(kVersion) + ")");
+                     " (this build reads versions " + std::to_string(kVersion) + " to " +
+                     std::to_string(kLatestVersion) + ")");
   h.manifest_bytes = header.u64("the header");
   h.manifest_hash = header.u64("the header");
   return h;
@@ -388,7 +395,7 @@ void save_model(const std::string& path, const ModelFile& m) {
   BinaryWriter payload;
   json manifest;
   manifest["format"] = kFormatName;
-  manifest["version"] = kVersion;
+  manifest["version"] = m.version;
   manifest["scalar"] = "float32";
   manifest["config"] = config;
   json tensors = json::array();
@@ -436,7 +443,7 @@ void save_model(const std::string& path, const ModelFile& m) {
   const std::string text = manifest.dump(1);
   BinaryWriter header;
   header.bytes(kMagic, sizeof(kMagic));
-  header.u32(kVersion);
+  header.u32(m.version);
   header.u64(text.size());
   header.u64(fnv1a64(text));
 
@@ -461,6 +468,7 @@ ModelFile load_model(const std::string& path) {
 
   ModelFile m;
   m.path = path;
+  m.version = header.version;
   m.config_json = top.config_json;
   m.tensors = read_tensor_table(rd, manifest);
   const Section weights = sections.read(rd.field(manifest, "weights", ""), "weights", "the weight buffer");

@@ -1,8 +1,9 @@
 // The small model and the three synthetic shapes that the GeomFmaps tests share
-// (test_geomfmaps.cpp, test_geomfmaps_data_parallel.cpp).
+// (test_geomfmaps.cpp, test_geomfmaps_data_parallel.cpp, test_geomfmaps_diffusion.cpp).
 #pragma once
 
 #include <Eigen/Core>
+#include <optional>
 #include <random>
 #include <vector>
 
@@ -75,7 +76,8 @@ using test::SingleThread;
 inline double directional_gradient_gap(GeomFmaps<double>& model, const std::vector<const PreparedShape*>& shapes,
                                        const std::vector<GeomFmaps<double>::Pair>& pairs, const std::vector<double>& p,
                                        const std::vector<double>& g, std::uint64_t seed,
-                                       const std::vector<Eigen::Matrix3d>* rot = nullptr) {
+                                       const std::vector<Eigen::Matrix3d>* rot = nullptr,
+                                       std::optional<std::uint64_t> dropout = std::nullopt) {
   const SingleThread one;
   std::mt19937_64 rng(seed);
   std::normal_distribution<double> nd;
@@ -92,9 +94,9 @@ inline double directional_gradient_gap(GeomFmaps<double>& model, const std::vect
     pp[i] += h * v[i];
     pm[i] -= h * v[i];
   }
-  const double num =
-      (model.loss(shapes, pairs, pp.data(), nullptr, rot) - model.loss(shapes, pairs, pm.data(), nullptr, rot)) /
-      (2 * h);
+  const double num = (model.loss(shapes, pairs, pp.data(), nullptr, rot, nullptr, dropout) -
+                      model.loss(shapes, pairs, pm.data(), nullptr, rot, nullptr, dropout)) /
+                     (2 * h);
   return std::abs(num - gv) / std::abs(gv);
 }
 

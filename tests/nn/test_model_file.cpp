@@ -312,8 +312,13 @@ TEST_F(ModelFileFixture, NotAModelFile) {
 
 TEST_F(ModelFileFixture, UnsupportedVersion) {
   std::string bad = good;
+  bad[8] = 3;
+  expect_load_error(write("v3.gfm", bad), "unsupported model format version 3");
+  bad[8] = 0;
+  expect_load_error(write("v0.gfm", bad), "unsupported model format version 0");
+  // Version 2 is read, but header and manifest must agree on it.
   bad[8] = 2;
-  expect_load_error(write("v2.gfm", bad), "unsupported model format version 2");
+  expect_load_error(write("v2.gfm", bad), "version 1 differs from the header's 2");
   bad[8] = 0;
   bad[11] = 1;
   expect_load_error(write("vbig.gfm", bad), "unsupported model format version 16777216");

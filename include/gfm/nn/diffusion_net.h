@@ -30,10 +30,14 @@ struct BatchOperators {
   std::vector<GradientRows<Scalar>> gradient;
 };
 
-// Whether a forward call trains (dropout on) and the seed of its dropout masks.
+// Whether a forward call trains (dropout on) and the seed of its dropout masks. Each shape of
+// the batch draws its own masks from the seed and its key (the shape's index in the stack when
+// `keys` is empty, else keys[s]), so a shape gets the same masks in any batch that gives it the
+// same key (a data-parallel process runs a part of the batch with the keys of the whole).
 struct DropoutDraw {
   bool training = false;
   std::uint64_t seed = 0;
+  std::vector<std::uint64_t> keys;  // one per shape of the batch, or empty
 };
 
 template <typename Scalar>
@@ -65,6 +69,9 @@ struct SurfaceOperators {
   // From a shape (its normalized mesh, mass and basis) and k <= the basis's size. Throws
   // InputError on a k the basis does not have, or a mesh without frames (tangent_frames).
   SurfaceOperators(const Shape& shape, int k);
+  // Same, with the gradients of the mesh moved to vertices V (#V by 3; training's scaling and
+  // noise), the basis kept.
+  SurfaceOperators(const Shape& shape, const Eigen::MatrixXd& V, int k);
   Eigen::Index rows() const { return basis.rows(); }
 };
 

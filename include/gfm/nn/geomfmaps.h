@@ -1,11 +1,11 @@
-// The whole learned model of the paper: KPConv features -> projection on the bases ->
-// regularized functional-map layer -> spectral loss, with the gradient of that loss for
-// every weight (method.md). One call gives the loss of a batch of pairs, with or without
-// its gradient; another gives the functional map of a test pair.
+// The whole learned model of the paper: backbone features (KPConv or DiffusionNet,
+// nn/backbone.h) -> projection on the bases -> regularized functional-map layer -> spectral
+// loss, with the gradient of that loss for every weight (method.md). One call gives the loss
+// of a batch of pairs, with or without its gradient; another gives the functional map of a
+// test pair.
 //
-// A shape enters as a PreparedShape: its level-0 points (the normalized mesh's vertices
-// grid-subsampled at dl), the carried basis rows Phi_sub and (M Phi)_sub for the first k
-// eigenpairs, its pyramid and its first k eigenvalues. Preparing is done once per shape.
+// A shape enters as a PreparedShape (nn/prepared_shape.h), made once per shape for the
+// model's configuration.
 #pragma once
 
 #include <Eigen/Core>
@@ -15,71 +15,23 @@
 #include <string>
 #include <vector>
 
+#include <memory>
+#include <optional>
+
 #include "gfm/fmaps/fmap.h"
 #include "gfm/fmaps/orientation.h"
+#include "gfm/nn/backbone.h"
 #include "gfm/nn/kpfcnn.h"
+#include "gfm/nn/model_config.h"
 #include "gfm/nn/model_file.h"
 #include "gfm/nn/params.h"
+#include "gfm/nn/prepared_shape.h"
 #include "gfm/nn/spectral.h"
-#include "gfm/pointcloud/pyramid.h"
-#include "gfm/pointcloud/subsample.h"
 #include "gfm/spectral/shape.h"
 #include "gfm/util/error.h"
 #include "gfm/util/stopwatch.h"
 
 namespace gfm::nn {
-
-struct GeomFmapsConfig {
-  NetworkConfig network;     // widths (one per pyramid level), out_features, K, kernel seed, dl
-  int k = 30;                // size of the functional map (k by k)
-  double lambda = 1e-3;      // Laplacian regularization of the layer; 0 = the old (FMNet) layer
-  double orient = 0;         // relative weight of the orientation-preserving term (fmap.h
-                             // OrientedFmap); 0 = off, which is also what a model file without
-                             // the field (one written before the term existed) means
-  int orient_features = 16;  // learned features whose orientation operators enter the term
-                             // (evenly spaced over the out_features columns)
-  NeighborLimits limits;     // per-level neighbour limits (calibrated on a dataset); empty = none
-  int levels() const { return network.levels(); }
-};
-
-// JSON text of a configuration, and back. from_json throws InputError naming `where` (a
-// file, an option) and the field at fault; fields left out keep their defaults.
-std::string config_to_json(const GeomFmapsConfig& config);
-GeomFmapsConfig config_from_json(const std::string& json, const std::string& where);
-
-struct PreparedShape {
-  std::string name;
-  SubsampledShape sub;              // level-0 points (n by 3), Phi_sub and MPhi_sub (n by k)
-  Pyramid pyramid;                  // levels() levels, cropped to config.limits
-  Eigen::VectorXd evals;            // the first k eigenvalues
-  SpectralOrientation orientation;  // operators of the first k eigenfunctions (config.orient > 0)
-  int size() const { return static_cast<int>(sub.points.rows()); }
-};
-
-// The orientation operators of a shape's first k eigenfunctions, with its faces wound
-// outwards (orient_faces; throws InputError for a surface that cannot be oriented).
-SpectralOrientation shape_orientation(const Shape& shape, int k);
-
-// From a shape (normalized mesh and its basis with at least k eigenpairs). Throws
-// InputError when the basis is too small.
-PreparedShape prepare_shape(const Shape& shape, const GeomFmapsConfig& config);
-// Same, with the shape's vertices replaced by V (a moved copy of shape.mesh.V: training's
-// scaling and noise), keeping its basis and mass. The orientation operators do not depend
-// on V: pass the shape's, when already computed, to skip computing them again.
-PreparedShape prepare_shape(const Shape& shape, const Eigen::MatrixXd& V, const GeomFmapsConfig& config,
-                            const SpectralOrientation* orientation = nullptr);
-
-// The pyramid of the shape without any crop (for calibrate_neighbor_limits).
-Pyramid uncropped_pyramid(const Shape& shape, const GeomFmapsConfig& config);
-
-// Input features of a level-0 point cloud: rows [1, x, y, z].
-template <typename Scalar>
-Matrix<Scalar> input_features(const Eigen::MatrixXd& points) {
-  Matrix<Scalar> x(points.rows(), 4);
-  x.col(0).setOnes();
-  x.rightCols(3) = points.cast<Scalar>();
-  return x;
-}
 
 template <typename Scalar>
 class GeomFmaps {
@@ -92,9 +44,10 @@ class GeomFmaps {
     const Eigen::MatrixXd* C_gt = nullptr;
   };
 
-  explicit GeomFmaps(const GeomFmapsConfig& config) : config_(config), net_(config.network, layout_) {
+  explicit GeomFmaps(const GeomFmapsConfig& config) : config_(config) {
     if (config.k < 1) throw InputError("GeomFmaps: k must be positive");
     if (config.lambda < 0) throw InputError("GeomFmaps: lambda must be >= 0");
+    backbone_ = make_backbone<Scalar>(config, layout_);
   }
 
   // Not copyable: the network's layers hold pointers into the model (population statistics).
@@ -104,13 +57,19 @@ class GeomFmaps {
   const GeomFmapsConfig& config() const { return config_; }
   const ParamLayout& layout() const { return layout_; }
   std::size_t num_params() const { return layout_.size(); }
-  KPFCNN<Scalar>& network() { return net_; }
-  const KPFCNN<Scalar>& network() const { return net_; }
+  Backbone<Scalar>& backbone() { return *backbone_; }
+  // The KPConv network of a KPConv model (benches, probes); throws InputError for another backbone.
+  KPFCNN<Scalar>& network() {
+    if (!backbone_->kpfcnn()) throw InputError("GeomFmaps::network: the model's backbone is not KPConv");
+    return *backbone_->kpfcnn();
+  }
 
   // Mean spectral loss over `pairs`. All the batch's shapes go through the network in one
   // call (batch-norm statistics over all of them). rotations: none, or one 3 by 3 matrix
   // per shape applied to its points (augmentation; distances, hence neighbour lists, are
-  // unchanged). If grads is given, d(mean loss)/d(params) is ADDED to it.
+  // unchanged; DiffusionNet's intrinsic inputs do not change). dropout_seed: training's
+  // dropout (DiffusionNet) with masks from this seed and each shape's index in the batch;
+  // none: no dropout. If grads is given, d(mean loss)/d(params) is ADDED to it.
   //
   // After the network, the work is spread over the cores twice: each shape's spectral
   // coefficients (and, backward, its rows of dL/dF) on a thread of their own, then each
@@ -148,11 +107,12 @@ class GeomFmaps {
   const Phases& last_phases() const { return phases_; }
   double loss(const std::vector<const PreparedShape*>& shapes, const std::vector<Pair>& pairs, const Scalar* params,
               Scalar* grads = nullptr, const std::vector<Eigen::Matrix3d>* rotations = nullptr,
-              const DataParallel* dp = nullptr);
+              const DataParallel* dp = nullptr, std::optional<std::uint64_t> dropout_seed = std::nullopt);
 
   // Learned features of one shape (its own network call): n by out_features.
   Matrix<Scalar> features(const PreparedShape& shape, const Scalar* params) {
-    return net_.forward(shape.pyramid, input_features<Scalar>(shape.pyramid.levels[0].points), params);
+    backbone_->check(shape);
+    return backbone_->forward({&shape}, BatchDraw(), params);
   }
 
   // Spectral coefficients of one shape's learned features, A = (M Phi)_sub^T F (k by
@@ -174,8 +134,10 @@ class GeomFmaps {
   void use_population(bool on);
   const std::vector<Eigen::MatrixXd>& population() const { return population_; }  // 2 by C each
 
-  // A model file holding the configuration, the weights, every KPConv's kernel points and,
-  // when estimated, the batch norms' population statistics ("NAME/population", 2 by C).
+  // A model file holding the configuration, the weights, the backbone's constants (every
+  // KPConv's kernel points) and, when estimated, the batch norms' population statistics
+  // ("NAME/population", 2 by C). Format version 1 for a KPConv model, 2 for another backbone
+  // (which a build from before backbones refuses by its version).
   ModelFile to_model_file(const Scalar* params) const;
 
   // Loads a model file's weights into params (resized), its kernel points into the network
@@ -216,14 +178,11 @@ class GeomFmaps {
                                  std::vector<Eigen::MatrixXd>& dB, const std::vector<Pair>& pairs,
                                  const std::vector<Eigen::MatrixXd>& coef, const DataParallel& dp);
 
-  static void rotate(Pyramid& pyr, const std::vector<Eigen::Matrix3d>& rotations);
-
   GeomFmapsConfig config_;
   ParamLayout layout_;
-  KPFCNN<Scalar> net_;
+  std::unique_ptr<Backbone<Scalar>> backbone_;
   std::vector<Eigen::MatrixXd> population_;  // per batch norm (batch_norms() order), or none
   bool using_population_ = false;
-  Pyramid batch_;  // the stacked pyramid of the last loss call (the network points into it)
   Phases phases_;  // of the last loss call
 };
 

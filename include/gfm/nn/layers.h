@@ -143,6 +143,13 @@ struct Bias {
   void backward(const Matrix<Scalar>& dy, Scalar* grads) const;
 };
 
+// A run of rows with a dropout mask of its own (Dropout): the run starting at row `begin`
+// (and ending where the next starts) draws its mask from `seed`.
+struct MaskRows {
+  Eigen::Index begin = 0;
+  std::uint64_t seed = 0;
+};
+
 // Inverted dropout: while training, y = x .* m / (1 - p), each m_ij 0 with probability p and 1
 // otherwise; at inference y = x. m is a function of the call's seed and the entry's index alone
 // (a counter-based generator), so a step is reproducible whatever the threads.
@@ -154,6 +161,11 @@ struct Dropout {
 
   // Throws InputError unless 0 <= p < 1.
   void forward(Matrix<Scalar>& y, const Matrix<Scalar>& x, bool training, std::uint64_t seed);
+  // Rows in runs, each with a mask of its own: entry (begin + r, c) of a run is drawn from its
+  // seed and r * cols + c, so a shape's mask is the same wherever the shape sits in a batch. The
+  // runs must tile the rows in order (runs[0].begin = 0); throws InputError otherwise. One run
+  // {0, seed} is the call above.
+  void forward(Matrix<Scalar>& y, const Matrix<Scalar>& x, bool training, const std::vector<MaskRows>& runs);
   // dx += dy .* m / (1 - p) (dy at inference).
   void backward(Matrix<Scalar>* dx, const Matrix<Scalar>& dy) const;
 };

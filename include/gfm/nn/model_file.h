@@ -3,7 +3,7 @@
 // Layout (all integers little-endian):
 //   offset  size  field
 //   0       8     magic "GFMMODEL"
-//   8       4     uint32 format version (1)
+//   8       4     uint32 format version (1; 2 for a model of another backbone than KPConv)
 //   12      8     uint64 manifest length L in bytes
 //   20      8     uint64 FNV-1a 64 checksum of the manifest bytes
 //   28      L     manifest: UTF-8 JSON object (below)
@@ -11,7 +11,7 @@
 // and nothing after the payload.
 //
 // Manifest:
-//   { "format": "gfm-model", "version": 1, "scalar": "float32",
+//   { "format": "gfm-model", "version": 1 or 2, "scalar": "float32",
 //     "config": { ...user configuration, any JSON object... },
 //     "tensors": [ {"name", "rows", "cols", "offset"} ... ],   offset in float32 elements
 //                                                              into the weight buffer
@@ -28,6 +28,7 @@
 
 #include <Eigen/Core>
 #include <cstddef>
+#include <cstdint>
 #include <map>
 #include <optional>
 #include <string>
@@ -56,6 +57,7 @@ struct TensorInfo {
 //  optimizer: the optimizer state, present in training checkpoints.
 //  path: the file it was loaded from (set by load_model; used in error messages).
 struct ModelFile {
+  std::uint32_t version = 1;  // the format version (1, or 2: a backbone other than KPConv)
   std::string config_json = "{}";
   std::vector<TensorInfo> tensors;
   std::vector<float> weights;
