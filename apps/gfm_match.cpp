@@ -124,7 +124,8 @@ void MatchTool::add_options(CLI::App& cli) {
                  "by the colour of its match");
   cli.add_option("--up", up,
                  "Up axis of the input shapes (x, y, z, -x, -y, -z): turned to +y before the model's features, "
-                 "which were trained with rotations about y only")
+                 "for a KPConv model, trained with rotations about y only (a DiffusionNet model on WKS or HKS "
+                 "needs none)")
       ->capture_default_str();
   cli.add_option("--source-up", source_up, "Up axis of the source (single pair; default --up)");
   cli.add_option("--target-up", target_up, "Up axis of the target (single pair; default --up)");

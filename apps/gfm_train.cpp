@@ -1,5 +1,5 @@
-// gfm-train: trains the GeomFmaps model (KPConv features + regularized functional-map
-// layer) on a dataset in the FAUST_r layout. Every hyperparameter lives in a JSON
+// gfm-train: trains the GeomFmaps model (KPConv or DiffusionNet features + regularized
+// functional-map layer) on a dataset in the FAUST_r layout. Every hyperparameter lives in a JSON
 // configuration (--print-config shows it with the defaults); options override it.
 #include <unistd.h>
 
@@ -51,6 +51,7 @@ struct TrainTool {
   app::Log log{"gfm-train"};
   CLI::App* cli_ = nullptr;
   std::vector<std::function<void(TrainConfig&)>> overrides;
+  std::vector<CLI::Option*> kpconv_options, diffusion_options;  // of one backbone only
   // The progress bar (or, into a file, a line per 5%).
   bool bar_open = false;
   const bool tty = isatty(fileno(stderr)) != 0;
@@ -124,9 +125,36 @@ void TrainTool::add_run_options(CLI::App& cli) {
 }
 
 void TrainTool::add_model_options(CLI::App& cli) {
+  bind_choice(
+      "--backbone", [](auto& c) -> auto& { return c.model.backbone; },
+      "Feature extractor: kpconv (the paper's, on subsampled points, reads xyz) or diffusionnet (on the mesh, "
+      "reads --input)");
+  diffusion_options.push_back(bind_choice(
+      "--input", [](auto& c) -> auto& { return c.model.diffusion.input; },
+      "diffusionnet: input features, wks or hks (intrinsic: no up axis) or xyz"));
+  diffusion_options.push_back(bind(
+      "--input-features", [](auto& c) -> auto& { return c.model.diffusion.input_features; },
+      "diffusionnet: WKS energies or HKS times")
+      ->check(app::positive));
+  diffusion_options.push_back(bind(
+      "--diffusion-eigs", [](auto& c) -> auto& { return c.model.diffusion.eigs; },
+      "diffusionnet: eigenpairs of the learned diffusion and of the input (at most k_store)")
+      ->check(app::positive));
+  diffusion_options.push_back(bind(
+      "--diffusion-width", [](auto& c) -> auto& { return c.model.diffusion.width; },
+      "diffusionnet: channels inside the blocks")
+      ->check(app::positive));
+  diffusion_options.push_back(bind(
+      "--diffusion-blocks", [](auto& c) -> auto& { return c.model.diffusion.blocks; }, "diffusionnet: blocks")
+      ->check(app::positive));
+  diffusion_options.push_back(bind(
+      "--dropout", [](auto& c) -> auto& { return c.model.diffusion.dropout; },
+      "diffusionnet: dropout probability in the blocks' MLPs (training only)")
+      ->check(CLI::Range(0.0, 0.99)));
   std::string default_widths;
   for (int w : cfg.model.network.widths) default_widths += (default_widths.empty() ? "" : ",") + std::to_string(w);
-  cli.add_option("--widths", widths, "Network widths per pyramid level")->default_str(default_widths);
+  kpconv_options.push_back(
+      cli.add_option("--widths", widths, "kpconv: network widths per pyramid level")->default_str(default_widths));
   bind(
       "--out-features", [](auto& c) -> auto& { return c.model.network.out_features; }, "Features per point")
       ->check(app::positive);
@@ -145,9 +173,9 @@ void TrainTool::add_model_options(CLI::App& cli) {
       "--orient-features", [](auto& c) -> auto& { return c.model.orient_features; },
       "Learned features whose orientation operators enter the term (evenly spaced)")
       ->check(app::positive);
-  bind(
-      "--dl", [](auto& c) -> auto& { return c.model.network.dl; }, "Level-0 grid cell (unit-area shapes)")
-      ->check(app::positive);
+  kpconv_options.push_back(bind(
+      "--dl", [](auto& c) -> auto& { return c.model.network.dl; }, "kpconv: level-0 grid cell (unit-area shapes)")
+      ->check(app::positive));
   bind_choice(
       "--optimizer", [](auto& c) -> auto& { return c.optimizer; }, "adam or sgd");
   bind(
@@ -220,6 +248,11 @@ void TrainTool::configure() {
     for (const auto& apply : overrides) apply(from_file);
     cfg = from_file;
   }
+  const bool kpconv = cfg.model.kpconv();
+  for (const CLI::Option* opt : kpconv ? diffusion_options : kpconv_options)
+    if (opt->count() > 0)
+      throw InputError(opt->get_name() + " is an option of the " + (kpconv ? "diffusionnet" : "kpconv") +
+                       " backbone, and this run's is " + enum_name(cfg.model.backbone) + " (--backbone)");
   if (!widths.empty()) cfg.model.network.widths = parse_widths(widths);
   if (no_rotate) cfg.rotate_up = cfg.rotate_all = false;
   if (rotate_all) cfg.rotate_all = true;

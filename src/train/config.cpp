@@ -1,4 +1,5 @@
 // The training configuration: its JSON form and its checks (train/config.h).
+#include <algorithm>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <type_traits>
@@ -89,9 +90,10 @@ TrainConfig train_config_from_json(const std::string& text, const std::string& w
     if constexpr (is_model<decltype(value)>) {
       if (!j.contains(key)) return;
       if (!j[key].is_object()) throw InputError(where + ": field 'model' must be an object");
-      const json& km = known.at(key);
+      const std::vector<std::string> km = nn::config_field_names();
       for (auto it = j[key].begin(); it != j[key].end(); ++it)
-        if (!km.contains(it.key())) throw InputError(where + ": unknown field 'model." + it.key() + "'");
+        if (std::find(km.begin(), km.end(), it.key()) == km.end())
+          throw InputError(where + ": unknown field 'model." + it.key() + "'");
       value = nn::config_from_json(j[key].dump(), where + " (model)");
     } else {
       read_json_field(j, key, value, where);
@@ -111,7 +113,9 @@ void validate_train_config(const TrainConfig& c, const std::string& where) {
   if (c.val_holdout > 0 && c.val_pairs == 0)
     bad("'val_holdout' takes shapes out of training for validation, but 'val_pairs' is 0");
   if (c.val_holdout == 1) bad("'val_holdout' must be at least 2 (validation needs pairs)");
-  if (c.k_store < c.model.k) bad("'k_store' must be at least model.k");
+  if (c.k_store < c.model.eigs_needed())
+    bad("'k_store' must be at least model.k" + std::string(c.model.kpconv() ? "" : " and model.diffusion_eigs") +
+        " (" + std::to_string(c.model.eigs_needed()) + ")");
   if (!(c.neighbor_percentile > 0 && c.neighbor_percentile <= 1)) bad("'neighbor_percentile' must be in (0, 1]");
   if (!(c.lr_start > 0) || !(c.lr_end > 0)) bad("learning rates must be positive");
   if (!(c.momentum >= 0 && c.momentum < 1)) bad("'momentum' must be in [0, 1)");

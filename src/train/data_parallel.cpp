@@ -24,9 +24,10 @@ std::vector<int> deal_by_points(const std::vector<long>& points, int ranks) {
   return owner;
 }
 
-long pyramid_points(const Pyramid& p) {
+long network_points(const nn::PreparedShape& s) {
+  if (s.pyramid.levels.empty()) return s.size();  // a backbone on the vertices
   long n = 0;
-  for (const auto& level : p.levels) n += static_cast<long>(level.size());
+  for (const auto& level : s.pyramid.levels) n += static_cast<long>(level.size());
   return n;
 }
 

@@ -7,19 +7,20 @@
 #include <utility>
 #include <vector>
 
-#include "gfm/pointcloud/pyramid.h"
+#include "gfm/nn/prepared_shape.h"
 #include "gfm/util/stopwatch.h"
 
 namespace gfm::training {
 
 // The rank that runs each shape of a batch through the network, the same on every rank:
-// the shapes in decreasing order of their points (all levels of the pyramid: the network's
-// cost follows them), each to the rank with the fewest points so far, the lower rank on a tie.
+// the shapes in decreasing order of their points (network_points: the network's cost
+// follows them), each to the rank with the fewest points so far, the lower rank on a tie.
 // Every rank gets a shape when there are at least as many shapes as ranks.
 std::vector<int> deal_by_points(const std::vector<long>& points, int ranks);
 
-// The points of all levels of a pyramid.
-long pyramid_points(const Pyramid& p);
+// The points the backbone runs a prepared shape's features on, which its cost follows: all
+// levels of KPConv's pyramid, or DiffusionNet's vertices.
+long network_points(const nn::PreparedShape& s);
 
 // The all-reduces of one step over several ranks: how many, their payload (bytes each rank
 // contributes) and their wall time, waits for the other ranks included.

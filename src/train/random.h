@@ -18,6 +18,7 @@ enum Purpose : std::uint64_t {
   kPairOrder = 2,       // index: the epoch
   kAugmentation = 3,    // index: the step
   kRemeshEdge = 4,      // index: FNV-1a of the re-meshed copy's name
+  kDropout = 5,         // index: the step (the seed of its dropout masks)
 };
 
 // Uniform double in [0, 1) from raw 64-bit draws (the same on every platform).

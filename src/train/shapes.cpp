@@ -81,7 +81,7 @@ std::vector<DataShape> remeshed_copies(const std::vector<DataShape>& originals, 
     }
   }
   ShapeOptions so = shape_options(cfg);
-  so.k = cfg.model.k;
+  so.k = cfg.model.eigs_needed();
   std::vector<DataShape> out(edge.size());
   auto make = [&](size_t i) {
     const DataShape& from = originals[i / N];

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <fstream>
 #include <memory>
+#include <optional>
 #include <nlohmann/json.hpp>
 
 #include "gfm/nn/optim.h"
@@ -96,6 +97,7 @@ class Trainer {
   void augment(Step& s);
   void ground_truth(Step& s);
   void loss_and_gradients(Step& s);
+  std::optional<std::uint64_t> dropout_seed(const Step& s) const;
   void check_finite(Step& s);
   void optimizer(Step& s);
   // Around the steps.
@@ -185,7 +187,7 @@ void Trainer::configure_model(RunStart start) {
   if (start == RunStart::resume) {
     checkpoint_ = std::make_unique<ModelFile>(load_model(folder_.checkpoint));
     cfg_.model = check_resume(*checkpoint_, cfg_, folder_.checkpoint);
-  } else if (cfg_.model.limits.conv.empty()) {
+  } else if (cfg_.model.kpconv() && cfg_.model.limits.conv.empty()) {
     std::vector<Pyramid> pyrs;
     for (const DataShape& s : items_) pyrs.push_back(nn::uncropped_pyramid(s.shape, cfg_.model));
     cfg_.model.limits = calibrate_neighbor_limits(pyrs, cfg_.neighbor_percentile);
@@ -273,7 +275,7 @@ void Trainer::augment(Step& s) {
   s.owner.assign(s.item.size(), 0);
   if (mpi::size() > 1) {
     std::vector<long> points;
-    for (size_t q = 0; q < s.item.size(); ++q) points.push_back(pyramid_points(data(q).prepared.pyramid));
+    for (size_t q = 0; q < s.item.size(); ++q) points.push_back(network_points(data(q).prepared));
     s.owner = deal_by_points(points, mpi::size());
   }
   std::vector<const Eigen::MatrixXd*> vertices;
@@ -322,6 +324,12 @@ void Trainer::ground_truth(Step& s) {
   }
 }
 
+// The seed of the step's dropout masks (a backbone with dropout), the same on every rank.
+std::optional<std::uint64_t> Trainer::dropout_seed(const Step& s) const {
+  if (cfg_.model.kpconv()) return std::nullopt;
+  return stream(cfg_.seed, kDropout, static_cast<std::uint64_t>(s.index))();
+}
+
 // Phases "forward" to "backward" (the network's loss, timed inside it), then "gradient_sum":
 // over several ranks, the whole batch's gradient (or this rank's slice of it) in every rank.
 void Trainer::loss_and_gradients(Step& s) {
@@ -334,7 +342,7 @@ void Trainer::loss_and_gradients(Step& s) {
     for (size_t q = 0; q < s.pairs.size(); ++q) dp.pairs_owned.push_back(mpi::owns(static_cast<long>(q)) ? 1 : 0);
     SyncCost& sync = s.sync;
     dp.sum = [&sync](std::vector<double>& v) { sync.time(v.size() * sizeof(double), [&] { mpi::sum_in_place(v); }); };
-    s.loss = model_->loss(s.shapes, s.pairs, params_.data(), grads_.data(), &s.rotations, &dp);
+    s.loss = model_->loss(s.shapes, s.pairs, params_.data(), grads_.data(), &s.rotations, &dp, dropout_seed(s));
     (void)s.watch.lap();
     const std::size_t align = nn::Optimizer<float>::kSliceAlignment;
     if (split_update_)  // this rank's slice of the whole batch's gradient
@@ -342,7 +350,7 @@ void Trainer::loss_and_gradients(Step& s) {
     else  // the whole batch's gradient on every rank
       s.sync.time(grads_.size() * sizeof(float), [&] { mpi::sum_in_place(grads_.data(), grads_.size()); });
   } else {
-    s.loss = model_->loss(s.shapes, s.pairs, params_.data(), grads_.data(), &s.rotations);
+    s.loss = model_->loss(s.shapes, s.pairs, params_.data(), grads_.data(), &s.rotations, nullptr, dropout_seed(s));
     (void)s.watch.lap();
   }
   s.t_gradient_sum = s.watch.lap();
