@@ -295,7 +295,11 @@ void Bias<Scalar>::forward(Matrix<Scalar>& x, const Scalar* params) const {
 
 template <typename Scalar>
 void Bias<Scalar>::backward(const Matrix<Scalar>& dy, Scalar* grads) const {
-  view(grads, b) += dy.colwise().sum();
+  // Summed into a vector of its own first: summed straight into grads, Eigen would sum the
+  // entries before the first aligned address of grads one way and the rest another, and the
+  // bits would depend on where the buffer lies.
+  const Matrix<Scalar> sums = dy.colwise().sum();
+  view(grads, b) += sums;
 }
 
 namespace {

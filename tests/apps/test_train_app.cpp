@@ -233,6 +233,58 @@ TEST(TrainApp, TrainsResumesExactlyAndMatches) {
 // of synth_000 under another name) holds out synth_003 and synth_004: it trains on
 // synth_000-002 and validates on (synth_003, synth_004), which is exactly the tiny dataset's
 // training on split "train" with validation on split "test".
+// The DiffusionNet backbone through the tools: training with dropout and scale jitter resumes
+// bit for bit, the model file is version 2 and matches in both modes, and the options of the
+// other backbone are refused by name.
+TEST(TrainApp, DiffusionNetTrainsResumesExactlyAndMatches) {
+  if (!std::filesystem::exists(app("gfm-train"))) GTEST_SKIP() << "gfm-train not built";
+  TempDir dir;
+  const std::string cache = dir.file("cache");
+  const std::string args = app("gfm-train") + " --dataset " + tiny_dataset() + " --cache-dir " + cache +
+                           " --backbone diffusionnet --input-features 8 --diffusion-eigs 16 --diffusion-width 8 "
+                           "--diffusion-blocks 2 --out-features 8 --k 8 --batch-pairs 2 --scale-jitter 0.1 "
+                           "--epochs 2 --checkpoint-every 2 --val-split test --val-pairs 1 --threads 2 -q --output ";
+  const std::string a = dir.file("a"), b = dir.file("b");
+  ASSERT_EQ(run(args + a, dir), 0) << slurp(dir.file("stderr.txt"));
+  const gfm::nn::ModelFile m = gfm::nn::load_model(a + "/model.gfm");
+  EXPECT_EQ(m.version, 2u);
+  EXPECT_NE(m.config_json.find("\"backbone\":\"diffusionnet\""), std::string::npos) << m.config_json;
+  ASSERT_EQ(run(args + b + " --stop-after 3", dir), 0) << slurp(dir.file("stderr.txt"));
+  ASSERT_EQ(run(args + b + " --resume", dir), 0) << slurp(dir.file("stderr.txt"));
+  EXPECT_EQ(weights(a + "/model.gfm"), weights(b + "/model.gfm"));
+  // With another dropout the weights differ (the test can fail).
+  ASSERT_EQ(run(args + dir.file("c") + " --dropout 0.2", dir), 0) << slurp(dir.file("stderr.txt"));
+  EXPECT_NE(weights(a + "/model.gfm"), weights(dir.file("c") + "/model.gfm"));
+
+  const std::string off = tiny_dataset() + "/off/";
+  ASSERT_EQ(run(app("gfm-match") + " " + off + "synth_003.off " + off + "synth_004.off " + dir.file("p.map") +
+                    " --model " + a + "/model.gfm --cache-dir " + cache + " -q",
+                dir),
+            0)
+      << slurp(dir.file("stderr.txt"));
+  std::filesystem::create_directories(dir.file("maps"));
+  ASSERT_EQ(run(app("gfm-match") + " --dataset " + tiny_dataset() + " --split test --out-dir " + dir.file("maps") +
+                    " --model " + a + "/model.gfm --cache-dir " + cache + " -q",
+                dir),
+            0)
+      << slurp(dir.file("stderr.txt"));
+  EXPECT_EQ(slurp(dir.file("maps/synth_003_synth_004.map")), slurp(dir.file("p.map")));
+
+  // Options of the other backbone, and a basis too small for the diffusion, are refused.
+  EXPECT_EQ(run(args + dir.file("d") + " --widths 8,16", dir), 2);
+  EXPECT_NE(slurp(dir.file("stderr.txt")).find("--widths is an option of the kpconv backbone"), std::string::npos)
+      << slurp(dir.file("stderr.txt"));
+  EXPECT_EQ(run(train_args(dir.file("e"), cache) + " --input hks", dir), 2);
+  EXPECT_NE(slurp(dir.file("stderr.txt")).find("--input is an option of the diffusionnet backbone"), std::string::npos)
+      << slurp(dir.file("stderr.txt"));
+  std::string big = args;
+  big.replace(big.find("--diffusion-eigs 16"), 19, "--diffusion-eigs 150");
+  EXPECT_EQ(run(big + dir.file("f"), dir), 2);
+  EXPECT_NE(slurp(dir.file("stderr.txt")).find("'k_store' must be at least model.k and model.diffusion_eigs (150)"),
+            std::string::npos)
+      << slurp(dir.file("stderr.txt"));
+}
+
 TEST(TrainApp, HoldoutValidatesOnShapesLeftOutOfTraining) {
   if (!std::filesystem::exists(app("gfm-train"))) GTEST_SKIP() << "gfm-train not built";
   namespace fs = std::filesystem;

@@ -1,10 +1,13 @@
 // The learned pipeline has to earn its place: trained for well under a minute on a small
-// upright synthetic family (gfm-synth --pose upright), its maps after ZoomOut must beat the
-// automatic pipeline's (WKS + ZoomOut) on the family's test pairs by a clear margin, with no
-// test pair flipped, for each of two training seeds. The whole path runs through the tools a
-// user runs: gfm-synth, gfm-train, gfm-match (batch mode) and gfm-eval.
+// synthetic family, its maps after ZoomOut must beat the automatic pipeline's (WKS + ZoomOut)
+// on the family's test pairs, with no test pair flipped, for each of two training seeds:
+//   - KPConv on an upright family (gfm-synth --pose upright), by a clear margin;
+//   - DiffusionNet on WKS on a family in random 3D rotations (--pose any), the case that
+//     breaks a model reading coordinates.
+// The whole path runs through the tools a user runs: gfm-synth, gfm-train, gfm-match (batch
+// mode) and gfm-eval.
 //
-// A model that flips whole shapes (a test pair scoring 20 and more, as models trained on
+// A model that flips whole shapes (a test pair scoring 20 and more, as KPConv models trained on
 // shapes in arbitrary 3D poses did) or that learned nothing fails here on any CPU.
 #include <gtest/gtest.h>
 
@@ -45,12 +48,40 @@ Scores score(const TempDir& dir, const std::string& root, const std::string& map
   return s;
 }
 
+// The scores of a model trained on a new family and of the automatic pipeline on its test pairs.
+struct Comparison {
+  Scores learned, automatic;
+};
+
+Comparison train_and_compare(const TempDir& dir, const std::string& synth, const std::string& train,
+                             const std::string& automatic_options) {
+  const std::string root = dir.file("family"), cache = " --cache-dir " + dir.file("cache");
+  EXPECT_EQ(run(app("gfm-synth") + " " + root + " " + synth + " -q", dir), 0) << slurp(dir.file("stderr.txt"));
+  EXPECT_EQ(run(app("gfm-train") + " --dataset " + root + " --output " + dir.file("run") + cache + " " + train +
+                    " --val-pairs 0 --threads 1 -q",
+                dir),
+            0)
+      << slurp(dir.file("stderr.txt"));
+  std::filesystem::create_directories(dir.file("learned"));
+  std::filesystem::create_directories(dir.file("automatic"));
+  EXPECT_EQ(run(app("gfm-match") + " --dataset " + root + " --split test --out-dir " + dir.file("learned") +
+                    " --model " + dir.file("run/model.gfm") + cache + " --threads 1 -q",
+                dir),
+            0)
+      << slurp(dir.file("stderr.txt"));
+  EXPECT_EQ(run(app("gfm-match") + " --dataset " + root + " --split test --out-dir " + dir.file("automatic") + cache +
+                    " " + automatic_options + " --threads 1 -q",
+                dir),
+            0)
+      << slurp(dir.file("stderr.txt"));
+  return {score(dir, root, dir.file("learned")), score(dir, root, dir.file("automatic"))};
+}
+
 class LearnedQuality : public ::testing::TestWithParam<int> {};
 
 TEST_P(LearnedQuality, BeatsTheAutomaticPipelineAfterZoomOut) {
   if (!std::filesystem::exists(app("gfm-train"))) GTEST_SKIP() << "the tools are not built";
   TempDir dir;
-  const std::string root = dir.file("family"), cache = " --cache-dir " + dir.file("cache");
   // 16 shapes of about 1000 vertices, 12 for training (132 ordered pairs) and 4 for testing
   // (6 pairs), bent and twisted more than gfm-synth's defaults: enough for the intrinsic
   // descriptors to confuse the two ends and sides of some pairs (the automatic pipeline
@@ -58,34 +89,33 @@ TEST_P(LearnedQuality, BeatsTheAutomaticPipelineAfterZoomOut) {
   // learned features, seeing the upright coordinates, tell apart (4.0-4.2, worst pair 5.3-6.1,
   // measured in native and GCC x86-64-v2 builds). The reference is that intrinsic pipeline (--orient 0);
   // with the orientation term the automatic pipeline scores 5.6 here.
-  ASSERT_EQ(
-      run(app("gfm-synth") + " " + root + " --shapes 16 --test 4 --pose upright --bend 1.5 --twist 1.2 --seed 1 -q",
-          dir),
-      0)
-      << slurp(dir.file("stderr.txt"));
   // 12 epochs of 33 steps, one thread (so that two of these tests share the cores).
-  ASSERT_EQ(run(app("gfm-train") + " --dataset " + root + " --output " + dir.file("run") + cache +
-                    " --epochs 12 --val-pairs 0 --threads 1 -q --seed " + std::to_string(GetParam()),
-                dir),
-            0)
-      << slurp(dir.file("stderr.txt"));
-  std::filesystem::create_directories(dir.file("learned"));
-  std::filesystem::create_directories(dir.file("automatic"));
-  ASSERT_EQ(run(app("gfm-match") + " --dataset " + root + " --split test --out-dir " + dir.file("learned") +
-                    " --model " + dir.file("run/model.gfm") + cache + " --threads 1 -q",
-                dir),
-            0)
-      << slurp(dir.file("stderr.txt"));
-  ASSERT_EQ(run(app("gfm-match") + " --dataset " + root + " --split test --out-dir " + dir.file("automatic") + cache +
-                    " --orient 0 --threads 1 -q",
-                dir),
-            0)
-      << slurp(dir.file("stderr.txt"));
-  const Scores learned = score(dir, root, dir.file("learned")), automatic = score(dir, root, dir.file("automatic"));
-  RecordProperty("learned_zoomout_x100", std::to_string(learned.mean));
-  RecordProperty("automatic_zoomout_x100", std::to_string(automatic.mean));
-  EXPECT_LT(learned.mean, 0.6 * automatic.mean) << "learned " << learned.mean << ", automatic " << automatic.mean;
-  EXPECT_LT(learned.worst, 10.0) << "a test pair is flipped (mean " << learned.mean << ")";
+  const Comparison c = train_and_compare(dir, "--shapes 16 --test 4 --pose upright --bend 1.5 --twist 1.2 --seed 1",
+                                         "--epochs 12 --seed " + std::to_string(GetParam()), "--orient 0");
+  RecordProperty("learned_zoomout_x100", std::to_string(c.learned.mean));
+  RecordProperty("automatic_zoomout_x100", std::to_string(c.automatic.mean));
+  EXPECT_LT(c.learned.mean, 0.6 * c.automatic.mean)
+      << "learned " << c.learned.mean << ", automatic " << c.automatic.mean;
+  EXPECT_LT(c.learned.worst, 10.0) << "a test pair is flipped (mean " << c.learned.mean << ")";
+}
+
+// The same family's shapes in random 3D rotations. Nothing tells the model which way is up:
+// DiffusionNet on WKS does not need to know. Against the automatic pipeline with its
+// orientation term, which tells left from right (5.6 here, worst pair 8.5), a small network
+// (32 channels, 32 WKS energies; 35 s on one thread) scored 4.2, worst pair 5.8 (seed 1).
+TEST_P(LearnedQuality, DiffusionNetMatchesShapesInAnyRotation) {
+  if (!std::filesystem::exists(app("gfm-train"))) GTEST_SKIP() << "the tools are not built";
+  TempDir dir;
+  const Comparison c =
+      train_and_compare(dir, "--shapes 16 --test 4 --pose any --bend 1.5 --twist 1.2 --seed 1",
+                        "--backbone diffusionnet --diffusion-width 32 --input-features 32 --epochs 12 --seed " +
+                            std::to_string(GetParam()),
+                        "");
+  RecordProperty("learned_zoomout_x100", std::to_string(c.learned.mean));
+  RecordProperty("automatic_zoomout_x100", std::to_string(c.automatic.mean));
+  EXPECT_LT(c.learned.mean, 0.9 * c.automatic.mean)
+      << "learned " << c.learned.mean << ", automatic " << c.automatic.mean;
+  EXPECT_LT(c.learned.worst, 10.0) << "a test pair is flipped (mean " << c.learned.mean << ")";
 }
 
 INSTANTIATE_TEST_SUITE_P(TwoSeeds, LearnedQuality, ::testing::Values(1, 2),

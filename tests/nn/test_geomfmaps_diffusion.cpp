@@ -248,5 +248,37 @@ TEST(GeomFmapsDiffusion, DataParallelWithDropoutIsTheWholeBatch) {
   EXPECT_LT(std::sqrt(gap / norm), 1e-10);
 }
 
+// The weights and their gradients live in plain buffers (a std::vector, a model file's), at
+// whatever address the heap gives: the loss and the gradient must not depend on it. They did
+// once (a bias's sum added straight into the gradient buffer, whose first entries before an
+// aligned address Eigen summed another way), and a resumed run then parted from the
+// uninterrupted one by a rounding.
+TEST(GeomFmapsDiffusion, LossAndGradientDoNotDependOnWhereTheBuffersLie) {
+  std::vector<PreparedShape> prep;
+  for (const Shape& s : family().shapes) prep.push_back(prepare_shape<float>(s, diffusion_config()));
+  const std::vector<const PreparedShape*> shapes = {&prep[0], &prep[1], &prep[2]};
+  const Eigen::MatrixXd C01 = ground_truth(0, 1, 8), C21 = ground_truth(2, 1, 8);
+  const std::vector<GeomFmaps<float>::Pair> pairs = {{0, 1, &C01}, {2, 1, &C21}};
+  GeomFmaps<float> model(diffusion_config());
+  const std::vector<float> p = initial_params(model, 3);
+  const size_t n = p.size();
+  double first_loss = 0;
+  std::vector<float> first_grad;
+  for (const size_t shift : {0, 1, 2, 3, 5, 7}) {
+    std::vector<float> params(n + 8, 0.f), grads(n + 8, 0.f);
+    std::copy(p.begin(), p.end(), params.begin() + static_cast<std::ptrdiff_t>(shift));
+    const double loss = model.loss(shapes, pairs, params.data() + shift, grads.data() + (7 - shift), nullptr, nullptr,
+                                   std::uint64_t(3));
+    const std::vector<float> g(grads.begin() + static_cast<std::ptrdiff_t>(7 - shift),
+                               grads.begin() + static_cast<std::ptrdiff_t>(7 - shift + n));
+    if (shift == 0) {
+      first_loss = loss, first_grad = g;
+      continue;
+    }
+    EXPECT_EQ(loss, first_loss) << "shift " << shift;
+    EXPECT_EQ(g, first_grad) << "shift " << shift;
+  }
+}
+
 }  // namespace
 }  // namespace gfm::nn
