@@ -7,6 +7,7 @@
 #include <utility>
 #include <vector>
 
+#include "gfm/mesh/orientation.h"
 #include "gfm/util/error.h"
 
 namespace gfm::nn {
@@ -95,16 +96,24 @@ void DiffusionNetBlock<Scalar>::backward(Matrix<Scalar>* dx, const Matrix<Scalar
 }
 
 template <typename Scalar>
-SurfaceOperators<Scalar>::SurfaceOperators(const Shape& shape, int k)
-    : basis(shape.basis.evecs, shape.mass, shape.basis.evals, k),
-      gradient(vertex_gradient(shape.mesh, tangent_frames(shape.mesh))) {}
+SurfaceOperators<Scalar>::SurfaceOperators(const Shape& shape, int k) : SurfaceOperators(shape, shape.mesh.V, k) {}
 
 namespace {
 
-Mesh moved_mesh(const Shape& shape, const Eigen::MatrixXd& V) {
+// The mesh with vertices V and its faces wound outwards (orient_faces), whatever the file's
+// winding: the frames' normals, hence the sign of e2 and of the gradient features, are then
+// the same on every shape. A surface that cannot be oriented keeps the file's winding.
+Mesh outward_mesh(const Shape& shape, const Eigen::MatrixXd& V) {
   if (V.rows() != shape.mesh.V.rows() || V.cols() != 3)
     throw InputError(shape.label() + ": moved vertices of the wrong size");
-  return Mesh{V, shape.mesh.F};
+  Mesh mesh{V, shape.mesh.F};
+  try {
+    const FaceOrientation o = orient_faces(mesh, shape.label());
+    for (int f = 0; f < mesh.num_faces(); ++f)
+      if (o.sign(f) < 0) std::swap(mesh.F(f, 1), mesh.F(f, 2));
+  } catch (const InputError&) {
+  }
+  return mesh;
 }
 
 }  // namespace
@@ -112,7 +121,7 @@ Mesh moved_mesh(const Shape& shape, const Eigen::MatrixXd& V) {
 template <typename Scalar>
 SurfaceOperators<Scalar>::SurfaceOperators(const Shape& shape, const Eigen::MatrixXd& V, int k)
     : basis(shape.basis.evecs, shape.mass, shape.basis.evals, k), gradient([&] {
-        const Mesh mesh = moved_mesh(shape, V);
+        const Mesh mesh = outward_mesh(shape, V);
         return vertex_gradient(mesh, tangent_frames(mesh));
       }()) {}
 

@@ -30,25 +30,41 @@ std::vector<std::vector<int>> vertex_neighbours(const Mesh& mesh) {
 
 }  // namespace
 
+// A vertex's normals cancel when their sum is shorter than this fraction of their lengths' sum.
+constexpr double kFoldTolerance = 1e-6;
+
 TangentFrames tangent_frames(const Mesh& mesh) {
   const int nv = mesh.num_vertices();
   TangentFrames t;
-  t.normal = Eigen::MatrixXd::Zero(nv, 3);
+  Eigen::MatrixXd sum = Eigen::MatrixXd::Zero(nv, 3);  // of the area normals around each vertex
+  Eigen::VectorXd area = Eigen::VectorXd::Zero(nv);    // of the faces around each vertex
   for (int f = 0; f < mesh.num_faces(); ++f) {
     const Eigen::Vector3d p0 = mesh.V.row(mesh.F(f, 0)), p1 = mesh.V.row(mesh.F(f, 1)), p2 = mesh.V.row(mesh.F(f, 2));
     const Eigen::RowVector3d area_normal = 0.5 * (p1 - p0).cross(p2 - p0).transpose();  // |.| = the face's area
-    for (int c = 0; c < 3; ++c) t.normal.row(mesh.F(f, c)) += area_normal;
+    for (int c = 0; c < 3; ++c) {
+      sum.row(mesh.F(f, c)) += area_normal;
+      area(mesh.F(f, c)) += area_normal.norm();
+    }
   }
   const std::vector<std::vector<int>> nbrs = vertex_neighbours(mesh);
+  t.normal.resize(nv, 3);
   t.e1.resize(nv, 3);
   t.e2.resize(nv, 3);
   for (int i = 0; i < nv; ++i) {
-    const double length = t.normal.row(i).norm();
-    if (nbrs[static_cast<size_t>(i)].empty())
-      throw InputError("tangent_frames: vertex " + std::to_string(i) + " belongs to no face");
-    if (!(length > 0))
-      throw InputError("tangent_frames: the face normals around vertex " + std::to_string(i) + " cancel");
-    const Eigen::Vector3d n = t.normal.row(i).transpose() / length;
+    const std::vector<int>& ring = nbrs[static_cast<size_t>(i)];
+    if (ring.empty()) throw InputError("tangent_frames: vertex " + std::to_string(i) + " belongs to no face");
+    Eigen::Vector3d normal = sum.row(i).transpose();
+    // Faces folded back onto each other (a zero-volume fin, met in re-meshed scans) cancel
+    // their normals: the neighbours' sums, which see the surface around the fold, stand in.
+    if (!(normal.norm() > kFoldTolerance * area(i))) {
+      for (int j : ring) normal += sum.row(j).transpose();
+      double ring_area = area(i);
+      for (int j : ring) ring_area += area(j);
+      if (!(normal.norm() > kFoldTolerance * ring_area))
+        throw InputError("tangent_frames: the face normals around vertex " + std::to_string(i) +
+                         " and around its neighbours cancel");
+    }
+    const Eigen::Vector3d n = normal.normalized();
     const Eigen::Vector3d edge = (mesh.V.row(nbrs[static_cast<size_t>(i)].front()) - mesh.V.row(i)).transpose();
     Eigen::Vector3d e1 = edge - edge.dot(n) * n;
     if (!(e1.norm() > 1e-12 * edge.norm())) {  // the edge along the normal: any tangent will do

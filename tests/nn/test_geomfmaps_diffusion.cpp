@@ -188,6 +188,19 @@ TEST(GeomFmapsDiffusion, IntrinsicInputIgnoresARigidMotion) {
   }
 }
 
+// The faces are wound outwards before the frames are made: a file that lists every face the
+// other way round gives the same features (the gradient features' sign follows the normals).
+TEST(GeomFmapsDiffusion, TheFilesWindingDoesNotMatter) {
+  const Shape& s = family().shapes[0];
+  Shape reversed = s;
+  reversed.mesh.F.col(1).swap(reversed.mesh.F.col(2));
+  const GeomFmapsConfig c = diffusion_config();
+  GeomFmaps<double> model(c);
+  const std::vector<double> p = initial_params(model, 6);
+  EXPECT_EQ(model.features(prepare_shape<double>(reversed, c), p.data()),
+            model.features(prepare_shape<double>(s, c), p.data()));
+}
+
 TEST(GeomFmapsDiffusion, ModelFileOfVersionTwoRoundTrips) {
   const test::TempDir dir;
   const GeomFmapsConfig c = diffusion_config();

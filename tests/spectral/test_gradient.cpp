@@ -4,6 +4,7 @@
 
 #include <Eigen/Geometry>
 #include <cmath>
+#include <string>
 
 #include "gfm/mesh/primitives.h"
 #include "gfm/spectral/gradient.h"
@@ -24,6 +25,37 @@ TEST(TangentFrames, AreOrthonormalAndRightHanded) {
     EXPECT_NEAR((a.cross(b) - n).norm(), 0, 1e-12);
     // The sphere's faces wind outwards: the normal points away from the centre.
     EXPECT_GT(n.dot(Eigen::Vector3d(m.V.row(i)).normalized()), 0.99);
+  }
+}
+
+// Vertex 0's four faces fold back onto each other in the plane z = 0, two by two (as a vertex
+// of a re-meshed FAUST scan does): their normals cancel exactly. Two of its neighbours share a
+// face that rises out of the plane, so their normals do not cancel, and they give vertex 0 its
+// normal. Without that face the normals cancel everywhere, and the frames are refused.
+TEST(TangentFrames, AVertexWhoseFacesFoldBackTakesItsNeighboursNormals) {
+  Mesh m;
+  m.V.resize(6, 3);
+  m.V << 0, 0, 0,   // the folded vertex
+      1, 0, 0,      // a
+      0, 1, 0,      // b
+      1, 1, 0,      // c = a + b
+      2, 0, 0,      // d = 2 a
+      1.5, 0.5, 1;  // above the plane
+  Eigen::MatrixXi folded(4, 3);
+  folded << 0, 1, 2, 0, 3, 1, 0, 2, 4, 0, 4, 3;
+  m.F.resize(5, 3);
+  m.F << folded, Eigen::RowVector3i(1, 4, 5);
+  const TangentFrames t = tangent_frames(m);
+  EXPECT_NEAR(t.normal.row(0).norm(), 1.0, 1e-12);
+  EXPECT_NEAR(t.normal.row(0).dot(t.e1.row(0)), 0.0, 1e-12);
+  EXPECT_NEAR(t.normal.row(0).dot(t.e2.row(0)), 0.0, 1e-12);
+  EXPECT_NEAR(t.e1.row(0).norm(), 1.0, 1e-12);
+  Mesh fold_only{m.V.topRows(5), folded};
+  try {
+    (void)tangent_frames(fold_only);
+    ADD_FAILURE() << "a surface whose normals cancel everywhere was accepted";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("and around its neighbours cancel"), std::string::npos) << e.what();
   }
 }
 

@@ -61,7 +61,8 @@ struct DiffusionNetBlock {
 };
 
 // A shape's operators for the backbone, in the layer's scalar type: its first k eigenpairs and
-// its vertex gradients in tangent frames. Made once per shape.
+// its vertex gradients in tangent frames, with the faces wound outwards first (orient_faces;
+// a surface that cannot be oriented keeps its winding). Made once per shape.
 template <typename Scalar>
 struct SurfaceOperators {
   DiffusionBasis<Scalar> basis;

@@ -24,9 +24,12 @@ struct TangentFrames {
 };
 
 // Normals: the area-weighted mean of the normals of the faces around the vertex (the faces'
-// winding gives their sign). e1: the edge to the vertex's lowest-numbered neighbour, projected
-// onto the tangent plane and normalized, so that the frame moves with the surface under a rigid
-// motion. Throws InputError on a vertex with no face, or whose faces' normals cancel.
+// winding gives their sign); where they cancel (their sum shorter than 1e-6 of their lengths'
+// sum: faces folded back onto each other), the mean over the vertex's faces and its
+// neighbours' faces. e1: the edge to the vertex's lowest-numbered neighbour, projected onto the
+// tangent plane and normalized, so that the frame moves with the surface under a rigid motion.
+// Throws InputError on a vertex with no face, or whose normals cancel even with its
+// neighbours'.
 TangentFrames tangent_frames(const Mesh& mesh);
 
 struct VertexGradient {
