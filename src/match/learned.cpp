@@ -31,6 +31,9 @@ LearnedModel::LearnedModel(const std::string& path) : impl_(std::make_unique<Imp
 bool LearnedModel::has_population() const { return impl_->model->has_population(); }
 
 void LearnedModel::use_population(bool on) {
+  if (on && !impl_->config.kpconv())
+    throw InputError(impl_->path + ": the model's backbone (" + enum_name(impl_->config.backbone) +
+                     ") has no batch norm, so --batch-norm population does not apply to it");
   if (on && !has_population())
     throw InputError(impl_->path +
                      ": model has no batch-norm population statistics (trained before they were stored); "

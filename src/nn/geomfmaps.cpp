@@ -177,6 +177,8 @@ void GeomFmaps<Scalar>::estimate_population(const std::vector<const PreparedShap
   if (shapes.empty()) throw InputError("GeomFmaps::estimate_population: no shapes");
   use_population(false);
   std::vector<BatchNorm<Scalar>*> bns = backbone_->batch_norms();
+  population_.clear();
+  if (bns.empty()) return;  // a backbone without batch norm has no statistics to keep
   std::vector<BatchNormSums> sums(bns.size());
   for (size_t i = 0; i < bns.size(); ++i) bns[i]->observe = &sums[i];
   try {

@@ -269,6 +269,12 @@ TEST(TrainApp, DiffusionNetTrainsResumesExactlyAndMatches) {
             0)
       << slurp(dir.file("stderr.txt"));
   EXPECT_EQ(slurp(dir.file("maps/synth_003_synth_004.map")), slurp(dir.file("p.map")));
+  EXPECT_EQ(run(app("gfm-match") + " " + off + "synth_003.off " + off + "synth_004.off " + dir.file("q.map") +
+                    " --model " + a + "/model.gfm --batch-norm population --cache-dir " + cache + " -q",
+                dir),
+            2);
+  EXPECT_NE(slurp(dir.file("stderr.txt")).find("(diffusionnet) has no batch norm"), std::string::npos)
+      << slurp(dir.file("stderr.txt"));
 
   // Options of the other backbone, and a basis too small for the diffusion, are refused.
   EXPECT_EQ(run(args + dir.file("d") + " --widths 8,16", dir), 2);
