@@ -178,12 +178,17 @@ void MatchTool::prepare() {
   if (!model_path.empty()) {
     model = std::make_unique<LearnedModel>(model_path);
     model->use_statistics(batch_norm);
-    shape_opt.k = std::max(shape_opt.k, model->k());
+    shape_opt.k = std::max(shape_opt.k, model->config().eigs_needed());
     if (match.zoomout && zoom_opt->count() == 0) {
       match.schedule = ZoomOutSchedule{model->k(), std::max(100, model->k()), 1};
       shape_opt.k = std::max(shape_opt.k, match.schedule.k1);
     }
-    log("model %s: k = %d, widths %zu levels", model_path.c_str(), model->k(), model->config().network.widths.size());
+    const nn::GeomFmapsConfig& mc = model->config();
+    if (mc.kpconv())
+      log("model %s: KPConv, k = %d, widths %zu levels", model_path.c_str(), model->k(), mc.network.widths.size());
+    else
+      log("model %s: DiffusionNet on %s, k = %d, %d blocks of %d channels", model_path.c_str(),
+          enum_name(mc.diffusion.input), model->k(), mc.diffusion.blocks, mc.diffusion.width);
   }
   validate_zoomout_samples(match);
 }

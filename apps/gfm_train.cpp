@@ -138,7 +138,7 @@ void TrainTool::add_model_options(CLI::App& cli) {
       ->check(app::positive));
   diffusion_options.push_back(bind(
       "--diffusion-eigs", [](auto& c) -> auto& { return c.model.diffusion.eigs; },
-      "diffusionnet: eigenpairs of the learned diffusion and of the input (at most k_store)")
+      "diffusionnet: eigenpairs of the learned diffusion and of the input (at most --k-store)")
       ->check(app::positive));
   diffusion_options.push_back(bind(
       "--diffusion-width", [](auto& c) -> auto& { return c.model.diffusion.width; },
@@ -160,6 +160,10 @@ void TrainTool::add_model_options(CLI::App& cli) {
       ->check(app::positive);
   bind(
       "--k", [](auto& c) -> auto& { return c.model.k; }, "Size of the functional map")
+      ->check(app::positive);
+  bind(
+      "--k-store", [](auto& c) -> auto& { return c.k_store; },
+      "Eigenpairs computed and cached per shape (at least --k, and --diffusion-eigs)")
       ->check(app::positive);
   bind(
       "--lambda", [](auto& c) -> auto& { return c.model.lambda; },

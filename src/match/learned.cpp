@@ -74,9 +74,9 @@ Eigen::MatrixXd LearnedModel::fmap21(const Shape& source, const Eigen::MatrixXd&
 MatchResult match_shapes_with_model(const Shape& s1, const Shape& s2, const LearnedModel& model, const MatchOptions& o,
                                     const ProgressFn& progress) {
   if (progress) progress("learned features", 0, 1);
-  const int k = model.k();
-  if (s1.basis.size() < k || s2.basis.size() < k)
-    throw InputError("the model needs bases of at least " + std::to_string(k) + " eigenpairs (--k-store)");
+  const int needed = model.config().eigs_needed();
+  if (s1.basis.size() < needed || s2.basis.size() < needed)
+    throw InputError("the model needs bases of at least " + std::to_string(needed) + " eigenpairs (--k-store)");
   const auto t0 = std::chrono::steady_clock::now();
   const Eigen::MatrixXd A1 = model.coefficients(s1), A2 = model.coefficients(s2);
   const double features = seconds_since(t0);
@@ -88,9 +88,9 @@ MatchResult match_shapes_with_model(const Shape& s1, const Shape& s2, const Lear
 MatchResult match_shapes_with_model(const Shape& s1, const Eigen::MatrixXd& A1, const Shape& s2,
                                     const Eigen::MatrixXd& A2, const LearnedModel& model, const MatchOptions& o,
                                     const ProgressFn& progress) {
-  const int k = model.k();
-  if (s1.basis.size() < k || s2.basis.size() < k)
-    throw InputError("the model needs bases of at least " + std::to_string(k) + " eigenpairs (--k-store)");
+  const int k = model.k(), needed = model.config().eigs_needed();
+  if (s1.basis.size() < needed || s2.basis.size() < needed)
+    throw InputError("the model needs bases of at least " + std::to_string(needed) + " eigenpairs (--k-store)");
   if (o.zoomout && (o.schedule.k0 > k))
     throw InputError("ZoomOut must start at most at the model's k = " + std::to_string(k) + " (schedule " +
                      o.schedule.to_string() + ")");

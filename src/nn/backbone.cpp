@@ -105,7 +105,8 @@ class DiffusionNetBackbone final : public Backbone<Scalar> {
       throw InputError("GeomFmaps: shape " + s.name + " was not prepared for the DiffusionNet backbone (in this " +
                        "precision)");
     if (in->operators.rows() != s.sub.MPhi_sub.rows() || in->features.rows() != s.sub.MPhi_sub.rows() ||
-        in->features.cols() != config_.diffusion.in_channels() || in->operators.basis.k() != config_.diffusion.eigs)
+        in->features.cols() != config_.diffusion.in_channels() || in->input != config_.diffusion.input ||
+        in->operators.basis.k() != config_.diffusion.eigs)
       throw InputError("GeomFmaps: shape " + s.name + " was prepared for another DiffusionNet configuration");
   }
 

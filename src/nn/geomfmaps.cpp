@@ -216,6 +216,9 @@ ModelFile GeomFmaps<Scalar>::to_model_file(const Scalar* params) const {
 
 template <typename Scalar>
 void GeomFmaps<Scalar>::load_model_file(const ModelFile& m, std::vector<Scalar>& params) {
+  if (!config_.kpconv() && m.version < 2)
+    throw InputError(m.path + ": a " + enum_name(config_.backbone) + " model in a file of format version " +
+                     std::to_string(m.version) + " (such models are written as version 2): the file is damaged");
   params.resize(layout_.size());
   copy_weights(m, layout_, params.data());
   backbone_->read_constants(m);

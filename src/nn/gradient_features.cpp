@@ -1,12 +1,14 @@
 // Spatial gradient features' products, compiled for float (training and matching) and double
 // (gradient tests). include/gfm/nn/gradient_features.h states the block and its derivatives.
-// The products run on the calling thread.
+// The dense products are split over the threads (parallel_gemm), the sparse ones by blocks of
+// rows (sparse_rows_product).
 #include "gfm/nn/gradient_features.h"
 
 #include <string>
 #include <vector>
 
 #include "gfm/nn/layers.h"
+#include "gfm/nn/parallel_gemm.h"
 #include "gfm/util/error.h"
 #include "nn/stacked_rows.h"
 
@@ -34,16 +36,18 @@ void SpatialGradientFeatures<Scalar>::forward(Matrix<Scalar>& y, const Matrix<Sc
   w_.resize(x.rows(), C);
   for (const GradientRows<Scalar>& s : shapes) {
     const Eigen::Index n = s.gradient->rows();
-    u_.middleRows(s.begin, n).noalias() = s.gradient->x * x.middleRows(s.begin, n);
-    w_.middleRows(s.begin, n).noalias() = s.gradient->y * x.middleRows(s.begin, n);
+    auto us = u_.middleRows(s.begin, n);
+    auto ws = w_.middleRows(s.begin, n);
+    detail::sparse_rows_product(us, s.gradient->x, x.middleRows(s.begin, n), false);
+    detail::sparse_rows_product(ws, s.gradient->y, x.middleRows(s.begin, n), false);
   }
   const auto Ar = view(params, A_re), Ai = view(params, A_im);
   b_re_.resize(x.rows(), C);
   b_im_.resize(x.rows(), C);
-  b_re_.noalias() = u_ * Ar;
-  b_re_.noalias() -= w_ * Ai;
-  b_im_.noalias() = u_ * Ai;
-  b_im_.noalias() += w_ * Ar;
+  detail::parallel_gemm(b_re_, u_, Ar, false);
+  detail::parallel_gemm(b_re_, w_, -Ai, true);
+  detail::parallel_gemm(b_im_, u_, Ai, false);
+  detail::parallel_gemm(b_im_, w_, Ar, true);
   y_ = (u_.array() * b_re_.array() + w_.array() * b_im_.array()).tanh().matrix();
   y = y_;
 }
@@ -59,22 +63,23 @@ void SpatialGradientFeatures<Scalar>::backward(Matrix<Scalar>* dx, const Matrix<
   const auto Ar = view(params, A_re), Ai = view(params, A_im);
   if (grads) {
     auto gAr = view(grads, A_re), gAi = view(grads, A_im);
-    gAr.noalias() += u_.transpose() * P;
-    gAr.noalias() += w_.transpose() * Q;
-    gAi.noalias() += u_.transpose() * Q;
-    gAi.noalias() -= w_.transpose() * P;
+    detail::parallel_gemm(gAr, u_.transpose(), P, true);
+    detail::parallel_gemm(gAr, w_.transpose(), Q, true);
+    detail::parallel_gemm(gAi, u_.transpose(), Q, true);
+    detail::parallel_gemm(gAi, w_.transpose(), -P, true);
   }
   if (!dx) return;
   prepare_grad(*dx, y_.rows(), C, "SpatialGradientFeatures");
   Matrix<Scalar> du = (ds.array() * b_re_.array()).matrix(), dw = (ds.array() * b_im_.array()).matrix();
-  du.noalias() += P * Ar.transpose();
-  du.noalias() += Q * Ai.transpose();
-  dw.noalias() -= P * Ai.transpose();
-  dw.noalias() += Q * Ar.transpose();
+  detail::parallel_gemm(du, P, Ar.transpose(), true);
+  detail::parallel_gemm(du, Q, Ai.transpose(), true);
+  detail::parallel_gemm(dw, P, -Ai.transpose(), true);
+  detail::parallel_gemm(dw, Q, Ar.transpose(), true);
   for (const GradientRows<Scalar>& s : shapes_) {
     const Eigen::Index n = s.gradient->rows();
-    dx->middleRows(s.begin, n).noalias() += s.gradient->x.transpose() * du.middleRows(s.begin, n);
-    dx->middleRows(s.begin, n).noalias() += s.gradient->y.transpose() * dw.middleRows(s.begin, n);
+    auto dxs = dx->middleRows(s.begin, n);
+    detail::sparse_rows_product(dxs, s.gradient->xt, du.middleRows(s.begin, n), true);
+    detail::sparse_rows_product(dxs, s.gradient->yt, dw.middleRows(s.begin, n), true);
   }
 }
 

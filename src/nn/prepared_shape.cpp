@@ -49,7 +49,7 @@ PreparedShape prepare_shape(const Shape& shape, const GeomFmapsConfig& config) {
 
 template <typename Scalar>
 PreparedShape prepare_shape(const Shape& shape, const Eigen::MatrixXd& V, const GeomFmapsConfig& config,
-                            const SpectralOrientation* orientation) {
+                            const PreparedShape* unmoved) {
   check_basis(shape, config);
   if (V.rows() != shape.mesh.V.rows() || V.cols() != 3)
     throw InputError("prepare_shape: " + shape.name + ": moved vertices of the wrong size");
@@ -61,8 +61,13 @@ PreparedShape prepare_shape(const Shape& shape, const Eigen::MatrixXd& V, const 
       p.pyramid = build_pyramid(p.sub.points, pyramid_options(config, true));
     } else {
       p.sub = every_vertex(shape, V, config.k);
+      const SurfaceInputs<Scalar>* same = unmoved ? unmoved->surface<Scalar>() : nullptr;
+      const bool reuse = same && config.diffusion.input != InputType::Xyz && same->input == config.diffusion.input &&
+                         same->features.cols() == config.diffusion.in_channels();
       auto surface = std::make_shared<SurfaceInputs<Scalar>>(SurfaceInputs<Scalar>{
-          SurfaceOperators<Scalar>(shape, V, config.diffusion.eigs), vertex_inputs(shape, V, config).cast<Scalar>()});
+          SurfaceOperators<Scalar>(shape, V, config.diffusion.eigs),
+          reuse ? same->features : Matrix<Scalar>(vertex_inputs(shape, V, config).cast<Scalar>()),
+          config.diffusion.input});
       if constexpr (std::is_same_v<Scalar, float>)
         p.surface32 = std::move(surface);
       else
@@ -72,7 +77,9 @@ PreparedShape prepare_shape(const Shape& shape, const Eigen::MatrixXd& V, const 
     throw InputError(shape.label() + ": " + e.what());
   }
   p.evals = shape.basis.evals.head(config.k);
-  if (config.orient > 0) p.orientation = orientation ? *orientation : shape_orientation(shape, config.k);
+  if (config.orient > 0)
+    p.orientation = unmoved && unmoved->orientation.k() == config.k ? unmoved->orientation
+                                                                     : shape_orientation(shape, config.k);
   return p;
 }
 
@@ -100,8 +107,8 @@ Pyramid uncropped_pyramid(const Shape& shape, const GeomFmapsConfig& config) {
 template PreparedShape prepare_shape<float>(const Shape&, const GeomFmapsConfig&);
 template PreparedShape prepare_shape<double>(const Shape&, const GeomFmapsConfig&);
 template PreparedShape prepare_shape<float>(const Shape&, const Eigen::MatrixXd&, const GeomFmapsConfig&,
-                                            const SpectralOrientation*);
+                                            const PreparedShape*);
 template PreparedShape prepare_shape<double>(const Shape&, const Eigen::MatrixXd&, const GeomFmapsConfig&,
-                                             const SpectralOrientation*);
+                                             const PreparedShape*);
 
 }  // namespace gfm::nn

@@ -287,7 +287,7 @@ void Trainer::augment(Step& s) {
     const size_t qu = static_cast<size_t>(q);
     if (!s.mine(qu)) return;  // another rank runs this shape through the network
     const DataShape& original = data(qu);
-    s.jittered[qu] = nn::prepare_shape(original.shape, moves.moved[qu], cfg_.model, &original.prepared.orientation);
+    s.jittered[qu] = nn::prepare_shape(original.shape, moves.moved[qu], cfg_.model, &original.prepared);
   });
   const bool moved = !moves.moved.empty();
   for (size_t q = 0; q < s.item.size(); ++q)

@@ -57,11 +57,13 @@ Comparison train_and_compare(const TempDir& dir, const std::string& synth, const
                              const std::string& automatic_options) {
   const std::string root = dir.file("family"), cache = " --cache-dir " + dir.file("cache");
   EXPECT_EQ(run(app("gfm-synth") + " " + root + " " + synth + " -q", dir), 0) << slurp(dir.file("stderr.txt"));
+  if (::testing::Test::HasFailure()) return {};  // a later step would only repeat the first failure
   EXPECT_EQ(run(app("gfm-train") + " --dataset " + root + " --output " + dir.file("run") + cache + " " + train +
                     " --val-pairs 0 --threads 1 -q",
                 dir),
             0)
       << slurp(dir.file("stderr.txt"));
+  if (::testing::Test::HasFailure()) return {};
   std::filesystem::create_directories(dir.file("learned"));
   std::filesystem::create_directories(dir.file("automatic"));
   EXPECT_EQ(run(app("gfm-match") + " --dataset " + root + " --split test --out-dir " + dir.file("learned") +
@@ -74,6 +76,7 @@ Comparison train_and_compare(const TempDir& dir, const std::string& synth, const
                 dir),
             0)
       << slurp(dir.file("stderr.txt"));
+  if (::testing::Test::HasFailure()) return {};
   return {score(dir, root, dir.file("learned")), score(dir, root, dir.file("automatic"))};
 }
 
@@ -92,6 +95,7 @@ TEST_P(LearnedQuality, BeatsTheAutomaticPipelineAfterZoomOut) {
   // 12 epochs of 33 steps, one thread (so that two of these tests share the cores).
   const Comparison c = train_and_compare(dir, "--shapes 16 --test 4 --pose upright --bend 1.5 --twist 1.2 --seed 1",
                                          "--epochs 12 --seed " + std::to_string(GetParam()), "--orient 0");
+  if (HasFailure()) return;
   RecordProperty("learned_zoomout_x100", std::to_string(c.learned.mean));
   RecordProperty("automatic_zoomout_x100", std::to_string(c.automatic.mean));
   EXPECT_LT(c.learned.mean, 0.6 * c.automatic.mean)
@@ -111,6 +115,7 @@ TEST_P(LearnedQuality, DiffusionNetMatchesShapesInAnyRotation) {
                         "--backbone diffusionnet --diffusion-width 32 --input-features 32 --epochs 12 --seed " +
                             std::to_string(GetParam()),
                         "");
+  if (HasFailure()) return;
   RecordProperty("learned_zoomout_x100", std::to_string(c.learned.mean));
   RecordProperty("automatic_zoomout_x100", std::to_string(c.automatic.mean));
   EXPECT_LT(c.learned.mean, 0.9 * c.automatic.mean)

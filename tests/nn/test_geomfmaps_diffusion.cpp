@@ -48,7 +48,10 @@ void lift_times(const GeomFmaps<double>& model, std::vector<double>& p) {
 
 TEST(GeomFmapsDiffusion, ConfigurationJsonHoldsItsBackbonesFieldsOnly) {
   const nlohmann::json kp = nlohmann::json::parse(config_to_json(GeomFmapsConfig()));
-  // A KPConv configuration is written as before there were backbones: the same fields.
+  // A KPConv configuration is written as before there were backbones: the same text.
+  EXPECT_EQ(config_to_json(GeomFmapsConfig()),
+            R"({"conv_limits":[],"dl":0.03,"in_features":4,"k":30,"kernel_seed":1,"kernel_size":15,"lambda":0.001,)"
+            R"("orient":0.0,"orient_features":16,"out_features":128,"pool_limits":[],"widths":[32,64,128,256,512]})");
   std::set<std::string> keys;
   for (auto it = kp.begin(); it != kp.end(); ++it) keys.insert(it.key());
   EXPECT_EQ(keys, (std::set<std::string>{"widths", "in_features", "out_features", "kernel_size", "kernel_seed", "dl",
@@ -201,6 +204,27 @@ TEST(GeomFmapsDiffusion, TheFilesWindingDoesNotMatter) {
             model.features(prepare_shape<double>(s, c), p.data()));
 }
 
+// With xyz input a rotation given to the loss turns the input, as preparing the turned shape
+// does; the rest of the network does not see it.
+TEST(GeomFmapsDiffusion, ARotationGivenToTheLossTurnsXyzInput) {
+  const GeomFmapsConfig c = diffusion_config(InputType::Xyz);
+  const Family& f = family();
+  const Eigen::Matrix3d R = Eigen::AngleAxisd(1.1, Eigen::Vector3d(1, -1, 2).normalized()).toRotationMatrix();
+  const std::vector<PreparedShape> plain = prepared(c);
+  std::vector<PreparedShape> turned;
+  for (const Shape& s : f.shapes) turned.push_back(prepare_shape<double>(s, s.mesh.V * R.transpose(), c));
+  const Eigen::MatrixXd C01 = ground_truth(0, 1, 8), C21 = ground_truth(2, 1, 8);
+  const std::vector<GeomFmaps<double>::Pair> pairs = {{0, 1, &C01}, {2, 1, &C21}};
+  GeomFmaps<double> model(c);
+  const std::vector<double> p = initial_params(model, 8);
+  const std::vector<Eigen::Matrix3d> rot(3, R);
+  const double by_loss = model.loss({&plain[0], &plain[1], &plain[2]}, pairs, p.data(), nullptr, &rot);
+  const double by_shape = model.loss({&turned[0], &turned[1], &turned[2]}, pairs, p.data());
+  const double unturned = model.loss({&plain[0], &plain[1], &plain[2]}, pairs, p.data());
+  EXPECT_LT(std::abs(by_loss - by_shape), 1e-10 * by_shape);
+  EXPECT_GT(std::abs(by_loss - unturned), 1e-6 * unturned);  // the rotation does reach the input
+}
+
 TEST(GeomFmapsDiffusion, ModelFileOfVersionTwoRoundTrips) {
   const test::TempDir dir;
   const GeomFmapsConfig c = diffusion_config();
@@ -222,6 +246,10 @@ TEST(GeomFmapsDiffusion, ModelFileOfVersionTwoRoundTrips) {
   const PreparedShape a = prepare_shape(family().shapes[0], back), b = prepare_shape(family().shapes[2], back);
   EXPECT_EQ(loaded.fmap(a, b, q.data()), model.fmap(a, b, p.data()));
   EXPECT_FALSE(loaded.has_population());
+  // A DiffusionNet configuration in a version-1 file is refused as damaged.
+  ModelFile old = file;
+  old.version = 1;
+  EXPECT_THROW(loaded.load_model_file(old, q), InputError);
 }
 
 // Two processes (threads), each running half of the batch's shapes with dropout on: the masks

@@ -30,8 +30,9 @@ TEST(TangentFrames, AreOrthonormalAndRightHanded) {
 
 // Vertex 0's four faces fold back onto each other in the plane z = 0, two by two (as a vertex
 // of a re-meshed FAUST scan does): their normals cancel exactly. Two of its neighbours share a
-// face that rises out of the plane, so their normals do not cancel, and they give vertex 0 its
-// normal. Without that face the normals cancel everywhere, and the frames are refused.
+// face that rises out of the plane, so their normals do not cancel, and they give vertex 0 the
+// normal of that face. Without it the neighbours' normals cancel as well, and the frames are
+// refused.
 TEST(TangentFrames, AVertexWhoseFacesFoldBackTakesItsNeighboursNormals) {
   Mesh m;
   m.V.resize(6, 3);
@@ -46,7 +47,7 @@ TEST(TangentFrames, AVertexWhoseFacesFoldBackTakesItsNeighboursNormals) {
   m.F.resize(5, 3);
   m.F << folded, Eigen::RowVector3i(1, 4, 5);
   const TangentFrames t = tangent_frames(m);
-  EXPECT_NEAR(t.normal.row(0).norm(), 1.0, 1e-12);
+  EXPECT_LT((t.normal.row(0) - Eigen::RowVector3d(0, -2, 1) / std::sqrt(5.0)).norm(), 1e-12) << t.normal.row(0);
   EXPECT_NEAR(t.normal.row(0).dot(t.e1.row(0)), 0.0, 1e-12);
   EXPECT_NEAR(t.normal.row(0).dot(t.e2.row(0)), 0.0, 1e-12);
   EXPECT_NEAR(t.e1.row(0).norm(), 1.0, 1e-12);

@@ -22,11 +22,15 @@
 
 namespace gfm::nn {
 
-// A shape's gradient operators in the layer's scalar type, made once per shape.
+// A shape's gradient operators in the layer's scalar type, made once per shape, with their
+// transposes (the backward pass's products then run row by row, like the forward's, so that
+// blocks of rows can go to threads of their own).
 template <typename Scalar>
 struct GradientOperator {
-  Eigen::SparseMatrix<Scalar, Eigen::RowMajor> x, y;  // V by V each
-  explicit GradientOperator(const VertexGradient& g) : x(g.x.cast<Scalar>()), y(g.y.cast<Scalar>()) {}
+  Eigen::SparseMatrix<Scalar, Eigen::RowMajor> x, y;    // V by V each
+  Eigen::SparseMatrix<Scalar, Eigen::RowMajor> xt, yt;  // their transposes
+  explicit GradientOperator(const VertexGradient& g)
+      : x(g.x.cast<Scalar>()), y(g.y.cast<Scalar>()), xt(x.transpose()), yt(y.transpose()) {}
   Eigen::Index rows() const { return x.rows(); }
 };
 

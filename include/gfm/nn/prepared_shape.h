@@ -27,6 +27,7 @@ template <typename Scalar>
 struct SurfaceInputs {
   SurfaceOperators<Scalar> operators;  // diffusion basis and vertex gradients
   Matrix<Scalar> features;             // per-vertex input features (V by in_channels)
+  InputType input = InputType::Wks;    // what they are
 };
 
 struct PreparedShape {
@@ -59,12 +60,12 @@ SpectralOrientation shape_orientation(const Shape& shape, int k);
 template <typename Scalar = float>
 PreparedShape prepare_shape(const Shape& shape, const GeomFmapsConfig& config);
 // Same, with the shape's vertices replaced by V (a moved copy of shape.mesh.V: training's
-// scaling and noise), keeping its basis and mass (hence WKS and HKS inputs). The orientation
-// operators do not depend on V: pass the shape's, when already computed, to skip computing them
-// again.
+// scaling and noise), keeping its basis and mass. What does not depend on V (the orientation
+// operators, WKS and HKS inputs) is taken from `unmoved`, the shape's own preparation, when it
+// is given, rather than computed again.
 template <typename Scalar = float>
 PreparedShape prepare_shape(const Shape& shape, const Eigen::MatrixXd& V, const GeomFmapsConfig& config,
-                            const SpectralOrientation* orientation = nullptr);
+                            const PreparedShape* unmoved = nullptr);
 
 // The pyramid of the shape without any crop (for calibrate_neighbor_limits; KPConv).
 Pyramid uncropped_pyramid(const Shape& shape, const GeomFmapsConfig& config);
@@ -86,8 +87,8 @@ Eigen::MatrixXd vertex_inputs(const Shape& shape, const Eigen::MatrixXd& V, cons
 extern template PreparedShape prepare_shape<float>(const Shape&, const GeomFmapsConfig&);
 extern template PreparedShape prepare_shape<double>(const Shape&, const GeomFmapsConfig&);
 extern template PreparedShape prepare_shape<float>(const Shape&, const Eigen::MatrixXd&, const GeomFmapsConfig&,
-                                                   const SpectralOrientation*);
+                                                   const PreparedShape*);
 extern template PreparedShape prepare_shape<double>(const Shape&, const Eigen::MatrixXd&, const GeomFmapsConfig&,
-                                                    const SpectralOrientation*);
+                                                    const PreparedShape*);
 
 }  // namespace gfm::nn
