@@ -16,6 +16,7 @@ option(GFM_NATIVE "Optimize for the building machine (-march=native)" ON)
 set(GFM_MARCH "" CACHE STRING "Target CPU (-march=VALUE); empty: native if GFM_NATIVE, else the compiler's default")
 option(GFM_BUILD_TESTS "Build the test suite" ON)
 option(GFM_BUILD_BENCH "Build the benchmarks (bench/)" OFF)
+include(GNUInstallDirs)
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(spectra REQUIRED)
@@ -73,6 +74,33 @@ if(GFM_FUZZ)
   target_link_options(gfm_flags INTERFACE -fsanitize=address,undefined)
 endif()
 
+# gfm_flags reaches only the project's own targets, never an installed package's consumers.
+# Its -march decides Eigen's alignment and allocator, which code that passes Eigen objects
+# across the library's interface must share: a matrix allocated by the library with AVX
+# (32-byte alignment, Eigen's own aligned malloc) and freed by a consumer compiled without it
+# (plain free) corrupts the heap, and the other way round. The values the library is compiled
+# with are read here by preprocessing Eigen with its flags, and the installed targets pass
+# them on (EIGEN_MAX_ALIGN_BYTES, EIGEN_MAX_STATIC_ALIGN_BYTES, EIGEN_MALLOC_ALREADY_ALIGNED).
+string(TOUPPER "${CMAKE_BUILD_TYPE}" build_type)
+separate_arguments(probe_flags UNIX_COMMAND "${CMAKE_CXX_FLAGS} ${CMAKE_CXX_FLAGS_${build_type}}")
+get_target_property(flag_options gfm_flags INTERFACE_COMPILE_OPTIONS)
+foreach(option ${flag_options})
+  string(REGEX REPLACE "^SHELL:" "" option "${option}")
+  separate_arguments(option UNIX_COMMAND "${option}")
+  list(APPEND probe_flags ${option})
+endforeach()
+get_target_property(eigen_includes Eigen3::Eigen INTERFACE_INCLUDE_DIRECTORIES)
+list(TRANSFORM eigen_includes PREPEND -I)
+set(macros "EIGEN_MAX_ALIGN_BYTES EIGEN_MAX_STATIC_ALIGN_BYTES EIGEN_MALLOC_ALREADY_ALIGNED")
+file(WRITE ${PROJECT_BINARY_DIR}/eigen_abi.cpp "#include <Eigen/Core>\ngfm_eigen_abi ${macros}\n")
+execute_process(COMMAND ${CMAKE_CXX_COMPILER} -std=c++17 ${probe_flags} ${eigen_includes} -E eigen_abi.cpp
+                WORKING_DIRECTORY ${PROJECT_BINARY_DIR} OUTPUT_VARIABLE eigen_abi ERROR_QUIET)
+if(NOT eigen_abi MATCHES "gfm_eigen_abi ([0-9]+) ([0-9]+) ([0-9]+)")
+  message(FATAL_ERROR "Could not read Eigen's alignment settings (${PROJECT_BINARY_DIR}/eigen_abi.cpp)")
+endif()
+set(GFM_EIGEN_ABI EIGEN_MAX_ALIGN_BYTES=${CMAKE_MATCH_1} EIGEN_MAX_STATIC_ALIGN_BYTES=${CMAKE_MATCH_2}
+                  EIGEN_MALLOC_ALREADY_ALIGNED=${CMAKE_MATCH_3})
+
 set(GFM_APPS gfm-match gfm-eval gfm-synth gfm-train)
 # The library's layers, lowest first (README.md, "Layout"). Each is a static library of the
 # sources in src/LAYER/, linked to the layer before it, so that a layer links against the
@@ -105,20 +133,33 @@ foreach(layer ${GFM_LAYERS})
       target_compile_definitions(${object} PRIVATE EIGEN_DONT_PARALLELIZE CGAL_DISABLE_ROUNDING_MATH_CHECK=ON
                                                    _USE_MATH_DEFINES CGAL_EIGEN3_ENABLED)
       target_link_libraries(${object} PRIVATE Eigen3::Eigen OpenMP::OpenMP_CXX gfm_flags CGAL::CGAL)
-      target_link_libraries(gfm_${layer} PRIVATE ${object})
+      # The objects go into the layer's archive as its own sources do; linking the object
+      # library instead would make it part of the layer's exported interface. What CGAL
+      # needs at link time (GMP, MPFR, threads) reaches whoever links the layer, and CGAL's
+      # compile flags do not reach the layer's other sources.
+      target_sources(gfm_${layer} PRIVATE $<TARGET_OBJECTS:${object}>)
+      target_link_libraries(gfm_${layer} INTERFACE $<LINK_ONLY:CGAL::CGAL>)
     else()
       target_sources(gfm_${layer} PRIVATE ${source})
     endif()
   endforeach()
-  target_include_directories(gfm_${layer} PUBLIC ${PROJECT_SOURCE_DIR}/include PRIVATE ${PROJECT_SOURCE_DIR}/src)
+  target_include_directories(gfm_${layer} PUBLIC $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/include>
+                                                $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>
+                                         PRIVATE ${PROJECT_SOURCE_DIR}/src)
   # Eigen's own OpenMP GEMM spins on a busy machine; the toolkit parallelizes its loops itself.
-  target_compile_definitions(gfm_${layer} PUBLIC EIGEN_DONT_PARALLELIZE PRIVATE _USE_MATH_DEFINES)
-  target_link_libraries(gfm_${layer} PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX gfm_flags ${below}
-                                     PRIVATE nlohmann_json::nlohmann_json)
+  target_compile_definitions(gfm_${layer} PUBLIC EIGEN_DONT_PARALLELIZE "$<INSTALL_INTERFACE:${GFM_EIGEN_ABI}>"
+                                          PRIVATE _USE_MATH_DEFINES)
+  target_compile_features(gfm_${layer} PUBLIC cxx_std_17)
+  # The installed package names the layers gfm::util, gfm::mesh, ... as the aliases do here.
+  set_target_properties(gfm_${layer} PROPERTIES EXPORT_NAME ${layer})
+  # nlohmann_json is header-only and used only inside the library: consumers need none of it.
+  target_link_libraries(gfm_${layer} PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX $<BUILD_INTERFACE:gfm_flags> ${below}
+                                     PRIVATE $<BUILD_INTERFACE:nlohmann_json::nlohmann_json>)
   set(below gfm_${layer})
 endforeach()
 target_link_libraries(gfm_mesh PRIVATE OpenMeshCore)
-target_link_libraries(gfm_spectral PRIVATE Spectra::Spectra)
+# Spectra is header-only: the installed package does not need it.
+target_link_libraries(gfm_spectral PRIVATE $<BUILD_INTERFACE:Spectra::Spectra>)
 # FLANN is used header-only; its headers reference LZ4 (index serialisation).
 target_include_directories(gfm_pointcloud SYSTEM PRIVATE ${FLANN_INCLUDE_DIR})
 target_link_libraries(gfm_pointcloud PRIVATE PkgConfig::LZ4)
@@ -148,6 +189,30 @@ foreach(app ${GFM_APPS})
   add_executable(${app} apps/${src}.cpp)
   target_link_libraries(${app} PRIVATE gfm CLI11::CLI11 nlohmann_json::nlohmann_json)
 endforeach()
+
+# The installed package (examples/cpp, scripts/check-install.sh): the public headers, the
+# layers' static libraries, the target gfm (their union) and the tools; find_package(gfm)
+# gives the targets gfm::gfm and gfm::LAYER.
+list(TRANSFORM GFM_LAYERS PREPEND gfm_ OUTPUT_VARIABLE layer_targets)
+install(DIRECTORY include/gfm DESTINATION ${CMAKE_INSTALL_INCLUDEDIR} FILES_MATCHING PATTERN "*.h")
+install(TARGETS ${layer_targets} gfm EXPORT gfmTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
+install(TARGETS ${GFM_APPS} RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+set(GFM_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/gfm)
+install(EXPORT gfmTargets NAMESPACE gfm:: DESTINATION ${GFM_CMAKE_DIR})
+include(CMakePackageConfigHelpers)
+# The static libraries' private dependencies are linked by their consumers: the package looks
+# for MPI only when the library was built with it.
+if(MPI_CXX_FOUND)
+  set(GFM_PACKAGE_MPI ON)
+else()
+  set(GFM_PACKAGE_MPI OFF)
+endif()
+configure_package_config_file(cmake/gfmConfig.cmake.in ${PROJECT_BINARY_DIR}/gfmConfig.cmake
+                              INSTALL_DESTINATION ${GFM_CMAKE_DIR})
+# Before 1.0 a minor version may change the interface.
+write_basic_package_version_file(${PROJECT_BINARY_DIR}/gfmConfigVersion.cmake COMPATIBILITY SameMinorVersion)
+install(FILES ${PROJECT_BINARY_DIR}/gfmConfig.cmake ${PROJECT_BINARY_DIR}/gfmConfigVersion.cmake
+        DESTINATION ${GFM_CMAKE_DIR})
 
 if(GFM_BUILD_TESTS)
   enable_testing()
