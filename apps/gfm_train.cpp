@@ -133,24 +133,26 @@ void TrainTool::add_model_options(CLI::App& cli) {
       "--input", [](auto& c) -> auto& { return c.model.diffusion.input; },
       "diffusionnet: input features, wks or hks (intrinsic: no up axis) or xyz"));
   diffusion_options.push_back(bind(
-      "--input-features", [](auto& c) -> auto& { return c.model.diffusion.input_features; },
-      "diffusionnet: WKS energies or HKS times")
-      ->check(app::positive));
+                                  "--input-features", [](auto& c) -> auto& { return c.model.diffusion.input_features; },
+                                  "diffusionnet: WKS energies or HKS times")
+                                  ->check(app::positive));
+  diffusion_options.push_back(
+      bind(
+          "--diffusion-eigs", [](auto& c) -> auto& { return c.model.diffusion.eigs; },
+          "diffusionnet: eigenpairs of the learned diffusion and of the input (at most --k-store)")
+          ->check(app::positive));
   diffusion_options.push_back(bind(
-      "--diffusion-eigs", [](auto& c) -> auto& { return c.model.diffusion.eigs; },
-      "diffusionnet: eigenpairs of the learned diffusion and of the input (at most --k-store)")
-      ->check(app::positive));
+                                  "--diffusion-width", [](auto& c) -> auto& { return c.model.diffusion.width; },
+                                  "diffusionnet: channels inside the blocks")
+                                  ->check(app::positive));
+  diffusion_options.push_back(
+      bind(
+          "--diffusion-blocks", [](auto& c) -> auto& { return c.model.diffusion.blocks; }, "diffusionnet: blocks")
+          ->check(app::positive));
   diffusion_options.push_back(bind(
-      "--diffusion-width", [](auto& c) -> auto& { return c.model.diffusion.width; },
-      "diffusionnet: channels inside the blocks")
-      ->check(app::positive));
-  diffusion_options.push_back(bind(
-      "--diffusion-blocks", [](auto& c) -> auto& { return c.model.diffusion.blocks; }, "diffusionnet: blocks")
-      ->check(app::positive));
-  diffusion_options.push_back(bind(
-      "--dropout", [](auto& c) -> auto& { return c.model.diffusion.dropout; },
-      "diffusionnet: dropout probability in the blocks' MLPs (training only)")
-      ->check(CLI::Range(0.0, 0.99)));
+                                  "--dropout", [](auto& c) -> auto& { return c.model.diffusion.dropout; },
+                                  "diffusionnet: dropout probability in the blocks' MLPs (training only)")
+                                  ->check(CLI::Range(0.0, 0.99)));
   std::string default_widths;
   for (int w : cfg.model.network.widths) default_widths += (default_widths.empty() ? "" : ",") + std::to_string(w);
   kpconv_options.push_back(
@@ -177,9 +179,10 @@ void TrainTool::add_model_options(CLI::App& cli) {
       "--orient-features", [](auto& c) -> auto& { return c.model.orient_features; },
       "Learned features whose orientation operators enter the term (evenly spaced)")
       ->check(app::positive);
-  kpconv_options.push_back(bind(
-      "--dl", [](auto& c) -> auto& { return c.model.network.dl; }, "kpconv: level-0 grid cell (unit-area shapes)")
-      ->check(app::positive));
+  kpconv_options.push_back(
+      bind(
+          "--dl", [](auto& c) -> auto& { return c.model.network.dl; }, "kpconv: level-0 grid cell (unit-area shapes)")
+          ->check(app::positive));
   bind_choice(
       "--optimizer", [](auto& c) -> auto& { return c.optimizer; }, "adam or sgd");
   bind(

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Installs the dependencies, builds, and runs the default test suite (ctest label "fast").
 # In CI (CI=true) every C++ file must be formatted (scripts/format.sh --check), warnings are
-# errors, benchmarks are built too (natively), and the x86-64 levels in use are covered: the
+# errors, benchmarks are built too (natively), the installed package builds and runs the C++
+# example (scripts/check-install.sh), and the x86-64 levels in use are covered: the
 # native build stands for the machine's own level (x86-64-v3, AVX2, or x86-64-v4, AVX-512); the
 # other of those two is compiled with GCC and -Werror but not run (the CPU may not have it), so
 # that a warning only one AVX level shows fails CI on every machine; and the default suite
@@ -40,6 +41,11 @@ if [ "${CI:-}" = "true" ]; then
 fi
 step "native build" bash scripts/build.sh "${extra[@]}"
 step "native suite" bash -c 'cd build && ctest --output-on-failure -L fast -j 2 --timeout 600'
+if [ "${CI:-}" = "true" ]; then
+  # The installed package as a user's project meets it (find_package(gfm), examples/cpp).
+  echo "== the installed package: examples/cpp built against it and run =="
+  step "install check" bash scripts/check-install.sh build
+fi
 if [ "${CI:-}" = "true" ]; then
   # The native build (benchmarks included) stands for the machine's own level: an AVX-512
   # machine's native code has the x86-64-v4 instructions (and more), any other x86-64 machine

@@ -64,10 +64,10 @@ PreparedShape prepare_shape(const Shape& shape, const Eigen::MatrixXd& V, const 
       const SurfaceInputs<Scalar>* same = unmoved ? unmoved->surface<Scalar>() : nullptr;
       const bool reuse = same && config.diffusion.input != InputType::Xyz && same->input == config.diffusion.input &&
                          same->features.cols() == config.diffusion.in_channels();
-      auto surface = std::make_shared<SurfaceInputs<Scalar>>(SurfaceInputs<Scalar>{
-          SurfaceOperators<Scalar>(shape, V, config.diffusion.eigs),
-          reuse ? same->features : Matrix<Scalar>(vertex_inputs(shape, V, config).cast<Scalar>()),
-          config.diffusion.input});
+      auto surface = std::make_shared<SurfaceInputs<Scalar>>(
+          SurfaceInputs<Scalar>{SurfaceOperators<Scalar>(shape, V, config.diffusion.eigs),
+                                reuse ? same->features : Matrix<Scalar>(vertex_inputs(shape, V, config).cast<Scalar>()),
+                                config.diffusion.input});
       if constexpr (std::is_same_v<Scalar, float>)
         p.surface32 = std::move(surface);
       else
@@ -78,8 +78,8 @@ PreparedShape prepare_shape(const Shape& shape, const Eigen::MatrixXd& V, const 
   }
   p.evals = shape.basis.evals.head(config.k);
   if (config.orient > 0)
-    p.orientation = unmoved && unmoved->orientation.k() == config.k ? unmoved->orientation
-                                                                     : shape_orientation(shape, config.k);
+    p.orientation =
+        unmoved && unmoved->orientation.k() == config.k ? unmoved->orientation : shape_orientation(shape, config.k);
   return p;
 }
 

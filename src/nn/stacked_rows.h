@@ -35,7 +35,7 @@ void sparse_rows_product(Eigen::MatrixBase<YD>& Y, const Sparse& S, const Eigen:
   const Eigen::Index rows = S.rows();
   constexpr Eigen::Index kBlock = 256;
   const Eigen::Index blocks = (rows + kBlock - 1) / kBlock;
-#pragma omp parallel for schedule(static) if (static_cast<double>(S.nonZeros()) * X.cols() > 2e5)
+#pragma omp parallel for schedule(static) if (static_cast <double>(S.nonZeros()) * X.cols() > 2e5)
   for (Eigen::Index b = 0; b < blocks; ++b) {
     const Eigen::Index r0 = b * kBlock, len = std::min(kBlock, rows - r0);
     if (accumulate)

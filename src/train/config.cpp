@@ -114,8 +114,8 @@ void validate_train_config(const TrainConfig& c, const std::string& where) {
     bad("'val_holdout' takes shapes out of training for validation, but 'val_pairs' is 0");
   if (c.val_holdout == 1) bad("'val_holdout' must be at least 2 (validation needs pairs)");
   if (c.k_store < c.model.eigs_needed())
-    bad("'k_store' must be at least model.k" + std::string(c.model.kpconv() ? "" : " and model.diffusion_eigs") +
-        " (" + std::to_string(c.model.eigs_needed()) + ")");
+    bad("'k_store' must be at least model.k" + std::string(c.model.kpconv() ? "" : " and model.diffusion_eigs") + " (" +
+        std::to_string(c.model.eigs_needed()) + ")");
   if (!(c.neighbor_percentile > 0 && c.neighbor_percentile <= 1)) bad("'neighbor_percentile' must be in (0, 1]");
   if (!(c.lr_start > 0) || !(c.lr_end > 0)) bad("learning rates must be positive");
   if (!(c.momentum >= 0 && c.momentum < 1)) bad("'momentum' must be in [0, 1)");

@@ -44,9 +44,9 @@ void check_ground_truth_lengths(const std::vector<DataShape>& shapes);
 // kRemeshEdge, FNV-1a of that name), so a copy depends on the seed, the shape and c only, not
 // on N or on the shape's place in the split, and the cache serves it to any run that asks for
 // it again. A copy's basis has model.eigs_needed() eigenpairs, all that training reads of it
-// (ground truth, spectral projection and DiffusionNet's inputs), not k_store. Over MPI ranks with a cache, entry i is made first
-// on rank i % R alone (re-meshing and basis, into the shared cache) and read by the other
-// ranks; the entries are shared out over the threads.
+// (ground truth, spectral projection and DiffusionNet's inputs), not k_store. Over MPI ranks with a cache, entry i is
+// made first on rank i % R alone (re-meshing and basis, into the shared cache) and read by the other ranks; the entries
+// are shared out over the threads.
 std::vector<DataShape> remeshed_copies(const std::vector<DataShape>& originals, const TrainConfig& cfg, const Log& log);
 
 // C_gt of the pair (a, b), k by k: the least-squares functional map of their ground truths

@@ -7,8 +7,8 @@
 #include <cmath>
 #include <fstream>
 #include <memory>
-#include <optional>
 #include <nlohmann/json.hpp>
+#include <optional>
 
 #include "gfm/nn/optim.h"
 #include "gfm/util/error.h"
