@@ -67,7 +67,7 @@ TEST(DiffusionNetBlock, GradientsByCentralDifferences) {
   for (Eigen::Index c = 0; c < 4; ++c) p[block.diffusion.theta.offset + static_cast<size_t>(c)] = 0.002 * (c + 1);
   Mat x = random_matrix<Mat>(s.rows(), 4, 4);
   const Mat R = random_matrix<Mat>(s.rows(), 4, 5);
-  const DropoutDraw draw{true, 77};  // a fixed mask: the loss is a smooth function of the weights
+  const DropoutDraw draw{true, 77, {}};  // a fixed mask: the loss is a smooth function of the weights
   block.forward(x, ops, p.data(), draw);
   std::vector<double> g(p.size(), 0.0);
   Mat dx;
@@ -96,12 +96,12 @@ TEST(DiffusionNetBlock, AtInferenceDropoutIsOffAndTheSeedDoesNotMatter) {
   std::mt19937_64 rng(8);
   init_params(layout, p.data(), rng);
   const Mat x = random_matrix<Mat>(s.rows(), 3, 9);
-  const Mat y1 = block.forward(x, s.ops(), p.data(), {false, 1});
-  const Mat y2 = block.forward(x, s.ops(), p.data(), {false, 2});
+  const Mat y1 = block.forward(x, s.ops(), p.data(), {false, 1, {}});
+  const Mat y2 = block.forward(x, s.ops(), p.data(), {false, 2, {}});
   EXPECT_TRUE(y1 == y2);
-  const Mat t1 = block.forward(x, s.ops(), p.data(), {true, 1});
-  const Mat t1_again = block.forward(x, s.ops(), p.data(), {true, 1});
-  const Mat t2 = block.forward(x, s.ops(), p.data(), {true, 2});
+  const Mat t1 = block.forward(x, s.ops(), p.data(), {true, 1, {}});
+  const Mat t1_again = block.forward(x, s.ops(), p.data(), {true, 1, {}});
+  const Mat t2 = block.forward(x, s.ops(), p.data(), {true, 2, {}});
   EXPECT_TRUE(t1 == t1_again);
   EXPECT_FALSE(t1 == t2);
   EXPECT_FALSE(t1 == y1);
@@ -162,7 +162,7 @@ TEST(DiffusionNet, GradientsOfTheWholeNetwork) {
   set_diffusion_times(layout, p, 0.001);  // times > 0, away from the kink of max(theta, 0)
   Mat x = random_matrix<Mat>(s.rows(), 3, 22);
   const Mat R = random_matrix<Mat>(s.rows(), 5, 23);
-  const DropoutDraw draw{true, 5};
+  const DropoutDraw draw{true, 5, {}};
   net.forward(x, ops, p.data(), draw);
   std::vector<double> g(p.size(), 0.0);
   Mat dx;
