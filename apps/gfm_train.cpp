@@ -45,7 +45,9 @@ std::string clock(double seconds) {
 // --config: the command line overrides the file.
 struct TrainTool {
   TrainConfig cfg;
-  std::string config_file, widths;
+  std::string config_file, widths, loss_preset;
+  nn::LossWeights loss_given;            // the --w-* options' values
+  std::vector<CLI::Option*> loss_terms;  // --w-supervised, --w-bijectivity, ... in LossWeights order
   bool print_config = false, resume = false, overwrite = false, no_rotate = false, rotate_all = false;
   long stop_after = 0;
   app::Log log{"gfm-train"};
@@ -183,6 +185,25 @@ void TrainTool::add_model_options(CLI::App& cli) {
       bind(
           "--dl", [](auto& c) -> auto& { return c.model.network.dl; }, "kpconv: level-0 grid cell (unit-area shapes)")
           ->check(app::positive));
+  cli.add_option("--loss", loss_preset,
+                 "supervised (the paper's loss, on corres/*.vts) or unsupervised (bijectivity and orthogonality "
+                 "of the maps both ways: no ground truth is read); --w-* then change single weights")
+      ->check(CLI::IsMember({"supervised", "unsupervised"}));
+  loss_terms.push_back(cli.add_option("--w-supervised", loss_given.supervised, "Weight of ||C - C_gt||^2")
+                           ->capture_default_str()
+                           ->check(app::non_negative));
+  loss_terms.push_back(
+      cli.add_option("--w-bijectivity", loss_given.bijectivity, "Weight of ||C_ab C_ba - I||^2 (both ways)")
+          ->capture_default_str()
+          ->check(app::non_negative));
+  loss_terms.push_back(
+      cli.add_option("--w-orthogonality", loss_given.orthogonality, "Weight of ||C^T C - I||^2 (both maps)")
+          ->capture_default_str()
+          ->check(app::non_negative));
+  loss_terms.push_back(cli.add_option("--w-laplacian", loss_given.laplacian,
+                                      "Weight of ||C L_a - L_b C||^2 (both maps; L: the eigenvalues)")
+                           ->capture_default_str()
+                           ->check(app::non_negative));
   bind_choice(
       "--optimizer", [](auto& c) -> auto& { return c.optimizer; }, "adam or sgd");
   bind(
@@ -261,6 +282,14 @@ void TrainTool::configure() {
       throw InputError(opt->get_name() + " is an option of the " + (kpconv ? "diffusionnet" : "kpconv") +
                        " backbone, and this run's is " + enum_name(cfg.model.backbone) + " (--backbone)");
   if (!widths.empty()) cfg.model.network.widths = parse_widths(widths);
+  // The loss: the file's, then --loss's preset, then single weights.
+  if (loss_preset == "supervised") cfg.loss = nn::LossWeights();
+  if (loss_preset == "unsupervised") cfg.loss = nn::LossWeights::unsupervised();
+  double* terms[] = {&cfg.loss.supervised, &cfg.loss.bijectivity, &cfg.loss.orthogonality, &cfg.loss.laplacian};
+  const double given[] = {loss_given.supervised, loss_given.bijectivity, loss_given.orthogonality,
+                          loss_given.laplacian};
+  for (size_t t = 0; t < loss_terms.size(); ++t)
+    if (loss_terms[t]->count() > 0) *terms[t] = given[t];
   if (no_rotate) cfg.rotate_up = cfg.rotate_all = false;
   if (rotate_all) cfg.rotate_all = true;
   // The model section is checked by the same rules as a model file's.
@@ -290,7 +319,10 @@ TrainHooks TrainTool::make_hooks() {
   };
   hooks.validated = [this](const ValidationResult& v) {
     if (bar_open) std::fputc('\n', stderr), bar_open = false;
-    log("validation at step %ld: spectral loss %.4g, mean geodesic error x100 %.3f", v.step, v.loss, 100 * v.error);
+    if (v.scored)
+      log("validation at step %ld: loss %.4g, mean geodesic error x100 %.3f", v.step, v.loss, 100 * v.error);
+    else
+      log("validation at step %ld: loss %.4g (no ground truth to score the maps)", v.step, v.loss);
   };
   return hooks;
 }
@@ -316,7 +348,8 @@ int main(int argc, char** argv) {
   return app::run_main("gfm-train", [&]() -> int {
     app::start_mpi(argc, argv, "gfm-train", true);
     CLI::App cli{
-        "Trains the GeomFmaps model on a dataset in the FAUST_r layout (off/, corres/*.vts, splits/).\n"
+        "Trains the GeomFmaps model on a dataset in the FAUST_r layout (off/, corres/*.vts, splits/; corres/ is not "
+        "needed with --loss unsupervised).\n"
         "Writes OUTPUT/model.gfm, OUTPUT/checkpoint.gfm (with the optimizer state), OUTPUT/log.jsonl and "
         "OUTPUT/config.json."};
     cli.get_formatter()->column_width(38);

@@ -1,5 +1,6 @@
 #include "gfm/nn/geomfmaps.h"
 
+#include "gfm/fmaps/structural_losses.h"
 #include "gfm/util/error.h"
 
 namespace gfm::nn {
@@ -31,6 +32,79 @@ void GeomFmaps<Scalar>::OrientedLayer::backward(const Eigen::MatrixXd& dC, Eigen
 }
 
 template <typename Scalar>
+GeomFmaps<Scalar>::PairLayer::PairLayer(const GeomFmapsConfig& config, const PreparedShape& source,
+                                        const PreparedShape& target, const Eigen::MatrixXd& A,
+                                        const Eigen::MatrixXd& B) {
+  if (config.orient > 0) {
+    oriented_.emplace(config, source, target, A, B);
+    return;
+  }
+  plain_.lambda = config.lambda;
+  plain_.forward(A, B, source.evals, target.evals);
+}
+
+template <typename Scalar>
+void GeomFmaps<Scalar>::PairLayer::backward(const Eigen::MatrixXd& dC, Eigen::MatrixXd& dA, Eigen::MatrixXd& dB) const {
+  if (oriented_)
+    oriented_->backward(dC, dA, dB);
+  else
+    plain_.backward(dC, dA, dB);
+}
+
+template <typename Scalar>
+void GeomFmaps<Scalar>::set_loss_weights(const LossWeights& w) {
+  if (!(w.supervised >= 0 && w.bijectivity >= 0 && w.orthogonality >= 0 && w.laplacian >= 0))
+    throw InputError("GeomFmaps: the loss's weights must be >= 0");
+  if (!(w.supervised > 0) && !w.structural()) throw InputError("GeomFmaps: every term of the loss has weight 0");
+  weights_ = w;
+}
+
+template <typename Scalar>
+double GeomFmaps<Scalar>::pair_loss(const Pair& p, const PreparedShape& source, const PreparedShape& target,
+                                    const Eigen::MatrixXd& A, const Eigen::MatrixXd& B, double scale, LossParts& parts,
+                                    Eigen::MatrixXd* dA, Eigen::MatrixXd* dB) const {
+  const LossWeights& w = weights_;
+  const PairLayer ab(config_, source, target, A, B);
+  Eigen::MatrixXd dC_ab, dC_ba;  // scale times the gradient of the pair's loss in C_ab and C_ba
+  double loss = 0;
+  if (w.supervised > 0) {
+    parts.supervised = spectral_loss<double>(ab.C(), *p.C_gt, dA ? &dC_ab : nullptr, scale * w.supervised);
+    loss += w.supervised * parts.supervised;
+  }
+  if (w.structural()) {
+    const PairLayer ba(config_, target, source, B, A);
+    const Eigen::MatrixXd &C_ab = ab.C(), &C_ba = ba.C();
+    Eigen::MatrixXd g_ab, g_ba;  // one term's gradients, unweighted
+    auto add = [&](double weight, double value, double& part) {
+      part = value;
+      loss += weight * value;
+      if (!dA) return;
+      if (dC_ab.size() == 0) dC_ab.setZero(C_ab.rows(), C_ab.cols());
+      if (dC_ba.size() == 0) dC_ba.setZero(C_ba.rows(), C_ba.cols());
+      if (g_ab.size() > 0) dC_ab += (scale * weight) * g_ab;
+      if (g_ba.size() > 0) dC_ba += (scale * weight) * g_ba;
+      g_ab.resize(0, 0);
+      g_ba.resize(0, 0);
+    };
+    Eigen::MatrixXd* gab = dA ? &g_ab : nullptr;
+    Eigen::MatrixXd* gba = dA ? &g_ba : nullptr;
+    if (w.bijectivity > 0)
+      add(w.bijectivity, bijectivity_loss(C_ab, C_ba, gab, gba) + bijectivity_loss(C_ba, C_ab, gba, gab),
+          parts.bijectivity);
+    if (w.orthogonality > 0)
+      add(w.orthogonality, orthogonality_loss(C_ab, gab) + orthogonality_loss(C_ba, gba), parts.orthogonality);
+    if (w.laplacian > 0)
+      add(w.laplacian,
+          laplacian_commutativity_loss(C_ab, source.evals, target.evals, gab) +
+              laplacian_commutativity_loss(C_ba, target.evals, source.evals, gba),
+          parts.laplacian);
+    if (dA) ba.backward(dC_ba, *dB, *dA);
+  }
+  if (dA && dC_ab.size() > 0) ab.backward(dC_ab, *dA, *dB);
+  return loss;
+}
+
+template <typename Scalar>
 double GeomFmaps<Scalar>::loss(const std::vector<const PreparedShape*>& shapes, const std::vector<Pair>& pairs,
                                const Scalar* params, Scalar* grads, const std::vector<Eigen::Matrix3d>* rotations,
                                const DataParallel* dp, std::optional<std::uint64_t> dropout_seed) {
@@ -44,8 +118,10 @@ double GeomFmaps<Scalar>::loss(const std::vector<const PreparedShape*>& shapes, 
     if (s->sub.MPhi_sub.cols() != s->evals.size())
       throw InputError("GeomFmaps::loss: a shape's projection and eigenvalues disagree on k");
   for (const Pair& p : pairs) {
-    if (p.source < 0 || p.target < 0 || p.source >= num_shapes || p.target >= num_shapes || !p.C_gt)
-      throw InputError("GeomFmaps::loss: a pair refers to no shape or has no C_gt");
+    if (p.source < 0 || p.target < 0 || p.source >= num_shapes || p.target >= num_shapes)
+      throw InputError("GeomFmaps::loss: a pair refers to no shape");
+    if (!(weights_.supervised > 0)) continue;
+    if (!p.C_gt) throw InputError("GeomFmaps::loss: a pair has no C_gt, which the supervised term needs");
     if (p.C_gt->rows() != shapes[static_cast<size_t>(p.target)]->evals.size() ||
         p.C_gt->cols() != shapes[static_cast<size_t>(p.source)]->evals.size())
       throw InputError("GeomFmaps::loss: a pair's C_gt is not target k by source k");
@@ -98,32 +174,30 @@ double GeomFmaps<Scalar>::loss(const std::vector<const PreparedShape*>& shapes, 
   if (dp) share_coefficients(coef, *dp);
   phases_.coefficients = watch.lap();
 
-  // One regularized solve and loss per pair.
+  // Each pair's solves and loss.
   const int num_pairs = static_cast<int>(pairs.size());
   const double scale = 1.0 / static_cast<double>(num_pairs);
   std::vector<double> losses(pairs.size());
+  std::vector<LossParts> pair_parts(pairs.size());
   std::vector<Eigen::MatrixXd> dA(grads ? pairs.size() : 0), dB(grads ? pairs.size() : 0);
 #pragma omp parallel for schedule(dynamic, 1)
   for (int i = 0; i < num_pairs; ++i) {
-    if (split_pairs && !dp->pairs_owned[static_cast<size_t>(i)]) continue;  // another process's
-    const Pair& p = pairs[static_cast<size_t>(i)];
+    const size_t iu = static_cast<size_t>(i);
+    if (split_pairs && !dp->pairs_owned[iu]) continue;  // another process's
+    const Pair& p = pairs[iu];
     const size_t a = static_cast<size_t>(p.source), b = static_cast<size_t>(p.target);
-    if (config_.orient > 0) {
-      OrientedLayer layer(config_, *shapes[a], *shapes[b], coef[a], coef[b]);
-      Eigen::MatrixXd dC;
-      losses[static_cast<size_t>(i)] = spectral_loss<double>(layer.C(), *p.C_gt, grads ? &dC : nullptr, scale);
-      if (grads) layer.backward(dC, dA[static_cast<size_t>(i)], dB[static_cast<size_t>(i)]);
-      continue;
-    }
-    RegularizedFmap<double> layer;
-    layer.lambda = config_.lambda;
-    const Eigen::MatrixXd& C = layer.forward(coef[a], coef[b], shapes[a]->evals, shapes[b]->evals);
-    Eigen::MatrixXd dC;
-    losses[static_cast<size_t>(i)] = spectral_loss<double>(C, *p.C_gt, grads ? &dC : nullptr, scale);
-    if (grads) layer.backward(dC, dA[static_cast<size_t>(i)], dB[static_cast<size_t>(i)]);
+    losses[iu] = pair_loss(p, *shapes[a], *shapes[b], coef[a], coef[b], scale, pair_parts[iu],
+                           grads ? &dA[iu] : nullptr, grads ? &dB[iu] : nullptr);
   }
-  if (split_pairs) share_pair_results(losses, dA, dB, pairs, coef, *dp);
+  if (split_pairs) share_pair_results(losses, pair_parts, dA, dB, pairs, coef, *dp);
   phases_.pairs = watch.lap();
+  parts_ = LossParts();
+  for (const LossParts& q : pair_parts) {
+    parts_.supervised += q.supervised * scale;
+    parts_.bijectivity += q.bijectivity * scale;
+    parts_.orthogonality += q.orthogonality * scale;
+    parts_.laplacian += q.laplacian * scale;
+  }
   double total = 0;
   for (double l : losses) total += l;
 
@@ -245,14 +319,16 @@ void GeomFmaps<Scalar>::load_model_file(const ModelFile& m, std::vector<Scalar>&
 }
 
 template <typename Scalar>
-void GeomFmaps<Scalar>::share_pair_results(std::vector<double>& losses, std::vector<Eigen::MatrixXd>& dA,
-                                           std::vector<Eigen::MatrixXd>& dB, const std::vector<Pair>& pairs,
-                                           const std::vector<Eigen::MatrixXd>& coef, const DataParallel& dp) {
-  // Slot of pair i: [owner count, loss, dA, dB]; the count must sum to exactly 1.
+void GeomFmaps<Scalar>::share_pair_results(std::vector<double>& losses, std::vector<LossParts>& parts,
+                                           std::vector<Eigen::MatrixXd>& dA, std::vector<Eigen::MatrixXd>& dB,
+                                           const std::vector<Pair>& pairs, const std::vector<Eigen::MatrixXd>& coef,
+                                           const DataParallel& dp) {
+  // Slot of pair i: [owner count, loss, its 4 parts, dA, dB]; the count must sum to exactly 1.
+  constexpr size_t head = 6;
   const bool with_grads = !dA.empty();
   std::vector<size_t> start(pairs.size() + 1, 0);
   for (size_t i = 0; i < pairs.size(); ++i) {
-    size_t len = 2;
+    size_t len = head;
     if (with_grads)
       len += static_cast<size_t>(coef[static_cast<size_t>(pairs[i].source)].size() +
                                  coef[static_cast<size_t>(pairs[i].target)].size());
@@ -264,9 +340,13 @@ void GeomFmaps<Scalar>::share_pair_results(std::vector<double>& losses, std::vec
     double* slot = buffer.data() + start[i];
     slot[0] = 1.0;
     slot[1] = losses[i];
+    slot[2] = parts[i].supervised;
+    slot[3] = parts[i].bijectivity;
+    slot[4] = parts[i].orthogonality;
+    slot[5] = parts[i].laplacian;
     if (with_grads) {
-      std::copy(dA[i].data(), dA[i].data() + dA[i].size(), slot + 2);
-      std::copy(dB[i].data(), dB[i].data() + dB[i].size(), slot + 2 + dA[i].size());
+      std::copy(dA[i].data(), dA[i].data() + dA[i].size(), slot + head);
+      std::copy(dB[i].data(), dB[i].data() + dB[i].size(), slot + head + dA[i].size());
     }
   }
   dp.sum(buffer);
@@ -274,11 +354,12 @@ void GeomFmaps<Scalar>::share_pair_results(std::vector<double>& losses, std::vec
     const double* slot = buffer.data() + start[i];
     GFM_ASSERT(slot[0] == 1.0, "GeomFmaps::loss: a pair of the batch has no single owner among the processes");
     losses[i] = slot[1];
+    parts[i] = LossParts{slot[2], slot[3], slot[4], slot[5]};
     if (with_grads) {
       const Eigen::MatrixXd& A = coef[static_cast<size_t>(pairs[i].source)];
       const Eigen::MatrixXd& B = coef[static_cast<size_t>(pairs[i].target)];
-      dA[i] = Eigen::Map<const Eigen::MatrixXd>(slot + 2, A.rows(), A.cols());
-      dB[i] = Eigen::Map<const Eigen::MatrixXd>(slot + 2 + A.size(), B.rows(), B.cols());
+      dA[i] = Eigen::Map<const Eigen::MatrixXd>(slot + head, A.rows(), A.cols());
+      dB[i] = Eigen::Map<const Eigen::MatrixXd>(slot + head + A.size(), B.rows(), B.cols());
     }
   }
 }

@@ -56,9 +56,19 @@ void for_each_field(Config& c, Field&& f) {
   f("output", c.output);
 }
 
+template <typename Weights, typename Field>
+void for_each_loss_field(Weights& w, Field&& f) {
+  f("supervised", w.supervised);
+  f("bijectivity", w.bijectivity);
+  f("orthogonality", w.orthogonality);
+  f("laplacian", w.laplacian);
+}
+
 template <typename T>
 constexpr bool is_model = std::is_same_v<std::decay_t<T>, nn::GeomFmapsConfig>;
 
+// "loss" is written only when it is not the paper's supervised loss, so that the
+// configuration of a supervised run reads as it did before the other terms.
 json train_json(const TrainConfig& c) {
   json j;
   for_each_field(c, [&](const char* key, const auto& value) {
@@ -67,6 +77,11 @@ json train_json(const TrainConfig& c) {
     else
       j[key] = json_field_value(value);
   });
+  if (c.loss != nn::LossWeights()) {
+    json l;
+    for_each_loss_field(c.loss, [&](const char* key, const double& value) { l[key] = value; });
+    j["loss"] = l;
+  }
   return j;
 }
 
@@ -84,8 +99,18 @@ TrainConfig train_config_from_json(const std::string& text, const std::string& w
   if (!j.is_object()) throw InputError(where + ": the configuration must be a JSON object");
   const json known = train_json(TrainConfig());
   for (auto it = j.begin(); it != j.end(); ++it)
-    if (!known.contains(it.key())) throw InputError(where + ": unknown field '" + it.key() + "'");
+    if (!known.contains(it.key()) && it.key() != "loss") throw InputError(where + ": unknown field '" + it.key() + "'");
   TrainConfig c;
+  if (j.contains("loss")) {
+    const json& l = j["loss"];
+    if (!l.is_object()) throw InputError(where + ": field 'loss' must be an object");
+    json names;
+    for_each_loss_field(c.loss, [&](const char* key, double&) { names[key] = 0; });
+    for (auto it = l.begin(); it != l.end(); ++it)
+      if (!names.contains(it.key())) throw InputError(where + ": unknown field 'loss." + it.key() + "'");
+    for_each_loss_field(c.loss,
+                        [&](const char* key, double& value) { read_json_field(l, key, value, where + " (loss)"); });
+  }
   for_each_field(c, [&](const char* key, auto& value) {
     if constexpr (is_model<decltype(value)>) {
       if (!j.contains(key)) return;
@@ -129,6 +154,10 @@ void validate_train_config(const TrainConfig& c, const std::string& where) {
   if (c.remesh_copies < 0 || c.remesh_copies > 16) bad("'remesh_copies' must be in [0, 16]");
   if (!(c.remesh_edge_min >= 0.5 && c.remesh_edge_min <= c.remesh_edge_max && c.remesh_edge_max <= 4))
     bad("'remesh_edge_min' and 'remesh_edge_max' must satisfy 0.5 <= min <= max <= 4 (times the mean edge)");
+  const nn::LossWeights& w = c.loss;
+  if (!(w.supervised >= 0 && w.bijectivity >= 0 && w.orthogonality >= 0 && w.laplacian >= 0))
+    bad("the loss's weights ('loss.supervised', 'loss.bijectivity', ...) must be >= 0");
+  if (!(w.supervised > 0) && !w.structural()) bad("every term of the loss has weight 0");
   if (c.threads < 0) bad("'threads' must be >= 0");
   if (c.checkpoint_every < 1) bad("'checkpoint_every' must be >= 1");
   if (c.validate_every < 0) bad("'validate_every' must be >= 0");

@@ -31,7 +31,7 @@ ShapeOptions shape_options(const TrainConfig& cfg) {
 }
 
 std::vector<DataShape> load_split(const Dataset& ds, const std::vector<std::string>& names, const TrainConfig& cfg,
-                                  const Log& log, bool every_rank) {
+                                  const Log& log, bool every_rank, GroundTruthNeed need) {
   const ShapeOptions so = shape_options(cfg);
   if (every_rank && mpi::size() > 1 && !so.cache_dir.empty()) {
     // Over MPI ranks the bases are computed first, shape i on rank i % R only, into the
@@ -43,14 +43,16 @@ std::vector<DataShape> load_split(const Dataset& ds, const std::vector<std::stri
   std::vector<DataShape> out(names.size());
   for (size_t i = 0; i < names.size(); ++i) {
     out[i].shape = load_shape(ds.mesh_path(names[i]), so);
-    if (cfg.ground_truth == GroundTruthType::Identity) {
+    if (need == GroundTruthNeed::None) {
+      // No ground truth is read.
+    } else if (cfg.ground_truth == GroundTruthType::Identity) {
       // Vertex v of every shape corresponds to vertex v of every other one.
       out[i].vts = Eigen::VectorXi::LinSpaced(out[i].shape.num_vertices(), 0, out[i].shape.num_vertices() - 1);
-    } else {
-      const std::string vts = ds.vts_path(names[i]);
+    } else if (const std::string vts = ds.vts_path(names[i]); !vts.empty() || need == GroundTruthNeed::Required) {
       if (vts.empty())
         throw InputError(ds.root + ": shape " + names[i] + " has no ground truth (corres/" + names[i] +
-                         ".vts; use \"ground_truth\": \"identity\" for datasets with one connectivity)");
+                         ".vts; use \"ground_truth\": \"identity\" for datasets with one connectivity, or train "
+                         "without ground truth: --loss unsupervised)");
       out[i].vts = read_vts(vts, out[i].shape.num_vertices());
     }
     if (log && (i + 1) % 10 == 0)

@@ -29,12 +29,19 @@ struct DataShape {
 // The options shapes are loaded with: k_store eigenpairs, the mass, the cache.
 ShapeOptions shape_options(const TrainConfig& cfg);
 
-// The shapes `names` of the dataset with their ground truths (corres/NAME.vts, or the identity).
-// every_rank: every rank calls this for the same names (the training shapes), so that the
+// Whether load_split reads the shapes' ground truths.
+enum class GroundTruthNeed {
+  Required,   // every shape's (an error for a shape without one)
+  IfPresent,  // the shapes' that have one (the others' vts stay empty)
+  None,       // none (every vts stays empty)
+};
+
+// The shapes `names` of the dataset with their ground truths (corres/NAME.vts, or the identity),
+// as `need` says. every_rank: every rank calls this for the same names (the training shapes), so that the
 // bases can be shared out; otherwise one rank alone does (the validation shapes, on rank 0).
-// Throws InputError for a shape without ground truth.
+// Throws InputError for a shape without ground truth when it is required.
 std::vector<DataShape> load_split(const Dataset& ds, const std::vector<std::string>& names, const TrainConfig& cfg,
-                                  const Log& log, bool every_rank);
+                                  const Log& log, bool every_rank, GroundTruthNeed need);
 
 // Throws InputError unless every shape's ground truth has the length of the first's.
 void check_ground_truth_lengths(const std::vector<DataShape>& shapes);

@@ -87,6 +87,7 @@ class Trainer {
   void log(const std::string& m) const {
     if (hooks_.log && lead_) hooks_.log(m);
   }
+  bool supervised() const { return cfg_.loss.supervised > 0; }  // the loss needs each pair's C_gt
   // Set-up.
   void load_data(const Dataset& ds);
   void configure_model(RunStart start);
@@ -172,10 +173,14 @@ void Trainer::load_data(const Dataset& ds) {
     throw InputError(cfg_.dataset + ": split '" + cfg_.train_split + "' has fewer than 2 shapes");
   log("loading " + std::to_string(train_names.size()) + " training shapes");
   items_ = load_split(
-      ds, train_names, cfg_, [this](const std::string& m) { log(m); }, true);
+      ds, train_names, cfg_, [this](const std::string& m) { log(m); }, true,
+      supervised() ? GroundTruthNeed::Required : GroundTruthNeed::None);
   // Every pair's C_gt needs ground truths of one length: checked here, on every rank alike,
   // rather than where one rank fits one pair's while the others wait for it.
-  check_ground_truth_lengths(items_);
+  if (supervised())
+    check_ground_truth_lengths(items_);
+  else
+    log("training without ground truth (the loss has no supervised term)");
   n_ = static_cast<int>(items_.size());
   if (lead_ && cfg_.val_pairs > 0 && !val_names.empty())
     validation_ = Validation(ds, val_names, cfg_, [this](const std::string& m) { log(m); });
@@ -211,6 +216,7 @@ void Trainer::add_copies_and_prepare() {
 // The weights, drawn or resumed, the optimizer, and the run folder's log and configuration.
 void Trainer::start_weights() {
   model_ = std::make_unique<GeomFmaps<float>>(cfg_.model);
+  model_->set_loss_weights(cfg_.loss);
   params_.assign(model_->num_params(), 0.0f);
   {
     std::mt19937_64 rng = stream(cfg_.seed, kInitialWeights, 0);
@@ -300,13 +306,13 @@ void Trainer::ground_truth(Step& s) {
   std::vector<std::pair<int, int>> batch_items;
   for (const auto& [i, j] : s.batch)
     batch_items.emplace_back(s.item[static_cast<size_t>(s.local(i))], s.item[static_cast<size_t>(s.local(j))]);
-  ground_truths_->fill(batch_items, s.sync);
+  if (supervised()) ground_truths_->fill(batch_items, s.sync);
   s.t_ground_truth = s.watch.lap();
   s.pairs.resize(s.batch.size());
   for (size_t q = 0; q < s.batch.size(); ++q) {
     s.pairs[q].source = s.local(s.batch[q].first);
     s.pairs[q].target = s.local(s.batch[q].second);
-    s.pairs[q].C_gt = &ground_truths_->at(batch_items[q].first, batch_items[q].second);
+    if (supervised()) s.pairs[q].C_gt = &ground_truths_->at(batch_items[q].first, batch_items[q].second);
   }
   if (hooks_.batch) {
     TrainBatch view;
@@ -395,6 +401,15 @@ void Trainer::optimizer(Step& s) {
 void Trainer::log_step(const Step& s, double elapsed) {
   if (!lead_) return;
   json row{{"step", step_}, {"epoch", s.epoch}, {"loss", s.loss}, {"lr", opt_->current_lr()}, {"seconds", elapsed}};
+  if (cfg_.loss.structural()) {  // each term, unweighted (those of weight 0 are not computed)
+    const nn::LossParts& p = model_->last_parts();
+    json terms;
+    if (cfg_.loss.supervised > 0) terms["supervised"] = p.supervised;
+    if (cfg_.loss.bijectivity > 0) terms["bijectivity"] = p.bijectivity;
+    if (cfg_.loss.orthogonality > 0) terms["orthogonality"] = p.orthogonality;
+    if (cfg_.loss.laplacian > 0) terms["laplacian"] = p.laplacian;
+    row["loss_terms"] = terms;
+  }
   const GeomFmaps<float>::Phases& ph = model_->last_phases();
   row["phase_seconds"] = {{"augment", s.t_augment},
                           {"ground_truth", s.t_ground_truth},
@@ -446,8 +461,9 @@ void Trainer::validate() {
   const ValidationResult v = validation_.run(*model_, params_.data(), step_);
   result_.validation.push_back(v);
   if (!lead_) return;
-  std::ofstream(folder_.log, std::ios::app)
-      << json{{"step", step_}, {"val_loss", v.loss}, {"val_error", v.error}}.dump() << "\n";
+  json row{{"step", step_}, {"val_loss", v.loss}};
+  if (v.scored) row["val_error"] = v.error;  // the validation shapes have ground truth
+  std::ofstream(folder_.log, std::ios::app) << row.dump() << "\n";
   if (hooks_.validated) hooks_.validated(v);
 }
 

@@ -22,7 +22,13 @@ Validation::Validation(const Dataset& ds, const std::vector<std::string>& names,
     for (const std::string& n : {p.first, p.second})
       if (std::find(used.begin(), used.end(), n) == used.end()) used.push_back(n);
   if (log) log("loading " + std::to_string(used.size()) + " validation shapes");
-  shapes_ = load_split(ds, used, cfg, nullptr, false);
+  // Without a supervised term the loss needs no ground truth; the geodesic error is then
+  // measured when every validation shape has one.
+  shapes_ = load_split(ds, used, cfg, nullptr, false,
+                       cfg.loss.supervised > 0 ? GroundTruthNeed::Required : GroundTruthNeed::IfPresent);
+  scored_ = std::all_of(shapes_.begin(), shapes_.end(), [](const DataShape& s) { return s.vts.size() > 0; });
+  if (scored_) check_ground_truth_lengths(shapes_);
+  if (log && !scored_) log("the validation shapes have no ground truth: validation gives the loss only");
   auto index = [&](const std::string& n) {
     return static_cast<int>(std::find(used.begin(), used.end(), n) - used.begin());
   };
@@ -47,12 +53,13 @@ ValidationResult Validation::run(GeomFmaps<float>& model, const float* params, l
   for (const auto& [a, b] : pairs_) {
     const DataShape& A = shapes_[static_cast<size_t>(a)];
     const DataShape& B = shapes_[static_cast<size_t>(b)];
-    const Eigen::MatrixXd Cgt = fit_ground_truth(A, B, k_);
+    const Eigen::MatrixXd Cgt = scored_ ? fit_ground_truth(A, B, k_) : Eigen::MatrixXd();
     std::vector<GeomFmaps<float>::Pair> pr(1);
     pr[0].source = 0;
     pr[0].target = 1;
-    pr[0].C_gt = &Cgt;
+    if (scored_) pr[0].C_gt = &Cgt;
     loss_sum += model.loss({&A.prepared, &B.prepared}, pr, params);
+    if (!scored_) continue;
     // T_AB from C_BA (pointmap.h), scored on B.
     const Eigen::MatrixXd C_BA = model.fmap(B.prepared, A.prepared, params);
     const Eigen::VectorXi T =
@@ -60,7 +67,8 @@ ValidationResult Validation::run(GeomFmaps<float>& model, const float* params, l
     err_sum += evaluate_map(T, A.vts, B.vts, *oracles_[static_cast<size_t>(b)]).mean;
   }
   v.loss = loss_sum / static_cast<double>(pairs_.size());
-  v.error = err_sum / static_cast<double>(pairs_.size());
+  v.scored = scored_;
+  v.error = scored_ ? err_sum / static_cast<double>(pairs_.size()) : 0.0;
   return v;
 }
 

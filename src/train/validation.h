@@ -1,5 +1,5 @@
 // Validation during training (private to src/train/): the pairs of the validation shapes, and
-// their mean spectral loss and geodesic error under the current weights.
+// their mean training loss and (with ground truth) geodesic error under the current weights.
 #pragma once
 
 #include <memory>
@@ -29,8 +29,8 @@ class Validation {
   // One geodesic oracle per shape (its disk cache opened), kept across calls of run(): its rows
   // stay in memory. Called once, at the end of the run's set-up.
   void open_oracles();
-  // The mean spectral loss and the mean geodesic error of the point map from the layer's C (as
-  // gfm-match --model --no-zoomout computes it) over the pairs.
+  // The mean training loss and, when the shapes have ground truth, the mean geodesic error of
+  // the point map from the layer's C (as gfm-match --model --no-zoomout computes it) over the pairs.
   ValidationResult run(GeomFmaps<float>& model, const float* params, long step);
 
  private:
@@ -39,6 +39,7 @@ class Validation {
   std::vector<std::unique_ptr<GeodesicOracle>> oracles_;
   std::string cache_dir_;
   int k_ = 0;
+  bool scored_ = false;  // every shape has ground truth: the error is measured
 };
 
 }  // namespace gfm::training

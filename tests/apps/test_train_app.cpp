@@ -291,6 +291,71 @@ TEST(TrainApp, DiffusionNetTrainsResumesExactlyAndMatches) {
       << slurp(dir.file("stderr.txt"));
 }
 
+// --loss unsupervised on a copy of the dataset without corres/: no ground truth is read, the
+// log gives each term, validation gives its loss only, the run resumes exactly and the model
+// matches. The supervised loss on that copy is refused with the way out; the loss's weights
+// go into the configuration, and a resumed run must keep them.
+TEST(TrainApp, UnsupervisedTrainsWithoutGroundTruth) {
+  if (!std::filesystem::exists(app("gfm-train"))) GTEST_SKIP() << "gfm-train not built";
+  TempDir dir;
+  const std::string root = dir.file("nogt");
+  std::filesystem::create_directories(root);
+  std::filesystem::copy(tiny_dataset() + "/off", root + "/off");
+  std::filesystem::copy(tiny_dataset() + "/splits", root + "/splits");
+  const std::string cache = dir.file("cache");
+  const std::string base = app("gfm-train") + " --dataset " + root + " --cache-dir " + cache +
+                           " --batch-pairs 2 --widths 8,16,32 --out-features 16 --k 8 --dl 0.08 --epochs 2 "
+                           "--checkpoint-every 2 --val-split test --val-pairs 1 --threads 2 -q --output ";
+  const std::string args = base.substr(0, base.size() - std::string(" --output ").size()) +
+                           " --loss unsupervised --w-laplacian 1e-4 --output ";
+  ASSERT_EQ(run(args + dir.file("a"), dir), 0) << slurp(dir.file("stderr.txt"));
+  std::ifstream log(dir.file("a/log.jsonl"));
+  int steps = 0, vals = 0;
+  for (std::string line; std::getline(log, line);) {
+    const nlohmann::json j = nlohmann::json::parse(line);
+    if (j.contains("val_loss")) {
+      ++vals;
+      EXPECT_FALSE(j.contains("val_error")) << line;  // nothing to score the maps with
+      continue;
+    }
+    ++steps;
+    ASSERT_TRUE(j.contains("loss_terms")) << line;
+    const nlohmann::json& t = j["loss_terms"];
+    EXPECT_EQ(t.size(), 3u) << line;  // bijectivity, orthogonality, laplacian; no supervised term
+    EXPECT_NEAR(j["loss"].get<double>(),
+                t["bijectivity"].get<double>() + t["orthogonality"].get<double>() + 1e-4 * t["laplacian"].get<double>(),
+                1e-9 * j["loss"].get<double>());
+  }
+  EXPECT_EQ(steps, 6);
+  EXPECT_EQ(vals, 2);
+  const nlohmann::json cfg = nlohmann::json::parse(slurp(dir.file("a/config.json")));
+  EXPECT_EQ(cfg["loss"]["supervised"].get<double>(), 0.0);
+  EXPECT_EQ(cfg["loss"]["laplacian"].get<double>(), 1e-4);
+  // Resumed after 3 steps: the same weights.
+  ASSERT_EQ(run(args + dir.file("b") + " --stop-after 3", dir), 0) << slurp(dir.file("stderr.txt"));
+  ASSERT_EQ(run(args + dir.file("b") + " --resume", dir), 0) << slurp(dir.file("stderr.txt"));
+  EXPECT_EQ(weights(dir.file("a/model.gfm")), weights(dir.file("b/model.gfm")));
+  EXPECT_EQ(run(args + dir.file("b") + " --w-orthogonality 2 --resume", dir), 2);
+  EXPECT_NE(slurp(dir.file("stderr.txt")).find("differs in /loss/orthogonality"), std::string::npos)
+      << slurp(dir.file("stderr.txt"));
+  // The model matches a pair.
+  const std::string off = root + "/off/";
+  ASSERT_EQ(run(app("gfm-match") + " " + off + "synth_003.off " + off + "synth_004.off " + dir.file("p.map") +
+                    " --model " + dir.file("a/model.gfm") + " --cache-dir " + cache + " -q",
+                dir),
+            0)
+      << slurp(dir.file("stderr.txt"));
+  // The supervised loss needs corres/, and says how to do without.
+  EXPECT_EQ(run(base + dir.file("c"), dir), 2);
+  EXPECT_NE(slurp(dir.file("stderr.txt")).find("has no ground truth"), std::string::npos)
+      << slurp(dir.file("stderr.txt"));
+  EXPECT_NE(slurp(dir.file("stderr.txt")).find("--loss unsupervised"), std::string::npos);
+  // Every weight zero is refused.
+  EXPECT_EQ(run(base + dir.file("d") + " --loss unsupervised --w-bijectivity 0 --w-orthogonality 0", dir), 2);
+  EXPECT_NE(slurp(dir.file("stderr.txt")).find("every term of the loss has weight 0"), std::string::npos)
+      << slurp(dir.file("stderr.txt"));
+}
+
 TEST(TrainApp, HoldoutValidatesOnShapesLeftOutOfTraining) {
   if (!std::filesystem::exists(app("gfm-train"))) GTEST_SKIP() << "gfm-train not built";
   namespace fs = std::filesystem;

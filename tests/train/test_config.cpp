@@ -101,6 +101,36 @@ TEST(TrainConfigChoices, BadValuesNameTheFieldAndTheChoices) {
 // Haar measure on SO(3) every entry has mean 0 and mean square 1/3, and the trace has mean 0
 // and mean square 1 (the angle's density is (1 - cos t) / pi). Rotations about one axis, or
 // Euler angles drawn uniformly, miss these moments.
+// The loss's weights: absent from a supervised run's configuration (which reads as before the
+// other terms), written as an object otherwise, read back, and checked.
+TEST(TrainConfigLoss, WrittenWhenNotTheSupervisedLossAndChecked) {
+  TrainConfig c;
+  EXPECT_FALSE(nlohmann::json::parse(train_config_to_json(c)).contains("loss"));
+  c.loss = nn::LossWeights::unsupervised();
+  c.loss.laplacian = 1e-3;
+  const nlohmann::json j = nlohmann::json::parse(train_config_to_json(c));
+  ASSERT_TRUE(j.contains("loss"));
+  EXPECT_EQ(j["loss"]["supervised"].get<double>(), 0.0);
+  EXPECT_EQ(j["loss"]["laplacian"].get<double>(), 1e-3);
+  EXPECT_TRUE(train_config_from_json(j.dump(), "c.json").loss == c.loss);
+  // A partial object keeps the other defaults (the supervised weight 1).
+  const TrainConfig partial = train_config_from_json(R"({"loss": {"bijectivity": 2}})", "c.json");
+  EXPECT_EQ(partial.loss.supervised, 1.0);
+  EXPECT_EQ(partial.loss.bijectivity, 2.0);
+  EXPECT_NE(read_error(R"({"loss": {"bijection": 1}})").find("unknown field 'loss.bijection'"), std::string::npos);
+  EXPECT_NE(read_error(R"({"loss": 1})").find("'loss' must be an object"), std::string::npos);
+  EXPECT_NE(read_error(R"({"loss": {"orthogonality": "x"}})").find("orthogonality"), std::string::npos);
+  TrainConfig bad;
+  bad.dataset = "d", bad.output = "o";
+  bad.loss.bijectivity = -1;
+  EXPECT_THROW(validate_train_config(bad, "c.json"), InputError);
+  bad.loss = nn::LossWeights();
+  bad.loss.supervised = 0;
+  EXPECT_THROW(validate_train_config(bad, "c.json"), InputError);
+  bad.loss.orthogonality = 1;
+  EXPECT_NO_THROW(validate_train_config(bad, "c.json"));
+}
+
 TEST(RotateAll, ShoemakeRotationsAreUniform) {
   std::mt19937_64 rng(7);
   std::uniform_real_distribution<double> u(0.0, 1.0);

@@ -33,11 +33,46 @@
 
 namespace gfm::nn {
 
+// The terms of the training loss of a pair (a, b) and their weights (docs/method.md,
+// "Training without ground truth"). C_ab is the layer's map from a's coefficients to b's, C_ba
+// the reverse map, solved only when a structural term is on:
+//   supervised     ||C_ab - C_gt||^2 (the paper's loss; needs the pair's C_gt)
+//   bijectivity    ||C_ab C_ba - I||^2 + ||C_ba C_ab - I||^2
+//   orthogonality  ||C_ab^T C_ab - I||^2 + ||C_ba^T C_ba - I||^2
+//   laplacian      ||C_ab L_a - L_b C_ab||^2 + ||C_ba L_b - L_a C_ba||^2 (L: the eigenvalues)
+// (fmaps/structural_losses.h). The structural terms need no ground truth.
+struct LossWeights {
+  double supervised = 1;
+  double bijectivity = 0;
+  double orthogonality = 0;
+  double laplacian = 0;
+  bool structural() const { return bijectivity > 0 || orthogonality > 0 || laplacian > 0; }
+  // gfm-train --loss unsupervised: no supervised term (docs/method.md gives the choice).
+  static LossWeights unsupervised() {
+    LossWeights w;
+    w.supervised = 0;
+    w.bijectivity = 1;
+    w.orthogonality = 1;
+    return w;
+  }
+  bool operator==(const LossWeights& o) const {
+    return supervised == o.supervised && bijectivity == o.bijectivity && orthogonality == o.orthogonality &&
+           laplacian == o.laplacian;
+  }
+  bool operator!=(const LossWeights& o) const { return !(*this == o); }
+};
+
+// Each term of a loss call, unweighted, as a mean over its pairs.
+struct LossParts {
+  double supervised = 0, bijectivity = 0, orthogonality = 0, laplacian = 0;
+};
+
 template <typename Scalar>
 class GeomFmaps {
  public:
   // A training pair of a batch: indices into the batch's shapes, and C_gt (k by k,
-  // target by source, method.md: C_gt = Phi2[vts2]^+ Phi1[vts1]).
+  // target by source, method.md: C_gt = Phi2[vts2]^+ Phi1[vts1]); C_gt may be null when the
+  // loss has no supervised term.
   struct Pair {
     int source = 0;
     int target = 0;
@@ -55,6 +90,13 @@ class GeomFmaps {
   GeomFmaps& operator=(const GeomFmaps&) = delete;
 
   const GeomFmapsConfig& config() const { return config_; }
+  // The terms of loss() and their weights (the paper's supervised loss by default). Throws
+  // InputError for a negative weight or when every weight is zero.
+  void set_loss_weights(const LossWeights& w);
+  const LossWeights& loss_weights() const { return weights_; }
+  // The terms of the last loss call, each unweighted and averaged over the pairs (a term
+  // whose weight is zero is not computed and reads 0).
+  const LossParts& last_parts() const { return parts_; }
   const ParamLayout& layout() const { return layout_; }
   std::size_t num_params() const { return layout_.size(); }
   Backbone<Scalar>& backbone() { return *backbone_; }
@@ -64,12 +106,11 @@ class GeomFmaps {
     return *backbone_->kpfcnn();
   }
 
-  // Mean spectral loss over `pairs`. All the batch's shapes go through the network in one
-  // call (batch-norm statistics over all of them). rotations: none, or one 3 by 3 matrix
-  // per shape applied to its points (augmentation; distances, hence neighbour lists, are
-  // unchanged; DiffusionNet's intrinsic inputs do not change). dropout_seed: training's
-  // dropout (DiffusionNet) with masks from this seed and each shape's index in the batch;
-  // none: no dropout. If grads is given, d(mean loss)/d(params) is ADDED to it.
+  // Mean loss over `pairs` (the weighted sum of the terms of loss_weights()). All the batch's shapes go through the
+  // network in one call (batch-norm statistics over all of them). rotations: none, or one 3 by 3 matrix per shape
+  // applied to its points (augmentation; distances, hence neighbour lists, are unchanged; DiffusionNet's intrinsic
+  // inputs do not change). dropout_seed: training's dropout (DiffusionNet) with masks from this seed and each shape's
+  // index in the batch; none: no dropout. If grads is given, d(mean loss)/d(params) is ADDED to it.
   //
   // After the network, the work is spread over the cores twice: each shape's spectral
   // coefficients (and, backward, its rows of dL/dF) on a thread of their own, then each
@@ -171,14 +212,36 @@ class GeomFmaps {
   // Every shape's coefficients on every process: each owner's, the others' zero, summed
   // (a sum with zeros is exact).
   static void share_coefficients(std::vector<Eigen::MatrixXd>& coef, const DataParallel& dp);
-  // Every pair's loss and, when dA is not empty, its coefficient gradients on every process:
+  // Every pair's loss, its parts and, when dA is not empty, its coefficient gradients on every process:
   // each owner's, the others' zero, summed in one slot per pair (exact). The gradients' sizes
   // are the pair's coefficients' (known everywhere after share_coefficients).
-  static void share_pair_results(std::vector<double>& losses, std::vector<Eigen::MatrixXd>& dA,
-                                 std::vector<Eigen::MatrixXd>& dB, const std::vector<Pair>& pairs,
-                                 const std::vector<Eigen::MatrixXd>& coef, const DataParallel& dp);
+  static void share_pair_results(std::vector<double>& losses, std::vector<LossParts>& parts,
+                                 std::vector<Eigen::MatrixXd>& dA, std::vector<Eigen::MatrixXd>& dB,
+                                 const std::vector<Pair>& pairs, const std::vector<Eigen::MatrixXd>& coef,
+                                 const DataParallel& dp);
+
+  // The layer of one direction of a pair: OrientedLayer with the orientation term, the
+  // per-row solve without it.
+  class PairLayer {
+   public:
+    PairLayer(const GeomFmapsConfig& config, const PreparedShape& source, const PreparedShape& target,
+              const Eigen::MatrixXd& A, const Eigen::MatrixXd& B);
+    const Eigen::MatrixXd& C() const { return oriented_ ? oriented_->C() : plain_.C; }
+    void backward(const Eigen::MatrixXd& dC, Eigen::MatrixXd& dA, Eigen::MatrixXd& dB) const;
+
+   private:
+    std::optional<OrientedLayer> oriented_;
+    RegularizedFmap<double> plain_;
+  };
+  // One pair's loss (weighted sum of its terms, each term's value into parts) and, when dA
+  // is given, the coefficient gradients of `scale` times it ADDED to dA and dB.
+  double pair_loss(const Pair& p, const PreparedShape& source, const PreparedShape& target, const Eigen::MatrixXd& A,
+                   const Eigen::MatrixXd& B, double scale, LossParts& parts, Eigen::MatrixXd* dA,
+                   Eigen::MatrixXd* dB) const;
 
   GeomFmapsConfig config_;
+  LossWeights weights_;
+  LossParts parts_;  // of the last loss call
   ParamLayout layout_;
   std::unique_ptr<Backbone<Scalar>> backbone_;
   std::vector<Eigen::MatrixXd> population_;  // per batch norm (batch_norms() order), or none

@@ -72,6 +72,11 @@ struct TrainConfig {
   double neighbor_percentile = 0.8;  // neighbour limits calibrated on the training shapes
   // Model.
   nn::GeomFmapsConfig model;
+  // The loss: the paper's supervised loss (ground truth read for every training shape), or
+  // structural terms that need none (nn::LossWeights), or both. Without a supervised term
+  // the training shapes' ground truths are not read; validation scores the geodesic error
+  // only when its shapes have theirs.
+  nn::LossWeights loss;
   // Optimization.
   OptimizerType optimizer = OptimizerType::Adam;  // "adam" or "sgd" (momentum, per-tensor clipping)
   double lr_start = 1e-3, lr_end = 1e-4;          // exponential decay over the whole run

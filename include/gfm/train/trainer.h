@@ -32,8 +32,9 @@ struct TrainProgress {
 
 struct ValidationResult {
   long step = 0;
-  double loss = 0;   // mean spectral loss over the validation pairs
-  double error = 0;  // mean geodesic error (x100 not applied), point map from the layer's C
+  double loss = 0;      // mean training loss over the validation pairs
+  double error = 0;     // mean geodesic error (x100 not applied), point map from the layer's C
+  bool scored = false;  // error is measured (the validation shapes have ground truth)
 };
 
 // What one step trains on (TrainHooks::batch, called before the step's loss; for tests and

@@ -1,0 +1,193 @@
+// GeomFmaps trained without ground truth (nn::LossWeights): the gradient of each structural
+// term through both directions' solves and the network, by central differences in double, for
+// both backbones, with and without the orientation term; the terms as the maps of matching give
+// them; pairs without C_gt; and the data-parallel sum.
+#include <gtest/gtest.h>
+
+#include <vector>
+
+#include "geomfmaps_family.h"
+#include "gfm/fmaps/structural_losses.h"
+#include "gfm/nn/geomfmaps.h"
+#include "two_processes.h"
+
+namespace gfm::nn {
+namespace {
+
+using namespace geomfmaps_test;
+
+GeomFmapsConfig diffusion_config() {
+  GeomFmapsConfig c;
+  c.backbone = BackboneType::DiffusionNet;
+  c.diffusion.input_features = 8;
+  c.diffusion.eigs = 16;
+  c.diffusion.width = 8;
+  c.diffusion.blocks = 2;
+  c.network.out_features = 12;
+  c.k = 8;
+  return c;
+}
+
+std::vector<PreparedShape> prepared(const GeomFmapsConfig& c) {
+  std::vector<PreparedShape> out;
+  for (const Shape& s : family().shapes) out.push_back(prepare_shape<double>(s, c));
+  return out;
+}
+
+// Diffusion times away from 0, where t = max(theta, 0) has its kink.
+void lift_times(const GeomFmaps<double>& model, std::vector<double>& p) {
+  for (const auto& spec : model.layout().specs())
+    if (spec.name.size() > 5 && spec.name.compare(spec.name.size() - 5, 5, "/time") == 0)
+      for (size_t i = 0; i < spec.ref.size(); ++i) p[spec.ref.offset + i] = 0.01 * static_cast<double>(i + 1);
+}
+
+LossWeights weights(double supervised, double bijectivity, double orthogonality, double laplacian) {
+  LossWeights w;
+  w.supervised = supervised;
+  w.bijectivity = bijectivity;
+  w.orthogonality = orthogonality;
+  w.laplacian = laplacian;
+  return w;
+}
+
+// Pairs with shape 1 in both roles and once with itself; no C_gt unless given.
+std::vector<GeomFmaps<double>::Pair> pairs_of(const std::vector<const Eigen::MatrixXd*>& C_gt) {
+  std::vector<GeomFmaps<double>::Pair> pairs(4);
+  pairs[0] = {0, 1, C_gt[0]}, pairs[1] = {2, 1, C_gt[1]}, pairs[2] = {1, 2, C_gt[2]}, pairs[3] = {1, 1, C_gt[3]};
+  return pairs;
+}
+
+TEST(GeomFmapsUnsupervised, GradientOfEveryTermByCentralDifferences) {
+  const Eigen::MatrixXd C01 = ground_truth(0, 1, 8), C21 = ground_truth(2, 1, 8), C12 = ground_truth(1, 2, 8),
+                        C11 = ground_truth(1, 1, 8);
+  // Each term alone, then all of them with the supervised loss. The Laplacian term's
+  // eigenvalue gaps are in the hundreds on these unit-area shapes: its weight keeps it in
+  // the others' range.
+  const std::vector<LossWeights> cases = {weights(0, 1, 0, 0), weights(0, 0, 1, 0), weights(0, 0, 0, 1e-4),
+                                          weights(1, 0.5, 2, 1e-4)};
+  for (const bool diffusion : {false, true})
+    for (const double orient : {0.0, 1.0}) {
+      GeomFmapsConfig c = diffusion ? diffusion_config() : tiny_config();
+      c.orient = orient;
+      c.orient_features = 4;
+      const std::vector<PreparedShape> prep = prepared(c);
+      const std::vector<const PreparedShape*> shapes = {&prep[0], &prep[1], &prep[2]};
+      GeomFmaps<double> model(c);
+      std::vector<double> p = initial_params(model, 5);
+      if (diffusion) lift_times(model, p);
+      for (const LossWeights& w : cases) {
+        model.set_loss_weights(w);
+        const std::vector<GeomFmaps<double>::Pair> pairs =
+            w.supervised > 0 ? pairs_of({&C01, &C21, &C12, &C11}) : pairs_of({nullptr, nullptr, nullptr, nullptr});
+        const SingleThread one;
+        std::vector<double> g(p.size(), 0.0);
+        const double l = model.loss(shapes, pairs, p.data(), g.data());
+        const LossParts parts = model.last_parts();
+        EXPECT_NEAR(l,
+                    w.supervised * parts.supervised + w.bijectivity * parts.bijectivity +
+                        w.orthogonality * parts.orthogonality + w.laplacian * parts.laplacian,
+                    1e-12 * l);
+        // The terms that are on are there; those that are off are not computed.
+        EXPECT_EQ(parts.supervised > 0, w.supervised > 0);
+        EXPECT_EQ(parts.bijectivity > 0, w.bijectivity > 0);
+        EXPECT_EQ(parts.orthogonality > 0, w.orthogonality > 0);
+        EXPECT_EQ(parts.laplacian > 0, w.laplacian > 0);
+        for (std::uint64_t seed : {1, 2})
+          EXPECT_LT(directional_gradient_gap(model, shapes, pairs, p, g, seed), 1e-6)
+              << (diffusion ? "diffusionnet" : "kpconv") << ", orient " << orient << ", weights " << w.supervised << " "
+              << w.bijectivity << " " << w.orthogonality << " " << w.laplacian << ", direction " << seed;
+      }
+    }
+}
+
+// DiffusionNet has no batch norm: a shape's features in a batch are its features alone, so
+// the terms of the loss are those of the maps that matching computes (GeomFmaps::fmap), both
+// ways, through the functions of fmaps/structural_losses.h.
+TEST(GeomFmapsUnsupervised, TheTermsAreThoseOfTheMatchingMapsBothWays) {
+  for (const double orient : {0.0, 1.0}) {
+    GeomFmapsConfig c = diffusion_config();
+    c.orient = orient;
+    c.orient_features = 4;
+    const std::vector<PreparedShape> prep = prepared(c);
+    GeomFmaps<double> model(c);
+    const std::vector<double> p = initial_params(model, 7);
+    model.set_loss_weights(weights(0, 1, 1, 1));
+    std::vector<GeomFmaps<double>::Pair> pairs(1);
+    pairs[0] = {0, 1, nullptr};
+    const double l = model.loss({&prep[0], &prep[2]}, pairs, p.data());
+    const Eigen::MatrixXd C_ab = model.fmap(prep[0], prep[2], p.data()), C_ba = model.fmap(prep[2], prep[0], p.data());
+    const double bij = bijectivity_loss(C_ab, C_ba) + bijectivity_loss(C_ba, C_ab);
+    const double orth = orthogonality_loss(C_ab) + orthogonality_loss(C_ba);
+    const double lap = laplacian_commutativity_loss(C_ab, prep[0].evals, prep[2].evals) +
+                       laplacian_commutativity_loss(C_ba, prep[2].evals, prep[0].evals);
+    const LossParts& parts = model.last_parts();
+    EXPECT_NEAR(parts.bijectivity, bij, 1e-9 * bij) << "orient " << orient;
+    EXPECT_NEAR(parts.orthogonality, orth, 1e-9 * orth) << "orient " << orient;
+    EXPECT_NEAR(parts.laplacian, lap, 1e-9 * lap) << "orient " << orient;
+    EXPECT_NEAR(l, bij + orth + lap, 1e-9 * l);
+  }
+}
+
+TEST(GeomFmapsUnsupervised, WeightsAndGroundTruthAreChecked) {
+  const Family& f = family();
+  GeomFmaps<double> model(tiny_config());
+  const std::vector<double> p = initial_params(model, 3);
+  std::vector<GeomFmaps<double>::Pair> pairs(1);
+  pairs[0] = {0, 1, nullptr};
+  const std::vector<const PreparedShape*> shapes = {&f.prepared[0], &f.prepared[1]};
+  // The supervised term needs C_gt; the structural ones do not.
+  EXPECT_THROW(model.loss(shapes, pairs, p.data()), gfm::InputError);
+  model.set_loss_weights(LossWeights::unsupervised());
+  EXPECT_GT(model.loss(shapes, pairs, p.data()), 0.0);
+  EXPECT_THROW(model.set_loss_weights(weights(0, 0, 0, 0)), gfm::InputError);
+  EXPECT_THROW(model.set_loss_weights(weights(1, -1, 0, 0)), gfm::InputError);
+  EXPECT_THROW(model.set_loss_weights(weights(std::nan(""), 1, 0, 0)), gfm::InputError);
+  EXPECT_TRUE(model.loss_weights() == LossWeights::unsupervised());  // a refused change changes nothing
+}
+
+// Two processes (threads) each solving their own pairs: the structural terms and their parts
+// travel in each pair's slot, so every process has the whole batch's loss and parts, and the
+// gradients sum to the whole batch's.
+TEST(GeomFmapsUnsupervised, DataParallelOverTwoProcessesIsTheWholeBatch) {
+  const Family& f = family();
+  const GeomFmapsConfig config = tiny_config();
+  GeomFmaps<double> whole(config), model0(config), model1(config);
+  GeomFmaps<double>* rank_model[2] = {&model0, &model1};
+  const LossWeights w = weights(0, 1, 1, 1e-4);
+  for (GeomFmaps<double>* m : {&whole, &model0, &model1}) m->set_loss_weights(w);
+  const std::vector<double> p = initial_params(whole, 3);
+  const std::vector<const PreparedShape*> shapes = {&f.prepared[0], &f.prepared[1], &f.prepared[2]};
+  const std::vector<GeomFmaps<double>::Pair> pairs = pairs_of({nullptr, nullptr, nullptr, nullptr});
+  test::TwoProcesses procs;
+  GeomFmaps<double>::DataParallel dp[2];
+  for (int r = 0; r < 2; ++r) {
+    dp[r].sum = procs.sum(r);
+    for (size_t s = 0; s < shapes.size(); ++s) dp[r].owned.push_back(static_cast<char>(s % 2 == size_t(r)));
+    for (size_t i = 0; i < pairs.size(); ++i) dp[r].pairs_owned.push_back(static_cast<char>(i % 2 == size_t(r)));
+  }
+  std::vector<double> g_whole(p.size(), 0.0), g[2];
+  double l[2];
+  const double l_whole = whole.loss(shapes, pairs, p.data(), g_whole.data());
+  procs.run([&](int r) {
+    const SingleThread one;
+    g[r].assign(p.size(), 0.0);
+    l[r] = rank_model[r]->loss(shapes, pairs, p.data(), g[r].data(), nullptr, &dp[r]);
+  });
+  EXPECT_EQ(l[0], l[1]);
+  EXPECT_LT(std::abs(l[0] - l_whole), 1e-12 * l_whole);
+  for (const GeomFmaps<double>* m : {&model0, &model1}) {
+    EXPECT_NEAR(m->last_parts().bijectivity, whole.last_parts().bijectivity, 1e-12 * l_whole);
+    EXPECT_NEAR(m->last_parts().orthogonality, whole.last_parts().orthogonality, 1e-12 * l_whole);
+    EXPECT_NEAR(m->last_parts().laplacian, whole.last_parts().laplacian, 1e-12 * l_whole);
+  }
+  double gap = 0, norm = 0;
+  for (size_t i = 0; i < p.size(); ++i) {
+    gap += std::pow(g[0][i] + g[1][i] - g_whole[i], 2);
+    norm += g_whole[i] * g_whole[i];
+  }
+  ASSERT_GT(norm, 0.0);
+  EXPECT_LT(std::sqrt(gap / norm), 1e-10);
+}
+
+}  // namespace
+}  // namespace gfm::nn
