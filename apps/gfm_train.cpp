@@ -46,8 +46,10 @@ std::string clock(double seconds) {
 struct TrainTool {
   TrainConfig cfg;
   std::string config_file, widths, loss_preset;
-  nn::LossWeights loss_given;            // the --w-* options' values
-  std::vector<CLI::Option*> loss_terms;  // --w-supervised, --w-bijectivity, ... in LossWeights order
+  nn::LossWeights loss_given;                  // the --w-* options' values
+  std::vector<CLI::Option*> loss_terms;        // --w-supervised, --w-bijectivity, ... in LossWeights order
+  std::vector<CLI::Option*> coupling_options;  // --coupling-temperature, --coupling-samples
+  CLI::Option* orient_option = nullptr;
   bool print_config = false, resume = false, overwrite = false, no_rotate = false, rotate_all = false;
   long stop_after = 0;
   app::Log log{"gfm-train"};
@@ -173,10 +175,11 @@ void TrainTool::add_model_options(CLI::App& cli) {
       "--lambda", [](auto& c) -> auto& { return c.model.lambda; },
       "Laplacian regularization of the fmap layer (0: the old layer)")
       ->check(app::non_negative);
-  bind(
-      "--orient", [](auto& c) -> auto& { return c.model.orient; },
-      "Weight of the orientation-preserving term in the fmap layer, relative to the features' (0: off)")
-      ->check(app::non_negative);
+  orient_option = bind(
+                      "--orient", [](auto& c) -> auto& { return c.model.orient; },
+                      "Weight of the orientation-preserving term in the fmap layer, relative to the features' (0: "
+                      "off; --loss unsupervised: 1 unless given)")
+                      ->check(app::non_negative);
   bind(
       "--orient-features", [](auto& c) -> auto& { return c.model.orient_features; },
       "Learned features whose orientation operators enter the term (evenly spaced)")
@@ -186,8 +189,9 @@ void TrainTool::add_model_options(CLI::App& cli) {
           "--dl", [](auto& c) -> auto& { return c.model.network.dl; }, "kpconv: level-0 grid cell (unit-area shapes)")
           ->check(app::positive));
   cli.add_option("--loss", loss_preset,
-                 "supervised (the paper's loss, on corres/*.vts) or unsupervised (bijectivity and orthogonality "
-                 "of the maps both ways: no ground truth is read); --w-* then change single weights")
+                 "supervised (the paper's loss, on corres/*.vts) or unsupervised (bijectivity, orthogonality and "
+                 "coupling with the features' point map, both ways: no ground truth is read); --w-* then change "
+                 "single weights")
       ->check(CLI::IsMember({"supervised", "unsupervised"}));
   loss_terms.push_back(cli.add_option("--w-supervised", loss_given.supervised, "Weight of ||C - C_gt||^2")
                            ->capture_default_str()
@@ -204,6 +208,20 @@ void TrainTool::add_model_options(CLI::App& cli) {
                                       "Weight of ||C L_a - L_b C||^2 (both maps; L: the eigenvalues)")
                            ->capture_default_str()
                            ->check(app::non_negative));
+  loss_terms.push_back(cli.add_option("--w-coupling", loss_given.coupling,
+                                      "Weight of ||C_ab - Phi_b^+ Pi_ba Phi_a||^2 (both ways; Pi: the soft point "
+                                      "map of the features; unsupervised: 10)")
+                           ->capture_default_str()
+                           ->check(app::non_negative));
+  coupling_options.push_back(cli.add_option("--coupling-temperature", loss_given.coupling_temperature,
+                                            "Temperature of the coupling term's softmax (features of unit length)")
+                                 ->capture_default_str()
+                                 ->check(app::positive));
+  coupling_options.push_back(
+      cli.add_option("--coupling-samples", loss_given.coupling_samples,
+                     "Farthest-point samples per shape of the coupling term (cost grows as their square)")
+          ->capture_default_str()
+          ->check(CLI::Range(1, 20000)));
   bind_choice(
       "--optimizer", [](auto& c) -> auto& { return c.optimizer; }, "adam or sgd");
   bind(
@@ -284,12 +302,20 @@ void TrainTool::configure() {
   if (!widths.empty()) cfg.model.network.widths = parse_widths(widths);
   // The loss: the file's, then --loss's preset, then single weights.
   if (loss_preset == "supervised") cfg.loss = nn::LossWeights();
-  if (loss_preset == "unsupervised") cfg.loss = nn::LossWeights::unsupervised();
-  double* terms[] = {&cfg.loss.supervised, &cfg.loss.bijectivity, &cfg.loss.orthogonality, &cfg.loss.laplacian};
-  const double given[] = {loss_given.supervised, loss_given.bijectivity, loss_given.orthogonality,
-                          loss_given.laplacian};
+  if (loss_preset == "unsupervised") {
+    cfg.loss = nn::LossWeights::unsupervised();
+    // Every term of the loss is blind to a left-right flip: the layer's orientation term tells
+    // them apart (without it, maps of whole pairs came out flipped; docs/method.md).
+    if (orient_option->count() == 0 && cfg.model.orient == 0) cfg.model.orient = 1;
+  }
+  double* terms[] = {&cfg.loss.supervised, &cfg.loss.bijectivity, &cfg.loss.orthogonality, &cfg.loss.laplacian,
+                     &cfg.loss.coupling};
+  const double given[] = {loss_given.supervised, loss_given.bijectivity, loss_given.orthogonality, loss_given.laplacian,
+                          loss_given.coupling};
   for (size_t t = 0; t < loss_terms.size(); ++t)
     if (loss_terms[t]->count() > 0) *terms[t] = given[t];
+  if (coupling_options[0]->count() > 0) cfg.loss.coupling_temperature = loss_given.coupling_temperature;
+  if (coupling_options[1]->count() > 0) cfg.loss.coupling_samples = loss_given.coupling_samples;
   if (no_rotate) cfg.rotate_up = cfg.rotate_all = false;
   if (rotate_all) cfg.rotate_all = true;
   // The model section is checked by the same rules as a model file's.

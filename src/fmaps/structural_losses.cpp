@@ -1,6 +1,7 @@
 // The structural losses and their gradients (include/gfm/fmaps/structural_losses.h).
 #include "gfm/fmaps/structural_losses.h"
 
+#include <cmath>
 #include <string>
 
 #include "gfm/util/error.h"
@@ -57,6 +58,62 @@ double laplacian_commutativity_loss(const Eigen::MatrixXd& C, const Eigen::Vecto
       if (dC) (*dC)(i, j) += 2.0 * C(i, j) * D;
     }
   return loss;
+}
+
+double coupling_loss(const Eigen::MatrixXd& C_ab, const Eigen::MatrixXd& Fa, const Eigen::MatrixXd& Fb,
+                     const Eigen::MatrixXd& Phi_a, const Eigen::MatrixXd& Phi_b_pinv, double tau,
+                     Eigen::MatrixXd* dC_ab, Eigen::MatrixXd* dFa, Eigen::MatrixXd* dFb) {
+  if (!(tau > 0)) throw InputError("coupling_loss: the temperature must be positive");
+  if (Fa.cols() != Fb.cols() || Phi_a.rows() != Fa.rows() || Phi_b_pinv.cols() != Fb.rows() ||
+      C_ab.rows() != Phi_b_pinv.rows() || C_ab.cols() != Phi_a.cols())
+    throw InputError("coupling_loss: the map (" + std::to_string(C_ab.rows()) + " by " + std::to_string(C_ab.cols()) +
+                     "), the features (" + std::to_string(Fa.rows()) + " and " + std::to_string(Fb.rows()) +
+                     " samples) and the bases at the samples do not fit");
+  // Pi = row-wise softmax of S = Fb Fa^T / tau, each row shifted by its largest entry.
+  Eigen::MatrixXd Pi = (Fb * Fa.transpose()) / tau;
+  for (Eigen::Index i = 0; i < Pi.rows(); ++i) {
+    Pi.row(i).array() = (Pi.row(i).array() - Pi.row(i).maxCoeff()).exp();
+    Pi.row(i) /= Pi.row(i).sum();
+  }
+  const Eigen::MatrixXd E = C_ab - Phi_b_pinv * Pi * Phi_a;
+  prepare(dC_ab, C_ab.rows(), C_ab.cols(), "coupling_loss");
+  prepare(dFa, Fa.rows(), Fa.cols(), "coupling_loss");
+  prepare(dFb, Fb.rows(), Fb.cols(), "coupling_loss");
+  if (dC_ab) *dC_ab += 2.0 * E;
+  if (dFa || dFb) {
+    // dPi = Phi_b^+T (-2 E) Phi_a^T; through the softmax, dS_ij = Pi_ij (dPi_ij - sum_l dPi_il Pi_il).
+    Eigen::MatrixXd dS = -2.0 * Phi_b_pinv.transpose() * E * Phi_a.transpose();
+    for (Eigen::Index i = 0; i < dS.rows(); ++i) {
+      const double inner = dS.row(i).dot(Pi.row(i));
+      dS.row(i) = (Pi.row(i).array() * (dS.row(i).array() - inner)).matrix();
+    }
+    dS /= tau;
+    if (dFb) dFb->noalias() += dS * Fa;
+    if (dFa) dFa->noalias() += dS.transpose() * Fb;
+  }
+  return E.squaredNorm();
+}
+
+namespace {
+constexpr double kNormEps2 = 1e-16;  // eps^2 of normalize_rows
+}  // namespace
+
+Eigen::MatrixXd normalize_rows(const Eigen::MatrixXd& X) {
+  Eigen::MatrixXd Y(X.rows(), X.cols());
+  for (Eigen::Index i = 0; i < X.rows(); ++i) Y.row(i) = X.row(i) / std::sqrt(X.row(i).squaredNorm() + kNormEps2);
+  return Y;
+}
+
+Eigen::MatrixXd normalize_rows_backward(const Eigen::MatrixXd& X, const Eigen::MatrixXd& dY) {
+  if (dY.rows() != X.rows() || dY.cols() != X.cols())
+    throw InputError("normalize_rows_backward: the gradient's shape is not the input's");
+  // y = x / r, r = sqrt(|x|^2 + eps^2): dx = (dy - x (x . dy) / r^2) / r.
+  Eigen::MatrixXd dX(X.rows(), X.cols());
+  for (Eigen::Index i = 0; i < X.rows(); ++i) {
+    const double r2 = X.row(i).squaredNorm() + kNormEps2, r = std::sqrt(r2);
+    dX.row(i) = (dY.row(i) - X.row(i) * (X.row(i).dot(dY.row(i)) / r2)) / r;
+  }
+  return dX;
 }
 
 }  // namespace gfm

@@ -1,6 +1,9 @@
 #include "gfm/nn/geomfmaps.h"
 
+#include <Eigen/QR>
+
 #include "gfm/fmaps/structural_losses.h"
+#include "gfm/spatial/farthest_point.h"
 #include "gfm/util/error.h"
 
 namespace gfm::nn {
@@ -53,41 +56,62 @@ void GeomFmaps<Scalar>::PairLayer::backward(const Eigen::MatrixXd& dC, Eigen::Ma
 
 template <typename Scalar>
 void GeomFmaps<Scalar>::set_loss_weights(const LossWeights& w) {
-  if (!(w.supervised >= 0 && w.bijectivity >= 0 && w.orthogonality >= 0 && w.laplacian >= 0))
+  if (!(w.supervised >= 0 && w.bijectivity >= 0 && w.orthogonality >= 0 && w.laplacian >= 0 && w.coupling >= 0))
     throw InputError("GeomFmaps: the loss's weights must be >= 0");
   if (!(w.supervised > 0) && !w.structural()) throw InputError("GeomFmaps: every term of the loss has weight 0");
+  if (!(w.coupling_temperature > 0)) throw InputError("GeomFmaps: the coupling term's temperature must be > 0");
+  if (w.coupling_samples < 1) throw InputError("GeomFmaps: the coupling term needs at least one sample per shape");
   weights_ = w;
 }
 
 template <typename Scalar>
+typename GeomFmaps<Scalar>::CouplingShape GeomFmaps<Scalar>::coupling_shape(const PreparedShape& s,
+                                                                            const Matrix<Scalar>& F,
+                                                                            Eigen::Index offset) const {
+  CouplingShape c;
+  c.rows = farthest_point_sampling(s.sub.points, weights_.coupling_samples).indices;
+  const Eigen::Index m = c.rows.size();
+  c.Phi.resize(m, s.sub.Phi_sub.cols());
+  c.F.resize(m, F.cols());
+  for (Eigen::Index i = 0; i < m; ++i) {
+    c.Phi.row(i) = s.sub.Phi_sub.row(c.rows(i));
+    c.F.row(i) = F.row(offset + c.rows(i)).template cast<double>();
+  }
+  c.Phi_pinv = c.Phi.completeOrthogonalDecomposition().pseudoInverse();
+  c.F_unit = normalize_rows(c.F);
+  return c;
+}
+
+template <typename Scalar>
 double GeomFmaps<Scalar>::pair_loss(const Pair& p, const PreparedShape& source, const PreparedShape& target,
-                                    const Eigen::MatrixXd& A, const Eigen::MatrixXd& B, double scale, LossParts& parts,
-                                    Eigen::MatrixXd* dA, Eigen::MatrixXd* dB) const {
+                                    const Eigen::MatrixXd& A, const Eigen::MatrixXd& B, const CouplingShape* ca,
+                                    const CouplingShape* cb, double scale, LossParts& parts, PairGrads* g) const {
   const LossWeights& w = weights_;
   const PairLayer ab(config_, source, target, A, B);
   Eigen::MatrixXd dC_ab, dC_ba;  // scale times the gradient of the pair's loss in C_ab and C_ba
   double loss = 0;
   if (w.supervised > 0) {
-    parts.supervised = spectral_loss<double>(ab.C(), *p.C_gt, dA ? &dC_ab : nullptr, scale * w.supervised);
+    parts.supervised = spectral_loss<double>(ab.C(), *p.C_gt, g ? &dC_ab : nullptr, scale * w.supervised);
     loss += w.supervised * parts.supervised;
   }
   if (w.structural()) {
     const PairLayer ba(config_, target, source, B, A);
     const Eigen::MatrixXd &C_ab = ab.C(), &C_ba = ba.C();
-    Eigen::MatrixXd g_ab, g_ba;  // one term's gradients, unweighted
+    Eigen::MatrixXd g_ab, g_ba, g_fa, g_fb;  // one term's gradients, unweighted
     auto add = [&](double weight, double value, double& part) {
       part = value;
       loss += weight * value;
-      if (!dA) return;
+      if (!g) return;
       if (dC_ab.size() == 0) dC_ab.setZero(C_ab.rows(), C_ab.cols());
       if (dC_ba.size() == 0) dC_ba.setZero(C_ba.rows(), C_ba.cols());
       if (g_ab.size() > 0) dC_ab += (scale * weight) * g_ab;
       if (g_ba.size() > 0) dC_ba += (scale * weight) * g_ba;
-      g_ab.resize(0, 0);
-      g_ba.resize(0, 0);
+      if (g_fa.size() > 0) g->dFa = (scale * weight) * g_fa;
+      if (g_fb.size() > 0) g->dFb = (scale * weight) * g_fb;
+      g_ab.resize(0, 0), g_ba.resize(0, 0);
     };
-    Eigen::MatrixXd* gab = dA ? &g_ab : nullptr;
-    Eigen::MatrixXd* gba = dA ? &g_ba : nullptr;
+    Eigen::MatrixXd* gab = g ? &g_ab : nullptr;
+    Eigen::MatrixXd* gba = g ? &g_ba : nullptr;
     if (w.bijectivity > 0)
       add(w.bijectivity, bijectivity_loss(C_ab, C_ba, gab, gba) + bijectivity_loss(C_ba, C_ab, gba, gab),
           parts.bijectivity);
@@ -98,9 +122,20 @@ double GeomFmaps<Scalar>::pair_loss(const Pair& p, const PreparedShape& source, 
           laplacian_commutativity_loss(C_ab, source.evals, target.evals, gab) +
               laplacian_commutativity_loss(C_ba, target.evals, source.evals, gba),
           parts.laplacian);
-    if (dA) ba.backward(dC_ba, *dB, *dA);
+    if (w.coupling > 0) {
+      // a -> b: Pi_ba from b's features against a's; b -> a the other way. Each feature set
+      // gets its gradient from both directions.
+      Eigen::MatrixXd* gfa = g ? &g_fa : nullptr;
+      Eigen::MatrixXd* gfb = g ? &g_fb : nullptr;
+      const double tau = w.coupling_temperature;
+      add(w.coupling,
+          coupling_loss(C_ab, ca->F_unit, cb->F_unit, ca->Phi, cb->Phi_pinv, tau, gab, gfa, gfb) +
+              coupling_loss(C_ba, cb->F_unit, ca->F_unit, cb->Phi, ca->Phi_pinv, tau, gba, gfb, gfa),
+          parts.coupling);
+    }
+    if (g) ba.backward(dC_ba, g->dB, g->dA);
   }
-  if (dA && dC_ab.size() > 0) ab.backward(dC_ab, *dA, *dB);
+  if (g && dC_ab.size() > 0) ab.backward(dC_ab, g->dA, g->dB);
   return loss;
 }
 
@@ -135,6 +170,10 @@ double GeomFmaps<Scalar>::loss(const std::vector<const PreparedShape*>& shapes, 
     throw InputError("GeomFmaps::loss: data-parallel ownership needs one flag per shape");
   if (dp && !dp->pairs_owned.empty() && dp->pairs_owned.size() != pairs.size())
     throw InputError("GeomFmaps::loss: data-parallel pair ownership needs one flag per pair (or none)");
+  if (dp && weights_.coupling > 0)
+    throw InputError(
+        "GeomFmaps::loss: the coupling term over several processes is not supported yet (each pair needs both "
+        "shapes' features)");
   const bool split_pairs = dp && !dp->pairs_owned.empty();
   std::vector<int> mine;  // the shapes this call runs through the network
   for (int s = 0; s < num_shapes; ++s)
@@ -175,21 +214,32 @@ double GeomFmaps<Scalar>::loss(const std::vector<const PreparedShape*>& shapes, 
   phases_.coefficients = watch.lap();
 
   // Each pair's solves and loss.
+  // The coupling term's samples of each shape, with its features there.
+  std::vector<CouplingShape> coupling(weights_.coupling > 0 ? shapes.size() : 0);
+  if (weights_.coupling > 0) {
+#pragma omp parallel for schedule(dynamic, 1)
+    for (int m = 0; m < num_mine; ++m) {
+      const size_t su = static_cast<size_t>(mine[static_cast<size_t>(m)]);
+      coupling[su] = coupling_shape(*shapes[su], F, offsets[static_cast<size_t>(m)]);
+    }
+  }
+
   const int num_pairs = static_cast<int>(pairs.size());
   const double scale = 1.0 / static_cast<double>(num_pairs);
   std::vector<double> losses(pairs.size());
   std::vector<LossParts> pair_parts(pairs.size());
-  std::vector<Eigen::MatrixXd> dA(grads ? pairs.size() : 0), dB(grads ? pairs.size() : 0);
+  std::vector<PairGrads> pair_grads(grads ? pairs.size() : 0);
 #pragma omp parallel for schedule(dynamic, 1)
   for (int i = 0; i < num_pairs; ++i) {
     const size_t iu = static_cast<size_t>(i);
     if (split_pairs && !dp->pairs_owned[iu]) continue;  // another process's
     const Pair& p = pairs[iu];
     const size_t a = static_cast<size_t>(p.source), b = static_cast<size_t>(p.target);
-    losses[iu] = pair_loss(p, *shapes[a], *shapes[b], coef[a], coef[b], scale, pair_parts[iu],
-                           grads ? &dA[iu] : nullptr, grads ? &dB[iu] : nullptr);
+    const bool c = !coupling.empty();
+    losses[iu] = pair_loss(p, *shapes[a], *shapes[b], coef[a], coef[b], c ? &coupling[a] : nullptr,
+                           c ? &coupling[b] : nullptr, scale, pair_parts[iu], grads ? &pair_grads[iu] : nullptr);
   }
-  if (split_pairs) share_pair_results(losses, pair_parts, dA, dB, pairs, coef, *dp);
+  if (split_pairs) share_pair_results(losses, pair_parts, pair_grads, pairs, coef, *dp);
   phases_.pairs = watch.lap();
   parts_ = LossParts();
   for (const LossParts& q : pair_parts) {
@@ -197,6 +247,7 @@ double GeomFmaps<Scalar>::loss(const std::vector<const PreparedShape*>& shapes, 
     parts_.bijectivity += q.bijectivity * scale;
     parts_.orthogonality += q.orthogonality * scale;
     parts_.laplacian += q.laplacian * scale;
+    parts_.coupling += q.coupling * scale;
   }
   double total = 0;
   for (double l : losses) total += l;
@@ -208,12 +259,25 @@ double GeomFmaps<Scalar>::loss(const std::vector<const PreparedShape*>& shapes, 
 #pragma omp parallel for schedule(dynamic, 1)
     for (int m = 0; m < num_mine; ++m) {
       const int s = mine[static_cast<size_t>(m)];
-      Eigen::MatrixXd dcoef = Eigen::MatrixXd::Zero(coef[static_cast<size_t>(s)].rows(), F.cols());
+      const size_t su = static_cast<size_t>(s);
+      Eigen::MatrixXd dcoef = Eigen::MatrixXd::Zero(coef[su].rows(), F.cols());
+      Eigen::MatrixXd dunit;  // the coupling term's gradient in the shape's scaled sampled features
+      if (!coupling.empty()) dunit.setZero(coupling[su].F.rows(), F.cols());
       for (int i = 0; i < num_pairs; ++i) {
-        if (pairs[static_cast<size_t>(i)].source == s) dcoef += dA[static_cast<size_t>(i)];
-        if (pairs[static_cast<size_t>(i)].target == s) dcoef += dB[static_cast<size_t>(i)];
+        const Pair& p = pairs[static_cast<size_t>(i)];
+        const PairGrads& pg = pair_grads[static_cast<size_t>(i)];
+        if (p.source == s) dcoef += pg.dA;
+        if (p.target == s) dcoef += pg.dB;
+        if (!coupling.empty() && p.source == s) dunit += pg.dFa;
+        if (!coupling.empty() && p.target == s) dunit += pg.dFb;
       }
-      proj[static_cast<size_t>(s)].backward(&dF, dcoef);  // the shape's own rows only
+      proj[su].backward(&dF, dcoef);  // the shape's own rows only
+      if (!coupling.empty()) {
+        const Eigen::MatrixXd dsampled = normalize_rows_backward(coupling[su].F, dunit);
+        const Eigen::Index offset = offsets[static_cast<size_t>(m)];
+        for (Eigen::Index r = 0; r < dsampled.rows(); ++r)
+          dF.row(offset + coupling[su].rows(r)) += dsampled.row(r).template cast<Scalar>();
+      }
     }
     backbone_->backward(dF, params, grads);
     phases_.backward = watch.lap();
@@ -320,12 +384,12 @@ void GeomFmaps<Scalar>::load_model_file(const ModelFile& m, std::vector<Scalar>&
 
 template <typename Scalar>
 void GeomFmaps<Scalar>::share_pair_results(std::vector<double>& losses, std::vector<LossParts>& parts,
-                                           std::vector<Eigen::MatrixXd>& dA, std::vector<Eigen::MatrixXd>& dB,
-                                           const std::vector<Pair>& pairs, const std::vector<Eigen::MatrixXd>& coef,
-                                           const DataParallel& dp) {
-  // Slot of pair i: [owner count, loss, its 4 parts, dA, dB]; the count must sum to exactly 1.
-  constexpr size_t head = 6;
-  const bool with_grads = !dA.empty();
+                                           std::vector<PairGrads>& grads, const std::vector<Pair>& pairs,
+                                           const std::vector<Eigen::MatrixXd>& coef, const DataParallel& dp) {
+  // Slot of pair i: [owner count, loss, its 5 parts, dA, dB]; the count must sum to exactly 1.
+  // (The coupling term, whose feature gradients are not in the slot, is refused over processes.)
+  constexpr size_t head = 7;
+  const bool with_grads = !grads.empty();
   std::vector<size_t> start(pairs.size() + 1, 0);
   for (size_t i = 0; i < pairs.size(); ++i) {
     size_t len = head;
@@ -344,9 +408,11 @@ void GeomFmaps<Scalar>::share_pair_results(std::vector<double>& losses, std::vec
     slot[3] = parts[i].bijectivity;
     slot[4] = parts[i].orthogonality;
     slot[5] = parts[i].laplacian;
+    slot[6] = parts[i].coupling;
     if (with_grads) {
-      std::copy(dA[i].data(), dA[i].data() + dA[i].size(), slot + head);
-      std::copy(dB[i].data(), dB[i].data() + dB[i].size(), slot + head + dA[i].size());
+      const Eigen::MatrixXd &dA = grads[i].dA, &dB = grads[i].dB;
+      std::copy(dA.data(), dA.data() + dA.size(), slot + head);
+      std::copy(dB.data(), dB.data() + dB.size(), slot + head + dA.size());
     }
   }
   dp.sum(buffer);
@@ -354,12 +420,12 @@ void GeomFmaps<Scalar>::share_pair_results(std::vector<double>& losses, std::vec
     const double* slot = buffer.data() + start[i];
     GFM_ASSERT(slot[0] == 1.0, "GeomFmaps::loss: a pair of the batch has no single owner among the processes");
     losses[i] = slot[1];
-    parts[i] = LossParts{slot[2], slot[3], slot[4], slot[5]};
+    parts[i] = LossParts{slot[2], slot[3], slot[4], slot[5], slot[6]};
     if (with_grads) {
       const Eigen::MatrixXd& A = coef[static_cast<size_t>(pairs[i].source)];
       const Eigen::MatrixXd& B = coef[static_cast<size_t>(pairs[i].target)];
-      dA[i] = Eigen::Map<const Eigen::MatrixXd>(slot + head, A.rows(), A.cols());
-      dB[i] = Eigen::Map<const Eigen::MatrixXd>(slot + head + A.size(), B.rows(), B.cols());
+      grads[i].dA = Eigen::Map<const Eigen::MatrixXd>(slot + head, A.rows(), A.cols());
+      grads[i].dB = Eigen::Map<const Eigen::MatrixXd>(slot + head + A.size(), B.rows(), B.cols());
     }
   }
 }

@@ -62,6 +62,9 @@ void for_each_loss_field(Weights& w, Field&& f) {
   f("bijectivity", w.bijectivity);
   f("orthogonality", w.orthogonality);
   f("laplacian", w.laplacian);
+  f("coupling", w.coupling);
+  f("coupling_temperature", w.coupling_temperature);
+  f("coupling_samples", w.coupling_samples);
 }
 
 template <typename T>
@@ -79,7 +82,7 @@ json train_json(const TrainConfig& c) {
   });
   if (c.loss != nn::LossWeights()) {
     json l;
-    for_each_loss_field(c.loss, [&](const char* key, const double& value) { l[key] = value; });
+    for_each_loss_field(c.loss, [&](const char* key, const auto& value) { l[key] = value; });
     j["loss"] = l;
   }
   return j;
@@ -105,11 +108,11 @@ TrainConfig train_config_from_json(const std::string& text, const std::string& w
     const json& l = j["loss"];
     if (!l.is_object()) throw InputError(where + ": field 'loss' must be an object");
     json names;
-    for_each_loss_field(c.loss, [&](const char* key, double&) { names[key] = 0; });
+    for_each_loss_field(c.loss, [&](const char* key, auto&) { names[key] = 0; });
     for (auto it = l.begin(); it != l.end(); ++it)
       if (!names.contains(it.key())) throw InputError(where + ": unknown field 'loss." + it.key() + "'");
     for_each_loss_field(c.loss,
-                        [&](const char* key, double& value) { read_json_field(l, key, value, where + " (loss)"); });
+                        [&](const char* key, auto& value) { read_json_field(l, key, value, where + " (loss)"); });
   }
   for_each_field(c, [&](const char* key, auto& value) {
     if constexpr (is_model<decltype(value)>) {
@@ -155,9 +158,11 @@ void validate_train_config(const TrainConfig& c, const std::string& where) {
   if (!(c.remesh_edge_min >= 0.5 && c.remesh_edge_min <= c.remesh_edge_max && c.remesh_edge_max <= 4))
     bad("'remesh_edge_min' and 'remesh_edge_max' must satisfy 0.5 <= min <= max <= 4 (times the mean edge)");
   const nn::LossWeights& w = c.loss;
-  if (!(w.supervised >= 0 && w.bijectivity >= 0 && w.orthogonality >= 0 && w.laplacian >= 0))
+  if (!(w.supervised >= 0 && w.bijectivity >= 0 && w.orthogonality >= 0 && w.laplacian >= 0 && w.coupling >= 0))
     bad("the loss's weights ('loss.supervised', 'loss.bijectivity', ...) must be >= 0");
   if (!(w.supervised > 0) && !w.structural()) bad("every term of the loss has weight 0");
+  if (!(w.coupling_temperature > 0)) bad("'loss.coupling_temperature' must be > 0");
+  if (w.coupling_samples < 1 || w.coupling_samples > 20000) bad("'loss.coupling_samples' must be in [1, 20000]");
   if (c.threads < 0) bad("'threads' must be >= 0");
   if (c.checkpoint_every < 1) bad("'checkpoint_every' must be >= 1");
   if (c.validate_every < 0) bad("'validate_every' must be >= 0");

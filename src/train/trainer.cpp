@@ -139,6 +139,10 @@ class Trainer {
 Trainer::Trainer(const TrainConfig& config, RunStart start, const TrainHooks& hooks)
     : cfg_(config), hooks_(hooks), lead_(mpi::rank() == 0), folder_(config.output) {
   validate_train_config(config, "training configuration");
+  if (mpi::size() > 1 && config.loss.coupling > 0)
+    throw InputError(
+        "the coupling term of the loss (loss.coupling) does not run over several MPI ranks yet: train "
+        "it in one process");
   if (cfg_.threads > 0) omp_set_num_threads(cfg_.threads);
   folder_.open(start, lead_);
   mpi::barrier();  // every rank has checked the folder before rank 0 writes into it
@@ -408,6 +412,7 @@ void Trainer::log_step(const Step& s, double elapsed) {
     if (cfg_.loss.bijectivity > 0) terms["bijectivity"] = p.bijectivity;
     if (cfg_.loss.orthogonality > 0) terms["orthogonality"] = p.orthogonality;
     if (cfg_.loss.laplacian > 0) terms["laplacian"] = p.laplacian;
+    if (cfg_.loss.coupling > 0) terms["coupling"] = p.coupling;
     row["loss_terms"] = terms;
   }
   const GeomFmaps<float>::Phases& ph = model_->last_phases();

@@ -321,9 +321,10 @@ TEST(TrainApp, UnsupervisedTrainsWithoutGroundTruth) {
     ++steps;
     ASSERT_TRUE(j.contains("loss_terms")) << line;
     const nlohmann::json& t = j["loss_terms"];
-    EXPECT_EQ(t.size(), 3u) << line;  // bijectivity, orthogonality, laplacian; no supervised term
+    EXPECT_EQ(t.size(), 4u) << line;  // bijectivity, orthogonality, laplacian, coupling; no supervised term
     EXPECT_NEAR(j["loss"].get<double>(),
-                t["bijectivity"].get<double>() + t["orthogonality"].get<double>() + 1e-4 * t["laplacian"].get<double>(),
+                t["bijectivity"].get<double>() + t["orthogonality"].get<double>() +
+                    1e-4 * t["laplacian"].get<double>() + 10 * t["coupling"].get<double>(),
                 1e-9 * j["loss"].get<double>());
   }
   EXPECT_EQ(steps, 6);
@@ -331,6 +332,7 @@ TEST(TrainApp, UnsupervisedTrainsWithoutGroundTruth) {
   const nlohmann::json cfg = nlohmann::json::parse(slurp(dir.file("a/config.json")));
   EXPECT_EQ(cfg["loss"]["supervised"].get<double>(), 0.0);
   EXPECT_EQ(cfg["loss"]["laplacian"].get<double>(), 1e-4);
+  EXPECT_EQ(cfg["model"]["orient"].get<double>(), 1.0);  // turned on by --loss unsupervised
   // Resumed after 3 steps: the same weights.
   ASSERT_EQ(run(args + dir.file("b") + " --stop-after 3", dir), 0) << slurp(dir.file("stderr.txt"));
   ASSERT_EQ(run(args + dir.file("b") + " --resume", dir), 0) << slurp(dir.file("stderr.txt"));
@@ -351,7 +353,8 @@ TEST(TrainApp, UnsupervisedTrainsWithoutGroundTruth) {
       << slurp(dir.file("stderr.txt"));
   EXPECT_NE(slurp(dir.file("stderr.txt")).find("--loss unsupervised"), std::string::npos);
   // Every weight zero is refused.
-  EXPECT_EQ(run(base + dir.file("d") + " --loss unsupervised --w-bijectivity 0 --w-orthogonality 0", dir), 2);
+  EXPECT_EQ(
+      run(base + dir.file("d") + " --loss unsupervised --w-bijectivity 0 --w-orthogonality 0 --w-coupling 0", dir), 2);
   EXPECT_NE(slurp(dir.file("stderr.txt")).find("every term of the loss has weight 0"), std::string::npos)
       << slurp(dir.file("stderr.txt"));
 }

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/QR>
+#include <Eigen/SVD>
 #include <functional>
 
 #include "gfm/fmaps/structural_losses.h"
@@ -56,6 +57,49 @@ TEST(StructuralLosses, GradientsByCentralDifferences) {
   EXPECT_LT(
       relative_error(numerical_gradient(lap, C_ab.data(), C_ab.size()), flat(d_lap - Eigen::MatrixXd::Ones(5, 4))),
       1e-8);
+}
+
+// The coupling term: its gradients in the map and in both feature sets, and the normalization.
+TEST(CouplingLoss, GradientsByCentralDifferences) {
+  Eigen::MatrixXd C = random_matrix<Eigen::MatrixXd>(4, 3, 4);
+  Eigen::MatrixXd Fa = random_matrix<Eigen::MatrixXd>(7, 5, 5), Fb = random_matrix<Eigen::MatrixXd>(6, 5, 6);
+  const Eigen::MatrixXd Phi_a = random_matrix<Eigen::MatrixXd>(7, 3, 7);
+  const Eigen::MatrixXd Phi_b_pinv = random_matrix<Eigen::MatrixXd>(4, 6, 8);
+  for (const double tau : {0.3, 2.0}) {
+    Eigen::MatrixXd dC, dFa, dFb;
+    (void)coupling_loss(C, Fa, Fb, Phi_a, Phi_b_pinv, tau, &dC, &dFa, &dFb);
+    const std::function<double()> f = [&] { return coupling_loss(C, Fa, Fb, Phi_a, Phi_b_pinv, tau); };
+    EXPECT_LT(relative_error(numerical_gradient(f, C.data(), C.size()), flat(dC)), 1e-8) << "tau " << tau;
+    EXPECT_LT(relative_error(numerical_gradient(f, Fa.data(), Fa.size()), flat(dFa)), 1e-7) << "tau " << tau;
+    EXPECT_LT(relative_error(numerical_gradient(f, Fb.data(), Fb.size()), flat(dFb)), 1e-7) << "tau " << tau;
+  }
+  Eigen::MatrixXd X = random_matrix<Eigen::MatrixXd>(5, 4, 9);
+  X.row(2).setZero();  // a zero row stays zero and has a finite gradient
+  const Eigen::MatrixXd Y = normalize_rows(X);
+  for (Eigen::Index i = 0; i < 5; ++i) EXPECT_NEAR(Y.row(i).norm(), i == 2 ? 0.0 : 1.0, 1e-12);
+  const Eigen::MatrixXd W = random_matrix<Eigen::MatrixXd>(5, 4, 10);
+  const Eigen::MatrixXd dX = normalize_rows_backward(X, W);
+  X.row(2).setConstant(0.3);  // central differences away from the zero row's 1/eps slope
+  const Eigen::MatrixXd dX2 = normalize_rows_backward(X, W);
+  const std::function<double()> g = [&] { return (normalize_rows(X).array() * W.array()).sum(); };
+  EXPECT_LT(relative_error(numerical_gradient(g, X.data(), X.size()), flat(dX2)), 1e-8);
+  EXPECT_TRUE(dX.allFinite());
+}
+
+// When each sample's features are most like those of the same sample of the other shape, and
+// the temperature is low, the soft map is the identity on the samples: the term vanishes at the
+// map that the bases carry across, Phi_b^+ Phi_a, and is positive elsewhere.
+TEST(CouplingLoss, VanishesAtTheMapThatTheFeaturesGive) {
+  const Eigen::MatrixXd F =
+      normalize_rows(random_matrix<Eigen::MatrixXd>(8, 8, 11) + 3 * Eigen::MatrixXd::Identity(8, 8));
+  const Eigen::MatrixXd Phi_a = random_matrix<Eigen::MatrixXd>(8, 3, 12),
+                        Phi_b = random_matrix<Eigen::MatrixXd>(8, 3, 13);
+  const Eigen::MatrixXd pinv = Phi_b.completeOrthogonalDecomposition().pseudoInverse();
+  const Eigen::MatrixXd C = pinv * Phi_a;
+  EXPECT_NEAR(coupling_loss(C, F, F, Phi_a, pinv, 1e-3), 0.0, 1e-20);
+  EXPECT_GT(coupling_loss(C + 0.1 * Eigen::MatrixXd::Identity(3, 3), F, F, Phi_a, pinv, 1e-3), 0.02);
+  EXPECT_THROW(coupling_loss(C, F, F, Phi_a, pinv, 0.0), InputError);
+  EXPECT_THROW(coupling_loss(C, F.leftCols(4), F, Phi_a, pinv, 1.0), InputError);
 }
 
 TEST(StructuralLosses, RefuseShapesThatDoNotFit) {

@@ -53,12 +53,21 @@ struct Comparison {
   Scores learned, automatic;
 };
 
+// without_ground_truth: training reads a copy of the family without corres/ (matching and
+// scoring read the family itself).
 Comparison train_and_compare(const TempDir& dir, const std::string& synth, const std::string& train,
-                             const std::string& automatic_options) {
+                             const std::string& automatic_options, bool without_ground_truth = false) {
   const std::string root = dir.file("family"), cache = " --cache-dir " + dir.file("cache");
   EXPECT_EQ(run(app("gfm-synth") + " " + root + " " + synth + " -q", dir), 0) << slurp(dir.file("stderr.txt"));
   if (::testing::Test::HasFailure()) return {};  // a later step would only repeat the first failure
-  EXPECT_EQ(run(app("gfm-train") + " --dataset " + root + " --output " + dir.file("run") + cache + " " + train +
+  std::string train_root = root;
+  if (without_ground_truth) {
+    train_root = dir.file("family-without-corres");
+    std::filesystem::create_directories(train_root);
+    std::filesystem::copy(root + "/off", train_root + "/off");
+    std::filesystem::copy(root + "/splits", train_root + "/splits");
+  }
+  EXPECT_EQ(run(app("gfm-train") + " --dataset " + train_root + " --output " + dir.file("run") + cache + " " + train +
                     " --val-pairs 0 --threads 1 -q",
                 dir),
             0)
@@ -115,6 +124,29 @@ TEST_P(LearnedQuality, DiffusionNetMatchesShapesInAnyRotation) {
                         "--backbone diffusionnet --diffusion-width 32 --input-features 32 --epochs 12 --seed " +
                             std::to_string(GetParam()),
                         "");
+  if (HasFailure()) return;
+  RecordProperty("learned_zoomout_x100", std::to_string(c.learned.mean));
+  RecordProperty("automatic_zoomout_x100", std::to_string(c.automatic.mean));
+  EXPECT_LT(c.learned.mean, 0.9 * c.automatic.mean)
+      << "learned " << c.learned.mean << ", automatic " << c.automatic.mean;
+  EXPECT_LT(c.learned.worst, 10.0) << "a test pair is flipped (mean " << c.learned.mean << ")";
+}
+
+// The same rotated family, trained without any ground truth (--loss unsupervised on a copy
+// without corres/): the coupling of each map with the features' soft point map, bijectivity
+// and orthogonality, with the layer's orientation term, which the loss turns on. A network of
+// the size above (6 epochs, 200 samples per shape; 45 s on one thread) scored 4.44 and
+// (seed 2) 4.61, worst pairs 5.4 and 5.8, against the automatic pipeline's 5.6; trained with the ground truth it
+// scores 4.4 (12 epochs).
+TEST_P(LearnedQuality, UnsupervisedDiffusionNetBeatsTheAutomaticPipelineWithoutGroundTruth) {
+  if (!std::filesystem::exists(app("gfm-train"))) GTEST_SKIP() << "the tools are not built";
+  TempDir dir;
+  const Comparison c =
+      train_and_compare(dir, "--shapes 16 --test 4 --pose any --bend 1.5 --twist 1.2 --seed 1",
+                        "--backbone diffusionnet --diffusion-width 32 --input-features 32 --loss unsupervised "
+                        "--epochs 6 --seed " +
+                            std::to_string(GetParam()),
+                        "", true);
   if (HasFailure()) return;
   RecordProperty("learned_zoomout_x100", std::to_string(c.learned.mean));
   RecordProperty("automatic_zoomout_x100", std::to_string(c.automatic.mean));

@@ -6,9 +6,12 @@
 
 #include <vector>
 
+#include <Eigen/QR>
 #include "geomfmaps_family.h"
 #include "gfm/fmaps/structural_losses.h"
+
 #include "gfm/nn/geomfmaps.h"
+#include "gfm/spatial/farthest_point.h"
 #include "two_processes.h"
 
 namespace gfm::nn {
@@ -41,8 +44,12 @@ void lift_times(const GeomFmaps<double>& model, std::vector<double>& p) {
       for (size_t i = 0; i < spec.ref.size(); ++i) p[spec.ref.offset + i] = 0.01 * static_cast<double>(i + 1);
 }
 
-LossWeights weights(double supervised, double bijectivity, double orthogonality, double laplacian) {
+LossWeights weights(double supervised, double bijectivity, double orthogonality, double laplacian,
+                    double coupling = 0) {
   LossWeights w;
+  w.coupling = coupling;
+  w.coupling_samples = 40;  // of the family's 200-odd points per shape
+  w.coupling_temperature = 0.5;
   w.supervised = supervised;
   w.bijectivity = bijectivity;
   w.orthogonality = orthogonality;
@@ -64,7 +71,7 @@ TEST(GeomFmapsUnsupervised, GradientOfEveryTermByCentralDifferences) {
   // eigenvalue gaps are in the hundreds on these unit-area shapes: its weight keeps it in
   // the others' range.
   const std::vector<LossWeights> cases = {weights(0, 1, 0, 0), weights(0, 0, 1, 0), weights(0, 0, 0, 1e-4),
-                                          weights(1, 0.5, 2, 1e-4)};
+                                          weights(0, 0, 0, 0, 1), weights(1, 0.5, 2, 1e-4, 3)};
   for (const bool diffusion : {false, true})
     for (const double orient : {0.0, 1.0}) {
       GeomFmapsConfig c = diffusion ? diffusion_config() : tiny_config();
@@ -77,25 +84,33 @@ TEST(GeomFmapsUnsupervised, GradientOfEveryTermByCentralDifferences) {
       if (diffusion) lift_times(model, p);
       for (const LossWeights& w : cases) {
         model.set_loss_weights(w);
-        const std::vector<GeomFmaps<double>::Pair> pairs =
+        std::vector<GeomFmaps<double>::Pair> pairs =
             w.supervised > 0 ? pairs_of({&C01, &C21, &C12, &C11}) : pairs_of({nullptr, nullptr, nullptr, nullptr});
+        // With the coupling term, no pair of a shape with itself (training has none): its C is
+        // the identity up to the solve's rounding (1e-13, from one set of weights to the next
+        // at random with the oriented solve), and that noise times the coupling residual
+        // (about 1) is above what a difference quotient at h = 1e-8 can resolve.
+        if (w.coupling > 0) pairs.pop_back();
         const SingleThread one;
         std::vector<double> g(p.size(), 0.0);
         const double l = model.loss(shapes, pairs, p.data(), g.data());
         const LossParts parts = model.last_parts();
         EXPECT_NEAR(l,
                     w.supervised * parts.supervised + w.bijectivity * parts.bijectivity +
-                        w.orthogonality * parts.orthogonality + w.laplacian * parts.laplacian,
+                        w.orthogonality * parts.orthogonality + w.laplacian * parts.laplacian +
+                        w.coupling * parts.coupling,
                     1e-12 * l);
         // The terms that are on are there; those that are off are not computed.
         EXPECT_EQ(parts.supervised > 0, w.supervised > 0);
         EXPECT_EQ(parts.bijectivity > 0, w.bijectivity > 0);
         EXPECT_EQ(parts.orthogonality > 0, w.orthogonality > 0);
         EXPECT_EQ(parts.laplacian > 0, w.laplacian > 0);
+        EXPECT_EQ(parts.coupling > 0, w.coupling > 0);
         for (std::uint64_t seed : {1, 2})
           EXPECT_LT(directional_gradient_gap(model, shapes, pairs, p, g, seed), 1e-6)
               << (diffusion ? "diffusionnet" : "kpconv") << ", orient " << orient << ", weights " << w.supervised << " "
-              << w.bijectivity << " " << w.orthogonality << " " << w.laplacian << ", direction " << seed;
+              << w.bijectivity << " " << w.orthogonality << " " << w.laplacian << " " << w.coupling << ", direction "
+              << seed;
       }
     }
 }
@@ -111,7 +126,7 @@ TEST(GeomFmapsUnsupervised, TheTermsAreThoseOfTheMatchingMapsBothWays) {
     const std::vector<PreparedShape> prep = prepared(c);
     GeomFmaps<double> model(c);
     const std::vector<double> p = initial_params(model, 7);
-    model.set_loss_weights(weights(0, 1, 1, 1));
+    model.set_loss_weights(weights(0, 1, 1, 1, 1));
     std::vector<GeomFmaps<double>::Pair> pairs(1);
     pairs[0] = {0, 1, nullptr};
     const double l = model.loss({&prep[0], &prep[2]}, pairs, p.data());
@@ -120,11 +135,31 @@ TEST(GeomFmapsUnsupervised, TheTermsAreThoseOfTheMatchingMapsBothWays) {
     const double orth = orthogonality_loss(C_ab) + orthogonality_loss(C_ba);
     const double lap = laplacian_commutativity_loss(C_ab, prep[0].evals, prep[2].evals) +
                        laplacian_commutativity_loss(C_ba, prep[2].evals, prep[0].evals);
+    // The coupling: each shape's features on its own, at its farthest points.
+    auto sampled = [&](const PreparedShape& s, Eigen::MatrixXd& F, Eigen::MatrixXd& Phi) {
+      const Eigen::VectorXi rows = farthest_point_sampling(s.sub.points, 40).indices;
+      const Eigen::MatrixXd all = model.features(s, p.data());
+      F.resize(rows.size(), all.cols());
+      Phi.resize(rows.size(), s.sub.Phi_sub.cols());
+      for (Eigen::Index i = 0; i < rows.size(); ++i) {
+        F.row(i) = all.row(rows(i));
+        Phi.row(i) = s.sub.Phi_sub.row(rows(i));
+      }
+      F = normalize_rows(F);
+    };
+    Eigen::MatrixXd Fa, Fb, Phi_a, Phi_b;
+    sampled(prep[0], Fa, Phi_a);
+    sampled(prep[2], Fb, Phi_b);
+    const Eigen::MatrixXd pinv_a = Phi_a.completeOrthogonalDecomposition().pseudoInverse();
+    const Eigen::MatrixXd pinv_b = Phi_b.completeOrthogonalDecomposition().pseudoInverse();
+    const double couple =
+        coupling_loss(C_ab, Fa, Fb, Phi_a, pinv_b, 0.5) + coupling_loss(C_ba, Fb, Fa, Phi_b, pinv_a, 0.5);
     const LossParts& parts = model.last_parts();
+    EXPECT_NEAR(parts.coupling, couple, 1e-9 * couple) << "orient " << orient;
     EXPECT_NEAR(parts.bijectivity, bij, 1e-9 * bij) << "orient " << orient;
     EXPECT_NEAR(parts.orthogonality, orth, 1e-9 * orth) << "orient " << orient;
     EXPECT_NEAR(parts.laplacian, lap, 1e-9 * lap) << "orient " << orient;
-    EXPECT_NEAR(l, bij + orth + lap, 1e-9 * l);
+    EXPECT_NEAR(l, bij + orth + lap + couple, 1e-9 * l);
   }
 }
 
@@ -143,6 +178,11 @@ TEST(GeomFmapsUnsupervised, WeightsAndGroundTruthAreChecked) {
   EXPECT_THROW(model.set_loss_weights(weights(1, -1, 0, 0)), gfm::InputError);
   EXPECT_THROW(model.set_loss_weights(weights(std::nan(""), 1, 0, 0)), gfm::InputError);
   EXPECT_TRUE(model.loss_weights() == LossWeights::unsupervised());  // a refused change changes nothing
+  // The coupling term needs both shapes' features wherever a pair is solved: not over processes.
+  GeomFmaps<double>::DataParallel dp;
+  dp.owned = {1, 1};
+  dp.sum = [](std::vector<double>&) {};
+  EXPECT_THROW(model.loss(shapes, pairs, p.data(), nullptr, nullptr, &dp), gfm::InputError);
 }
 
 // Two processes (threads) each solving their own pairs: the structural terms and their parts

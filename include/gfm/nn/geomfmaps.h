@@ -35,36 +35,46 @@ namespace gfm::nn {
 
 // The terms of the training loss of a pair (a, b) and their weights (docs/method.md,
 // "Training without ground truth"). C_ab is the layer's map from a's coefficients to b's, C_ba
-// the reverse map, solved only when a structural term is on:
+// the reverse map, solved only when a term other than the supervised one is on:
 //   supervised     ||C_ab - C_gt||^2 (the paper's loss; needs the pair's C_gt)
 //   bijectivity    ||C_ab C_ba - I||^2 + ||C_ba C_ab - I||^2
 //   orthogonality  ||C_ab^T C_ab - I||^2 + ||C_ba^T C_ba - I||^2
 //   laplacian      ||C_ab L_a - L_b C_ab||^2 + ||C_ba L_b - L_a C_ba||^2 (L: the eigenvalues)
-// (fmaps/structural_losses.h). The structural terms need no ground truth.
+//   coupling       ||C_ab - Phi_b^+ Pi_ba Phi_a||^2 + ||C_ba - Phi_a^+ Pi_ab Phi_b||^2, Pi_ba the
+//                  soft point map of the features at coupling_samples farthest points of each
+//                  shape (rows scaled to unit length) at temperature coupling_temperature
+// (fmaps/structural_losses.h). None but the first needs ground truth.
 struct LossWeights {
   double supervised = 1;
   double bijectivity = 0;
   double orthogonality = 0;
   double laplacian = 0;
-  bool structural() const { return bijectivity > 0 || orthogonality > 0 || laplacian > 0; }
-  // gfm-train --loss unsupervised: no supervised term (docs/method.md gives the choice).
+  double coupling = 0;
+  double coupling_temperature = 0.07;
+  int coupling_samples = 200;  // per shape (all its points when it has fewer)
+  // A term that needs both directions of each pair, and no ground truth, is on.
+  bool structural() const { return bijectivity > 0 || orthogonality > 0 || laplacian > 0 || coupling > 0; }
+  // gfm-train --loss unsupervised: no supervised term; the weights were chosen on a validation
+  // family (docs/method.md, "Training without ground truth").
   static LossWeights unsupervised() {
     LossWeights w;
     w.supervised = 0;
     w.bijectivity = 1;
     w.orthogonality = 1;
+    w.coupling = 10;
     return w;
   }
   bool operator==(const LossWeights& o) const {
     return supervised == o.supervised && bijectivity == o.bijectivity && orthogonality == o.orthogonality &&
-           laplacian == o.laplacian;
+           laplacian == o.laplacian && coupling == o.coupling && coupling_temperature == o.coupling_temperature &&
+           coupling_samples == o.coupling_samples;
   }
   bool operator!=(const LossWeights& o) const { return !(*this == o); }
 };
 
 // Each term of a loss call, unweighted, as a mean over its pairs.
 struct LossParts {
-  double supervised = 0, bijectivity = 0, orthogonality = 0, laplacian = 0;
+  double supervised = 0, bijectivity = 0, orthogonality = 0, laplacian = 0, coupling = 0;
 };
 
 template <typename Scalar>
@@ -209,6 +219,11 @@ class GeomFmaps {
     OrientedFmap layer_;
   };
 
+  // One pair's gradients: coefficients, and with the coupling term the shapes' scaled features
+  // at their samples.
+  struct PairGrads {
+    Eigen::MatrixXd dA, dB, dFa, dFb;
+  };
   // Every shape's coefficients on every process: each owner's, the others' zero, summed
   // (a sum with zeros is exact).
   static void share_coefficients(std::vector<Eigen::MatrixXd>& coef, const DataParallel& dp);
@@ -216,9 +231,8 @@ class GeomFmaps {
   // each owner's, the others' zero, summed in one slot per pair (exact). The gradients' sizes
   // are the pair's coefficients' (known everywhere after share_coefficients).
   static void share_pair_results(std::vector<double>& losses, std::vector<LossParts>& parts,
-                                 std::vector<Eigen::MatrixXd>& dA, std::vector<Eigen::MatrixXd>& dB,
-                                 const std::vector<Pair>& pairs, const std::vector<Eigen::MatrixXd>& coef,
-                                 const DataParallel& dp);
+                                 std::vector<PairGrads>& grads, const std::vector<Pair>& pairs,
+                                 const std::vector<Eigen::MatrixXd>& coef, const DataParallel& dp);
 
   // The layer of one direction of a pair: OrientedLayer with the orientation term, the
   // per-row solve without it.
@@ -233,11 +247,18 @@ class GeomFmaps {
     std::optional<OrientedLayer> oriented_;
     RegularizedFmap<double> plain_;
   };
-  // One pair's loss (weighted sum of its terms, each term's value into parts) and, when dA
-  // is given, the coefficient gradients of `scale` times it ADDED to dA and dB.
+  // A shape's part in the coupling term: its samples (rows of its network output), its basis
+  // there and that basis's pseudo-inverse, and its features there, as they are and scaled.
+  struct CouplingShape {
+    Eigen::VectorXi rows;
+    Eigen::MatrixXd Phi, Phi_pinv, F, F_unit;
+  };
+  CouplingShape coupling_shape(const PreparedShape& s, const Matrix<Scalar>& F, Eigen::Index offset) const;
+  // One pair's loss (weighted sum of its terms, each term's value into parts) and, when g is
+  // given, the gradients of `scale` times it ADDED to g.
   double pair_loss(const Pair& p, const PreparedShape& source, const PreparedShape& target, const Eigen::MatrixXd& A,
-                   const Eigen::MatrixXd& B, double scale, LossParts& parts, Eigen::MatrixXd* dA,
-                   Eigen::MatrixXd* dB) const;
+                   const Eigen::MatrixXd& B, const CouplingShape* ca, const CouplingShape* cb, double scale,
+                   LossParts& parts, PairGrads* g) const;
 
   GeomFmapsConfig config_;
   LossWeights weights_;
