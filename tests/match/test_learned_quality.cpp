@@ -89,6 +89,17 @@ Comparison train_and_compare(const TempDir& dir, const std::string& synth, const
   return {score(dir, root, dir.file("learned")), score(dir, root, dir.file("automatic"))};
 }
 
+// The learned model's maps beat the automatic pipeline's by the given ratio of their mean, and
+// no test pair is flipped (scores recorded for the test report).
+void expect_ahead(const Comparison& c, double ratio) {
+  if (::testing::Test::HasFailure()) return;
+  ::testing::Test::RecordProperty("learned_zoomout_x100", std::to_string(c.learned.mean));
+  ::testing::Test::RecordProperty("automatic_zoomout_x100", std::to_string(c.automatic.mean));
+  EXPECT_LT(c.learned.mean, ratio * c.automatic.mean)
+      << "learned " << c.learned.mean << ", automatic " << c.automatic.mean;
+  EXPECT_LT(c.learned.worst, 10.0) << "a test pair is flipped (mean " << c.learned.mean << ")";
+}
+
 class LearnedQuality : public ::testing::TestWithParam<int> {};
 
 TEST_P(LearnedQuality, BeatsTheAutomaticPipelineAfterZoomOut) {
@@ -104,12 +115,7 @@ TEST_P(LearnedQuality, BeatsTheAutomaticPipelineAfterZoomOut) {
   // 12 epochs of 33 steps, one thread (so that two of these tests share the cores).
   const Comparison c = train_and_compare(dir, "--shapes 16 --test 4 --pose upright --bend 1.5 --twist 1.2 --seed 1",
                                          "--epochs 12 --seed " + std::to_string(GetParam()), "--orient 0");
-  if (HasFailure()) return;
-  RecordProperty("learned_zoomout_x100", std::to_string(c.learned.mean));
-  RecordProperty("automatic_zoomout_x100", std::to_string(c.automatic.mean));
-  EXPECT_LT(c.learned.mean, 0.6 * c.automatic.mean)
-      << "learned " << c.learned.mean << ", automatic " << c.automatic.mean;
-  EXPECT_LT(c.learned.worst, 10.0) << "a test pair is flipped (mean " << c.learned.mean << ")";
+  expect_ahead(c, 0.6);
 }
 
 // The same family's shapes in random 3D rotations. Nothing tells the model which way is up:
@@ -124,12 +130,7 @@ TEST_P(LearnedQuality, DiffusionNetMatchesShapesInAnyRotation) {
                         "--backbone diffusionnet --diffusion-width 32 --input-features 32 --epochs 12 --seed " +
                             std::to_string(GetParam()),
                         "");
-  if (HasFailure()) return;
-  RecordProperty("learned_zoomout_x100", std::to_string(c.learned.mean));
-  RecordProperty("automatic_zoomout_x100", std::to_string(c.automatic.mean));
-  EXPECT_LT(c.learned.mean, 0.9 * c.automatic.mean)
-      << "learned " << c.learned.mean << ", automatic " << c.automatic.mean;
-  EXPECT_LT(c.learned.worst, 10.0) << "a test pair is flipped (mean " << c.learned.mean << ")";
+  expect_ahead(c, 0.9);
 }
 
 // The same rotated family, trained without any ground truth (--loss unsupervised on a copy
@@ -147,12 +148,7 @@ TEST_P(LearnedQuality, UnsupervisedDiffusionNetBeatsTheAutomaticPipelineWithoutG
                         "--epochs 6 --seed " +
                             std::to_string(GetParam()),
                         "", true);
-  if (HasFailure()) return;
-  RecordProperty("learned_zoomout_x100", std::to_string(c.learned.mean));
-  RecordProperty("automatic_zoomout_x100", std::to_string(c.automatic.mean));
-  EXPECT_LT(c.learned.mean, 0.9 * c.automatic.mean)
-      << "learned " << c.learned.mean << ", automatic " << c.automatic.mean;
-  EXPECT_LT(c.learned.worst, 10.0) << "a test pair is flipped (mean " << c.learned.mean << ")";
+  expect_ahead(c, 0.9);
 }
 
 INSTANTIATE_TEST_SUITE_P(TwoSeeds, LearnedQuality, ::testing::Values(1, 2),

@@ -1,8 +1,11 @@
 // The small model and the three synthetic shapes that the GeomFmaps tests share
-// (test_geomfmaps.cpp, test_geomfmaps_data_parallel.cpp, test_geomfmaps_diffusion.cpp).
+// (test_geomfmaps.cpp, test_geomfmaps_data_parallel.cpp, test_geomfmaps_diffusion.cpp,
+// test_geomfmaps_unsupervised.cpp), and the small DiffusionNet model of the last two.
 #pragma once
 
 #include <Eigen/Core>
+#include <cmath>
+#include <limits>
 #include <optional>
 #include <random>
 #include <vector>
@@ -98,6 +101,46 @@ inline double directional_gradient_gap(GeomFmaps<double>& model, const std::vect
                       model.loss(shapes, pairs, pm.data(), nullptr, rot, nullptr, dropout)) /
                      (2 * h);
   return std::abs(num - gv) / std::abs(gv);
+}
+
+// The DiffusionNet model of the tests: small, WKS input unless another is given.
+inline GeomFmapsConfig diffusion_config(InputType input = InputType::Wks) {
+  GeomFmapsConfig c;
+  c.backbone = BackboneType::DiffusionNet;
+  c.diffusion.input = input;
+  c.diffusion.input_features = 8;
+  c.diffusion.eigs = 16;
+  c.diffusion.width = 8;
+  c.diffusion.blocks = 2;
+  c.network.out_features = 12;
+  c.k = 8;
+  return c;
+}
+
+// The family's shapes prepared for a configuration, in double.
+inline std::vector<PreparedShape> prepared(const GeomFmapsConfig& c) {
+  std::vector<PreparedShape> out;
+  for (const Shape& s : family().shapes) out.push_back(prepare_shape<double>(s, c));
+  return out;
+}
+
+// Diffusion times away from 0, where t = max(theta, 0) has its kink.
+inline void lift_times(const GeomFmaps<double>& model, std::vector<double>& p) {
+  for (const auto& spec : model.layout().specs())
+    if (spec.name.size() > 5 && spec.name.compare(spec.name.size() - 5, 5, "/time") == 0)
+      for (size_t i = 0; i < spec.ref.size(); ++i) p[spec.ref.offset + i] = 0.01 * static_cast<double>(i + 1);
+}
+
+// The relative gap between the sum of two processes' gradients and the whole batch's
+// (infinite when the whole batch's is zero: the test would prove nothing).
+inline double summed_gap(const std::vector<double>& g0, const std::vector<double>& g1,
+                         const std::vector<double>& whole) {
+  double gap = 0, norm = 0;
+  for (size_t i = 0; i < whole.size(); ++i) {
+    gap += (g0[i] + g1[i] - whole[i]) * (g0[i] + g1[i] - whole[i]);
+    norm += whole[i] * whole[i];
+  }
+  return norm > 0 ? std::sqrt(gap / norm) : std::numeric_limits<double>::infinity();
 }
 
 }  // namespace gfm::nn::geomfmaps_test

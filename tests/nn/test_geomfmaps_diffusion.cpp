@@ -19,33 +19,6 @@ namespace {
 
 using namespace geomfmaps_test;
 
-GeomFmapsConfig diffusion_config(InputType input = InputType::Wks) {
-  GeomFmapsConfig c;
-  c.backbone = BackboneType::DiffusionNet;
-  c.diffusion.input = input;
-  c.diffusion.input_features = 8;
-  c.diffusion.eigs = 16;
-  c.diffusion.width = 8;
-  c.diffusion.blocks = 2;
-  c.network.out_features = 12;
-  c.k = 8;
-  return c;
-}
-
-// The family's shapes prepared for a configuration, in double.
-std::vector<PreparedShape> prepared(const GeomFmapsConfig& c) {
-  std::vector<PreparedShape> out;
-  for (const Shape& s : family().shapes) out.push_back(prepare_shape<double>(s, c));
-  return out;
-}
-
-// Diffusion times away from 0, where t = max(theta, 0) has its kink.
-void lift_times(const GeomFmaps<double>& model, std::vector<double>& p) {
-  for (const auto& spec : model.layout().specs())
-    if (spec.name.size() > 5 && spec.name.compare(spec.name.size() - 5, 5, "/time") == 0)
-      for (size_t i = 0; i < spec.ref.size(); ++i) p[spec.ref.offset + i] = 0.01 * static_cast<double>(i + 1);
-}
-
 TEST(GeomFmapsDiffusion, ConfigurationJsonHoldsItsBackbonesFieldsOnly) {
   const nlohmann::json kp = nlohmann::json::parse(config_to_json(GeomFmapsConfig()));
   // A KPConv configuration is written as before there were backbones: the same text.
@@ -280,13 +253,7 @@ TEST(GeomFmapsDiffusion, DataParallelWithDropoutIsTheWholeBatch) {
   });
   EXPECT_EQ(l[0], l[1]);
   EXPECT_LT(std::abs(l[0] - l_whole), 1e-12 * l_whole);
-  double gap = 0, norm = 0;
-  for (size_t i = 0; i < p.size(); ++i) {
-    gap += std::pow(g[0][i] + g[1][i] - g_whole[i], 2);
-    norm += g_whole[i] * g_whole[i];
-  }
-  ASSERT_GT(norm, 0.0);
-  EXPECT_LT(std::sqrt(gap / norm), 1e-10);
+  EXPECT_LT(summed_gap(g[0], g[1], g_whole), 1e-10);
 }
 
 // The weights and their gradients live in plain buffers (a std::vector, a model file's), at

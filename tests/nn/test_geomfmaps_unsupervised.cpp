@@ -19,31 +19,6 @@ namespace {
 
 using namespace geomfmaps_test;
 
-GeomFmapsConfig diffusion_config() {
-  GeomFmapsConfig c;
-  c.backbone = BackboneType::DiffusionNet;
-  c.diffusion.input_features = 8;
-  c.diffusion.eigs = 16;
-  c.diffusion.width = 8;
-  c.diffusion.blocks = 2;
-  c.network.out_features = 12;
-  c.k = 8;
-  return c;
-}
-
-std::vector<PreparedShape> prepared(const GeomFmapsConfig& c) {
-  std::vector<PreparedShape> out;
-  for (const Shape& s : family().shapes) out.push_back(prepare_shape<double>(s, c));
-  return out;
-}
-
-// Diffusion times away from 0, where t = max(theta, 0) has its kink.
-void lift_times(const GeomFmaps<double>& model, std::vector<double>& p) {
-  for (const auto& spec : model.layout().specs())
-    if (spec.name.size() > 5 && spec.name.compare(spec.name.size() - 5, 5, "/time") == 0)
-      for (size_t i = 0; i < spec.ref.size(); ++i) p[spec.ref.offset + i] = 0.01 * static_cast<double>(i + 1);
-}
-
 LossWeights weights(double supervised, double bijectivity, double orthogonality, double laplacian,
                     double coupling = 0) {
   LossWeights w;
@@ -220,13 +195,7 @@ TEST(GeomFmapsUnsupervised, DataParallelOverTwoProcessesIsTheWholeBatch) {
     EXPECT_NEAR(m->last_parts().orthogonality, whole.last_parts().orthogonality, 1e-12 * l_whole);
     EXPECT_NEAR(m->last_parts().laplacian, whole.last_parts().laplacian, 1e-12 * l_whole);
   }
-  double gap = 0, norm = 0;
-  for (size_t i = 0; i < p.size(); ++i) {
-    gap += std::pow(g[0][i] + g[1][i] - g_whole[i], 2);
-    norm += g_whole[i] * g_whole[i];
-  }
-  ASSERT_GT(norm, 0.0);
-  EXPECT_LT(std::sqrt(gap / norm), 1e-10);
+  EXPECT_LT(summed_gap(g[0], g[1], g_whole), 1e-10);
 }
 
 }  // namespace
