@@ -4,9 +4,11 @@
 // Batch mode (--dataset ROOT with --split or --pairs, and --out-dir): one map per pair,
 // named SOURCE_TARGET.map, each shape read and decomposed once.
 #include <algorithm>
+#include <chrono>
 #include <filesystem>
 #include <map>
 #include <memory>
+#include <optional>
 #include <set>
 
 #include "app_common.h"
@@ -41,6 +43,7 @@ struct MatchTool {
   bool no_zoomout = false;
   int threads = 0;
   BatchNormStatistics batch_norm = BatchNormStatistics::Shape;
+  AdaptOptions adapt;
   ShapeOptions shape_opt;
   MatchOptions match;
   app::ShapeCli shape_cli;
@@ -72,6 +75,19 @@ void MatchTool::add_options(CLI::App& cli) {
          "that the model stores (population)")
       ->check(CLI::IsMember(enum_names<BatchNormStatistics>()))
       ->default_str(enum_name(batch_norm))
+      ->needs(model_opt);
+  cli.add_option("--adapt", adapt.steps,
+                 "With --model: adapt the model to each pair first, by N Adam steps on the unsupervised loss of "
+                 "that pair alone (the model file is not changed; 0: off)")
+      ->capture_default_str()
+      ->check(CLI::Range(0, 10000))
+      ->needs(model_opt);
+  cli.add_option("--adapt-lr", adapt.lr, "Learning rate of --adapt's steps")
+      ->capture_default_str()
+      ->check(CLI::PositiveNumber)
+      ->needs(model_opt);
+  cli.add_option("--adapt-seed", adapt.seed, "Seed of --adapt's dropout masks (DiffusionNet)")
+      ->capture_default_str()
       ->needs(model_opt);
   cli.add_option("--dataset", dataset_root, "Batch mode: dataset folder (FAUST_r layout)")
       ->check(CLI::ExistingDirectory);
@@ -223,7 +239,7 @@ void MatchTool::match_batch() {
     if (it == shapes.end()) {
       it = shapes.emplace(name, load_shape(ds.mesh_path(name), shape_opt)).first;
       turn_up(it->second, up);
-      if (model) coeffs[name] = model->coefficients(it->second);
+      if (model && adapt.steps == 0) coeffs[name] = model->coefficients(it->second);
     }
     return it->second;
   };
@@ -257,8 +273,13 @@ void MatchTool::match_batch() {
     const auto& [a, b] = pairs[i];
     const Shape& s1 = get(a);
     const Shape& s2 = get(b);
-    const MatchResult r = model ? match_shapes_with_model(s1, coeffs[a], s2, coeffs[b], *model, match, report)
-                                : match_shapes(s1, s2, match, report);
+    MatchResult r;
+    if (model && adapt.steps > 0) {  // each pair its own weights
+      r = match_shapes_with_model(s1, s2, model->adapted(s1, s2, adapt), match, report);
+    } else {
+      r = model ? match_shapes_with_model(s1, coeffs[a], s2, coeffs[b], *model, match, report)
+                : match_shapes(s1, s2, match, report);
+    }
     write_map((std::filesystem::path(out_dir) / (a + "_" + b + ".map")).string(), r.T12);
     log("%s%zu/%zu %s -> %s", rank.c_str(), i + 1, pairs.size(), a.c_str(), b.c_str());
   }
@@ -278,8 +299,18 @@ void MatchTool::match_pair() {
   turn_up(s2, target_up);
   log("target: %d vertices, basis of %d %s", s2.num_vertices(), s2.basis.size(),
       s2.basis_from_cache ? "(cached)" : "computed");
+  std::optional<LearnedModel> adapted;
+  if (model && adapt.steps > 0) {
+    log("adapting the model to the pair: %d steps", adapt.steps);
+    const auto t0 = std::chrono::steady_clock::now();
+    AdaptReport ar;
+    adapted.emplace(model->adapted(s1, s2, adapt, &ar));
+    log("adapted in %.2fs: unsupervised loss %.6g -> %.6g",
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), ar.loss_before, ar.loss_after);
+  }
+  const LearnedModel* use = adapted ? &*adapted : model.get();
   const MatchResult r =
-      model ? match_shapes_with_model(s1, s2, *model, match, report) : match_shapes(s1, s2, match, report);
+      use ? match_shapes_with_model(s1, s2, *use, match, report) : match_shapes(s1, s2, match, report);
   const std::string refinement = !match.zoomout ? "no ZoomOut"
                                  : r.zoomout_samples == 0
                                      ? "ZoomOut exact"

@@ -1,12 +1,16 @@
 #include "gfm/match/learned.h"
 
+#include <algorithm>
 #include <chrono>
+#include <cmath>
+#include <optional>
 
 #include "gfm/fmaps/fmap.h"
 #include "gfm/fmaps/orientation.h"
 #include "gfm/match/refine.h"
 #include "gfm/nn/geomfmaps.h"
 #include "gfm/nn/model_file.h"
+#include "gfm/nn/optim.h"
 #include "gfm/util/error.h"
 #include "util/clock.h"
 #include "util/finite.h"
@@ -39,6 +43,46 @@ void LearnedModel::use_population(bool on) {
                      ": model has no batch-norm population statistics (trained before they were stored); "
                      "match with each shape's own statistics");
   impl_->model->use_population(on);
+}
+
+LearnedModel LearnedModel::adapted(const Shape& source, const Shape& target, const AdaptOptions& o,
+                                   AdaptReport* report) const {
+  if (o.steps < 0) throw InputError("adaptation: the number of steps must be >= 0");
+  if (!(o.lr > 0)) throw InputError("adaptation: the learning rate must be > 0");
+  LearnedModel copy;
+  copy.impl_ = std::make_unique<Impl>();
+  Impl& c = *copy.impl_;
+  c.config = impl_->config;
+  c.path = impl_->path;
+  c.model = std::make_unique<nn::GeomFmaps<float>>(c.config);
+  // The weights, the backbone's constants and the population statistics, through the file's form.
+  c.model->load_model_file(impl_->model->to_model_file(impl_->params.data()), c.params);
+  if (o.steps == 0) {
+    c.model->use_population(impl_->model->using_population());
+    return copy;
+  }
+  c.model->set_loss_weights(nn::LossWeights::unsupervised());
+  const nn::PreparedShape a = nn::prepare_shape(source, c.config), b = nn::prepare_shape(target, c.config);
+  std::vector<nn::GeomFmaps<float>::Pair> pairs(1);
+  pairs[0].source = 0, pairs[0].target = 1;  // both directions are in the loss
+  nn::AdamOptions ao;
+  ao.schedule = nn::LrSchedule::constant(o.lr);
+  nn::Adam<float> adam(c.model->layout(), ao);
+  std::vector<float> grads(c.params.size());
+  if (report) report->loss_before = c.model->loss({&a, &b}, pairs, c.params.data());
+  for (int step = 0; step < o.steps; ++step) {
+    std::fill(grads.begin(), grads.end(), 0.0f);
+    std::optional<std::uint64_t> dropout;
+    if (!c.config.kpconv()) dropout = o.seed * 0x9E3779B97F4A7C15ull + static_cast<std::uint64_t>(step);
+    const double l = c.model->loss({&a, &b}, pairs, c.params.data(), grads.data(), nullptr, nullptr, dropout);
+    if (!std::isfinite(l))
+      throw NumericalError("adaptation to " + source.name + " -> " + target.name + ": the loss is not finite at step " +
+                           std::to_string(step));
+    adam.step(c.params.data(), grads.data(), c.params.size());
+  }
+  if (report) report->loss_after = c.model->loss({&a, &b}, pairs, c.params.data());
+  c.model->use_population(impl_->model->using_population());
+  return copy;
 }
 
 LearnedModel::~LearnedModel() = default;

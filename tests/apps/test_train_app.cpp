@@ -9,6 +9,7 @@
 #include <chrono>
 #include <cmath>
 #include <csignal>
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -293,7 +294,7 @@ TEST(TrainApp, DiffusionNetTrainsResumesExactlyAndMatches) {
 
 // --loss unsupervised on a copy of the dataset without corres/: no ground truth is read, the
 // log gives each term, validation gives its loss only, the run resumes exactly and the model
-// matches. The supervised loss on that copy is refused with the way out; the loss's weights
+// matches, adapted to a pair or not. The supervised loss on that copy is refused with the way out; the loss's weights
 // go into the configuration, and a resumed run must keep them.
 TEST(TrainApp, UnsupervisedTrainsWithoutGroundTruth) {
   if (!std::filesystem::exists(app("gfm-train"))) GTEST_SKIP() << "gfm-train not built";
@@ -347,6 +348,37 @@ TEST(TrainApp, UnsupervisedTrainsWithoutGroundTruth) {
                 dir),
             0)
       << slurp(dir.file("stderr.txt"));
+  // Adapted to the pair (--adapt): the unsupervised loss goes down, the maps are the same on a
+  // second run and in batch mode, they differ from the unadapted model's, and the model file
+  // is untouched.
+  const std::string model_bytes = slurp(dir.file("a/model.gfm"));
+  const std::string adapt = app("gfm-match") + " " + off + "synth_003.off " + off + "synth_004.off " + " --model " +
+                            dir.file("a/model.gfm") + " --cache-dir " + cache +
+                            " --adapt 4 --adapt-lr 1e-3 --threads 2 ";
+  ASSERT_EQ(run(adapt + dir.file("q1.map"), dir), 0) << slurp(dir.file("stderr.txt"));
+  const std::string said = slurp(dir.file("stderr.txt"));
+  const size_t at = said.find("unsupervised loss ");
+  ASSERT_NE(at, std::string::npos) << said;
+  double before = 0, after = 0;
+  ASSERT_EQ(std::sscanf(said.c_str() + at, "unsupervised loss %lf -> %lf", &before, &after), 2) << said;
+  EXPECT_LT(after, before) << said;
+  ASSERT_EQ(run(adapt + dir.file("q2.map") + " -q", dir), 0) << slurp(dir.file("stderr.txt"));
+  EXPECT_EQ(slurp(dir.file("q1.map")), slurp(dir.file("q2.map")));
+  EXPECT_NE(slurp(dir.file("q1.map")), slurp(dir.file("p.map")));
+  std::filesystem::create_directories(dir.file("adapted"));
+  ASSERT_EQ(
+      run(app("gfm-match") + " --dataset " + root + " --split test --out-dir " + dir.file("adapted") + " --model " +
+              dir.file("a/model.gfm") + " --cache-dir " + cache + " --adapt 4 --adapt-lr 1e-3 --threads 2 -q",
+          dir),
+      0)
+      << slurp(dir.file("stderr.txt"));
+  EXPECT_EQ(slurp(dir.file("adapted/synth_003_synth_004.map")), slurp(dir.file("q1.map")));
+  EXPECT_EQ(slurp(dir.file("a/model.gfm")), model_bytes);
+  EXPECT_NE(run(app("gfm-match") + " " + off + "synth_003.off " + off + "synth_004.off " + dir.file("r.map") +
+                    " --adapt 4 -q",
+                dir),
+            0);  // --adapt needs --model
+
   // The supervised loss needs corres/, and says how to do without.
   EXPECT_EQ(run(base + dir.file("c"), dir), 2);
   EXPECT_NE(slurp(dir.file("stderr.txt")).find("has no ground truth"), std::string::npos)

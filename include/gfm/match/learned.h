@@ -4,8 +4,10 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <cstdint>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "gfm/match/options.h"
 #include "gfm/spectral/shape.h"
@@ -26,6 +28,19 @@ struct EnumNames<BatchNormStatistics> {
   static constexpr const char* what = "batch-norm statistics";
   static constexpr EnumName<BatchNormStatistics> values[] = {{BatchNormStatistics::Shape, "shape"},
                                                              {BatchNormStatistics::Population, "population"}};
+};
+
+// Test-time adaptation (gfm-match --adapt; docs/method.md, "Adapting to the pair"): Adam
+// steps on the unsupervised loss of one pair alone (nn::LossWeights::unsupervised(), both
+// directions), from the model's weights.
+struct AdaptOptions {
+  int steps = 0;           // 0: no adaptation
+  double lr = 1e-4;        // constant learning rate
+  std::uint64_t seed = 1;  // of the dropout masks (DiffusionNet)
+};
+
+struct AdaptReport {
+  double loss_before = 0, loss_after = 0;  // the pair's unsupervised loss, without dropout
 };
 
 class LearnedModel {
@@ -54,6 +69,16 @@ class LearnedModel {
   // keeps its activations).
   Eigen::MatrixXd coefficients(const Shape& shape) const;
 
+  // A copy of this model whose weights took o.steps Adam steps on the unsupervised loss of
+  // the pair (source, target) alone, from this model's weights (which, like the file, stay as
+  // they are). The copy matches with the same batch-norm statistics as this model, but batch
+  // norm runs on the two shapes' statistics during the steps. Deterministic for its arguments
+  // and the thread count. report, when given, receives the pair's unsupervised loss before and
+  // after the steps (without dropout). Throws InputError when o.steps < 0 or o.lr <= 0. Not
+  // thread-safe.
+  LearnedModel adapted(const Shape& source, const Shape& target, const AdaptOptions& o,
+                       AdaptReport* report = nullptr) const;
+
   // C21 (k by k): target coefficients -> source coefficients, the map whose point map is T12
   // (pointmap.h), from the regularized layer on the two shapes' coefficients.
   Eigen::MatrixXd fmap21(const Shape& source, const Eigen::MatrixXd& A1, const Shape& target,
@@ -61,6 +86,7 @@ class LearnedModel {
 
  private:
   struct Impl;
+  LearnedModel() = default;
   std::unique_ptr<Impl> impl_;
 };
 

@@ -182,6 +182,7 @@ class GeomFmaps {
   // with those instead of each call's (inference only: loss() refuses it).
   void estimate_population(const std::vector<const PreparedShape*>& shapes, const Scalar* params);
   bool has_population() const { return !population_.empty(); }
+  bool using_population() const { return using_population_; }
   void use_population(bool on);
   const std::vector<Eigen::MatrixXd>& population() const { return population_; }  // 2 by C each
 
