@@ -8,6 +8,8 @@
 #include <sstream>
 #include <type_traits>
 
+#include <nlohmann/json.hpp>
+
 #include "app_common.h"
 #include "gfm/train/trainer.h"
 #include "gfm/util/fileio.h"
@@ -289,8 +291,12 @@ void TrainTool::add_augmentation_and_validation_options(CLI::App& cli) {
 
 void TrainTool::configure() {
   if (mpi::rank() != 0) log.quiet = true;  // rank 0 speaks for a data-parallel run
+  bool file_sets_orient = false;
   if (!config_file.empty()) {
-    TrainConfig from_file = train_config_from_json(read_file_bytes(config_file), config_file);
+    const std::string text = read_file_bytes(config_file);
+    TrainConfig from_file = train_config_from_json(text, config_file);
+    const nlohmann::json j = nlohmann::json::parse(text);  // valid: read above
+    file_sets_orient = j.contains("model") && j["model"].contains("orient");
     for (const auto& apply : overrides) apply(from_file);
     cfg = from_file;
   }
@@ -306,7 +312,7 @@ void TrainTool::configure() {
     cfg.loss = nn::LossWeights::unsupervised();
     // Every term of the loss is blind to a left-right flip: the layer's orientation term tells
     // them apart (without it, maps of whole pairs came out flipped; docs/method.md).
-    if (orient_option->count() == 0 && cfg.model.orient == 0) cfg.model.orient = 1;
+    if (orient_option->count() == 0 && !file_sets_orient) cfg.model.orient = 1;
   }
   double* terms[] = {&cfg.loss.supervised, &cfg.loss.bijectivity, &cfg.loss.orthogonality, &cfg.loss.laplacian,
                      &cfg.loss.coupling};

@@ -49,6 +49,11 @@ LearnedModel LearnedModel::adapted(const Shape& source, const Shape& target, con
                                    AdaptReport* report) const {
   if (o.steps < 0) throw InputError("adaptation: the number of steps must be >= 0");
   if (!(o.lr > 0)) throw InputError("adaptation: the learning rate must be > 0");
+  if (o.steps > 0 && impl_->model->using_population())
+    throw InputError(impl_->path +
+                     ": adaptation changes the weights, and the model's population statistics were measured with "
+                     "the weights before it; match an adapted model with each shape's own statistics "
+                     "(--batch-norm shape)");
   LearnedModel copy;
   copy.impl_ = std::make_unique<Impl>();
   Impl& c = *copy.impl_;
@@ -80,7 +85,11 @@ LearnedModel LearnedModel::adapted(const Shape& source, const Shape& target, con
                            std::to_string(step));
     adam.step(c.params.data(), grads.data(), c.params.size());
   }
-  if (report) report->loss_after = c.model->loss({&a, &b}, pairs, c.params.data());
+  if (report) {
+    report->loss_after = c.model->loss({&a, &b}, pairs, c.params.data());
+    if (!std::isfinite(report->loss_before) || !std::isfinite(report->loss_after))
+      throw NumericalError("adaptation to " + source.name + " -> " + target.name + ": the loss is not finite");
+  }
   c.model->use_population(impl_->model->using_population());
   return copy;
 }

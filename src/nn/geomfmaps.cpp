@@ -1,6 +1,7 @@
 #include "gfm/nn/geomfmaps.h"
 
 #include <Eigen/QR>
+#include <utility>
 
 #include "gfm/fmaps/structural_losses.h"
 #include "gfm/spatial/farthest_point.h"
@@ -106,9 +107,12 @@ double GeomFmaps<Scalar>::pair_loss(const Pair& p, const PreparedShape& source, 
       if (dC_ba.size() == 0) dC_ba.setZero(C_ba.rows(), C_ba.cols());
       if (g_ab.size() > 0) dC_ab += (scale * weight) * g_ab;
       if (g_ba.size() > 0) dC_ba += (scale * weight) * g_ba;
-      if (g_fa.size() > 0) g->dFa = (scale * weight) * g_fa;
-      if (g_fb.size() > 0) g->dFb = (scale * weight) * g_fb;
-      g_ab.resize(0, 0), g_ba.resize(0, 0);
+      for (auto [from, to] : {std::pair<Eigen::MatrixXd*, Eigen::MatrixXd*>{&g_fa, &g->dFa}, {&g_fb, &g->dFb}}) {
+        if (from->size() == 0) continue;
+        if (to->size() == 0) to->setZero(from->rows(), from->cols());
+        *to += (scale * weight) * *from;
+      }
+      g_ab.resize(0, 0), g_ba.resize(0, 0), g_fa.resize(0, 0), g_fb.resize(0, 0);
     };
     Eigen::MatrixXd* gab = g ? &g_ab : nullptr;
     Eigen::MatrixXd* gba = g ? &g_ba : nullptr;
@@ -149,9 +153,13 @@ double GeomFmaps<Scalar>::loss(const std::vector<const PreparedShape*>& shapes, 
     throw InputError("GeomFmaps::loss: one rotation per shape is needed");
   const int num_shapes = static_cast<int>(shapes.size());
   // Everything that can fail is checked here, before the threaded loops.
-  for (const PreparedShape* s : shapes)
+  for (const PreparedShape* s : shapes) {
     if (s->sub.MPhi_sub.cols() != s->evals.size())
       throw InputError("GeomFmaps::loss: a shape's projection and eigenvalues disagree on k");
+    if (weights_.coupling > 0 && (s->sub.points.rows() == 0 || s->sub.Phi_sub.cols() != s->evals.size() ||
+                                  s->sub.Phi_sub.rows() != s->sub.points.rows()))
+      throw InputError("GeomFmaps::loss: the coupling term needs each shape's points and its basis there");
+  }
   for (const Pair& p : pairs) {
     if (p.source < 0 || p.target < 0 || p.source >= num_shapes || p.target >= num_shapes)
       throw InputError("GeomFmaps::loss: a pair refers to no shape");

@@ -3,6 +3,7 @@
 #include <nlohmann/json.hpp>
 #include <string>
 #include <type_traits>
+#include <utility>
 
 #include "gfm/train/config.h"
 #include "gfm/util/error.h"
@@ -158,11 +159,19 @@ void validate_train_config(const TrainConfig& c, const std::string& where) {
   if (!(c.remesh_edge_min >= 0.5 && c.remesh_edge_min <= c.remesh_edge_max && c.remesh_edge_max <= 4))
     bad("'remesh_edge_min' and 'remesh_edge_max' must satisfy 0.5 <= min <= max <= 4 (times the mean edge)");
   const nn::LossWeights& w = c.loss;
-  if (!(w.supervised >= 0 && w.bijectivity >= 0 && w.orthogonality >= 0 && w.laplacian >= 0 && w.coupling >= 0))
-    bad("the loss's weights ('loss.supervised', 'loss.bijectivity', ...) must be >= 0");
+  for (auto [name, value] : {std::pair<const char*, double>{"supervised", w.supervised},
+                             {"bijectivity", w.bijectivity},
+                             {"orthogonality", w.orthogonality},
+                             {"laplacian", w.laplacian},
+                             {"coupling", w.coupling}})
+    if (!(value >= 0)) bad("'loss." + std::string(name) + "' must be >= 0 (got " + std::to_string(value) + ")");
   if (!(w.supervised > 0) && !w.structural()) bad("every term of the loss has weight 0");
   if (!(w.coupling_temperature > 0)) bad("'loss.coupling_temperature' must be > 0");
   if (w.coupling_samples < 1 || w.coupling_samples > 20000) bad("'loss.coupling_samples' must be in [1, 20000]");
+  // Fewer samples than basis functions make the coupling's target map low-rank, and pull C to it.
+  if (w.coupling > 0 && w.coupling_samples < c.model.k)
+    bad("'loss.coupling_samples' (" + std::to_string(w.coupling_samples) + ") must be at least model.k (" +
+        std::to_string(c.model.k) + ")");
   if (c.threads < 0) bad("'threads' must be >= 0");
   if (c.checkpoint_every < 1) bad("'checkpoint_every' must be >= 1");
   if (c.validate_every < 0) bad("'validate_every' must be >= 0");

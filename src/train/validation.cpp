@@ -4,6 +4,7 @@
 
 #include "gfm/eval/evaluate.h"
 #include "gfm/fmaps/pointmap.h"
+#include "gfm/util/error.h"
 
 namespace gfm::training {
 
@@ -26,9 +27,26 @@ Validation::Validation(const Dataset& ds, const std::vector<std::string>& names,
   // measured when every validation shape has one.
   shapes_ = load_split(ds, used, cfg, nullptr, false,
                        cfg.loss.supervised > 0 ? GroundTruthNeed::Required : GroundTruthNeed::IfPresent);
-  scored_ = std::all_of(shapes_.begin(), shapes_.end(), [](const DataShape& s) { return s.vts.size() > 0; });
-  if (scored_) check_ground_truth_lengths(shapes_);
-  if (log && !scored_) log("the validation shapes have no ground truth: validation gives the loss only");
+  const long with = std::count_if(shapes_.begin(), shapes_.end(), [](const DataShape& s) { return s.vts.size() > 0; });
+  scored_ = with == static_cast<long>(shapes_.size());
+  std::string why;
+  if (with == 0) why = "the validation shapes have no ground truth";
+  if (with > 0 && !scored_)
+    why = std::to_string(shapes_.size() - static_cast<size_t>(with)) + " of the " + std::to_string(shapes_.size()) +
+          " validation shapes have no ground truth";
+  if (scored_) {
+    if (cfg.loss.supervised > 0) {
+      check_ground_truth_lengths(shapes_);  // the supervised loss needs every pair's C_gt
+    } else {
+      try {
+        check_ground_truth_lengths(shapes_);
+      } catch (const InputError& e) {
+        scored_ = false;
+        why = e.what();
+      }
+    }
+  }
+  if (log && !scored_) log(why + ": validation gives the loss only");
   auto index = [&](const std::string& n) {
     return static_cast<int>(std::find(used.begin(), used.end(), n) - used.begin());
   };
@@ -41,6 +59,7 @@ void Validation::prepare(const GeomFmapsConfig& model) {
 }
 
 void Validation::open_oracles() {
+  if (!scored_) return;  // no map is scored
   GeodesicOracleOptions go;
   go.cache_dir = cache_dir_;
   for (const DataShape& s : shapes_) oracles_.push_back(std::make_unique<GeodesicOracle>(s.shape.mesh, go));

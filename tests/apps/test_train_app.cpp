@@ -378,6 +378,20 @@ TEST(TrainApp, UnsupervisedTrainsWithoutGroundTruth) {
                     " --adapt 4 -q",
                 dir),
             0);  // --adapt needs --model
+  // The stored population statistics belong to the weights before adaptation.
+  EXPECT_EQ(run(adapt + dir.file("r.map") + " --batch-norm population -q", dir), 2);
+  EXPECT_NE(slurp(dir.file("stderr.txt")).find("--batch-norm shape"), std::string::npos)
+      << slurp(dir.file("stderr.txt"));
+  // Re-meshed copies need no ground truth either.
+  ASSERT_EQ(run(args + dir.file("e") + " --remesh-copies 1 --checkpoint-every 100", dir), 0)
+      << slurp(dir.file("stderr.txt"));
+  // A configuration file's orientation weight, 0 included, is kept by --loss unsupervised.
+  {
+    std::ofstream(dir.file("orient0.json")) << R"({"model": {"orient": 0}})";
+    ASSERT_EQ(run(args + dir.file("f") + " --config " + dir.file("orient0.json") + " --print-config", dir), 0)
+        << slurp(dir.file("stderr.txt"));
+    EXPECT_EQ(nlohmann::json::parse(slurp(dir.file("stdout.txt")))["model"]["orient"].get<double>(), 0.0);
+  }
 
   // The supervised loss needs corres/, and says how to do without.
   EXPECT_EQ(run(base + dir.file("c"), dir), 2);

@@ -5,6 +5,9 @@
 #include <gtest/gtest.h>
 
 #include <vector>
+#ifdef _OPENMP
+#include <omp.h>
+#endif
 
 #include <Eigen/QR>
 #include "geomfmaps_family.h"
@@ -136,6 +139,38 @@ TEST(GeomFmapsUnsupervised, TheTermsAreThoseOfTheMatchingMapsBothWays) {
     EXPECT_NEAR(parts.laplacian, lap, 1e-9 * lap) << "orient " << orient;
     EXPECT_NEAR(l, bij + orth + lap + couple, 1e-9 * l);
   }
+}
+
+// The coupling term's samples and gradients are per shape and summed in pair order: the thread
+// count changes no bit of the loss or the gradient, for either backbone.
+TEST(GeomFmapsUnsupervised, ThreadCountDoesNotChangeTheLoss) {
+#ifdef _OPENMP
+  for (const bool diffusion : {false, true}) {
+    GeomFmapsConfig c = diffusion ? diffusion_config() : tiny_config();
+    c.orient = 1.0;
+    c.orient_features = 4;
+    const std::vector<PreparedShape> prep = prepared(c);
+    const std::vector<const PreparedShape*> shapes = {&prep[0], &prep[1], &prep[2]};
+    GeomFmaps<double> model(c);
+    model.set_loss_weights(weights(0, 1, 1, 1e-4, 3));
+    const std::vector<double> p = initial_params(model, 5);
+    const std::vector<GeomFmaps<double>::Pair> pairs = pairs_of({nullptr, nullptr, nullptr, nullptr});
+    const int saved = omp_get_max_threads();
+    auto run = [&](int threads, std::vector<double>& g) {
+      omp_set_num_threads(threads);
+      g.assign(p.size(), 0.0);
+      const double l = model.loss(shapes, pairs, p.data(), g.data());
+      omp_set_num_threads(saved);
+      return l;
+    };
+    std::vector<double> g1, g3;
+    const double l1 = run(1, g1), l3 = run(3, g3);
+    EXPECT_EQ(l1, l3) << (diffusion ? "diffusionnet" : "kpconv");
+    EXPECT_EQ(g1, g3) << (diffusion ? "diffusionnet" : "kpconv");
+  }
+#else
+  GTEST_SKIP() << "built without OpenMP";
+#endif
 }
 
 TEST(GeomFmapsUnsupervised, WeightsAndGroundTruthAreChecked) {

@@ -97,10 +97,6 @@ TEST(TrainConfigChoices, BadValuesNameTheFieldAndTheChoices) {
             R"(c.json: field 'ground_truth' must be "vts" or "identity" (got null))");
 }
 
-// Shoemake's rotations from uniform numbers are rotations, and uniform over them: under the
-// Haar measure on SO(3) every entry has mean 0 and mean square 1/3, and the trace has mean 0
-// and mean square 1 (the angle's density is (1 - cos t) / pi). Rotations about one axis, or
-// Euler angles drawn uniformly, miss these moments.
 // The loss's weights: absent from a supervised run's configuration (which reads as before the
 // other terms), written as an object otherwise, read back, and checked.
 TEST(TrainConfigLoss, WrittenWhenNotTheSupervisedLossAndChecked) {
@@ -129,8 +125,26 @@ TEST(TrainConfigLoss, WrittenWhenNotTheSupervisedLossAndChecked) {
   EXPECT_THROW(validate_train_config(bad, "c.json"), InputError);
   bad.loss.orthogonality = 1;
   EXPECT_NO_THROW(validate_train_config(bad, "c.json"));
+  // A negative weight is named; fewer coupling samples than basis functions are refused.
+  bad.loss.laplacian = -2;
+  try {
+    validate_train_config(bad, "c.json");
+    ADD_FAILURE() << "a negative weight passed";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("'loss.laplacian' must be >= 0"), std::string::npos) << e.what();
+  }
+  bad.loss.laplacian = 0;
+  bad.loss.coupling = 1;
+  bad.loss.coupling_samples = bad.model.k - 1;
+  EXPECT_THROW(validate_train_config(bad, "c.json"), InputError);
+  bad.loss.coupling_samples = bad.model.k;
+  EXPECT_NO_THROW(validate_train_config(bad, "c.json"));
 }
 
+// Shoemake's rotations from uniform numbers are rotations, and uniform over them: under the
+// Haar measure on SO(3) every entry has mean 0 and mean square 1/3, and the trace has mean 0
+// and mean square 1 (the angle's density is (1 - cos t) / pi). Rotations about one axis, or
+// Euler angles drawn uniformly, miss these moments.
 TEST(RotateAll, ShoemakeRotationsAreUniform) {
   std::mt19937_64 rng(7);
   std::uniform_real_distribution<double> u(0.0, 1.0);

@@ -34,7 +34,7 @@ double laplacian_commutativity_loss(const Eigen::MatrixXd& C, const Eigen::Vecto
 // to unit length first, normalize_rows); Phi_a (m_a by ka): shape a's basis at its samples;
 // Phi_b_pinv (kb by m_b): the pseudo-inverse of shape b's basis at its samples. tau > 0. The
 // gradients are ADDED to dC_ab, dFa and dFb when given (empty: zero-filled first). Cost:
-// 2 m_a m_b d for the similarities and about as much again for their gradient. Throws
+// 2 m_a m_b d flops for the similarities and twice that for their gradient (docs/method.md). Throws
 // InputError for sizes that do not fit or tau <= 0.
 double coupling_loss(const Eigen::MatrixXd& C_ab, const Eigen::MatrixXd& Fa, const Eigen::MatrixXd& Fb,
                      const Eigen::MatrixXd& Phi_a, const Eigen::MatrixXd& Phi_b_pinv, double tau,
