@@ -383,8 +383,7 @@ TEST(TrainApp, UnsupervisedTrainsWithoutGroundTruth) {
   EXPECT_NE(slurp(dir.file("stderr.txt")).find("--batch-norm shape"), std::string::npos)
       << slurp(dir.file("stderr.txt"));
   // Re-meshed copies need no ground truth either.
-  ASSERT_EQ(run(args + dir.file("e") + " --remesh-copies 1", dir), 0)
-      << slurp(dir.file("stderr.txt"));
+  ASSERT_EQ(run(args + dir.file("e") + " --remesh-copies 1", dir), 0) << slurp(dir.file("stderr.txt"));
   // A configuration file's orientation weight, 0 included, is kept by --loss unsupervised.
   {
     std::ofstream(dir.file("orient0.json")) << R"({"model": {"orient": 0}})";
