@@ -7,6 +7,7 @@
 #include <functional>
 #include <sstream>
 #include <type_traits>
+#include <utility>
 
 #include <nlohmann/json.hpp>
 
@@ -48,9 +49,9 @@ std::string clock(double seconds) {
 struct TrainTool {
   TrainConfig cfg;
   std::string config_file, widths, loss_preset;
-  nn::LossWeights loss_given;                  // the --w-* options' values
-  std::vector<CLI::Option*> loss_terms;        // --w-supervised, --w-bijectivity, ... in LossWeights order
-  std::vector<CLI::Option*> coupling_options;  // --coupling-temperature, --coupling-samples
+  nn::LossWeights loss_given;  // the values of the loss's options (--w-*, --coupling-*)
+  // Each loss option and how it sets its field (after --loss's preset, in configure()).
+  std::vector<std::pair<CLI::Option*, std::function<void(TrainConfig&)>>> loss_overrides;
   CLI::Option* orient_option = nullptr;
   bool print_config = false, resume = false, overwrite = false, no_rotate = false, rotate_all = false;
   long stop_after = 0;
@@ -93,6 +94,13 @@ struct TrainTool {
             ->default_str(enum_name(field(cfg)))
             ->check(CLI::IsMember(enum_names<E>()));
     return overriding(opt, field);
+  }
+  // An option of the loss's field `field`, applied over the file and --loss's preset.
+  template <typename T>
+  CLI::Option* loss_option(const std::string& name, T nn::LossWeights::*field, const std::string& help) {
+    CLI::Option* opt = cli_->add_option(name, loss_given.*field, help)->capture_default_str();
+    loss_overrides.emplace_back(opt, [this, field](TrainConfig& to) { to.loss.*field = loss_given.*field; });
+    return opt;
   }
   // A given option's value then overrides the configuration file's (configure()).
   template <typename Field>
@@ -195,35 +203,24 @@ void TrainTool::add_model_options(CLI::App& cli) {
                  "coupling with the features' point map, both ways: no ground truth is read); --w-* then change "
                  "single weights")
       ->check(CLI::IsMember({"supervised", "unsupervised"}));
-  loss_terms.push_back(cli.add_option("--w-supervised", loss_given.supervised, "Weight of ||C - C_gt||^2")
-                           ->capture_default_str()
-                           ->check(app::non_negative));
-  loss_terms.push_back(
-      cli.add_option("--w-bijectivity", loss_given.bijectivity, "Weight of ||C_ab C_ba - I||^2 (both ways)")
-          ->capture_default_str()
-          ->check(app::non_negative));
-  loss_terms.push_back(
-      cli.add_option("--w-orthogonality", loss_given.orthogonality, "Weight of ||C^T C - I||^2 (both maps)")
-          ->capture_default_str()
-          ->check(app::non_negative));
-  loss_terms.push_back(cli.add_option("--w-laplacian", loss_given.laplacian,
-                                      "Weight of ||C L_a - L_b C||^2 (both maps; L: the eigenvalues)")
-                           ->capture_default_str()
-                           ->check(app::non_negative));
-  loss_terms.push_back(cli.add_option("--w-coupling", loss_given.coupling,
-                                      "Weight of ||C_ab - Phi_b^+ Pi_ba Phi_a||^2 (both ways; Pi: the soft point "
-                                      "map of the features; unsupervised: 10)")
-                           ->capture_default_str()
-                           ->check(app::non_negative));
-  coupling_options.push_back(cli.add_option("--coupling-temperature", loss_given.coupling_temperature,
-                                            "Temperature of the coupling term's softmax (features of unit length)")
-                                 ->capture_default_str()
-                                 ->check(app::positive));
-  coupling_options.push_back(
-      cli.add_option("--coupling-samples", loss_given.coupling_samples,
-                     "Farthest-point samples per shape of the coupling term (cost grows as their square)")
-          ->capture_default_str()
-          ->check(CLI::Range(1, 20000)));
+  using W = nn::LossWeights;
+  loss_option("--w-supervised", &W::supervised, "Weight of ||C - C_gt||^2")->check(app::non_negative);
+  loss_option("--w-bijectivity", &W::bijectivity, "Weight of ||C_ab C_ba - I||^2 (both ways)")
+      ->check(app::non_negative);
+  loss_option("--w-orthogonality", &W::orthogonality, "Weight of ||C^T C - I||^2 (both maps)")
+      ->check(app::non_negative);
+  loss_option("--w-laplacian", &W::laplacian, "Weight of ||C L_a - L_b C||^2 (both maps; L: the eigenvalues)")
+      ->check(app::non_negative);
+  loss_option("--w-coupling", &W::coupling,
+              "Weight of ||C_ab - Phi_b^+ Pi_ba Phi_a||^2 (both ways; Pi: the soft point map of the features; "
+              "unsupervised: 10)")
+      ->check(app::non_negative);
+  loss_option("--coupling-temperature", &W::coupling_temperature,
+              "Temperature of the coupling term's softmax (features of unit length)")
+      ->check(app::positive);
+  loss_option("--coupling-samples", &W::coupling_samples,
+              "Farthest-point samples per shape of the coupling term (cost grows as their square)")
+      ->check(CLI::Range(1, 20000));
   bind_choice(
       "--optimizer", [](auto& c) -> auto& { return c.optimizer; }, "adam or sgd");
   bind(
@@ -314,14 +311,8 @@ void TrainTool::configure() {
     // them apart (without it, maps of whole pairs came out flipped; docs/method.md).
     if (orient_option->count() == 0 && !file_sets_orient) cfg.model.orient = 1;
   }
-  double* terms[] = {&cfg.loss.supervised, &cfg.loss.bijectivity, &cfg.loss.orthogonality, &cfg.loss.laplacian,
-                     &cfg.loss.coupling};
-  const double given[] = {loss_given.supervised, loss_given.bijectivity, loss_given.orthogonality, loss_given.laplacian,
-                          loss_given.coupling};
-  for (size_t t = 0; t < loss_terms.size(); ++t)
-    if (loss_terms[t]->count() > 0) *terms[t] = given[t];
-  if (coupling_options[0]->count() > 0) cfg.loss.coupling_temperature = loss_given.coupling_temperature;
-  if (coupling_options[1]->count() > 0) cfg.loss.coupling_samples = loss_given.coupling_samples;
+  for (const auto& [opt, apply] : loss_overrides)
+    if (opt->count() > 0) apply(cfg);
   if (no_rotate) cfg.rotate_up = cfg.rotate_all = false;
   if (rotate_all) cfg.rotate_all = true;
   // The model section is checked by the same rules as a model file's.
