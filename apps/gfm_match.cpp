@@ -43,6 +43,7 @@ struct MatchTool {
   bool no_zoomout = false;
   int threads = 0;
   BatchNormStatistics batch_norm = BatchNormStatistics::Shape;
+  Extraction extract = Extraction::Fmap;
   AdaptOptions adapt;
   ShapeOptions shape_opt;
   MatchOptions match;
@@ -58,6 +59,11 @@ struct MatchTool {
   void check_options() const;  // before any work: the modes, the outputs, the axes
   void prepare();              // the model and the shapes' options (the bases' sizes)
   ProgressFn progress();
+  // One pair with a model (this one or an adapted copy), by the chosen extraction.
+  MatchResult learned_match(const Shape& s1, const Shape& s2, const LearnedModel& m, const ProgressFn& report) const {
+    return extract == Extraction::Features ? match_shapes_by_features(s1, s2, m, match, report)
+                                           : match_shapes_with_model(s1, s2, m, match, report);
+  }
   void match_batch();
   void match_pair();
 };
@@ -75,6 +81,14 @@ void MatchTool::add_options(CLI::App& cli) {
          "that the model stores (population)")
       ->check(CLI::IsMember(enum_names<BatchNormStatistics>()))
       ->default_str(enum_name(batch_norm))
+      ->needs(model_opt);
+  cli.add_option_function<std::string>(
+         "--extract", [this](const std::string& name) { extract = enum_parse<Extraction>(name); },
+         "With --model, where the first point map comes from: the layer's functional map (fmap) or each "
+         "source vertex's nearest target vertex in feature space (features); ZoomOut follows either unless "
+         "--no-zoomout")
+      ->check(CLI::IsMember(enum_names<Extraction>()))
+      ->default_str(enum_name(extract))
       ->needs(model_opt);
   cli.add_option("--adapt", adapt.steps,
                  "With --model: adapt the model to each pair first, by N Adam steps on the unsupervised loss of "
@@ -233,13 +247,15 @@ void MatchTool::match_batch() {
   if (pairs.empty()) throw InputError("batch mode: no pairs to match");
   for (const auto& [a, b] : pairs) (void)ds.mesh_path(a), (void)ds.mesh_path(b);  // every mesh exists, before any work
   std::map<std::string, Shape> shapes;
-  std::map<std::string, Eigen::MatrixXd> coeffs;
+  std::map<std::string, Eigen::MatrixXd> coeffs;  // the model's per shape: coefficients or vertex features
   auto get = [&](const std::string& name) -> const Shape& {
     auto it = shapes.find(name);
     if (it == shapes.end()) {
       it = shapes.emplace(name, load_shape(ds.mesh_path(name), shape_opt)).first;
       turn_up(it->second, up);
-      if (model && adapt.steps == 0) coeffs[name] = model->coefficients(it->second);
+      if (model && adapt.steps == 0)
+        coeffs[name] =
+            extract == Extraction::Features ? model->vertex_features(it->second) : model->coefficients(it->second);
     }
     return it->second;
   };
@@ -275,10 +291,13 @@ void MatchTool::match_batch() {
     const Shape& s2 = get(b);
     MatchResult r;
     if (model && adapt.steps > 0) {  // each pair its own weights
-      r = match_shapes_with_model(s1, s2, model->adapted(s1, s2, adapt), match, report);
+      r = learned_match(s1, s2, model->adapted(s1, s2, adapt), report);
+    } else if (model) {
+      r = extract == Extraction::Features
+              ? match_shapes_by_features(s1, coeffs[a], s2, coeffs[b], *model, match, report)
+              : match_shapes_with_model(s1, coeffs[a], s2, coeffs[b], *model, match, report);
     } else {
-      r = model ? match_shapes_with_model(s1, coeffs[a], s2, coeffs[b], *model, match, report)
-                : match_shapes(s1, s2, match, report);
+      r = match_shapes(s1, s2, match, report);
     }
     write_map((std::filesystem::path(out_dir) / (a + "_" + b + ".map")).string(), r.T12);
     log("%s%zu/%zu %s -> %s", rank.c_str(), i + 1, pairs.size(), a.c_str(), b.c_str());
@@ -309,14 +328,14 @@ void MatchTool::match_pair() {
         std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), ar.loss_before, ar.loss_after);
   }
   const LearnedModel* use = adapted ? &*adapted : model.get();
-  const MatchResult r =
-      use ? match_shapes_with_model(s1, s2, *use, match, report) : match_shapes(s1, s2, match, report);
+  const MatchResult r = use ? learned_match(s1, s2, *use, report) : match_shapes(s1, s2, match, report);
   const std::string refinement = !match.zoomout ? "no ZoomOut"
                                  : r.zoomout_samples == 0
                                      ? "ZoomOut exact"
                                      : "ZoomOut on " + std::to_string(r.zoomout_samples) + " samples";
-  log("%s %.2fs, functional map %.3fs, refinement %.2fs (%s)", model ? "learned features" : "descriptors",
-      r.seconds_descriptors, r.seconds_fmap, r.seconds_zoomout, refinement.c_str());
+  log("%s %.2fs, %s %.3fs, refinement %.2fs (%s)", model ? "learned features" : "descriptors", r.seconds_descriptors,
+      model && extract == Extraction::Features ? "feature point map" : "functional map", r.seconds_fmap,
+      r.seconds_zoomout, refinement.c_str());
   if (r.faces_reoriented > 0)
     log("orientation term: %d face(s) wound against their neighbours or inwards were read reversed",
         r.faces_reoriented);

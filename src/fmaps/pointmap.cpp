@@ -18,6 +18,30 @@ Eigen::VectorXi pointmap_from_fmap(const Eigen::MatrixXd& C_ab, const Eigen::Mat
   return nearest_neighbors(emb_a, Phi_b.leftCols(kb));
 }
 
+namespace {
+
+// Rows centred on their column means, then scaled to unit length (zero rows stay zero).
+Eigen::MatrixXd centred_unit_rows(const Eigen::MatrixXd& F) {
+  Eigen::MatrixXd X = F.rowwise() - F.colwise().mean();
+  for (Eigen::Index i = 0; i < X.rows(); ++i) {
+    const double n = X.row(i).norm();
+    if (n > 0) X.row(i) /= n;
+  }
+  return X;
+}
+
+}  // namespace
+
+Eigen::VectorXi pointmap_from_features(const Eigen::MatrixXd& F_a, const Eigen::MatrixXd& F_b) {
+  if (F_a.rows() == 0 || F_b.rows() == 0 || F_a.cols() == 0) throw InputError("pointmap_from_features: empty features");
+  if (F_a.cols() != F_b.cols())
+    throw InputError("pointmap_from_features: features of different widths (" + std::to_string(F_a.cols()) + " and " +
+                     std::to_string(F_b.cols()) + ")");
+  if (!F_a.allFinite() || !F_b.allFinite()) throw InputError("pointmap_from_features: features are not finite");
+  // Between unit vectors the Euclidean nearest is the most similar in cosine.
+  return nearest_neighbors(centred_unit_rows(F_b), centred_unit_rows(F_a));
+}
+
 Eigen::MatrixXd fmap_from_pointmap(const Eigen::VectorXi& T_ba, const Eigen::MatrixXd& Phi_a,
                                    const Eigen::MatrixXd& Phi_b, const Eigen::VectorXd& mass_b, int ka, int kb) {
   if (T_ba.size() != Phi_b.rows() || mass_b.size() != Phi_b.rows())

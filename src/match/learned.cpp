@@ -7,6 +7,7 @@
 
 #include "gfm/fmaps/fmap.h"
 #include "gfm/fmaps/orientation.h"
+#include "gfm/fmaps/pointmap.h"
 #include "gfm/match/refine.h"
 #include "gfm/nn/geomfmaps.h"
 #include "gfm/nn/model_file.h"
@@ -105,6 +106,15 @@ Eigen::MatrixXd LearnedModel::coefficients(const Shape& shape) const {
   return impl_->model->coefficients(nn::prepare_shape(shape, impl_->config), impl_->params.data());
 }
 
+Eigen::MatrixXd LearnedModel::vertex_features(const Shape& shape) const {
+  const nn::PreparedShape p = nn::prepare_shape(shape, impl_->config);
+  const nn::Matrix<float> F = impl_->model->features(p, impl_->params.data());
+  const Eigen::VectorXi& of = p.sub.assignment;
+  Eigen::MatrixXd out(of.size(), F.cols());
+  for (Eigen::Index v = 0; v < of.size(); ++v) out.row(v) = F.row(of(v)).cast<double>();
+  return out;
+}
+
 Eigen::MatrixXd LearnedModel::fmap21(const Shape& source, const Eigen::MatrixXd& A1, const Shape& target,
                                      const Eigen::MatrixXd& A2) const {
   const int k = impl_->config.k;
@@ -124,12 +134,27 @@ Eigen::MatrixXd LearnedModel::fmap21(const Shape& source, const Eigen::MatrixXd&
   return regularized_fmap(A2, A1, target.basis.evals.head(k), source.basis.evals.head(k), c.lambda);
 }
 
+namespace {
+
+// The checks both extractions make before any work: the bases the model and ZoomOut need.
+void check_bases(const Shape& s1, const Shape& s2, const LearnedModel& model, const MatchOptions& o) {
+  const int k = model.k(), needed = model.config().eigs_needed();
+  if (s1.basis.size() < needed || s2.basis.size() < needed)
+    throw InputError("the model needs bases of at least " + std::to_string(needed) + " eigenpairs (--k-store)");
+  if (o.zoomout && (o.schedule.k0 > k))
+    throw InputError("ZoomOut must start at most at the model's k = " + std::to_string(k) + " (schedule " +
+                     o.schedule.to_string() + ")");
+  if (o.zoomout && (s1.basis.size() < o.schedule.k1 || s2.basis.size() < o.schedule.k1))
+    throw InputError("ZoomOut up to " + std::to_string(o.schedule.k1) +
+                     " needs that many stored eigenpairs (--k-store)");
+}
+
+}  // namespace
+
 MatchResult match_shapes_with_model(const Shape& s1, const Shape& s2, const LearnedModel& model, const MatchOptions& o,
                                     const ProgressFn& progress) {
   if (progress) progress("learned features", 0, 1);
-  const int needed = model.config().eigs_needed();
-  if (s1.basis.size() < needed || s2.basis.size() < needed)
-    throw InputError("the model needs bases of at least " + std::to_string(needed) + " eigenpairs (--k-store)");
+  check_bases(s1, s2, model, o);
   const auto t0 = std::chrono::steady_clock::now();
   const Eigen::MatrixXd A1 = model.coefficients(s1), A2 = model.coefficients(s2);
   const double features = seconds_since(t0);
@@ -141,15 +166,7 @@ MatchResult match_shapes_with_model(const Shape& s1, const Shape& s2, const Lear
 MatchResult match_shapes_with_model(const Shape& s1, const Eigen::MatrixXd& A1, const Shape& s2,
                                     const Eigen::MatrixXd& A2, const LearnedModel& model, const MatchOptions& o,
                                     const ProgressFn& progress) {
-  const int k = model.k(), needed = model.config().eigs_needed();
-  if (s1.basis.size() < needed || s2.basis.size() < needed)
-    throw InputError("the model needs bases of at least " + std::to_string(needed) + " eigenpairs (--k-store)");
-  if (o.zoomout && (o.schedule.k0 > k))
-    throw InputError("ZoomOut must start at most at the model's k = " + std::to_string(k) + " (schedule " +
-                     o.schedule.to_string() + ")");
-  if (o.zoomout && (s1.basis.size() < o.schedule.k1 || s2.basis.size() < o.schedule.k1))
-    throw InputError("ZoomOut up to " + std::to_string(o.schedule.k1) +
-                     " needs that many stored eigenpairs (--k-store)");
+  check_bases(s1, s2, model, o);
   require_finite(A1, s1.name + ": learned feature coefficients");
   require_finite(A2, s2.name + ": learned feature coefficients");
   MatchResult r;
@@ -158,6 +175,41 @@ MatchResult match_shapes_with_model(const Shape& s1, const Eigen::MatrixXd& A1, 
   r.C21_init = model.fmap21(s1, A1, s2, A2);
   r.seconds_fmap = seconds_since(t0);
   refine_match(r, s1, s2, o, progress);
+  return r;
+}
+
+MatchResult match_shapes_by_features(const Shape& s1, const Shape& s2, const LearnedModel& model, const MatchOptions& o,
+                                     const ProgressFn& progress) {
+  if (progress) progress("learned features", 0, 1);
+  check_bases(s1, s2, model, o);
+  const auto t0 = std::chrono::steady_clock::now();
+  const Eigen::MatrixXd F1 = model.vertex_features(s1), F2 = model.vertex_features(s2);
+  const double features = seconds_since(t0);
+  MatchResult r = match_shapes_by_features(s1, F1, s2, F2, model, o, progress);
+  r.seconds_descriptors = features;
+  return r;
+}
+
+MatchResult match_shapes_by_features(const Shape& s1, const Eigen::MatrixXd& F1, const Shape& s2,
+                                     const Eigen::MatrixXd& F2, const LearnedModel& model, const MatchOptions& o,
+                                     const ProgressFn& progress) {
+  check_bases(s1, s2, model, o);
+  if (F1.rows() != s1.num_vertices() || F2.rows() != s2.num_vertices())
+    throw InputError("match_shapes_by_features: features need one row per vertex");
+  MatchResult r;
+  auto t0 = std::chrono::steady_clock::now();
+  if (progress) progress("feature point map", 0, 1);
+  const Eigen::VectorXi T12 = pointmap_from_features(F1, F2);
+  const int k = o.zoomout ? o.schedule.k0 : model.k();
+  // T12 is T_ba with b the source: its map C_ab carries target coefficients to the source's.
+  r.C21_init = fmap_from_pointmap(T12, s2.basis.evecs, s1.basis.evecs, s1.mass, k, k);
+  r.seconds_fmap = seconds_since(t0);
+  if (o.zoomout) {
+    refine_match(r, s1, s2, o, progress);
+  } else {
+    r.C21 = r.C21_init;
+    r.T12 = T12;
+  }
   return r;
 }
 

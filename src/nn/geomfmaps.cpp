@@ -79,6 +79,10 @@ typename GeomFmaps<Scalar>::CouplingShape GeomFmaps<Scalar>::coupling_shape(cons
     c.F.row(i) = F.row(offset + c.rows(i)).template cast<double>();
   }
   c.Phi_pinv = c.Phi.completeOrthogonalDecomposition().pseudoInverse();
+  // Centred on the shape before the rows are scaled: features that tend to a constant give
+  // no soft map rather than a uniform one, whose coefficients (e0 e0^T) would match the
+  // collapsed C of constant features at zero cost (docs/method.md).
+  c.F.rowwise() -= c.F.colwise().mean();
   c.F_unit = normalize_rows(c.F);
   return c;
 }
@@ -281,7 +285,8 @@ double GeomFmaps<Scalar>::loss(const std::vector<const PreparedShape*>& shapes, 
       }
       proj[su].backward(&dF, dcoef);  // the shape's own rows only
       if (!coupling.empty()) {
-        const Eigen::MatrixXd dsampled = normalize_rows_backward(coupling[su].F, dunit);
+        Eigen::MatrixXd dsampled = normalize_rows_backward(coupling[su].F, dunit);
+        dsampled.rowwise() -= dsampled.colwise().mean();  // the centring's adjoint
         const Eigen::Index offset = offsets[static_cast<size_t>(m)];
         for (Eigen::Index r = 0; r < dsampled.rows(); ++r)
           dF.row(offset + coupling[su].rows(r)) += dsampled.row(r).template cast<Scalar>();

@@ -277,6 +277,35 @@ TEST(TrainApp, DiffusionNetTrainsResumesExactlyAndMatches) {
   EXPECT_NE(slurp(dir.file("stderr.txt")).find("(diffusionnet) has no batch norm"), std::string::npos)
       << slurp(dir.file("stderr.txt"));
 
+  // --extract features: a shape matched to itself without ZoomOut is the identity (each
+  // vertex's own feature is its nearest, and DiffusionNet gives every vertex its own); the
+  // batch mode writes the pair mode's map, with ZoomOut too; the log names the extraction; the
+  // option needs a model.
+  const auto extract = [&](const std::string& src, const std::string& out, const std::string& more) {
+    return run(app("gfm-match") + " " + off + src + ".off " + off + "synth_004.off " + dir.file(out) + " --model " + a +
+                   "/model.gfm --cache-dir " + cache + " --extract features" + more,
+               dir);
+  };
+  ASSERT_EQ(extract("synth_004", "self.map", " --no-zoomout -q"), 0) << slurp(dir.file("stderr.txt"));
+  const Eigen::VectorXi self = gfm::read_map(dir.file("self.map"));
+  EXPECT_EQ(self, Eigen::VectorXi::LinSpaced(self.size(), 0, static_cast<int>(self.size()) - 1));
+  ASSERT_EQ(extract("synth_003", "f.map", ""), 0) << slurp(dir.file("stderr.txt"));
+  EXPECT_NE(slurp(dir.file("stderr.txt")).find("feature point map"), std::string::npos)
+      << slurp(dir.file("stderr.txt"));
+  std::filesystem::create_directories(dir.file("fmaps"));
+  ASSERT_EQ(run(app("gfm-match") + " --dataset " + tiny_dataset() + " --split test --out-dir " + dir.file("fmaps") +
+                    " --model " + a + "/model.gfm --cache-dir " + cache + " --extract features -q",
+                dir),
+            0)
+      << slurp(dir.file("stderr.txt"));
+  EXPECT_EQ(slurp(dir.file("fmaps/synth_003_synth_004.map")), slurp(dir.file("f.map")));
+
+  EXPECT_NE(run(app("gfm-match") + " " + off + "synth_003.off " + off + "synth_004.off " + dir.file("g.map") +
+                    " --extract features -q",
+                dir),
+            0);  // --extract needs --model
+  EXPECT_FALSE(std::filesystem::exists(dir.file("g.map")));
+
   // Options of the other backbone, and a basis too small for the diffusion, are refused.
   EXPECT_EQ(run(args + dir.file("d") + " --widths 8,16", dir), 2);
   EXPECT_NE(slurp(dir.file("stderr.txt")).find("--widths is an option of the kpconv backbone"), std::string::npos)
@@ -354,7 +383,7 @@ TEST(TrainApp, UnsupervisedTrainsWithoutGroundTruth) {
   const std::string model_bytes = slurp(dir.file("a/model.gfm"));
   const std::string adapt = app("gfm-match") + " " + off + "synth_003.off " + off + "synth_004.off " + " --model " +
                             dir.file("a/model.gfm") + " --cache-dir " + cache +
-                            " --adapt 4 --adapt-lr 1e-3 --threads 2 ";
+                            " --adapt 4 --adapt-lr 1e-2 --threads 2 ";
   ASSERT_EQ(run(adapt + dir.file("q1.map"), dir), 0) << slurp(dir.file("stderr.txt"));
   const std::string said = slurp(dir.file("stderr.txt"));
   const size_t at = said.find("unsupervised loss ");
@@ -368,7 +397,7 @@ TEST(TrainApp, UnsupervisedTrainsWithoutGroundTruth) {
   std::filesystem::create_directories(dir.file("adapted"));
   ASSERT_EQ(
       run(app("gfm-match") + " --dataset " + root + " --split test --out-dir " + dir.file("adapted") + " --model " +
-              dir.file("a/model.gfm") + " --cache-dir " + cache + " --adapt 4 --adapt-lr 1e-3 --threads 2 -q",
+              dir.file("a/model.gfm") + " --cache-dir " + cache + " --adapt 4 --adapt-lr 1e-2 --threads 2 -q",
           dir),
       0)
       << slurp(dir.file("stderr.txt"));

@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/QR>
+#include <cmath>
+#include <random>
 
 #include "gfm/fmaps/zoomout.h"
 #include "gfm/spectral/shape.h"
@@ -84,6 +86,33 @@ TEST(PointMap, CorrespondencesAgreeWithPointMapOnANonTrivialRectangularMap) {
   ASSERT_EQ(C2.rows(), 8);
   ASSERT_EQ(C2.cols(), 12);
   EXPECT_LT((C2 - C1).norm() / C1.norm(), 0.1);  // Euclidean vs M-weighted least squares: close
+}
+
+// b's vertex y carries a's feature perm(y), scaled by 2.5 and moved by an offset: each
+// shape's centring and the cosine undo both, so every vertex of a finds its own.
+TEST(PointMap, FromFeaturesFindsPermutedFeaturesUpToOffsetAndScale) {
+  const int n = 60, d = 7;
+  std::mt19937 rng(3);
+  std::normal_distribution<double> nd;
+  Eigen::MatrixXd Fa(n, d);
+  for (Eigen::Index i = 0; i < Fa.size(); ++i) Fa(i) = nd(rng);
+  const Eigen::VectorXi perm = test::random_permutation(n, 5);
+  const Eigen::RowVectorXd offset = Eigen::RowVectorXd::LinSpaced(d, -4, 9);
+  Eigen::MatrixXd Fb(n, d);
+  for (int y = 0; y < n; ++y) Fb.row(y) = 2.5 * Fa.row(perm(y)) + offset;
+  const Eigen::VectorXi T_ab = pointmap_from_features(Fa, Fb);
+  ASSERT_EQ(T_ab.size(), n);
+  for (int y = 0; y < n; ++y) EXPECT_EQ(T_ab(perm(y)), y);
+  // Fewer target vertices than source ones: every index is one of b's.
+  const Eigen::VectorXi T_short = pointmap_from_features(Fa, Fb.topRows(10));
+  EXPECT_EQ(T_short.size(), n);
+  EXPECT_GE(T_short.minCoeff(), 0);
+  EXPECT_LT(T_short.maxCoeff(), 10);
+  EXPECT_THROW(pointmap_from_features(Fa, Fb.leftCols(d - 1)), InputError);
+  EXPECT_THROW(pointmap_from_features(Fa.topRows(0), Fb), InputError);
+  Eigen::MatrixXd bad = Fb;
+  bad(4, 2) = std::nan("");
+  EXPECT_THROW(pointmap_from_features(Fa, bad), InputError);
 }
 
 TEST(PointMap, RejectsBadInput) {

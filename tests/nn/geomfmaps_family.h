@@ -97,10 +97,16 @@ inline double directional_gradient_gap(GeomFmaps<double>& model, const std::vect
     pp[i] += h * v[i];
     pm[i] -= h * v[i];
   }
-  const double num = (model.loss(shapes, pairs, pp.data(), nullptr, rot, nullptr, dropout) -
-                      model.loss(shapes, pairs, pm.data(), nullptr, rot, nullptr, dropout)) /
-                     (2 * h);
-  return std::abs(num - gv) / std::abs(gv);
+  const double lp = model.loss(shapes, pairs, pp.data(), nullptr, rot, nullptr, dropout);
+  const double lm = model.loss(shapes, pairs, pm.data(), nullptr, rot, nullptr, dropout);
+  const double num = (lp - lm) / (2 * h);
+  // The quotient's rounding: the two losses are good to some ulps of their size, divided by
+  // 2h. Where the directional derivative is small next to the loss, that floor is the gap a
+  // correct gradient leaves (a coupling-and-structure loss of 20 along a direction of slope
+  // 0.06 left 5e-7). The gap is relative to |gv| plus 1e6 times that floor, so that "< 1e-6"
+  // reads |num - gv| < 1e-6 |gv| + rounding.
+  const double rounding = 10 * std::numeric_limits<double>::epsilon() * std::max(std::abs(lp), std::abs(lm)) / h;
+  return std::abs(num - gv) / (std::abs(gv) + 1e6 * rounding);
 }
 
 // The DiffusionNet model of the tests: small, WKS input unless another is given.

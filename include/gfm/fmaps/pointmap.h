@@ -16,6 +16,14 @@ namespace gfm {
 Eigen::VectorXi pointmap_from_fmap(const Eigen::MatrixXd& C_ab, const Eigen::MatrixXd& Phi_a,
                                    const Eigen::MatrixXd& Phi_b);
 
+// T_ab from per-vertex features (F_a: #V_a by d, F_b: #V_b by d): for every vertex x of a,
+// the vertex y of b whose feature is the most similar in cosine after each shape's features
+// are centred on their mean (the coupling term's soft point map at zero temperature;
+// method.md, "The point map from the features"). A row equal to its shape's mean has no
+// direction and stays zero. Throws InputError for empty, non-finite or differently wide
+// features.
+Eigen::VectorXi pointmap_from_features(const Eigen::MatrixXd& F_a, const Eigen::MatrixXd& F_b);
+
 // C_ab (kb by ka) from the point map T_ba (#V_b entries, each a vertex of a):
 // C_ab = Phi_b[:, :kb]^T M_b Pi_ba Phi_a[:, :ka], Pi_ba the #V_b by #V_a matrix of T_ba.
 // (Phi_b^T M_b is the pseudo-inverse of Phi_b in the M_b inner product.)

@@ -30,6 +30,19 @@ struct EnumNames<BatchNormStatistics> {
                                                              {BatchNormStatistics::Population, "population"}};
 };
 
+// Where the learned pipeline's first point map comes from (gfm-match --extract; method.md,
+// "The point map from the features").
+enum class Extraction {
+  Fmap,      // "fmap": the layer's functional map C21, then its point map or ZoomOut from it
+  Features,  // "features": each source vertex's nearest target vertex in feature space
+             // (pointmap_from_features), then that map itself or ZoomOut from its functional map
+};
+template <>
+struct EnumNames<Extraction> {
+  static constexpr const char* what = "extraction";
+  static constexpr EnumName<Extraction> values[] = {{Extraction::Fmap, "fmap"}, {Extraction::Features, "features"}};
+};
+
 // Test-time adaptation (gfm-match --adapt; docs/method.md, "Adapting to the pair"): Adam
 // steps on the unsupervised loss of one pair alone (nn::LossWeights::unsupervised(), both
 // directions), from the model's weights.
@@ -69,6 +82,11 @@ class LearnedModel {
   // keeps its activations).
   Eigen::MatrixXd coefficients(const Shape& shape) const;
 
+  // The shape's learned features at its vertices (#V by d): the network's output at the
+  // point each vertex belongs to (KPConv: its grid cell; DiffusionNet: itself). Same
+  // statistics and threading as coefficients().
+  Eigen::MatrixXd vertex_features(const Shape& shape) const;
+
   // A copy of this model whose weights took o.steps Adam steps on the unsupervised loss of
   // the pair (source, target) alone, from this model's weights (which, like the file, stay as
   // they are). The copy matches with the same batch-norm statistics as this model, but batch
@@ -99,5 +117,15 @@ MatchResult match_shapes_with_model(const Shape& source, const Shape& target, co
 MatchResult match_shapes_with_model(const Shape& source, const Eigen::MatrixXd& A1, const Shape& target,
                                     const Eigen::MatrixXd& A2, const LearnedModel& model, const MatchOptions& options,
                                     const ProgressFn& progress = nullptr);
+
+// The point map from the features (Extraction::Features): T12 = pointmap_from_features(F1,
+// F2), then with options.zoomout ZoomOut from its functional map C21_init at the schedule's
+// k0, else T12 itself with C21 = C21_init its functional map at the model's k. The layer is
+// not solved. F1, F2: vertex_features(source), vertex_features(target).
+MatchResult match_shapes_by_features(const Shape& source, const Shape& target, const LearnedModel& model,
+                                     const MatchOptions& options, const ProgressFn& progress = nullptr);
+MatchResult match_shapes_by_features(const Shape& source, const Eigen::MatrixXd& F1, const Shape& target,
+                                     const Eigen::MatrixXd& F2, const LearnedModel& model, const MatchOptions& options,
+                                     const ProgressFn& progress = nullptr);
 
 }  // namespace gfm

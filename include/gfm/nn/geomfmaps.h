@@ -249,7 +249,7 @@ class GeomFmaps {
     RegularizedFmap<double> plain_;
   };
   // A shape's part in the coupling term: its samples (rows of its network output), its basis
-  // there and that basis's pseudo-inverse, and its features there, as they are and scaled.
+  // there and that basis's pseudo-inverse, and its features there, centred (F) and scaled.
   struct CouplingShape {
     Eigen::VectorXi rows;
     Eigen::MatrixXd Phi, Phi_pinv, F, F_unit;
