@@ -194,11 +194,13 @@ endforeach()
 # layers' static libraries, the target gfm (their union) and the tools; find_package(gfm)
 # gives the targets gfm::gfm and gfm::LAYER.
 list(TRANSFORM GFM_LAYERS PREPEND gfm_ OUTPUT_VARIABLE layer_targets)
-install(DIRECTORY include/gfm DESTINATION ${CMAKE_INSTALL_INCLUDEDIR} FILES_MATCHING PATTERN "*.h")
-install(TARGETS ${layer_targets} gfm EXPORT gfmTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
-install(TARGETS ${GFM_APPS} RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+# Two components, which the Debian packages follow: tools (the executables) and dev (headers,
+# libraries, the CMake package).
+install(DIRECTORY include/gfm DESTINATION ${CMAKE_INSTALL_INCLUDEDIR} COMPONENT dev FILES_MATCHING PATTERN "*.h")
+install(TARGETS ${layer_targets} gfm EXPORT gfmTargets ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR} COMPONENT dev)
+install(TARGETS ${GFM_APPS} RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR} COMPONENT tools)
 set(GFM_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/gfm)
-install(EXPORT gfmTargets NAMESPACE gfm:: DESTINATION ${GFM_CMAKE_DIR})
+install(EXPORT gfmTargets NAMESPACE gfm:: DESTINATION ${GFM_CMAKE_DIR} COMPONENT dev)
 include(CMakePackageConfigHelpers)
 # The static libraries' private dependencies are linked by their consumers: the package looks
 # for MPI only when the library was built with it.
@@ -212,7 +214,32 @@ configure_package_config_file(cmake/gfmConfig.cmake.in ${PROJECT_BINARY_DIR}/gfm
 # Before 1.0 a minor version may change the interface.
 write_basic_package_version_file(${PROJECT_BINARY_DIR}/gfmConfigVersion.cmake COMPATIBILITY SameMinorVersion)
 install(FILES ${PROJECT_BINARY_DIR}/gfmConfig.cmake ${PROJECT_BINARY_DIR}/gfmConfigVersion.cmake
-        DESTINATION ${GFM_CMAKE_DIR})
+        DESTINATION ${GFM_CMAKE_DIR} COMPONENT dev)
+
+# Debian packages (`cpack -G DEB` in the build folder; scripts/check-deb.sh installs and runs
+# them): gfm, the tools, whose shared-library dependencies dpkg-shlibdeps finds, and
+# libgfm-dev, the headers, static libraries and CMake package, which depend on the -dev
+# packages that find_package(gfm) looks for. The build's -march goes into the binaries: a
+# package for other machines is built with -DGFM_MARCH=x86-64-v3 (or -DGFM_NATIVE=OFF).
+set(CPACK_PACKAGE_NAME gfm)
+set(CPACK_PACKAGE_VENDOR gfm)
+set(CPACK_PACKAGE_CONTACT "gfm maintainers <gfm@localhost>")
+set(CPACK_PACKAGE_DESCRIPTION_SUMMARY "Dense correspondences between non-rigid 3D shapes (Deep Geometric Functional Maps)")
+set(CPACK_PACKAGING_INSTALL_PREFIX /usr)
+set(CPACK_DEB_COMPONENT_INSTALL ON)
+set(CPACK_COMPONENTS_ALL tools dev)
+set(CPACK_DEBIAN_FILE_NAME DEB-DEFAULT)
+set(CPACK_DEBIAN_PACKAGE_SECTION science)
+set(CPACK_DEBIAN_TOOLS_PACKAGE_NAME gfm)
+set(CPACK_DEBIAN_TOOLS_PACKAGE_SHLIBDEPS ON)
+set(CPACK_DEBIAN_DEV_PACKAGE_NAME libgfm-dev)
+set(CPACK_DEBIAN_DEV_PACKAGE_SECTION libdevel)
+set(gfm_dev_depends "libeigen3-dev, libcgal-dev, libopenmesh-dev, liblz4-dev, pkg-config")
+if(MPI_CXX_FOUND)
+  string(APPEND gfm_dev_depends ", libopenmpi-dev")
+endif()
+set(CPACK_DEBIAN_DEV_PACKAGE_DEPENDS "${gfm_dev_depends}")
+include(CPack)
 
 if(GFM_BUILD_TESTS)
   enable_testing()

@@ -1,8 +1,11 @@
 #!/usr/bin/env bash
 # Training without ground truth on the rotated quickstart family (gfm-synth --pose any): each
 # configuration is trained by gfm-train on a copy of the family without corres/, then its maps
-# of the family's test pairs (gfm-match --model, ZoomOut) are scored against the ground truth,
-# beside the automatic pipeline's.
+# of the family's test pairs are scored against the ground truth, beside the automatic
+# pipeline's: from the layer's map with ZoomOut (the headline) and without, and from the
+# features' nearest neighbours with ZoomOut (gfm-match --extract features). Each line also
+# gives the last step's bijectivity and orthogonality terms (both directions summed): at
+# 2(k - 1) the layer's map has collapsed to the constant function's e0 e0^T (docs/method.md).
 #
 #   bench/unsupervised_synth.sh OUT_DIR [FAMILY_SEED] [TRAINING_SEED]
 #
@@ -66,5 +69,16 @@ while read -r name opts; do
   end=$(date +%s)
   "$B/gfm-match" --dataset "$fam" --split test --out-dir "$run.maps" --model "$run/model.gfm" \
     --cache-dir "$cache" --threads 1 -q
-  echo "family $FAMILY_SEED, seed $SEED, $name ($opts): mean worst = $(score "$run.maps"), training $((end - start)) s"
+  mkdir -p "$run.plain" "$run.features"
+  "$B/gfm-match" --dataset "$fam" --split test --out-dir "$run.plain" --model "$run/model.gfm" \
+    --cache-dir "$cache" --threads 1 -q --no-zoomout
+  "$B/gfm-match" --dataset "$fam" --split test --out-dir "$run.features" --model "$run/model.gfm" \
+    --cache-dir "$cache" --threads 1 -q --extract features
+  terms=$(tail -n 1 "$run/log.jsonl" | python3 -c "
+import json, sys
+t = json.load(sys.stdin).get('loss_terms', {})
+print(' '.join(f'{k} {v:.2f}' for k, v in sorted(t.items()) if k in ('bijectivity', 'orthogonality')))")
+  echo "family $FAMILY_SEED, seed $SEED, $name ($opts): mean worst = $(score "$run.maps"), without ZoomOut" \
+    "$(score "$run.plain"), features + ZoomOut $(score "$run.features"); last step: $terms;" \
+    "training $((end - start)) s"
 done <<< "$CONFIGS"

@@ -3,7 +3,7 @@
 # does nothing when every package is already there. Extras, any of them: `fuzz` adds what
 # scripts/fuzz.sh and the sanitizer build need, `format` adds clang-format-14 (scripts/format.sh).
 set -euo pipefail
-PACKAGES=(g++ cmake ninja-build pkg-config libeigen3-dev libspectra-dev libcgal-dev libflann-dev
+PACKAGES=(g++ cmake ninja-build pkg-config dpkg-dev libeigen3-dev libspectra-dev libcgal-dev libflann-dev
           libopenmesh-dev libcli11-dev nlohmann-json3-dev libgtest-dev libopenmpi-dev openmpi-bin)
 # "fuzz" (scripts/fuzz.sh): clang with libFuzzer and the sanitizer runtimes, and clang's OpenMP.
 for extra in "$@"; do

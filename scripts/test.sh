@@ -2,7 +2,7 @@
 # Installs the dependencies, builds, and runs the default test suite (ctest label "fast").
 # In CI (CI=true) every C++ file must be formatted (scripts/format.sh --check), warnings are
 # errors, benchmarks are built too (natively), the installed package builds and runs the C++
-# example (scripts/check-install.sh), and the x86-64 levels in use are covered: the
+# example (scripts/check-install.sh), the Debian packages install and run (scripts/check-deb.sh), and the x86-64 levels in use are covered: the
 # native build stands for the machine's own level (x86-64-v3, AVX2, or x86-64-v4, AVX-512); the
 # other of those two is compiled with GCC and -Werror but not run (the CPU may not have it), so
 # that a warning only one AVX level shows fails CI on every machine; and the default suite
@@ -45,6 +45,9 @@ if [ "${CI:-}" = "true" ]; then
   # The installed package as a user's project meets it (find_package(gfm), examples/cpp).
   echo "== the installed package: examples/cpp built against it and run =="
   step "install check" bash scripts/check-install.sh build
+  # The Debian packages of that build, installed with apt and run, then removed.
+  echo "== the Debian packages: cpack -G DEB, apt-get install, the tools and examples/cpp from /usr =="
+  step "Debian package check" bash scripts/check-deb.sh build
 fi
 if [ "${CI:-}" = "true" ]; then
   # The native build (benchmarks included) stands for the machine's own level: an AVX-512
