@@ -66,25 +66,26 @@ void GeomFmaps<Scalar>::set_loss_weights(const LossWeights& w) {
 }
 
 template <typename Scalar>
-typename GeomFmaps<Scalar>::CouplingShape GeomFmaps<Scalar>::coupling_shape(const PreparedShape& s,
-                                                                            const Matrix<Scalar>& F,
-                                                                            Eigen::Index offset) const {
+typename GeomFmaps<Scalar>::CouplingShape GeomFmaps<Scalar>::coupling_samples(const PreparedShape& s) const {
   CouplingShape c;
   c.rows = farthest_point_sampling(s.sub.points, weights_.coupling_samples).indices;
   const Eigen::Index m = c.rows.size();
   c.Phi.resize(m, s.sub.Phi_sub.cols());
-  c.F.resize(m, F.cols());
-  for (Eigen::Index i = 0; i < m; ++i) {
-    c.Phi.row(i) = s.sub.Phi_sub.row(c.rows(i));
-    c.F.row(i) = F.row(offset + c.rows(i)).template cast<double>();
-  }
+  for (Eigen::Index i = 0; i < m; ++i) c.Phi.row(i) = s.sub.Phi_sub.row(c.rows(i));
   c.Phi_pinv = c.Phi.completeOrthogonalDecomposition().pseudoInverse();
+  return c;
+}
+
+template <typename Scalar>
+void GeomFmaps<Scalar>::coupling_features(CouplingShape& c, const Matrix<Scalar>& F, Eigen::Index offset) const {
+  const Eigen::Index m = c.rows.size();
+  c.F.resize(m, F.cols());
+  for (Eigen::Index i = 0; i < m; ++i) c.F.row(i) = F.row(offset + c.rows(i)).template cast<double>();
   // Centred on the shape before the rows are scaled: features that tend to a constant give
   // no soft map rather than a uniform one, whose coefficients (e0 e0^T) would match the
   // collapsed C of constant features at zero cost (docs/method.md).
   c.F.rowwise() -= c.F.colwise().mean();
   c.F_unit = normalize_rows(c.F);
-  return c;
 }
 
 template <typename Scalar>
@@ -182,10 +183,7 @@ double GeomFmaps<Scalar>::loss(const std::vector<const PreparedShape*>& shapes, 
     throw InputError("GeomFmaps::loss: data-parallel ownership needs one flag per shape");
   if (dp && !dp->pairs_owned.empty() && dp->pairs_owned.size() != pairs.size())
     throw InputError("GeomFmaps::loss: data-parallel pair ownership needs one flag per pair (or none)");
-  if (dp && weights_.coupling > 0)
-    throw InputError(
-        "GeomFmaps::loss: the coupling term over several processes is not supported yet (each pair needs both "
-        "shapes' features)");
+
   const bool split_pairs = dp && !dp->pairs_owned.empty();
   std::vector<int> mine;  // the shapes this call runs through the network
   for (int s = 0; s < num_shapes; ++s)
@@ -226,14 +224,19 @@ double GeomFmaps<Scalar>::loss(const std::vector<const PreparedShape*>& shapes, 
   phases_.coefficients = watch.lap();
 
   // Each pair's solves and loss.
-  // The coupling term's samples of each shape, with its features there.
+  // The coupling term's samples of every shape, with the features there of this process's
+  // shapes, then of all of them.
   std::vector<CouplingShape> coupling(weights_.coupling > 0 ? shapes.size() : 0);
   if (weights_.coupling > 0) {
 #pragma omp parallel for schedule(dynamic, 1)
+    for (int s = 0; s < num_shapes; ++s)
+      coupling[static_cast<size_t>(s)] = coupling_samples(*shapes[static_cast<size_t>(s)]);
+#pragma omp parallel for schedule(dynamic, 1)
     for (int m = 0; m < num_mine; ++m) {
       const size_t su = static_cast<size_t>(mine[static_cast<size_t>(m)]);
-      coupling[su] = coupling_shape(*shapes[su], F, offsets[static_cast<size_t>(m)]);
+      coupling_features(coupling[su], F, offsets[static_cast<size_t>(m)]);
     }
+    if (dp) share_coupling_features(coupling, F.cols(), *dp);
   }
 
   const int num_pairs = static_cast<int>(pairs.size());
@@ -251,7 +254,7 @@ double GeomFmaps<Scalar>::loss(const std::vector<const PreparedShape*>& shapes, 
     losses[iu] = pair_loss(p, *shapes[a], *shapes[b], coef[a], coef[b], c ? &coupling[a] : nullptr,
                            c ? &coupling[b] : nullptr, scale, pair_parts[iu], grads ? &pair_grads[iu] : nullptr);
   }
-  if (split_pairs) share_pair_results(losses, pair_parts, pair_grads, pairs, coef, *dp);
+  if (split_pairs) share_pair_results(losses, pair_parts, pair_grads, pairs, coef, coupling, *dp);
   phases_.pairs = watch.lap();
   parts_ = LossParts();
   for (const LossParts& q : pair_parts) {
@@ -398,17 +401,19 @@ void GeomFmaps<Scalar>::load_model_file(const ModelFile& m, std::vector<Scalar>&
 template <typename Scalar>
 void GeomFmaps<Scalar>::share_pair_results(std::vector<double>& losses, std::vector<LossParts>& parts,
                                            std::vector<PairGrads>& grads, const std::vector<Pair>& pairs,
-                                           const std::vector<Eigen::MatrixXd>& coef, const DataParallel& dp) {
-  // Slot of pair i: [owner count, loss, its 5 parts, dA, dB]; the count must sum to exactly 1.
-  // (The coupling term, whose feature gradients are not in the slot, is refused over processes.)
+                                           const std::vector<Eigen::MatrixXd>& coef,
+                                           const std::vector<CouplingShape>& coupling, const DataParallel& dp) {
+  // Slot of pair i: [owner count, loss, its 5 parts, dA, dB, and with the coupling term dFa,
+  // dFb]; the count must sum to exactly 1.
   constexpr size_t head = 7;
-  const bool with_grads = !grads.empty();
+  const bool with_grads = !grads.empty(), with_features = with_grads && !coupling.empty();
+  auto size_of = [](const Eigen::MatrixXd& M) { return static_cast<size_t>(M.size()); };
   std::vector<size_t> start(pairs.size() + 1, 0);
   for (size_t i = 0; i < pairs.size(); ++i) {
+    const size_t a = static_cast<size_t>(pairs[i].source), b = static_cast<size_t>(pairs[i].target);
     size_t len = head;
-    if (with_grads)
-      len += static_cast<size_t>(coef[static_cast<size_t>(pairs[i].source)].size() +
-                                 coef[static_cast<size_t>(pairs[i].target)].size());
+    if (with_grads) len += size_of(coef[a]) + size_of(coef[b]);
+    if (with_features) len += size_of(coupling[a].F_unit) + size_of(coupling[b].F_unit);
     start[i + 1] = start[i] + len;
   }
   std::vector<double> buffer(start.back(), 0.0);
@@ -423,9 +428,12 @@ void GeomFmaps<Scalar>::share_pair_results(std::vector<double>& losses, std::vec
     slot[5] = parts[i].laplacian;
     slot[6] = parts[i].coupling;
     if (with_grads) {
-      const Eigen::MatrixXd &dA = grads[i].dA, &dB = grads[i].dB;
-      std::copy(dA.data(), dA.data() + dA.size(), slot + head);
-      std::copy(dB.data(), dB.data() + dB.size(), slot + head + dA.size());
+      double* at = slot + head;
+      for (const Eigen::MatrixXd* M : {&grads[i].dA, &grads[i].dB, &grads[i].dFa, &grads[i].dFb}) {
+        if (M->size() == 0) continue;  // the feature gradients without the coupling term
+        at = std::copy(M->data(), M->data() + M->size(), at);
+      }
+      GFM_ASSERT(at == buffer.data() + start[i + 1], "GeomFmaps::loss: a pair's gradients are not of the slot's size");
     }
   }
   dp.sum(buffer);
@@ -435,10 +443,18 @@ void GeomFmaps<Scalar>::share_pair_results(std::vector<double>& losses, std::vec
     losses[i] = slot[1];
     parts[i] = LossParts{slot[2], slot[3], slot[4], slot[5], slot[6]};
     if (with_grads) {
-      const Eigen::MatrixXd& A = coef[static_cast<size_t>(pairs[i].source)];
-      const Eigen::MatrixXd& B = coef[static_cast<size_t>(pairs[i].target)];
-      grads[i].dA = Eigen::Map<const Eigen::MatrixXd>(slot + head, A.rows(), A.cols());
-      grads[i].dB = Eigen::Map<const Eigen::MatrixXd>(slot + head + A.size(), B.rows(), B.cols());
+      const size_t a = static_cast<size_t>(pairs[i].source), b = static_cast<size_t>(pairs[i].target);
+      const double* at = slot + head;
+      auto take = [&](Eigen::MatrixXd& M, const Eigen::MatrixXd& like) {
+        M = Eigen::Map<const Eigen::MatrixXd>(at, like.rows(), like.cols());
+        at += like.size();
+      };
+      take(grads[i].dA, coef[a]);
+      take(grads[i].dB, coef[b]);
+      if (with_features) {
+        take(grads[i].dFa, coupling[a].F_unit);
+        take(grads[i].dFb, coupling[b].F_unit);
+      }
     }
   }
 }
@@ -462,6 +478,31 @@ void GeomFmaps<Scalar>::share_coefficients(std::vector<Eigen::MatrixXd>& coef, c
     GFM_ASSERT(buffer[s * stride] == static_cast<double>(rows) && buffer[s * stride + 1] == static_cast<double>(cols),
                "GeomFmaps::loss: a shape of the batch has no single owner among the processes");
     coef[s] = Eigen::Map<const Eigen::MatrixXd>(buffer.data() + s * stride + 2, rows, cols);
+  }
+}
+
+template <typename Scalar>
+void GeomFmaps<Scalar>::share_coupling_features(std::vector<CouplingShape>& coupling, Eigen::Index width,
+                                                const DataParallel& dp) {
+  // Shape s's part: [owner count, its m_s by width scaled features]; m_s is known everywhere.
+  std::vector<size_t> start(coupling.size() + 1, 0);
+  for (size_t s = 0; s < coupling.size(); ++s)
+    start[s + 1] = start[s] + 1 + static_cast<size_t>(coupling[s].rows.size() * width);
+  std::vector<double> buffer(start.back(), 0.0);
+  for (size_t s = 0; s < coupling.size(); ++s)
+    if (dp.owned[s]) {
+      buffer[start[s]] = 1.0;
+      const Eigen::MatrixXd& U = coupling[s].F_unit;
+      GFM_ASSERT(U.rows() == coupling[s].rows.size() && U.cols() == width,
+                 "GeomFmaps::loss: a shape's sampled features are not of its samples' size");
+      std::copy(U.data(), U.data() + U.size(), buffer.begin() + static_cast<std::ptrdiff_t>(start[s] + 1));
+    }
+  dp.sum(buffer);
+  for (size_t s = 0; s < coupling.size(); ++s) {
+    GFM_ASSERT(buffer[start[s]] == 1.0,
+               "GeomFmaps::loss: a shape of the batch has no single owner among the processes");
+    coupling[s].F_unit =
+        Eigen::Map<const Eigen::MatrixXd>(buffer.data() + start[s] + 1, coupling[s].rows.size(), width);
   }
 }
 

@@ -369,6 +369,28 @@ TEST(MpiApp, DataParallelTrainingWithRemeshedCopiesMatchesOneProcess) {
   EXPECT_LT(rel, 1e-3);
 }
 
+// --loss unsupervised over two ranks (the coupling term's sampled features and their
+// gradients shared between them): the weights and the first step's terms of one process.
+TEST(MpiApp, UnsupervisedTrainingOverTwoRanksMatchesOneProcess) {
+  if (!have_mpirun()) GTEST_SKIP() << "no MPI in this build, or no mpirun";
+  TempDir dir;
+  const std::string args = training_args(dir, 1) + " --loss unsupervised --output ";
+  ASSERT_EQ(run(mpirun(2) + app("gfm-train") + args + dir.file("two"), dir), 0) << slurp(dir.file("stderr.txt"));
+  ASSERT_EQ(run(app("gfm-train") + args + dir.file("one"), dir), 0) << slurp(dir.file("stderr.txt"));
+  const double rel =
+      relative_difference(model_weights(dir.file("one/model.gfm")), model_weights(dir.file("two/model.gfm")));
+  std::printf("relative weight difference, unsupervised, 1 process vs 2 ranks, after 3 steps: %.3g\n", rel);
+  EXPECT_LT(rel, 1e-3);
+  const auto first = [](const std::string& log) { return nlohmann::json::parse(log.substr(0, log.find('\n'))); };
+  const nlohmann::json r1 = first(slurp(dir.file("one/log.jsonl"))), r2 = first(slurp(dir.file("two/log.jsonl")));
+  ASSERT_TRUE(r1.contains("loss_terms") && r2.contains("loss_terms")) << r1.dump() << "\n" << r2.dump();
+  for (const char* term : {"bijectivity", "orthogonality", "coupling"}) {
+    const double a = r1["loss_terms"][term].get<double>(), b = r2["loss_terms"][term].get<double>();
+    EXPECT_GT(a, 0.0) << term;
+    EXPECT_NEAR(a, b, 1e-4 * a) << term;
+  }
+}
+
 // Validation runs on rank 0 alone, which then loads (and caches) the validation shapes by
 // itself while the other ranks go on to the first step: the run ends (no rank waits for the
 // other in a collective the other never calls), and validates the weights of one process.

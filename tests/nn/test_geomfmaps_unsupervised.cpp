@@ -189,49 +189,51 @@ TEST(GeomFmapsUnsupervised, WeightsAndGroundTruthAreChecked) {
   EXPECT_THROW(model.set_loss_weights(weights(1, -1, 0, 0)), gfm::InputError);
   EXPECT_THROW(model.set_loss_weights(weights(std::nan(""), 1, 0, 0)), gfm::InputError);
   EXPECT_TRUE(model.loss_weights() == LossWeights::unsupervised());  // a refused change changes nothing
-  // The coupling term needs both shapes' features wherever a pair is solved: not over processes.
-  GeomFmaps<double>::DataParallel dp;
-  dp.owned = {1, 1};
-  dp.sum = [](std::vector<double>&) {};
-  EXPECT_THROW(model.loss(shapes, pairs, p.data(), nullptr, nullptr, &dp), gfm::InputError);
 }
 
-// Two processes (threads) each solving their own pairs: the structural terms and their parts
-// travel in each pair's slot, so every process has the whole batch's loss and parts, and the
-// gradients sum to the whole batch's.
+// Over two processes (shapes and pairs dealt alternately, or every pair solved by both) the
+// loss, its terms and the summed gradients are the one-process ones, with the coupling term
+// too: its sampled features and their gradients travel between the processes.
 TEST(GeomFmapsUnsupervised, DataParallelOverTwoProcessesIsTheWholeBatch) {
   const Family& f = family();
   const GeomFmapsConfig config = tiny_config();
-  GeomFmaps<double> whole(config), model0(config), model1(config);
-  GeomFmaps<double>* rank_model[2] = {&model0, &model1};
-  const LossWeights w = weights(0, 1, 1, 1e-4);
-  for (GeomFmaps<double>* m : {&whole, &model0, &model1}) m->set_loss_weights(w);
-  const std::vector<double> p = initial_params(whole, 3);
-  const std::vector<const PreparedShape*> shapes = {&f.prepared[0], &f.prepared[1], &f.prepared[2]};
-  const std::vector<GeomFmaps<double>::Pair> pairs = pairs_of({nullptr, nullptr, nullptr, nullptr});
-  test::TwoProcesses procs;
-  GeomFmaps<double>::DataParallel dp[2];
-  for (int r = 0; r < 2; ++r) {
-    dp[r].sum = procs.sum(r);
-    for (size_t s = 0; s < shapes.size(); ++s) dp[r].owned.push_back(static_cast<char>(s % 2 == size_t(r)));
-    for (size_t i = 0; i < pairs.size(); ++i) dp[r].pairs_owned.push_back(static_cast<char>(i % 2 == size_t(r)));
-  }
-  std::vector<double> g_whole(p.size(), 0.0), g[2];
-  double l[2];
-  const double l_whole = whole.loss(shapes, pairs, p.data(), g_whole.data());
-  procs.run([&](int r) {
-    const SingleThread one;
-    g[r].assign(p.size(), 0.0);
-    l[r] = rank_model[r]->loss(shapes, pairs, p.data(), g[r].data(), nullptr, &dp[r]);
-  });
-  EXPECT_EQ(l[0], l[1]);
-  EXPECT_LT(std::abs(l[0] - l_whole), 1e-12 * l_whole);
-  for (const GeomFmaps<double>* m : {&model0, &model1}) {
-    EXPECT_NEAR(m->last_parts().bijectivity, whole.last_parts().bijectivity, 1e-12 * l_whole);
-    EXPECT_NEAR(m->last_parts().orthogonality, whole.last_parts().orthogonality, 1e-12 * l_whole);
-    EXPECT_NEAR(m->last_parts().laplacian, whole.last_parts().laplacian, 1e-12 * l_whole);
-  }
-  EXPECT_LT(summed_gap(g[0], g[1], g_whole), 1e-10);
+  for (const LossWeights& w : {weights(0, 1, 1, 1e-4), weights(0, 1, 1, 1e-4, 3)})
+    for (const bool split_pairs : {true, false}) {
+      GeomFmaps<double> whole(config), model0(config), model1(config);
+      GeomFmaps<double>* rank_model[2] = {&model0, &model1};
+      for (GeomFmaps<double>* m : {&whole, &model0, &model1}) m->set_loss_weights(w);
+      const std::vector<double> p = initial_params(whole, 3);
+      const std::vector<const PreparedShape*> shapes = {&f.prepared[0], &f.prepared[1], &f.prepared[2]};
+      const std::vector<GeomFmaps<double>::Pair> pairs = pairs_of({nullptr, nullptr, nullptr, nullptr});
+      test::TwoProcesses procs;
+      GeomFmaps<double>::DataParallel dp[2];
+      for (int r = 0; r < 2; ++r) {
+        dp[r].sum = procs.sum(r);
+        for (size_t s = 0; s < shapes.size(); ++s) dp[r].owned.push_back(static_cast<char>(s % 2 == size_t(r)));
+        if (split_pairs)
+          for (size_t i = 0; i < pairs.size(); ++i) dp[r].pairs_owned.push_back(static_cast<char>(i % 2 == size_t(r)));
+      }
+      std::vector<double> g_whole(p.size(), 0.0), g[2];
+      double l[2];
+      const double l_whole = whole.loss(shapes, pairs, p.data(), g_whole.data());
+      procs.run([&](int r) {
+        const SingleThread one;
+        g[r].assign(p.size(), 0.0);
+        l[r] = rank_model[r]->loss(shapes, pairs, p.data(), g[r].data(), nullptr, &dp[r]);
+      });
+      const std::string what = std::string(w.coupling > 0 ? "with" : "without") + " the coupling term, " +
+                               (split_pairs ? "pairs split" : "every pair on both");
+      EXPECT_EQ(l[0], l[1]) << what;
+      EXPECT_LT(std::abs(l[0] - l_whole), 1e-12 * l_whole) << what;
+      for (const GeomFmaps<double>* m : {&model0, &model1}) {
+        EXPECT_NEAR(m->last_parts().bijectivity, whole.last_parts().bijectivity, 1e-12 * l_whole) << what;
+        EXPECT_NEAR(m->last_parts().orthogonality, whole.last_parts().orthogonality, 1e-12 * l_whole) << what;
+        EXPECT_NEAR(m->last_parts().laplacian, whole.last_parts().laplacian, 1e-12 * l_whole) << what;
+        EXPECT_NEAR(m->last_parts().coupling, whole.last_parts().coupling, 1e-12 * l_whole) << what;
+      }
+      EXPECT_EQ(whole.last_parts().coupling > 0, w.coupling > 0) << what;
+      EXPECT_LT(summed_gap(g[0], g[1], g_whole), 1e-10) << what;
+    }
 }
 
 }  // namespace

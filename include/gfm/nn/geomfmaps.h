@@ -225,15 +225,28 @@ class GeomFmaps {
   struct PairGrads {
     Eigen::MatrixXd dA, dB, dFa, dFb;
   };
+  // A shape's part in the coupling term: its samples (rows of its network output), its basis
+  // there and that basis's pseudo-inverse (every process computes these for every shape), and
+  // its features there, centred (F; on the shape's owner only) and scaled (F_unit).
+  struct CouplingShape {
+    Eigen::VectorXi rows;
+    Eigen::MatrixXd Phi, Phi_pinv, F, F_unit;
+  };
+  CouplingShape coupling_samples(const PreparedShape& s) const;
+  void coupling_features(CouplingShape& c, const Matrix<Scalar>& F, Eigen::Index offset) const;
   // Every shape's coefficients on every process: each owner's, the others' zero, summed
   // (a sum with zeros is exact).
   static void share_coefficients(std::vector<Eigen::MatrixXd>& coef, const DataParallel& dp);
-  // Every pair's loss, its parts and, when dA is not empty, its coefficient gradients on every process:
+  // Every shape's scaled sampled features (F_unit) on every process, the same way.
+  static void share_coupling_features(std::vector<CouplingShape>& coupling, Eigen::Index width, const DataParallel& dp);
+  // Every pair's loss, its parts and, when dA is not empty, its gradients on every process:
   // each owner's, the others' zero, summed in one slot per pair (exact). The gradients' sizes
-  // are the pair's coefficients' (known everywhere after share_coefficients).
+  // are the pair's coefficients' (known everywhere after share_coefficients) and, with the
+  // coupling term (coupling not empty), its shapes' sampled features'.
   static void share_pair_results(std::vector<double>& losses, std::vector<LossParts>& parts,
                                  std::vector<PairGrads>& grads, const std::vector<Pair>& pairs,
-                                 const std::vector<Eigen::MatrixXd>& coef, const DataParallel& dp);
+                                 const std::vector<Eigen::MatrixXd>& coef, const std::vector<CouplingShape>& coupling,
+                                 const DataParallel& dp);
 
   // The layer of one direction of a pair: OrientedLayer with the orientation term, the
   // per-row solve without it.
@@ -248,13 +261,7 @@ class GeomFmaps {
     std::optional<OrientedLayer> oriented_;
     RegularizedFmap<double> plain_;
   };
-  // A shape's part in the coupling term: its samples (rows of its network output), its basis
-  // there and that basis's pseudo-inverse, and its features there, centred (F) and scaled.
-  struct CouplingShape {
-    Eigen::VectorXi rows;
-    Eigen::MatrixXd Phi, Phi_pinv, F, F_unit;
-  };
-  CouplingShape coupling_shape(const PreparedShape& s, const Matrix<Scalar>& F, Eigen::Index offset) const;
+
   // One pair's loss (weighted sum of its terms, each term's value into parts) and, when g is
   // given, the gradients of `scale` times it ADDED to g.
   double pair_loss(const Pair& p, const PreparedShape& source, const PreparedShape& target, const Eigen::MatrixXd& A,
