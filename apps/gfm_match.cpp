@@ -246,6 +246,16 @@ void MatchTool::match_batch() {
   const auto pairs = split.empty() ? read_pair_list(pairs_file) : unordered_pairs(ds.split(split));
   if (pairs.empty()) throw InputError("batch mode: no pairs to match");
   for (const auto& [a, b] : pairs) (void)ds.mesh_path(a), (void)ds.mesh_path(b);  // every mesh exists, before any work
+  // Two pairs may not write one file: SOURCE_TARGET.map is ambiguous when names hold '_'
+  // ((a, b_c) and (a_b, c) are both a_b_c.map). Refused before any work.
+  std::map<std::string, std::pair<std::string, std::string>> written;
+  for (const auto& [a, b] : pairs) {
+    const auto [it, fresh] = written.emplace(a + "_" + b + ".map", std::make_pair(a, b));
+    if (!fresh && it->second != std::make_pair(a, b))
+      throw InputError("batch mode: the pairs (" + it->second.first + ", " + it->second.second + ") and (" + a + ", " +
+                       b + ") would both write " + it->first + " in " + out_dir +
+                       "; rename a shape or match one of the pairs on its own");
+  }
   std::map<std::string, Shape> shapes;
   std::map<std::string, Eigen::MatrixXd> coeffs;  // the model's per shape: coefficients or vertex features
   auto get = [&](const std::string& name) -> const Shape& {

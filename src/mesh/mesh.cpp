@@ -296,9 +296,11 @@ void write_mesh(const std::string& path, const Mesh& mesh, const Eigen::MatrixXd
   }
   OpenMesh::IO::Options opt;
   if (colors.size() != 0) opt += OpenMesh::IO::Options::VertexColor;
-  atomic_write(path, [&](const std::string& tmp) {
-    if (!OpenMesh::IO::write_mesh(om, tmp, opt, 10)) throw InputError(path + ": writing the mesh failed");
-  });
+  // Into memory first: OpenMesh's file writer reports success on a full disk, the toolkit's
+  // own write checks every byte (atomic_write_string).
+  std::ostringstream os;
+  if (!OpenMesh::IO::write_mesh(om, os, ext, opt, 10)) throw InputError(path + ": writing the mesh failed");
+  atomic_write_string(path, os.str());
 }
 
 Mesh normalize_unit_area(const Mesh& mesh, double* scale) {

@@ -3,7 +3,10 @@
 
 #include <gtest/gtest.h>
 
+#include <sys/wait.h>
+
 #include <cstdlib>
+#include <filesystem>
 #include <limits>
 
 #include "gfm/data/correspondence.h"
@@ -212,6 +215,30 @@ TEST(Pipeline, TheOrientationTermTellsLeftFromRight) {
   const MatchResult ri = match_shapes(s1, s2_inward, o);
   EXPECT_EQ(ri.faces_reoriented, m.num_faces());
   EXPECT_GT(fraction_close(s2_inward, ri.T12, truth, 0.05), 0.95);
+}
+
+// Shapes a, a_b, b_c and c: the pairs (a, b_c) and (a_b, c) would both write a_b_c.map.
+// Batch mode refuses the list before any work, naming both pairs and the file; a pair listed
+// twice is one file and is matched.
+TEST(MatchApp, BatchRefusesPairsThatWouldWriteOneFile) {
+  TempDir dir;
+  std::filesystem::create_directories(dir.file("data/off"));
+  std::filesystem::create_directories(dir.file("maps"));
+  const Mesh m = test::bumpy_sphere(1);
+  for (const char* name : {"a", "a_b", "b_c", "c"}) write_mesh(dir.file(std::string("data/off/") + name + ".off"), m);
+  dir.write("pairs.txt", "a b_c\na_b c\n");
+  const std::string app = std::string(GFM_APP_DIR) + "/gfm-match";
+  const std::string cmd = app + " --dataset " + dir.file("data") + " --pairs " + dir.file("pairs.txt") + " --out-dir " +
+                          dir.file("maps") + " --k 10 --zoomout 10:20:5 --k-store 20 --cache-dir " + dir.file("cache") +
+                          " -q 2> " + dir.file("err.txt");
+  EXPECT_EQ(WEXITSTATUS(std::system(cmd.c_str())), 2);
+  const std::string err = read_file_bytes(dir.file("err.txt"));
+  EXPECT_NE(err.find("(a, b_c) and (a_b, c) would both write a_b_c.map"), std::string::npos) << err;
+  EXPECT_TRUE(std::filesystem::is_empty(dir.file("maps")));
+  EXPECT_FALSE(std::filesystem::exists(dir.file("cache")));  // refused before any shape was read
+  dir.write("pairs.txt", "a b_c\na b_c\n");
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << read_file_bytes(dir.file("err.txt"));
+  EXPECT_EQ(read_map(dir.file("maps/a_b_c.map"), m.num_vertices(), m.num_vertices()).size(), m.num_vertices());
 }
 
 TEST(MatchApp, ZoomOutSamplesOption) {
