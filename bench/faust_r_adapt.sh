@@ -9,7 +9,8 @@
 # pairs). Choose N on held-out training shapes: a model from `VAL=holdout
 # bench/faust_r_train.sh` with PAIRS=OUT/pairs-holdout.txt (its 45 pairs of tr_reg_070-079),
 # never on the test pairs. LR (default 1e-4) is --adapt-lr, THREADS (default 2) gfm-match's
-# --threads.
+# --threads, EXTRACT (default fmap) its --extract. The script takes any dataset in the FAUST_r
+# layout (a gfm-synth family too).
 set -euo pipefail
 export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-passive}"
 ROOT=${1:?usage: bench/faust_r_adapt.sh FAUST_R_ROOT MODEL OUT_DIR [N ...]}
@@ -39,7 +40,7 @@ for n in "${STEPS[@]}"; do
     [ "$z" = plain ] && zo=(--no-zoomout)
     t0=$(date +%s)
     ./build/gfm-match --dataset "$ROOT" "${set_opts[@]}" --out-dir "$maps" --model "$MODEL" --adapt "$n" \
-      --adapt-lr "${LR:-1e-4}" --threads "${THREADS:-2}" -q "${zo[@]}"
+      --adapt-lr "${LR:-1e-4}" --extract "${EXTRACT:-fmap}" --threads "${THREADS:-2}" -q "${zo[@]}"
     t1=$(date +%s)
     count=$(find "$maps" -name '*.map' | wc -l)
     printf 'adapt %-3s %-8s ' "$n" "$z"

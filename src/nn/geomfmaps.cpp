@@ -81,10 +81,6 @@ void GeomFmaps<Scalar>::coupling_features(CouplingShape& c, const Matrix<Scalar>
   const Eigen::Index m = c.rows.size();
   c.F.resize(m, F.cols());
   for (Eigen::Index i = 0; i < m; ++i) c.F.row(i) = F.row(offset + c.rows(i)).template cast<double>();
-  // Centred on the shape before the rows are scaled: features that tend to a constant give
-  // no soft map rather than a uniform one, whose coefficients (e0 e0^T) would match the
-  // collapsed C of constant features at zero cost (docs/method.md).
-  c.F.rowwise() -= c.F.colwise().mean();
   c.F_unit = normalize_rows(c.F);
 }
 
@@ -288,8 +284,7 @@ double GeomFmaps<Scalar>::loss(const std::vector<const PreparedShape*>& shapes, 
       }
       proj[su].backward(&dF, dcoef);  // the shape's own rows only
       if (!coupling.empty()) {
-        Eigen::MatrixXd dsampled = normalize_rows_backward(coupling[su].F, dunit);
-        dsampled.rowwise() -= dsampled.colwise().mean();  // the centring's adjoint
+        const Eigen::MatrixXd dsampled = normalize_rows_backward(coupling[su].F, dunit);
         const Eigen::Index offset = offsets[static_cast<size_t>(m)];
         for (Eigen::Index r = 0; r < dsampled.rows(); ++r)
           dF.row(offset + coupling[su].rows(r)) += dsampled.row(r).template cast<Scalar>();

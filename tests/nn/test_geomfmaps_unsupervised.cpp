@@ -123,7 +123,6 @@ TEST(GeomFmapsUnsupervised, TheTermsAreThoseOfTheMatchingMapsBothWays) {
         F.row(i) = all.row(rows(i));
         Phi.row(i) = s.sub.Phi_sub.row(rows(i));
       }
-      F.rowwise() -= F.colwise().mean();  // centred on the shape, then scaled
       F = normalize_rows(F);
     };
     Eigen::MatrixXd Fa, Fb, Phi_a, Phi_b;

@@ -227,7 +227,7 @@ class GeomFmaps {
   };
   // A shape's part in the coupling term: its samples (rows of its network output), its basis
   // there and that basis's pseudo-inverse (every process computes these for every shape), and
-  // its features there, centred (F; on the shape's owner only) and scaled (F_unit).
+  // its features there, as they are (F; on the shape's owner only) and scaled (F_unit).
   struct CouplingShape {
     Eigen::VectorXi rows;
     Eigen::MatrixXd Phi, Phi_pinv, F, F_unit;
