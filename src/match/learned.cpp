@@ -149,18 +149,31 @@ void check_bases(const Shape& s1, const Shape& s2, const LearnedModel& model, co
                      " needs that many stored eigenpairs (--k-store)");
 }
 
+// A pair from what the network gives each shape (per_shape: its coefficients or its vertex
+// features), then the extraction from those (match): the time of the network goes into
+// seconds_descriptors.
+template <typename PerShape, typename Match>
+MatchResult learned_pair(const Shape& s1, const Shape& s2, const LearnedModel& model, const MatchOptions& o,
+                         const ProgressFn& progress, PerShape per_shape, Match match) {
+  if (progress) progress("learned features", 0, 1);
+  check_bases(s1, s2, model, o);
+  const auto t0 = std::chrono::steady_clock::now();
+  const Eigen::MatrixXd X1 = per_shape(s1), X2 = per_shape(s2);
+  const double features = seconds_since(t0);
+  MatchResult r = match(X1, X2);
+  r.seconds_descriptors = features;
+  return r;
+}
+
 }  // namespace
 
 MatchResult match_shapes_with_model(const Shape& s1, const Shape& s2, const LearnedModel& model, const MatchOptions& o,
                                     const ProgressFn& progress) {
-  if (progress) progress("learned features", 0, 1);
-  check_bases(s1, s2, model, o);
-  const auto t0 = std::chrono::steady_clock::now();
-  const Eigen::MatrixXd A1 = model.coefficients(s1), A2 = model.coefficients(s2);
-  const double features = seconds_since(t0);
-  MatchResult r = match_shapes_with_model(s1, A1, s2, A2, model, o, progress);
-  r.seconds_descriptors = features;
-  return r;
+  return learned_pair(
+      s1, s2, model, o, progress, [&](const Shape& s) { return model.coefficients(s); },
+      [&](const Eigen::MatrixXd& A1, const Eigen::MatrixXd& A2) {
+        return match_shapes_with_model(s1, A1, s2, A2, model, o, progress);
+      });
 }
 
 MatchResult match_shapes_with_model(const Shape& s1, const Eigen::MatrixXd& A1, const Shape& s2,
@@ -180,14 +193,11 @@ MatchResult match_shapes_with_model(const Shape& s1, const Eigen::MatrixXd& A1, 
 
 MatchResult match_shapes_by_features(const Shape& s1, const Shape& s2, const LearnedModel& model, const MatchOptions& o,
                                      const ProgressFn& progress) {
-  if (progress) progress("learned features", 0, 1);
-  check_bases(s1, s2, model, o);
-  const auto t0 = std::chrono::steady_clock::now();
-  const Eigen::MatrixXd F1 = model.vertex_features(s1), F2 = model.vertex_features(s2);
-  const double features = seconds_since(t0);
-  MatchResult r = match_shapes_by_features(s1, F1, s2, F2, model, o, progress);
-  r.seconds_descriptors = features;
-  return r;
+  return learned_pair(
+      s1, s2, model, o, progress, [&](const Shape& s) { return model.vertex_features(s); },
+      [&](const Eigen::MatrixXd& F1, const Eigen::MatrixXd& F2) {
+        return match_shapes_by_features(s1, F1, s2, F2, model, o, progress);
+      });
 }
 
 MatchResult match_shapes_by_features(const Shape& s1, const Eigen::MatrixXd& F1, const Shape& s2,
