@@ -4,8 +4,9 @@
 # errors, benchmarks are built too (natively), the installed package builds and runs the C++
 # example (scripts/check-install.sh), the Debian packages install and run
 # (scripts/check-deb.sh), and the x86-64 levels in use are covered: the native build stands
-# for the machine's own level (x86-64-v3, AVX2, or x86-64-v4, AVX-512); the other of those two is compiled with GCC and -Werror but not run (the CPU may not have it), so
-# that a warning only one AVX level shows fails CI on every machine; and the default suite
+# for the machine's own level (x86-64-v3, AVX2, or x86-64-v4, AVX-512); the other of those two
+# is compiled with GCC and -Werror but not run (the CPU may not have it), so that a warning only
+# one AVX level shows fails CI on every machine; and the default suite
 # (less the learned-quality tests) runs again under ASan+UBSan in a clang build for x86-64-v2
 # with -Werror (SSE4.2, no AVX: scripts/sanitize.sh, build-fuzz/), so that it also passes with
 # another compiler, another vector width and no fused multiply-adds. GCC does not compile
