@@ -59,10 +59,21 @@ struct MatchTool {
   void check_options() const;  // before any work: the modes, the outputs, the axes
   void prepare();              // the model and the shapes' options (the bases' sizes)
   ProgressFn progress();
-  // One pair with a model (this one or an adapted copy), by the chosen extraction.
+  // The chosen extraction: what the model gives a shape (its coefficients or its vertex
+  // features), and one pair from those, or from the shapes themselves (with this model or an
+  // adapted copy).
+  bool by_features() const { return extract == Extraction::Features; }
+  Eigen::MatrixXd per_shape(const Shape& s) const {
+    return by_features() ? model->vertex_features(s) : model->coefficients(s);
+  }
+  MatchResult learned_match(const Shape& s1, const Eigen::MatrixXd& X1, const Shape& s2, const Eigen::MatrixXd& X2,
+                            const ProgressFn& report) const {
+    return by_features() ? match_shapes_by_features(s1, X1, s2, X2, *model, match, report)
+                         : match_shapes_with_model(s1, X1, s2, X2, *model, match, report);
+  }
   MatchResult learned_match(const Shape& s1, const Shape& s2, const LearnedModel& m, const ProgressFn& report) const {
-    return extract == Extraction::Features ? match_shapes_by_features(s1, s2, m, match, report)
-                                           : match_shapes_with_model(s1, s2, m, match, report);
+    return by_features() ? match_shapes_by_features(s1, s2, m, match, report)
+                         : match_shapes_with_model(s1, s2, m, match, report);
   }
   void match_batch();
   void match_pair();
@@ -263,9 +274,7 @@ void MatchTool::match_batch() {
     if (it == shapes.end()) {
       it = shapes.emplace(name, load_shape(ds.mesh_path(name), shape_opt)).first;
       turn_up(it->second, up);
-      if (model && adapt.steps == 0)
-        coeffs[name] =
-            extract == Extraction::Features ? model->vertex_features(it->second) : model->coefficients(it->second);
+      if (model && adapt.steps == 0) coeffs[name] = per_shape(it->second);
     }
     return it->second;
   };
@@ -303,9 +312,7 @@ void MatchTool::match_batch() {
     if (model && adapt.steps > 0) {  // each pair its own weights
       r = learned_match(s1, s2, model->adapted(s1, s2, adapt), report);
     } else if (model) {
-      r = extract == Extraction::Features
-              ? match_shapes_by_features(s1, coeffs[a], s2, coeffs[b], *model, match, report)
-              : match_shapes_with_model(s1, coeffs[a], s2, coeffs[b], *model, match, report);
+      r = learned_match(s1, coeffs[a], s2, coeffs[b], report);
     } else {
       r = match_shapes(s1, s2, match, report);
     }
@@ -344,8 +351,8 @@ void MatchTool::match_pair() {
                                      ? "ZoomOut exact"
                                      : "ZoomOut on " + std::to_string(r.zoomout_samples) + " samples";
   log("%s %.2fs, %s %.3fs, refinement %.2fs (%s)", model ? "learned features" : "descriptors", r.seconds_descriptors,
-      model && extract == Extraction::Features ? "feature point map" : "functional map", r.seconds_fmap,
-      r.seconds_zoomout, refinement.c_str());
+      model && by_features() ? "feature point map" : "functional map", r.seconds_fmap, r.seconds_zoomout,
+      refinement.c_str());
   if (r.faces_reoriented > 0)
     log("orientation term: %d face(s) wound against their neighbours or inwards were read reversed",
         r.faces_reoriented);

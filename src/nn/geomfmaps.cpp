@@ -179,7 +179,6 @@ double GeomFmaps<Scalar>::loss(const std::vector<const PreparedShape*>& shapes, 
     throw InputError("GeomFmaps::loss: data-parallel ownership needs one flag per shape");
   if (dp && !dp->pairs_owned.empty() && dp->pairs_owned.size() != pairs.size())
     throw InputError("GeomFmaps::loss: data-parallel pair ownership needs one flag per pair (or none)");
-
   const bool split_pairs = dp && !dp->pairs_owned.empty();
   std::vector<int> mine;  // the shapes this call runs through the network
   for (int s = 0; s < num_shapes; ++s)

@@ -139,7 +139,6 @@ class Trainer {
 Trainer::Trainer(const TrainConfig& config, RunStart start, const TrainHooks& hooks)
     : cfg_(config), hooks_(hooks), lead_(mpi::rank() == 0), folder_(config.output) {
   validate_train_config(config, "training configuration");
-
   if (cfg_.threads > 0) omp_set_num_threads(cfg_.threads);
   folder_.open(start, lead_);
   mpi::barrier();  // every rank has checked the folder before rank 0 writes into it
