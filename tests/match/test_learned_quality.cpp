@@ -151,6 +151,49 @@ TEST_P(LearnedQuality, UnsupervisedDiffusionNetBeatsTheAutomaticPipelineWithoutG
   expect_ahead(c, 0.9);
 }
 
+// Adapting to the pair (gfm-match --adapt, docs/method.md "Adapting to the pair") mends a
+// model stopped after 8 steps of supervised training on the rotated family: one test pair is
+// flipped without it (52-54 after ZoomOut, over training seeds 1-3) and the test pairs score
+// 12.8-13.4 after ZoomOut and 13.6-16.5 without; after 20 steps at learning rate 1e-3 on each
+// pair's unsupervised loss, 5.2-5.5 (worst pair 6.0-8.9) and 9.5-10.5.
+TEST_P(LearnedQuality, AdaptationMendsAnUnderTrainedModel) {
+  if (!std::filesystem::exists(app("gfm-train"))) GTEST_SKIP() << "the tools are not built";
+  TempDir dir;
+  const std::string root = dir.file("family"), cache = " --cache-dir " + dir.file("cache");
+  ASSERT_EQ(
+      run(app("gfm-synth") + " " + root + " --shapes 16 --test 4 --pose any --bend 1.5 --twist 1.2 --seed 1 -q", dir),
+      0)
+      << slurp(dir.file("stderr.txt"));
+  ASSERT_EQ(run(app("gfm-train") + " --dataset " + root + " --output " + dir.file("run") + cache +
+                    " --backbone diffusionnet --diffusion-width 32 --input-features 32 --epochs 1 --stop-after 8"
+                    " --val-pairs 0 --threads 1 -q --seed " +
+                    std::to_string(GetParam()),
+                dir),
+            0)
+      << slurp(dir.file("stderr.txt"));
+  // The stopped run leaves its checkpoint, which gfm-match reads as a model.
+  auto matched = [&](int steps, bool zoomout) {
+    const std::string maps = dir.file("adapt" + std::to_string(steps) + (zoomout ? "-zoomout" : "-plain"));
+    std::filesystem::create_directories(maps);
+    EXPECT_EQ(run(app("gfm-match") + " --dataset " + root + " --split test --out-dir " + maps + " --model " +
+                      dir.file("run/checkpoint.gfm") + cache + " --adapt " + std::to_string(steps) +
+                      " --adapt-lr 1e-3 --threads 1 -q" + (zoomout ? "" : " --no-zoomout"),
+                  dir),
+              0)
+        << slurp(dir.file("stderr.txt"));
+    return score(dir, root, maps);
+  };
+  const Scores before = matched(0, true), after = matched(20, true);
+  const Scores before_plain = matched(0, false), after_plain = matched(20, false);
+  if (HasFailure()) return;
+  RecordProperty("unadapted_zoomout_x100", std::to_string(before.mean));
+  RecordProperty("adapted_zoomout_x100", std::to_string(after.mean));
+  EXPECT_LT(after.mean, 0.6 * before.mean) << "adapted " << after.mean << ", unadapted " << before.mean;
+  EXPECT_LT(after.worst, 10.0) << "an adapted test pair is flipped (mean " << after.mean << ")";
+  EXPECT_LT(after_plain.mean, 0.9 * before_plain.mean)
+      << "without ZoomOut: adapted " << after_plain.mean << ", unadapted " << before_plain.mean;
+}
+
 INSTANTIATE_TEST_SUITE_P(TwoSeeds, LearnedQuality, ::testing::Values(1, 2),
                          [](const ::testing::TestParamInfo<int>& i) { return "seed" + std::to_string(i.param); });
 
