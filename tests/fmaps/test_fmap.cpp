@@ -231,7 +231,7 @@ namespace {
 
 // Each (lambda, weight) a case of its own (named lambda_0_weight_0p1, ...).
 class OrientedFmapAt : public ::testing::TestWithParam<std::tuple<double, double>> {};
-class OrientedFmapBackwardAtWeight : public ::testing::TestWithParam<double> {};
+class OrientedFmapBackwardAtWeight : public ::testing::TestWithParam<std::tuple<double, OrientedSolve>> {};
 
 }  // namespace
 
@@ -239,13 +239,71 @@ TEST_P(OrientedFmapAt, MatchesTheStackedLeastSquaresProblem) {
   const double lambda = std::get<0>(GetParam()), weight = std::get<1>(GetParam());
   const Problem p = random_problem(6, 5, 9, 4);
   const auto P = random_operators(6, 3, 5), Q = random_operators(5, 3, 6);
-  // oriented_fmap's weight is relative to the descriptors' scale; the reference takes w itself.
-  const Mat C = oriented_fmap(p.A, p.B, p.mu1, p.mu2, lambda, P, Q, weight / orientation_weight_scale(p.A, p.B, P, Q));
-  ASSERT_EQ(C.rows(), 5);
-  ASSERT_EQ(C.cols(), 6);
   const Mat ref = solve_oriented_by_stacking(p, lambda, P, Q, weight);
-  EXPECT_LT((C - ref).cwiseAbs().maxCoeff(), 1e-9 * std::max(1.0, ref.cwiseAbs().maxCoeff()))
-      << "lambda " << lambda << " weight " << weight;
+  for (OrientedSolve solve : {OrientedSolve::dense, OrientedSolve::iterative}) {
+    // oriented_fmap's weight is relative to the descriptors' scale; the reference takes w itself.
+    const Mat C =
+        oriented_fmap(p.A, p.B, p.mu1, p.mu2, lambda, P, Q, weight / orientation_weight_scale(p.A, p.B, P, Q), solve);
+    ASSERT_EQ(C.rows(), 5);
+    ASSERT_EQ(C.cols(), 6);
+    EXPECT_LT((C - ref).cwiseAbs().maxCoeff(), 1e-9 * std::max(1.0, ref.cwiseAbs().maxCoeff()))
+        << "lambda " << lambda << " weight " << weight << (solve == OrientedSolve::dense ? " dense" : " iterative");
+  }
+}
+
+// The iterative solve at the pipeline's size (k = 30, 20 operators, more descriptors than
+// basis functions) and at a rectangular one: the dense factorization's C to 1e-8, in a few
+// dozen iterations.
+TEST(OrientedFmap, IterativeSolveAgreesWithTheDenseOne) {
+  for (const auto& [k1, k2] : {std::pair<int, int>{30, 30}, {24, 31}}) {
+    const Problem p = random_problem(k1, k2, 60, 31);
+    const auto P = random_operators(k1, 20, 32), Q = random_operators(k2, 20, 33);
+    for (double weight : {0.1, 1.0}) {
+      OrientedFmap dense, iterative;
+      dense.solve = OrientedSolve::dense;
+      iterative.solve = OrientedSolve::iterative;
+      dense.weight = iterative.weight = weight;
+      const Mat C = dense.forward(p.A, p.B, p.mu1, p.mu2, P, Q);
+      const Mat Ci = iterative.forward(p.A, p.B, p.mu1, p.mu2, P, Q);
+      ASSERT_TRUE(iterative.iterative());
+      EXPECT_FALSE(dense.iterative());
+      EXPECT_FALSE(iterative.ridged());
+      EXPECT_GT(iterative.iterations(), 0);
+      EXPECT_LT(iterative.iterations(), 200) << k1 << " by " << k2 << ", weight " << weight;
+      EXPECT_LT((Ci - C).cwiseAbs().maxCoeff(), 1e-8 * std::max(1.0, C.cwiseAbs().maxCoeff()))
+          << k1 << " by " << k2 << ", weight " << weight;
+    }
+  }
+}
+
+// The automatic choice: dense up to k1 k2 = 1600, iterative above.
+TEST(OrientedFmap, AutomaticSolveTurnsIterativeAboveFortyByForty) {
+  for (const auto& [k, iterative] : {std::pair<int, bool>{40, false}, {41, true}}) {
+    const Problem p = random_problem(k, k, 2 * k, 41);
+    const auto P = random_operators(k, 2, 42), Q = random_operators(k, 2, 43);
+    OrientedFmap layer;
+    layer.forward(p.A, p.B, p.mu1, p.mu2, P, Q);
+    EXPECT_EQ(layer.iterative(), iterative) << "k = " << k;
+  }
+}
+
+// The iterative solve's memory is estimated first; over the cap it is refused before any work.
+TEST(OrientedFmap, IterativeSolveRefusesSizesOverItsMemoryCap) {
+  EXPECT_LT(iterative_orientation_bytes(100, 100, 20), 200e6);  // k = 100 within 200 MB
+  EXPECT_GT(iterative_orientation_bytes(900, 900, 1), kIterativeOrientationCap);
+  const int k = 900;
+  Problem p;
+  p.A = Mat::Ones(k, 1);
+  p.B = Mat::Ones(k, 1);
+  p.mu1 = Vec::Zero(k);
+  p.mu2 = Vec::Zero(k);
+  const std::vector<Mat> P{Mat::Identity(k, k)}, Q{Mat::Identity(k, k)};
+  try {
+    oriented_fmap(p.A, p.B, p.mu1, p.mu2, 1e-3, P, Q, 1.0);
+    FAIL() << "a 900 by 900 orientation solve was not refused";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("GiB"), std::string::npos) << e.what();
+  }
 }
 
 INSTANTIATE_TEST_SUITE_P(LambdasAndWeights, OrientedFmapAt,
@@ -301,10 +359,12 @@ TEST_P(OrientedFmapBackwardAtWeight, BackwardMatchesCentralDifferences) {
   std::mt19937 rng(24);
   std::normal_distribution<double> g;
   const Mat W = Mat::NullaryExpr(4, 5, [&] { return g(rng); });
-  const double weight = GetParam();
+  const double weight = std::get<0>(GetParam());
+  const OrientedSolve solve = std::get<1>(GetParam());
   OrientedFmap layer;
   layer.lambda = 1e-3;
   layer.weight = weight;
+  layer.solve = solve;
   layer.forward(p.A, p.B, p.mu1, p.mu2, P, Q);
   Mat dA, dB;
   std::vector<Mat> dP, dQ;
@@ -313,6 +373,7 @@ TEST_P(OrientedFmapBackwardAtWeight, BackwardMatchesCentralDifferences) {
     OrientedFmap l2;
     l2.lambda = 1e-3;
     l2.weight = weight;
+    l2.solve = solve;
     return (W.array() * l2.forward(A, B, p.mu1, p.mu2, Pp, Qq).array()).sum();
   };
   const double h = 1e-6;
@@ -344,7 +405,10 @@ TEST_P(OrientedFmapBackwardAtWeight, BackwardMatchesCentralDifferences) {
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(Weights, OrientedFmapBackwardAtWeight, ::testing::Values(0.3, 3.0),
-                         [](const ::testing::TestParamInfo<double>& c) {
-                           return "weight_" + test::param_name(c.param);
+INSTANTIATE_TEST_SUITE_P(WeightsAndSolves, OrientedFmapBackwardAtWeight,
+                         ::testing::Combine(::testing::Values(0.3, 3.0),
+                                            ::testing::Values(OrientedSolve::dense, OrientedSolve::iterative)),
+                         [](const ::testing::TestParamInfo<std::tuple<double, OrientedSolve>>& c) {
+                           return "weight_" + test::param_name(std::get<0>(c.param)) +
+                                  (std::get<1>(c.param) == OrientedSolve::dense ? "_dense" : "_iterative");
                          });

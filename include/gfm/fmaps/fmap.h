@@ -17,6 +17,7 @@
 #include <Eigen/Core>
 #include <algorithm>
 #include <limits>
+#include <memory>
 #include <stdexcept>
 #include <vector>
 #include "gfm/util/error.h"
@@ -120,19 +121,38 @@ inline Eigen::MatrixXd regularized_fmap(const Eigen::MatrixXd& A, const Eigen::M
 //   H = kron(A A^T, I) + diag(lambda (mu1_j - mu2_i)^2)
 //       + w * sum_f [kron(P P^T, I) - kron(P, Q) - kron(P^T, Q^T) + kron(I, Q^T Q)],
 //
-// by a dense Cholesky factorization: (k1 k2)^3 / 3 flops, 2.4e8 at k1 = k2 = 30. A singular
-// H is solved again with a ridge, as the per-row layer does. With weight 0 (or no operators)
-// forward gives the per-row layer's C.
+// either by a dense Cholesky factorization of H ((k1 k2)^3 / 3 flops, 2.4e8 at k1 = k2 = 30;
+// 24 (k1 k2)^2 bytes) or, without forming H, by conjugate gradients on the operator
+//
+//   H(C) = C (A A^T + w sum_f P P^T) + w (sum_f Q^T Q) C + lambda D o C
+//          - w sum_f (Q_f^T C P_f + Q_f C P_f^T),   D_ij = (mu1_j - mu2_i)^2,
+//
+// preconditioned by its blocks of one row of C each (k2 Cholesky factorizations of order k1):
+// 4 d k1 k2 max(k1, k2) multiply-adds an iteration and about 8 (k2 k1^2 + 4 d (k1 k2 + k1^2 +
+// k2^2)) bytes (iterative_orientation_bytes), solved to a relative residual of 1e-12. The
+// automatic choice is the dense factorization up to k1 k2 = 1600 (k = 40) and the iterative
+// solve above it; the two agree to 1e-8 (tests/fmaps/test_fmap.cpp). A singular H is solved
+// again with a ridge, as the per-row layer does (iterative: when a row block is singular or the
+// iteration does not converge). With weight 0 (or no operators) forward gives the per-row
+// layer's C.
 //
 // Adjoint (docs/method.md, "Orientation"): with U = unvec(H^-1 vec(dL/dC)) (k2 by k1),
 // R_f = C P_f - Q_f C and S_f = U P_f - Q_f U,
 //   dL/dA = U^T B - (C^T U + U^T C) A,  dL/dB = U A,
 //   dL/dP_f = -w (U^T R_f + C^T S_f),  dL/dQ_f = w (R_f U^T + S_f C^T),
 //   dL/dw = -sum_f <S_f, R_f>, carried on through s to A, B, P and Q.
+enum class OrientedSolve { automatic, dense, iterative };
+
+// The iterative solve's memory (bytes) for k1, k2 and d operators; it refuses to start above
+// kIterativeOrientationCap (InputError naming the sizes).
+double iterative_orientation_bytes(Eigen::Index k1, Eigen::Index k2, Eigen::Index d);
+constexpr double kIterativeOrientationCap = 4.0 * (1 << 30);
+
 class OrientedFmap {
  public:
   double lambda = 1e-3;
   double weight = 1;  // relative weight of the orientation term (w = weight * s)
+  OrientedSolve solve = OrientedSolve::automatic;
 
   const Eigen::MatrixXd& forward(const Eigen::MatrixXd& A, const Eigen::MatrixXd& B, const Eigen::VectorXd& mu1,
                                  const Eigen::VectorXd& mu2, const std::vector<Eigen::MatrixXd>& P,
@@ -147,8 +167,13 @@ class OrientedFmap {
   const Eigen::MatrixXd& C() const { return C_; }
   double effective_weight() const { return w_; }  // w = weight * s of the last forward call
   bool ridged() const { return ridged_; }
+  bool iterative() const { return system_ != nullptr; }  // the last forward call solved iteratively
+  int iterations() const { return iterations_; }         // its conjugate-gradient iterations (0: dense)
 
  private:
+  class System;                           // the operator H, its preconditioner and the conjugate-gradient solve
+  std::shared_ptr<const System> system_;  // set by an iterative forward call (immutable after it)
+  int iterations_ = 0;
   Eigen::MatrixXd A_, B_, C_;
   std::vector<Eigen::MatrixXd> P_, Q_;
   Eigen::LLT<Eigen::MatrixXd> llt_;
@@ -160,7 +185,8 @@ class OrientedFmap {
 // OrientedFmap's C with nothing kept for a backward pass: what matching uses.
 Eigen::MatrixXd oriented_fmap(const Eigen::MatrixXd& A, const Eigen::MatrixXd& B, const Eigen::VectorXd& mu1,
                               const Eigen::VectorXd& mu2, double lambda, const std::vector<Eigen::MatrixXd>& P,
-                              const std::vector<Eigen::MatrixXd>& Q, double weight);
+                              const std::vector<Eigen::MatrixXd>& Q, double weight,
+                              OrientedSolve solve = OrientedSolve::automatic);
 
 // The factor s above: (||A||^2 + ||B||^2) / sum_f (||P_f||^2 + ||Q_f||^2), Frobenius norms;
 // 0 when every operator is zero.
