@@ -16,6 +16,9 @@ option(GFM_NATIVE "Optimize for the building machine (-march=native)" ON)
 set(GFM_MARCH "" CACHE STRING "Target CPU (-march=VALUE); empty: native if GFM_NATIVE, else the compiler's default")
 option(GFM_BUILD_TESTS "Build the test suite" ON)
 option(GFM_BUILD_BENCH "Build the benchmarks (bench/)" OFF)
+# The Python module `gfm` (python/, docs/python.md): pybind11 bindings linked with the layers'
+# static libraries, which are then compiled as position-independent code (-fPIC).
+option(GFM_PYTHON "Build the Python module gfm (needs pybind11 and the Python headers)" OFF)
 include(GNUInstallDirs)
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
@@ -102,6 +105,11 @@ set(GFM_EIGEN_ABI EIGEN_MAX_ALIGN_BYTES=${CMAKE_MATCH_1} EIGEN_MAX_STATIC_ALIGN_
                   EIGEN_MALLOC_ALREADY_ALIGNED=${CMAKE_MATCH_3})
 
 set(GFM_APPS gfm-match gfm-eval gfm-synth gfm-train)
+# A shared object (the Python module) can only link static libraries of position-independent
+# code. Every target gets -fPIC or -fPIE then; without the module nothing changes.
+if(GFM_PYTHON)
+  set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+endif()
 # The library's layers, lowest first (README.md, "Layout"). Each is a static library of the
 # sources in src/LAYER/, linked to the layer before it, so that a layer links against the
 # layers below it and never above; scripts/check-layers.sh reads this list and fails on an
@@ -248,6 +256,10 @@ endif()
 
 if(GFM_BUILD_BENCH)
   add_subdirectory(bench)
+endif()
+
+if(GFM_PYTHON)
+  add_subdirectory(python)
 endif()
 
 if(GFM_FUZZ)
