@@ -48,3 +48,19 @@ if(SKBUILD)
   install(TARGETS _gfm LIBRARY DESTINATION gfm COMPONENT python)
   install(FILES ${package_files} DESTINATION gfm COMPONENT python)
 endif()
+
+# The pytest suite (python/tests/), one ctest test of the default suite (label fast). It needs
+# numpy and pytest in the module's interpreter; the tools' folder lets it train a tiny model.
+if(GFM_BUILD_TESTS)
+  execute_process(COMMAND ${Python_EXECUTABLE} -c "import numpy, pytest" RESULT_VARIABLE no_pytest
+                  OUTPUT_QUIET ERROR_QUIET)
+  if(no_pytest)
+    message(WARNING "${Python_EXECUTABLE} has no numpy or pytest: the Python tests are not registered "
+                    "(Debian: apt-get install python3-numpy python3-pytest)")
+  else()
+    add_test(NAME Python.Pytest
+             COMMAND ${Python_EXECUTABLE} -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/tests)
+    set_tests_properties(Python.Pytest PROPERTIES LABELS fast ENVIRONMENT
+      "PYTHONPATH=${PROJECT_BINARY_DIR}/python;PYTHONDONTWRITEBYTECODE=1;GFM_APP_DIR=$<TARGET_FILE_DIR:gfm-match>")
+  endif()
+endif()
