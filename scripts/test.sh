@@ -40,6 +40,13 @@ if [ "${CI:-}" = "true" ]; then
   step "layers check" bash scripts/check-layers.sh
   extra+=(-DGFM_WERROR=ON -DGFM_BUILD_BENCH=ON)
 fi
+# The Python module (python/, docs/python.md) is built with the rest when the system's
+# interpreter has pybind11, numpy and pytest (install-deps.sh installs them); its pytest suite
+# is one test of the same ctest run (Python.Pytest, label fast).
+bash scripts/install-deps.sh
+if /usr/bin/python3 -c 'import pybind11, numpy, pytest' 2>/dev/null; then
+  extra+=(-DGFM_PYTHON=ON -DPython_EXECUTABLE=/usr/bin/python3)
+fi
 step "native build" bash scripts/build.sh "${extra[@]}"
 step "native suite" bash -c 'cd build && ctest --output-on-failure -L fast -j 2 --timeout 600'
 if [ "${CI:-}" = "true" ]; then
