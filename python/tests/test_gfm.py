@@ -176,8 +176,9 @@ def test_match_recovers_a_permutation(shapes, permuted):
     n = s1.num_vertices
     exact = gfm.geodesic_error(r.T12, s2, np.arange(n), inv, cache=False)
     assert exact.errors.shape == (n,) and exact.mean == 0
-    wrong = gfm.geodesic_error(np.random.default_rng(1).integers(0, n, n), s2, np.arange(n), inv, cache=False)
-    assert wrong.mean > 0.2
+    lines = np.arange(0, n, 16)  # a wrong map costs a geodesic row per line: a few lines
+    wrong = gfm.geodesic_error(np.random.default_rng(1).integers(0, n, n), s2, lines, inv[lines], cache=False)
+    assert wrong.errors.shape == lines.shape and wrong.mean > 0.2
     heat = gfm.geodesic_error(np.roll(inv, 1), s2, np.arange(n), inv, geodesic="heat")
     assert heat.mean > 0
 
