@@ -5,6 +5,7 @@ tools' folder, lets the tests compare with gfm-match and train a tiny model (ski
 without it).
 """
 
+import json
 import os
 import subprocess
 import threading
@@ -215,9 +216,19 @@ def test_match_of_files_equals_gfm_match(tmp_path):
     # A mesh in memory and a file give the same map.
     r2 = gfm.match(family[0][1], family[1][1], cache=False)
     assert np.array_equal(r2.T12, r.T12)
+    # The geodesic error is gfm-eval pair's.
     vts = [v for _, _, v in family]
     e = gfm.geodesic_error(r.T12, paths[1], vts[0], vts[1], cache=False)
-    assert 0 <= e.mean < 0.1
+    assert 0 < e.mean < 0.1 and e.errors.shape == (50,)
+    files = []
+    for name, v in zip(("a.vts", "b.vts"), vts):
+        files.append(tmp_path / name)
+        files[-1].write_text("".join(f"{i + 1}\n" for i in v))
+    summary = tmp_path / "eval.json"
+    subprocess.run([app("gfm-eval"), "pair", "--map", str(out), "--source", str(paths[0]), "--target", str(paths[1]),
+                    "--source-vts", str(files[0]), "--target-vts", str(files[1]), "--no-cache", "-q",
+                    "--json", str(summary)], check=True, stdout=subprocess.DEVNULL)
+    assert abs(json.loads(summary.read_text())["mean_x100"] - 100 * e.mean) < 1e-9
 
 
 def test_gil_is_released_during_a_long_call(base):
