@@ -66,10 +66,10 @@ def test_numpy_mesh_equals_file_mesh(tmp_path):
     off, obj = tmp_path / "sphere.off", tmp_path / "sphere.obj"
     with open(off, "w") as f:
         f.write(f"OFF\n{len(V)} {len(F)} 0\n")
-        f.writelines(f"{x!r} {y!r} {z!r}\n" for x, y, z in V)
+        f.writelines(f"{x:.17g} {y:.17g} {z:.17g}\n" for x, y, z in V)
         f.writelines(f"3 {a} {b} {c}\n" for a, b, c in F)
     with open(obj, "w") as f:
-        f.writelines(f"v {x!r} {y!r} {z!r}\n" for x, y, z in V)
+        f.writelines(f"v {x:.17g} {y:.17g} {z:.17g}\n" for x, y, z in V)
         f.writelines(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in F)
     r = gfm.read_mesh(off)
     assert np.array_equal(r.vertices, made.vertices) and np.array_equal(r.faces, made.faces)
