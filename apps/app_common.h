@@ -143,6 +143,7 @@ inline void require_output_folder(const std::string& path, const char* what) {
 // target, which is what gets written). Empty paths are skipped.
 inline void require_not_an_input(const std::string& output, const char* what, const std::vector<std::string>& inputs) {
   if (output.empty()) return;
+  require_file_name_length(output);
   std::error_code ec;
   const auto st = std::filesystem::status(output, ec);  // a symlink's target
   if (std::filesystem::is_directory(st))

@@ -33,9 +33,26 @@ std::string mesh_repr(const Mesh& m) {
   return s.str();
 }
 
+// gfm-synth's options, in the order of SynthOptions.
+SynthOptions synth_options(int num_shapes, int num_test, int base_levels, double edge_length, int num_samples,
+                           double bend, double twist, const std::string& pose, unsigned seed) {
+  SynthOptions o;
+  o.num_shapes = num_shapes;
+  o.num_test = num_test;
+  o.base_levels = base_levels;
+  o.edge_length = edge_length;
+  o.num_samples = num_samples;
+  o.bend = bend;
+  o.twist = twist;
+  o.pose = pose;
+  o.seed = seed;
+  return o;
+}
+
 }  // namespace
 
 void bind_mesh(py::module_& m) {
+  const SynthOptions sd;  // the defaults of both synth functions
   py::class_<Mesh>(m, "Mesh",
                    "A triangle mesh: vertices (n by 3, float64) and faces (m by 3, int32, 0-based, "
                    "counter-clockwise seen from outside). Immutable: its arrays are read-only views.")
@@ -104,16 +121,8 @@ void bind_mesh(py::module_& m) {
       "synth_family",
       [](int num_shapes, int num_test, int base_levels, double edge_length, int num_samples, double bend, double twist,
          const std::string& pose, unsigned seed) {
-        SynthOptions o;
-        o.num_shapes = num_shapes;
-        o.num_test = num_test;
-        o.base_levels = base_levels;
-        o.edge_length = edge_length;
-        o.num_samples = num_samples;
-        o.bend = bend;
-        o.twist = twist;
-        o.pose = pose;
-        o.seed = seed;
+        const SynthOptions o =
+            synth_options(num_shapes, num_test, base_levels, edge_length, num_samples, bend, twist, pose, seed);
         std::vector<SynthShape> shapes;
         {
           py::gil_scoped_release release;
@@ -127,28 +136,25 @@ void bind_mesh(py::module_& m) {
         }
         return out;
       },
-      py::kw_only(), py::arg("num_shapes") = 12, py::arg("num_test") = 4, py::arg("base_levels") = 5,
-      py::arg("edge_length") = 0.035, py::arg("num_samples") = 1000, py::arg("bend") = 0.6, py::arg("twist") = 0.5,
-      py::arg("pose") = "any", py::arg("seed") = 1,
+      py::kw_only(), py::arg("num_shapes") = sd.num_shapes, py::arg("num_test") = sd.num_test,
+      py::arg("base_levels") = sd.base_levels, py::arg("edge_length") = sd.edge_length,
+      py::arg("num_samples") = sd.num_samples, py::arg("bend") = sd.bend, py::arg("twist") = sd.twist,
+      py::arg("pose") = sd.pose, py::arg("seed") = sd.seed,
       "A synthetic near-isometric family (gfm-synth): a list of (name, Mesh, vts), vts the 0-based vertex of each "
       "ground-truth sample (line l of every shape's vts corresponds).");
   m.def(
       "write_synth_dataset",
       [](const std::filesystem::path& root, int num_shapes, int num_test, int base_levels, double edge_length,
-         int num_samples, const std::string& pose, unsigned seed) {
-        SynthOptions o;
-        o.num_shapes = num_shapes;
-        o.num_test = num_test;
-        o.base_levels = base_levels;
-        o.edge_length = edge_length;
-        o.num_samples = num_samples;
-        o.pose = pose;
-        o.seed = seed;
+         int num_samples, double bend, double twist, const std::string& pose, unsigned seed) {
+        const SynthOptions o =
+            synth_options(num_shapes, num_test, base_levels, edge_length, num_samples, bend, twist, pose, seed);
         py::gil_scoped_release release;
         write_synth_dataset(root.string(), make_synth_family(o), o.num_test);
       },
-      py::arg("root"), py::kw_only(), py::arg("num_shapes") = 12, py::arg("num_test") = 4, py::arg("base_levels") = 5,
-      py::arg("edge_length") = 0.035, py::arg("num_samples") = 1000, py::arg("pose") = "any", py::arg("seed") = 1,
+      py::arg("root"), py::kw_only(), py::arg("num_shapes") = sd.num_shapes, py::arg("num_test") = sd.num_test,
+      py::arg("base_levels") = sd.base_levels, py::arg("edge_length") = sd.edge_length,
+      py::arg("num_samples") = sd.num_samples, py::arg("bend") = sd.bend, py::arg("twist") = sd.twist,
+      py::arg("pose") = sd.pose, py::arg("seed") = sd.seed,
       "Makes a synthetic family and writes it in the FAUST_r layout under root (off/, corres/ with 1-based .vts, "
       "splits/), as gfm-synth does.");
 

@@ -203,7 +203,9 @@ std::vector<EvaluatedPair> find_dataset_maps(const DatasetEvalOptions& options, 
   if (options.split.empty()) {
     std::vector<fs::path> files;
     for (const auto& e : fs::directory_iterator(options.maps_dir))
-      if (e.is_regular_file() && e.path().extension() == ".map") files.push_back(e.path());
+      // Hidden names are skipped: a writer's temporary files (.NAME.tmpPID-N.map) among them.
+      if (e.is_regular_file() && e.path().extension() == ".map" && e.path().filename().string()[0] != '.')
+        files.push_back(e.path());
     std::sort(files.begin(), files.end());
     for (const auto& p : files) {
       const std::string stem = p.stem().string();

@@ -39,6 +39,13 @@ std::string file_extension(const std::string& path) {
   return ext;
 }
 
+void require_file_name_length(const std::string& path) {
+  const std::size_t n = fs::path(path).filename().string().size();
+  if (n > kMaxFileNameBytes)
+    throw InputError(path + ": cannot write: the file name is " + std::to_string(n) +
+                     " bytes long, over the limit of " + std::to_string(kMaxFileNameBytes));
+}
+
 namespace {
 
 // Where an output goes: `path` with its symlinks followed, checked to be (or to become) a
@@ -52,6 +59,7 @@ fs::path resolve_output(const std::string& path) {
     if (ec) throw InputError(path + ": cannot follow the symbolic link: " + ec.message());
     target = link.is_absolute() ? link : target.parent_path() / link;
   }
+  require_file_name_length(path);
   const fs::file_status st = fs::status(target, ec);
   if (fs::exists(st) && !fs::is_regular_file(st))
     throw InputError(path + ": cannot write: " +
@@ -68,8 +76,12 @@ std::string write_temporary(const std::string& path, const fs::path& target,
                             const std::function<void(const std::string&)>& write, Durability durability) {
   static std::atomic<unsigned> counter{0};
   const fs::path dir = target.has_parent_path() ? target.parent_path() : fs::path(".");
-  const std::string tmp = (dir / ("." + target.stem().string() + ".tmp" + std::to_string(::getpid()) + "-" +
-                                  std::to_string(counter++) + fs::path(path).extension().string()))
+  // At most 64 bytes of the name's stem, so that the temporary name of a long name (or of a
+  // temporary file, when an output is staged) stays within the file system's limit.
+  std::string stem = target.stem().string();
+  if (stem.size() > 64) stem.resize(64);
+  const std::string tmp = (dir / ("." + stem + ".tmp" + std::to_string(::getpid()) + "-" + std::to_string(counter++) +
+                                  fs::path(path).extension().string()))
                               .string();
   try {
     write(tmp);
@@ -141,6 +153,9 @@ std::string read_file_bytes(const std::string& path) {
   std::error_code ec;
   if (!fs::exists(path, ec)) throw InputError(path + ": no such file");
   if (fs::is_directory(path, ec)) throw InputError(path + ": is a folder, not a file");
+  // A device or a FIFO could be endless (/dev/zero) or block: only regular files are read.
+  if (!fs::is_regular_file(path, ec))
+    throw InputError(path + ": cannot read: it is not a regular file (a device, FIFO or socket)");
   std::ifstream in(path, std::ios::binary);
   if (!in) throw InputError(path + ": cannot open: " + std::strerror(errno));
   std::ostringstream ss;

@@ -230,6 +230,8 @@ TEST(Evaluate, DatasetOfMaps) {
   dir.write("ds/splits/test.txt", "s_a\ns_b\ns_c\n");
   write_map(dir.file("maps/s_a_s_b.map"), iota(a.num_vertices()));
   write_map(dir.file("maps/s_c_s_b.map"), iota(a.num_vertices()));
+  // A temporary file that a killed writer left behind is not a map of the folder.
+  dir.write("maps/.s_a_s_c.tmp12345-0.map", "0\n1\n");
   DatasetEvalOptions opt;
   opt.root = dir.file("ds");
   opt.maps_dir = dir.file("maps");

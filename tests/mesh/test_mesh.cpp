@@ -241,6 +241,49 @@ TEST(Mesh, AtomicWriteFollowsSymlinksAndRefusesSpecialFiles) {
   EXPECT_THROW(atomic_write_string(dir.path.string(), "x"), InputError);
 }
 
+// Inputs that are not regular files are refused before they are opened: /dev/zero would be
+// read without end, a FIFO would block.
+TEST(Mesh, ReadingRefusesDevicesAndFifos) {
+  TempDir dir;
+  const std::string fifo = dir.file("in.off");
+  ASSERT_EQ(::mkfifo(fifo.c_str(), 0600), 0);
+  for (const std::string& path : {std::string("/dev/zero"), fifo}) {
+    try {
+      read_file_bytes(path);
+      ADD_FAILURE() << "no error for " << path;
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find(path + ": cannot read: it is not a regular file"), std::string::npos)
+          << e.what();
+    }
+  }
+  EXPECT_THROW(read_mesh(fifo), InputError);
+}
+
+// A long output name (up to the file systems' 255 bytes) is written, staged or not: the
+// temporary names stay short. A longer one is refused by name before anything is written.
+TEST(Mesh, LongOutputNamesAreWrittenAndTooLongOnesRefused) {
+  TempDir dir;
+  const std::string longest = dir.file(std::string(251, 'a') + ".map");
+  atomic_write_string(longest, "1\n");
+  EXPECT_EQ(test::slurp(longest), "1\n");
+  {
+    StagedOutputs out;
+    out.stage(longest, [&](const std::string& tmp) { atomic_write_string(tmp, "2\n"); });
+    out.commit();
+  }
+  EXPECT_EQ(test::slurp(longest), "2\n");
+  const std::string over = dir.file(std::string(252, 'b') + ".map");
+  try {
+    atomic_write_string(over, "x");
+    ADD_FAILURE() << "no error for a 256-byte name";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("the file name is 256 bytes long"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(require_file_name_length(over), InputError);
+  EXPECT_NO_THROW(require_file_name_length(longest));
+  EXPECT_EQ(std::distance(std::filesystem::directory_iterator(dir.path), {}), 1);
+}
+
 // The outputs of one run are renamed into place together: a run that fails after staging
 // some of them leaves every file as it was, and no temporary file behind.
 TEST(Mesh, StagedOutputsCommitTogetherOrNotAtAll) {

@@ -1,6 +1,7 @@
 // Small file helpers shared by the library and the apps.
 #pragma once
 
+#include <cstddef>
 #include <functional>
 #include <string>
 #include <vector>
@@ -49,7 +50,13 @@ void atomic_write_string(const std::string& path, const std::string& contents,
 // Lower-case extension with the dot (".off"), or "" when there is none.
 std::string file_extension(const std::string& path);
 
-// Whole file as bytes; throws InputError naming the file when it cannot be read.
+// Whole file as bytes; throws InputError naming the file when it cannot be read or is not a
+// regular file (a device or a FIFO is refused before it is opened).
 std::string read_file_bytes(const std::string& path);
+
+// Refuses (InputError naming the path) an output whose file name is longer than file systems
+// allow (255 bytes), so that a tool can say so before its work rather than at the write.
+constexpr std::size_t kMaxFileNameBytes = 255;
+void require_file_name_length(const std::string& path);
 
 }  // namespace gfm
