@@ -1,7 +1,9 @@
 // gfm._gfm: the compiled part of the Python package gfm (python/gfm/__init__.py re-exports
 // it). The errors, the helpers every part uses, and the module's definition.
 #include <cstdint>
+#include <exception>
 #include <limits>
+#include <system_error>
 
 #include "bindings.h"
 #include "gfm/util/error.h"
@@ -15,6 +17,15 @@ void bind_errors(py::module_& m) {
   py::register_exception<InputError>(m, "InputError", PyExc_ValueError);
   py::register_exception<NumericalError>(m, "NumericalError", PyExc_ArithmeticError);
   py::register_exception<InternalError>(m, "InternalError", PyExc_RuntimeError);
+  // A write that the machine failed (a full disk, an I/O error; util/fileio.h): OSError with
+  // its errno, as Python's own file functions raise it.
+  py::register_exception_translator([](std::exception_ptr p) {
+    try {
+      if (p) std::rethrow_exception(p);
+    } catch (const std::system_error& e) {
+      PyErr_SetObject(PyExc_OSError, py::make_tuple(e.code().value(), e.what()).ptr());
+    }
+  });
 }
 
 namespace {

@@ -101,8 +101,8 @@ RemeshedCopy remeshed_copy(const Mesh& mesh, const Eigen::VectorXi& vts, double 
     if (!file.empty()) {
       try {
         write_cached_remesh(file, key, copy.mesh);
-      } catch (const std::exception&) {
-        // An unwritable cache only costs time.
+      } catch (const std::exception& e) {
+        warn_cache_write_failure(e);  // an unwritable cache only costs time
       }
     }
   }

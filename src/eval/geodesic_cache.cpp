@@ -154,7 +154,8 @@ void GeodesicCache::write_row(int v, const std::vector<double>& r) {
     atomic_write_string((fs::path(folder_) / ("row-" + std::to_string(v) + ".bin")).string(),
                         sealed_entry(header, payload), Durability::cache);
     rows_on_disk_.insert(v);
-  } catch (const std::exception&) {
+  } catch (const std::exception& e) {
+    warn_cache_write_failure(e);
   }
 }
 
@@ -177,7 +178,8 @@ void GeodesicCache::write_pairs(const std::vector<std::pair<std::uint64_t, doubl
                 counter++);
   try {
     atomic_write_string((fs::path(folder_) / name).string(), sealed_entry(header, payload), Durability::cache);
-  } catch (const std::exception&) {
+  } catch (const std::exception& e) {
+    warn_cache_write_failure(e);
   }
 }
 

@@ -449,12 +449,12 @@ void save_model(const std::string& path, const ModelFile& m) {
 
   atomic_write(path, [&](const std::string& tmp) {
     std::ofstream out(tmp, std::ios::binary);
-    if (!out) throw InputError(path + ": cannot open for writing: " + std::strerror(errno));
+    if (!out) throw_write_failure(path, "cannot open for writing", errno);
     out.write(header.str().data(), static_cast<std::streamsize>(header.size()));
     out.write(text.data(), static_cast<std::streamsize>(text.size()));
     out.write(payload.str().data(), static_cast<std::streamsize>(payload.size()));
     out.close();
-    if (!out) throw InputError(path + ": write failed: " + std::strerror(errno));
+    if (!out) throw_write_failure(path, "write failed", errno);
   });
 }
 

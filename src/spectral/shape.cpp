@@ -125,8 +125,8 @@ Shape make_shape(const Mesh& mesh, const ShapeOptions& options, const std::strin
   if (!file.empty()) {
     try {
       write_cached_basis(file, key, s.basis);
-    } catch (const std::exception&) {
-      // An unwritable cache only costs time; the basis is still returned.
+    } catch (const std::exception& e) {
+      warn_cache_write_failure(e);  // an unwritable cache only costs time; the basis is still returned
     }
   }
   return s;

@@ -11,6 +11,7 @@
 #include <filesystem>
 #include <fstream>
 #include <sstream>
+#include <system_error>
 
 #include "gfm/util/error.h"
 
@@ -86,8 +87,11 @@ std::string write_temporary(const std::string& path, const fs::path& target,
   try {
     write(tmp);
     if (durability == Durability::durable)
-      if (const int err = sync_path(tmp, O_RDONLY))
-        throw InputError(path + ": cannot flush to disk: " + std::strerror(err));
+      if (const int err = sync_path(tmp, O_RDONLY)) throw_write_failure(path, "cannot flush to disk", err);
+  } catch (const std::system_error& e) {
+    std::error_code ec;
+    fs::remove(tmp, ec);
+    throw std::system_error(e.code(), path + ": cannot write");  // the final name, not the temporary one
   } catch (...) {
     std::error_code ec;
     fs::remove(tmp, ec);
@@ -138,13 +142,25 @@ StagedOutputs::~StagedOutputs() {
   }
 }
 
+void throw_write_failure(const std::string& path, const std::string& what, int err) {
+  if (err == ENOSPC || err == EDQUOT || err == EIO || err == EROFS)
+    throw std::system_error(err, std::generic_category(), path + ": " + what);
+  throw InputError(path + ": " + what + ": " + std::strerror(err));
+}
+
+void warn_cache_write_failure(const std::exception& e) {
+  static std::atomic<bool> warned{false};
+  if (!warned.exchange(true))
+    std::fprintf(stderr, "warning: the cache cannot be written: %s; results are computed but not kept\n", e.what());
+}
+
 void atomic_write_string(const std::string& path, const std::string& contents, Durability durability) {
   const auto write = [&](const std::string& tmp) {
     std::ofstream out(tmp, std::ios::binary);
-    if (!out) throw InputError(path + ": cannot open for writing: " + std::strerror(errno));
+    if (!out) throw_write_failure(path, "cannot open for writing", errno);
     out.write(contents.data(), static_cast<std::streamsize>(contents.size()));
     out.close();
-    if (!out) throw InputError(path + ": write failed: " + std::strerror(errno));
+    if (!out) throw_write_failure(path, "write failed", errno);
   };
   atomic_write(path, write, durability);
 }

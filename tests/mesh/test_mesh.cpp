@@ -2,7 +2,9 @@
 
 #include <gtest/gtest.h>
 
+#include <cerrno>
 #include <limits>
+#include <system_error>
 
 #include <sys/stat.h>
 
@@ -282,6 +284,37 @@ TEST(Mesh, LongOutputNamesAreWrittenAndTooLongOnesRefused) {
   EXPECT_THROW(require_file_name_length(over), InputError);
   EXPECT_NO_THROW(require_file_name_length(longest));
   EXPECT_EQ(std::distance(std::filesystem::directory_iterator(dir.path), {}), 1);
+}
+
+// A write that the machine fails (here an injected ENOSPC, as a full disk gives) is a
+// std::system_error naming the output, not its temporary file, and the old file stays; a
+// failure of the caller's making (a permission) stays an InputError.
+TEST(Mesh, AFullDiskNamesTheOutputAndKeepsTheOldFile) {
+  TempDir dir;
+  const std::string out = dir.file("out.map");
+  atomic_write_string(out, "old\n");
+  for (bool staged : {false, true}) {
+    try {
+      const auto full = [&](const std::string& tmp) {
+        atomic_write_string(tmp, "partial");
+        throw_write_failure(tmp, "write failed", ENOSPC);
+      };
+      if (staged) {
+        StagedOutputs outputs;
+        outputs.stage(out, full);
+      } else {
+        atomic_write(out, full);
+      }
+      ADD_FAILURE() << "no error";
+    } catch (const std::system_error& e) {
+      EXPECT_EQ(e.code().value(), ENOSPC);
+      EXPECT_EQ(std::string(e.what()).rfind(out + ": cannot write: ", 0), 0u) << e.what();
+      EXPECT_EQ(std::string(e.what()).find(".tmp"), std::string::npos) << e.what();
+    }
+    EXPECT_EQ(test::slurp(out), "old\n");
+    EXPECT_EQ(std::distance(std::filesystem::directory_iterator(dir.path), {}), 1);
+  }
+  EXPECT_THROW(throw_write_failure(out, "cannot open for writing", EACCES), InputError);
 }
 
 // The outputs of one run are renamed into place together: a run that fails after staging

@@ -1,7 +1,8 @@
 // Error types of the toolkit. The library throws; it never exits. It throws these three
 // only: InputError for what a user or a caller got wrong, NumericalError for a computation
 // that failed on valid input, InternalError (through GFM_ASSERT) for a broken invariant. The
-// tools map them to exit codes 2, 3 and 4 (apps/app_common.h).
+// tools map them to exit codes 2, 3 and 4 (apps/app_common.h). A write that the machine fails
+// (a full disk, an I/O error) throws std::system_error (util/fileio.h), exit code 4 too.
 #pragma once
 
 #include <stdexcept>

@@ -2,6 +2,7 @@
 #pragma once
 
 #include <cstddef>
+#include <exception>
 #include <functional>
 #include <string>
 #include <vector>
@@ -20,8 +21,22 @@ enum class Durability { durable, cache };
 // file is removed and `path` is left as it was. A symlink given as `path` is followed (its
 // target is replaced, the link stays); a folder, device, FIFO or socket is refused with
 // InputError before `write` runs.
+// A write that fails on the machine's side (the disk full, a quota, an I/O error) throws
+// std::system_error through throw_write_failure, which atomic_write passes on naming `path`
+// (not the temporary file); the tools exit 4 on it.
 void atomic_write(const std::string& path, const std::function<void(const std::string&)>& write,
                   Durability durability = Durability::durable);
+
+// Throws for a failed write of `path` (what: "cannot open for writing", "write failed", ...)
+// with the errno value err: std::system_error when the machine is at fault (ENOSPC, EDQUOT,
+// EIO, EROFS; "PATH: what: No space left on device"), InputError otherwise (a permission, a
+// bad name).
+[[noreturn]] void throw_write_failure(const std::string& path, const std::string& what, int err);
+
+// A cache entry that could not be written only costs time: the first such failure of the
+// process is reported on stderr ("warning: the cache cannot be written: ..."), the rest are
+// silent. Thread-safe.
+void warn_cache_write_failure(const std::exception& e);
 
 // The outputs of one run, committed together: stage() writes each to its temporary file at
 // once (with the checks of atomic_write), commit() renames them all into place. Outputs
