@@ -101,6 +101,17 @@ struct Log {
   }
 };
 
+// Removes the temporary files that killed runs left in each folder (remove_orphan_temporaries),
+// saying how many; "" entries are skipped. Over MPI ranks, rank 0 alone does it.
+inline void remove_orphans(const Log& log, std::initializer_list<std::string> dirs) {
+  if (mpi::rank() != 0) return;
+  for (const std::string& d : dirs) {
+    if (d.empty()) continue;
+    if (const int n = remove_orphan_temporaries(d))
+      log("removed %d temporary file(s) that killed runs left in %s", n, d.c_str());
+  }
+}
+
 // Options for reading meshes and computing bases, bound into a ShapeOptions.
 struct ShapeCli {
   std::string cache_dir = default_cache_dir();
@@ -122,11 +133,22 @@ struct ShapeCli {
         ->capture_default_str();
     app.add_flag("--allow-components", o.policy.allow_components, "Accept meshes with several connected components");
     app.add_flag("--allow-non-manifold", o.policy.allow_non_manifold, "Accept non-manifold edges");
+    app.add_flag("--weld,!--no-weld", o.policy.weld,
+                 "Weld seams: boundary vertices at exactly the position of another (maps keep the files' vertex ids)")
+        ->capture_default_str();
+
     // Zero-area triangles and unreferenced vertices stay errors here: the first have no
     // cotangent weights, the second no mass, so no Laplacian basis exists for them.
   }
   void finish(ShapeOptions& o) const { o.cache_dir = no_cache ? std::string() : cache_dir; }
 };
+
+// The folder that holds `path` ("." for a bare name; "" for an empty path).
+inline std::string folder_of(const std::string& path) {
+  if (path.empty()) return "";
+  const std::filesystem::path p(path);
+  return p.has_parent_path() ? p.parent_path().string() : std::string(".");
+}
 
 // Throws InputError if the folder that would hold `path` does not exist (checked before
 // any long computation, so that a typo does not cost the whole run).

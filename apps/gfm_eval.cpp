@@ -201,17 +201,21 @@ void EvalTool::check_and_configure() {
 
 Evaluation EvalTool::evaluate_pair() {
   Evaluation ev;
-  const Mesh m1 = read_mesh(source);
+  // Maps and ground truth hold the files' vertex ids; the target's are turned into its mesh's
+  // (a welded seam), where the geodesics are.
+  MeshReport r1, r2;
+  (void)read_mesh(source, MeshCheckPolicy(), &r1);
   log("reading %s", target.c_str());
-  const Mesh m2 = normalize_unit_area(read_mesh(target));
-  const Eigen::VectorXi T12 = read_map(map_path, m1.num_vertices(), m2.num_vertices());
-  const Eigen::VectorXi vts1 = read_gt(source_vts, m1.num_vertices()), vts2 = read_gt(target_vts, m2.num_vertices());
+  const Mesh m2 = normalize_unit_area(read_mesh(target, MeshCheckPolicy(), &r2));
+  const int n1 = r1.input_vertices, n2 = r2.input_vertices;
+  const Eigen::VectorXi T12 = to_mesh_ids(read_map(map_path, n1, n2), r2.input_to_vertex);
+  const Eigen::VectorXi vts1 = read_gt(source_vts, n1), vts2 = to_mesh_ids(read_gt(target_vts, n2), r2.input_to_vertex);
   if (vts1.size() != vts2.size())
     throw InputError(source_vts + ": has " + std::to_string(vts1.size()) + " lines but " + target_vts + " has " +
                      std::to_string(vts2.size()));
   Eigen::VectorXi sym1;
   if (!source_sym.empty()) {
-    sym1 = read_gt(source_sym, m1.num_vertices());
+    sym1 = read_gt(source_sym, n1);
     if (sym1.size() != vts1.size())
       throw InputError(source_sym + ": has " + std::to_string(sym1.size()) + " lines but " + source_vts + " has " +
                        std::to_string(vts1.size()));
@@ -284,6 +288,8 @@ int main(int argc, char** argv) {
     }
     app::apply_threads(tool.threads);
     tool.check_and_configure();
+    app::remove_orphans(tool.log, {tool.gopt.cache_dir});
+
     // Over MPI ranks only the dataset mode splits its work (by target shape); rank 0 alone
     // prints and writes the results.
     const Evaluation ev = tool.pair->parsed() ? tool.evaluate_pair() : tool.evaluate_folder();

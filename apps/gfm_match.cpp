@@ -316,7 +316,8 @@ void MatchTool::match_batch() {
     } else {
       r = match_shapes(s1, s2, match, report);
     }
-    write_map((std::filesystem::path(out_dir) / (a + "_" + b + ".map")).string(), r.T12);
+    write_map((std::filesystem::path(out_dir) / (a + "_" + b + ".map")).string(),
+              map_to_input_ids(r.T12, s1.input_to_vertex, s2.input_to_vertex));
     log("%s%zu/%zu %s -> %s", rank.c_str(), i + 1, pairs.size(), a.c_str(), b.c_str());
   }
   mpi::barrier();
@@ -370,13 +371,14 @@ void MatchTool::match_pair() {
     outputs.stage(colors_prefix + ".source.ply", [&](const std::string& tmp) { write_mesh(tmp, m1, col1); });
     outputs.stage(colors_prefix + ".target.ply", [&](const std::string& tmp) { write_mesh(tmp, m2, col2); });
   }
-  outputs.stage(output, [&](const std::string& tmp) { write_map(tmp, r.T12); });
+  const Eigen::VectorXi T12 = map_to_input_ids(r.T12, s1.input_to_vertex, s2.input_to_vertex);  // the files' ids
+  outputs.stage(output, [&](const std::string& tmp) { write_map(tmp, T12); });
   outputs.commit();
   if (!fmap_out.empty())
     log("wrote %s (%dx%d)", fmap_out.c_str(), static_cast<int>(r.C21.rows()), static_cast<int>(r.C21.cols()));
   if (!colors_prefix.empty())
     log("wrote %s.source.ply and %s.target.ply", colors_prefix.c_str(), colors_prefix.c_str());
-  log("wrote %s (%d lines)", output.c_str(), static_cast<int>(r.T12.size()));
+  log("wrote %s (%d lines)", output.c_str(), static_cast<int>(T12.size()));
 }
 
 }  // namespace
@@ -399,6 +401,8 @@ int main(int argc, char** argv) {
     app::apply_threads(tool.threads);
     tool.check_options();
     tool.prepare();
+    app::remove_orphans(tool.log, {tool.shape_opt.cache_dir, tool.batch() ? tool.out_dir : std::string(),
+                                   tool.batch() ? std::string() : app::folder_of(tool.output)});
     if (tool.batch())
       tool.match_batch();
     else

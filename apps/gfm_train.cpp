@@ -351,6 +351,7 @@ TrainHooks TrainTool::make_hooks() {
 }
 
 void TrainTool::run() {
+  app::remove_orphans(log, {cfg.cache_dir, cfg.output});
   TrainResult r;
   try {
     r = train(cfg, resume ? RunStart::resume : overwrite ? RunStart::overwrite : RunStart::fresh, make_hooks());

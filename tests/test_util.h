@@ -15,6 +15,7 @@
 #include <random>
 #include <sstream>
 #include <string>
+#include <vector>
 
 // GFM_TEST_UNDER_ASAN: compiled with AddressSanitizer (GCC defines __SANITIZE_ADDRESS__,
 // clang answers __has_feature).
@@ -128,6 +129,46 @@ inline Mesh bumpy_sphere(int levels) {
     m.V(i, 0) *= 1.4;  // elongate: break near-degeneracies further
   }
   return m;
+}
+
+// A bumpy nx by ny grid (a disc with no symmetry) cut along the grid line x = column from
+// row `from` to row `to`: the vertices strictly inside the cut are duplicated (appended after
+// the grid's, in row order) and the triangles right of the line use the copies, as a UV seam
+// leaves a surface. *copied receives the grid vertex each copy duplicates.
+inline Mesh slit_grid(int nx, int ny, int column, int from, int to, Mesh* whole = nullptr,
+                      std::vector<int>* copied = nullptr) {
+  Mesh m = grid_rectangle(nx, ny, 1.0, double(ny) / nx);
+  for (int i = 0; i < m.num_vertices(); ++i)
+    m.V(i, 2) = 0.08 * std::sin(7.0 * m.V(i, 0) + 1.0) * std::cos(5.0 * m.V(i, 1)) + 0.05 * m.V(i, 0) * m.V(i, 1);
+  if (whole) *whole = m;
+  const int n = m.num_vertices();
+  std::vector<int> copy_of(static_cast<std::size_t>(n), -1), src;
+  for (int j = from + 1; j < to; ++j) {
+    const int v = j * (nx + 1) + column;
+    copy_of[static_cast<std::size_t>(v)] = n + static_cast<int>(src.size());
+    src.push_back(v);
+  }
+  Mesh out = m;
+  out.V.conservativeResize(n + static_cast<int>(src.size()), 3);
+  for (std::size_t c = 0; c < src.size(); ++c) out.V.row(n + static_cast<int>(c)) = m.V.row(src[c]);
+  const double x = double(column) / nx;
+  for (int f = 0; f < m.num_faces(); ++f) {
+    const double cx = (m.V(m.F(f, 0), 0) + m.V(m.F(f, 1), 0) + m.V(m.F(f, 2), 0)) / 3;
+    if (cx < x) continue;
+    for (int c = 0; c < 3; ++c)
+      if (copy_of[static_cast<std::size_t>(m.F(f, c))] >= 0) out.F(f, c) = copy_of[static_cast<std::size_t>(m.F(f, c))];
+  }
+  if (copied) *copied = src;
+  return out;
+}
+
+// Writes a mesh as OBJ with every coordinate exact (17 significant digits).
+inline void write_exact_obj(const std::string& path, const Mesh& m) {
+  std::ofstream out(path);
+  out.precision(17);
+  for (int i = 0; i < m.num_vertices(); ++i) out << "v " << m.V(i, 0) << " " << m.V(i, 1) << " " << m.V(i, 2) << "\n";
+  for (int f = 0; f < m.num_faces(); ++f)
+    out << "f " << m.F(f, 0) + 1 << " " << m.F(f, 1) + 1 << " " << m.F(f, 2) + 1 << "\n";
 }
 
 // A random permutation of 0..n-1 from a fixed seed.

@@ -115,9 +115,14 @@ Match run_match(const ShapeInput& source, const ShapeInput& target, const ModelI
   const Shape& s1 = resolve_shape(source, so, a.source_up, made1);
   const Shape& s2 = resolve_shape(target, so, a.target_up, made2);
   Match out;
+  // T12 over the files' vertex ids (a welded seam, mesh.h), as gfm-match writes it.
+  auto file_ids = [&](Match& m) {
+    m.result.T12 = map_to_input_ids(m.result.T12, s1.input_to_vertex, s2.input_to_vertex);
+    return std::move(m);
+  };
   if (!model) {
     out.result = match_shapes(s1, s2, mo);
-    return out;
+    return file_ids(out);
   }
   out.result = with_model(*model, a.batch_norm, [&](const LearnedModel& m) {
     std::optional<LearnedModel> adapted;
@@ -129,7 +134,7 @@ Match run_match(const ShapeInput& source, const ShapeInput& target, const ModelI
     return a.extract == Extraction::Features ? match_shapes_by_features(s1, s2, used, mo)
                                              : match_shapes_with_model(s1, s2, used, mo);
   });
-  return out;
+  return file_ids(out);
 }
 
 void bind_match_function(py::module_& m) {

@@ -270,7 +270,9 @@ Evaluation evaluate_dataset(const DatasetEvalOptions& options, const EvalProgres
   auto vertex_count = [&](const std::string& name) {
     auto it = num_vertices.find(name);
     if (it != num_vertices.end()) return it->second;
-    return num_vertices[name] = read_mesh(ds.mesh_path(name)).num_vertices();
+    MeshReport report;
+    (void)read_mesh(ds.mesh_path(name), MeshCheckPolicy(), &report);
+    return num_vertices[name] = report.input_vertices;
   };
   auto read_gt = [&](const std::string& name, bool sym, int nv) {
     const std::string p = ds.vts_path(name, sym);
@@ -294,15 +296,18 @@ Evaluation evaluate_dataset(const DatasetEvalOptions& options, const EvalProgres
   for (const auto& [target, idx] : by_target) {
     if (!mpi::owns(++group)) continue;
     for (std::size_t i : idx) mine[i] = 1;
-    const Mesh m2 = normalize_unit_area(read_mesh(ds.mesh_path(target)));
-    num_vertices[target] = m2.num_vertices();
-    const Eigen::VectorXi vts2 = read_gt(target, false, m2.num_vertices());
+    // Maps and ground truth hold the files' vertex ids; the target's are turned into its
+    // mesh's (a welded seam), where the geodesics are.
+    MeshReport report2;
+    const Mesh m2 = normalize_unit_area(read_mesh(ds.mesh_path(target), MeshCheckPolicy(), &report2));
+    const int n2 = num_vertices[target] = report2.input_vertices;
+    const Eigen::VectorXi vts2 = to_mesh_ids(read_gt(target, false, n2), report2.input_to_vertex);
     std::vector<Eigen::VectorXi> maps(idx.size()), vts1(idx.size()), sym1(idx.size());
     std::vector<MapToEvaluate> batch(idx.size());
     for (std::size_t j = 0; j < idx.size(); ++j) {
       const EvaluatedPair& p = ev.pairs[idx[j]];
       const int n1 = vertex_count(p.source);
-      maps[j] = read_map(p.map_path, n1, m2.num_vertices());
+      maps[j] = to_mesh_ids(read_map(p.map_path, n1, n2), report2.input_to_vertex);
       vts1[j] = read_gt(p.source, false, n1);
       if (vts1[j].size() != vts2.size())
         throw InputError(ds.vts_path(p.source) + ": has " + std::to_string(vts1[j].size()) + " lines but " +

@@ -71,6 +71,8 @@ void GeodesicCache::open(const std::string& cache_dir, const Mesh& mesh,
     folder_.clear();  // an unusable cache only costs time
     return;
   }
+  remove_orphan_temporaries(folder_);  // rows a killed run was writing
+
   std::vector<fs::path> pairs_files;
   for (const auto& e : fs::directory_iterator(folder_, ec)) {
     const std::string name = e.path().filename().string();

@@ -91,7 +91,115 @@ void check_nonfinite_tokens(const std::string& path, const std::string& bytes, c
   }
 }
 
+// For each vertex, the vertex it is welded into (itself when none), as weld_seams describes;
+// returns how many are welded into another.
+int seam_roots(const Mesh& mesh, std::vector<int>& root) {
+  const int nv = mesh.num_vertices(), nf = mesh.num_faces();
+  root.resize(static_cast<std::size_t>(nv));
+  std::iota(root.begin(), root.end(), 0);
+  std::unordered_map<long long, int> edge_count;
+  edge_count.reserve(static_cast<std::size_t>(nf) * 3);
+  for (int f = 0; f < nf; ++f)
+    for (int c = 0; c < 3; ++c) {
+      const long long a = std::min(mesh.F(f, c), mesh.F(f, (c + 1) % 3));
+      const long long b = std::max(mesh.F(f, c), mesh.F(f, (c + 1) % 3));
+      ++edge_count[a * nv + b];
+    }
+  std::vector<char> boundary(static_cast<std::size_t>(nv), 0);
+  for (const auto& [key, count] : edge_count)
+    if (count == 1) boundary[static_cast<std::size_t>(key / nv)] = boundary[static_cast<std::size_t>(key % nv)] = 1;
+  std::vector<int> b;
+  for (int i = 0; i < nv; ++i)
+    if (boundary[static_cast<std::size_t>(i)] && mesh.V.row(i).allFinite()) b.push_back(i);
+  auto less = [&](int i, int j) {
+    for (int c = 0; c < 3; ++c)
+      if (mesh.V(i, c) != mesh.V(j, c)) return mesh.V(i, c) < mesh.V(j, c);
+    return i < j;
+  };
+  std::sort(b.begin(), b.end(), less);
+  // Groups of equal positions; a group two of whose members share a triangle is dropped.
+  std::vector<int> group(static_cast<std::size_t>(nv), -1), first;
+  for (std::size_t s = 0; s < b.size();) {
+    std::size_t e = s + 1;
+    while (e < b.size() && mesh.V.row(b[e]) == mesh.V.row(b[s])) ++e;
+    if (e - s > 1) {
+      for (std::size_t t = s; t < e; ++t) group[static_cast<std::size_t>(b[t])] = static_cast<int>(first.size());
+      first.push_back(b[s]);  // the lowest-numbered member
+    }
+    s = e;
+  }
+  std::vector<char> dropped(first.size(), 0);
+  for (int f = 0; f < nf; ++f)
+    for (int c = 0; c < 3; ++c) {
+      const int g = group[static_cast<std::size_t>(mesh.F(f, c))];
+      if (g >= 0 && g == group[static_cast<std::size_t>(mesh.F(f, (c + 1) % 3))])
+        dropped[static_cast<std::size_t>(g)] = 1;
+    }
+  int merged = 0;
+  for (int i = 0; i < nv; ++i) {
+    const int g = group[static_cast<std::size_t>(i)];
+    if (g < 0 || dropped[static_cast<std::size_t>(g)] || first[static_cast<std::size_t>(g)] == i) continue;
+    root[static_cast<std::size_t>(i)] = first[static_cast<std::size_t>(g)];
+    ++merged;
+  }
+  return merged;
+}
+
 }  // namespace
+
+SeamWeld weld_seams(Mesh& mesh) {
+  SeamWeld w;
+  std::vector<int> root;
+  w.merged = seam_roots(mesh, root);
+  if (w.merged == 0) return w;
+  const int nv = mesh.num_vertices();
+  std::vector<int> kept(static_cast<std::size_t>(nv), -1);
+  int next = 0;
+  for (int i = 0; i < nv; ++i)
+    if (root[static_cast<std::size_t>(i)] == i) kept[static_cast<std::size_t>(i)] = next++;
+  w.input_to_vertex.resize(nv);
+  Eigen::MatrixXd V(next, 3);
+  for (int i = 0; i < nv; ++i) {
+    w.input_to_vertex(i) = kept[static_cast<std::size_t>(root[static_cast<std::size_t>(i)])];  // a root is lower
+    if (root[static_cast<std::size_t>(i)] == i) V.row(w.input_to_vertex(i)) = mesh.V.row(i);
+  }
+  for (int f = 0; f < mesh.num_faces(); ++f)
+    for (int c = 0; c < 3; ++c) mesh.F(f, c) = w.input_to_vertex(mesh.F(f, c));
+  mesh.V = std::move(V);
+  return w;
+}
+
+Eigen::VectorXi to_mesh_ids(const Eigen::VectorXi& input_ids, const Eigen::VectorXi& input_to_vertex,
+                            const std::string& what) {
+  if (input_to_vertex.size() == 0) return input_ids;
+  Eigen::VectorXi out(input_ids.size());
+  for (Eigen::Index i = 0; i < input_ids.size(); ++i) {
+    if (input_ids(i) < 0 || input_ids(i) >= input_to_vertex.size())
+      throw InputError(what + ": entry " + std::to_string(i) + " is vertex " + std::to_string(input_ids(i)) +
+                       ", out of range [0, " + std::to_string(input_to_vertex.size()) + ")");
+    out(i) = input_to_vertex(input_ids(i));
+  }
+  return out;
+}
+
+Eigen::VectorXi map_to_input_ids(const Eigen::VectorXi& T12, const Eigen::VectorXi& source_input_to_vertex,
+                                 const Eigen::VectorXi& target_input_to_vertex) {
+  Eigen::VectorXi lowest;  // target vertex -> its lowest file id
+  if (target_input_to_vertex.size()) {
+    lowest = Eigen::VectorXi::Constant(target_input_to_vertex.maxCoeff() + 1, -1);
+    for (Eigen::Index i = target_input_to_vertex.size() - 1; i >= 0; --i)
+      lowest(target_input_to_vertex(i)) = static_cast<int>(i);
+  }
+  const Eigen::VectorXi rows = source_input_to_vertex.size()
+                                   ? source_input_to_vertex
+                                   : Eigen::VectorXi::LinSpaced(T12.size(), 0, static_cast<int>(T12.size()) - 1);
+  Eigen::VectorXi out(rows.size());
+  for (Eigen::Index i = 0; i < rows.size(); ++i) {
+    const int t = T12(rows(i));
+    out(i) = lowest.size() ? lowest(t) : t;
+  }
+  return out;
+}
 
 Mesh read_mesh(const std::string& path, const MeshCheckPolicy& policy, MeshReport* report_out) {
   silence_openmesh();
@@ -162,7 +270,29 @@ Mesh read_mesh(const std::string& path, const MeshCheckPolicy& policy, MeshRepor
     report.warnings.push_back(path + ": " + std::to_string(report.polygons_triangulated) +
                               " polygon(s) with more than 3 corners were fan-triangulated");
 
-  MeshReport checks = check_mesh(mesh, policy, path);
+  report.input_vertices = mesh.num_vertices();
+  Mesh probe;  // without welding, only to count the seams
+  SeamWeld weld = policy.weld ? weld_seams(mesh) : weld_seams(probe = mesh);
+  if (weld.merged > 0 && policy.weld) {
+    report.seam_vertices_welded = weld.merged;
+    report.input_to_vertex = std::move(weld.input_to_vertex);
+    report.warnings.push_back(path + ": " + std::to_string(weld.merged) +
+                              " seam vertex(es) welded (boundary vertices at exactly the position of another); "
+                              "maps and .vts files keep the file's vertex ids (--no-weld keeps the seams apart)");
+  } else if (weld.merged > 0) {
+    report.warnings.push_back(path + ": " + std::to_string(weld.merged) +
+                              " boundary vertex(es) lie at exactly the position of another (a seam): the surface "
+                              "stays cut there, which splits its Laplacian (welding is the default without --no-weld)");
+  }
+
+  MeshReport checks;
+  try {
+    checks = check_mesh(mesh, policy, path);
+  } catch (const InputError& e) {
+    if (report.seam_vertices_welded == 0) throw;
+    throw InputError(std::string(e.what()) + " (after welding " + std::to_string(report.seam_vertices_welded) +
+                     " seam vertices; --no-weld keeps them apart)");
+  }
   report.components = checks.components;
   report.warnings.insert(report.warnings.end(), checks.warnings.begin(), checks.warnings.end());
   if (report_out) *report_out = report;

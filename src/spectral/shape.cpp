@@ -157,10 +157,14 @@ void turn_up(Shape& shape, const std::string& axis) {
 }
 
 Shape load_shape(const std::string& path, const ShapeOptions& options) {
-  const Mesh mesh = read_mesh(path, options.policy);
+  MeshReport report;
+  const Mesh mesh = read_mesh(path, options.policy, &report);
   Shape s = make_shape(mesh, options, path);
   s.name = fs::path(path).stem().string();
   s.path = path;
+  s.input_to_vertex = std::move(report.input_to_vertex);
+  for (const std::string& w : report.warnings) std::cerr << "warning: " << w << "\n";
+  s.warnings.insert(s.warnings.begin(), report.warnings.begin(), report.warnings.end());
   return s;
 }
 

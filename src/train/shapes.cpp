@@ -46,14 +46,15 @@ std::vector<DataShape> load_split(const Dataset& ds, const std::vector<std::stri
     if (need == GroundTruthNeed::None) {
       // No ground truth is read.
     } else if (cfg.ground_truth == GroundTruthType::Identity) {
-      // Vertex v of every shape corresponds to vertex v of every other one.
-      out[i].vts = Eigen::VectorXi::LinSpaced(out[i].shape.num_vertices(), 0, out[i].shape.num_vertices() - 1);
+      // Vertex v of every shape's file corresponds to vertex v of every other one.
+      const int n = out[i].shape.input_vertices();
+      out[i].vts = to_mesh_ids(Eigen::VectorXi::LinSpaced(n, 0, n - 1), out[i].shape.input_to_vertex);
     } else if (const std::string vts = ds.vts_path(names[i]); !vts.empty() || need == GroundTruthNeed::Required) {
       if (vts.empty())
         throw InputError(ds.root + ": shape " + names[i] + " has no ground truth (corres/" + names[i] +
                          ".vts; use \"ground_truth\": \"identity\" for datasets with one connectivity, or train "
                          "without ground truth: --loss unsupervised)");
-      out[i].vts = read_vts(vts, out[i].shape.num_vertices());
+      out[i].vts = to_mesh_ids(read_vts(vts, out[i].shape.input_vertices()), out[i].shape.input_to_vertex, vts);
     }
     if (log && (i + 1) % 10 == 0)
       log("loaded " + std::to_string(i + 1) + " of " + std::to_string(names.size()) + " shapes");

@@ -1,15 +1,18 @@
 #include "gfm/util/fileio.h"
 
 #include <fcntl.h>
+#include <signal.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <atomic>
 #include <cerrno>
+#include <chrono>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <regex>
 #include <sstream>
 #include <system_error>
 
@@ -102,10 +105,10 @@ std::string write_temporary(const std::string& path, const fs::path& target,
 
 void rename_into_place(const std::string& path, const std::string& tmp, const fs::path& target, Durability durability) {
   if (std::rename(tmp.c_str(), target.c_str()) != 0) {
-    const std::string why = std::strerror(errno);
+    const int err = errno;
     std::error_code ec;
     fs::remove(tmp, ec);
-    throw InputError(path + ": cannot write: " + why);
+    throw_write_failure(path, "cannot write", err);
   }
   // The rename itself becomes durable with the folder; a folder that cannot be synced
   // (some network file systems) does not make the write fail.
@@ -152,6 +155,27 @@ void warn_cache_write_failure(const std::exception& e) {
   static std::atomic<bool> warned{false};
   if (!warned.exchange(true))
     std::fprintf(stderr, "warning: the cache cannot be written: %s; results are computed but not kept\n", e.what());
+}
+
+int remove_orphan_temporaries(const std::string& dir, double min_age_seconds) {
+  static const std::regex name(R"(^\..*\.tmp([0-9]{1,9})-[0-9]+(\.[^.]*)?$)");
+  std::error_code ec;
+  fs::directory_iterator it(dir, ec), end;
+  if (ec) return 0;
+  const auto now = fs::file_time_type::clock::now();
+  int removed = 0;
+  for (; it != end; it.increment(ec)) {
+    if (ec) break;
+    const std::string file = it->path().filename().string();
+    std::smatch m;
+    if (!std::regex_match(file, m, name) || !it->is_regular_file(ec)) continue;
+    const pid_t pid = static_cast<pid_t>(std::stol(m[1].str()));
+    if (pid == ::getpid() || ::kill(pid, 0) == 0 || errno == EPERM) continue;  // its writer runs
+    const auto modified = fs::last_write_time(it->path(), ec);
+    if (ec || std::chrono::duration<double>(now - modified).count() < min_age_seconds) continue;
+    if (fs::remove(it->path(), ec)) ++removed;
+  }
+  return removed;
 }
 
 void atomic_write_string(const std::string& path, const std::string& contents, Durability durability) {

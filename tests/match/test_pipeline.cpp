@@ -4,6 +4,9 @@
 #include <gtest/gtest.h>
 
 #include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
 
 #include <cstdlib>
 #include <filesystem>
@@ -237,8 +240,67 @@ TEST(MatchApp, BatchRefusesPairsThatWouldWriteOneFile) {
   EXPECT_TRUE(std::filesystem::is_empty(dir.file("maps")));
   EXPECT_FALSE(std::filesystem::exists(dir.file("cache")));  // refused before any shape was read
   dir.write("pairs.txt", "a b_c\na b_c\n");
+  // What a run killed mid-write an hour ago left (its pid is gone) is removed.
+  const pid_t child = ::fork();
+  if (child == 0) ::_exit(0);
+  ASSERT_EQ(::waitpid(child, nullptr, 0), child);
+  const std::string orphan = dir.write("maps/.a_b_c.tmp" + std::to_string(child) + "-0.map", "12\n");
+  std::filesystem::last_write_time(orphan, std::filesystem::file_time_type::clock::now() - std::chrono::hours(1));
   ASSERT_EQ(std::system(cmd.c_str()), 0) << read_file_bytes(dir.file("err.txt"));
+  EXPECT_FALSE(std::filesystem::exists(orphan));
   EXPECT_EQ(read_map(dir.file("maps/a_b_c.map"), m.num_vertices(), m.num_vertices()).size(), m.num_vertices());
+}
+
+// A target cut open along a seam (an OBJ whose slit vertices are duplicated) is matched as the
+// whole surface: the same map, byte for byte. A cut source gives a line for each of its file's
+// vertices, a copy the line of the vertex it duplicates. gfm-eval reads the files' ids, copies
+// included. --no-weld keeps the cut, and says so.
+TEST(MatchApp, SeamsAreWeldedAndMapsKeepTheFilesVertexIds) {
+  TempDir dir;
+  Mesh whole;
+  std::vector<int> copied;
+  const Mesh cut = test::slit_grid(16, 12, 8, 2, 10, &whole, &copied);
+  test::write_exact_obj(dir.file("whole.obj"), whole);
+  test::write_exact_obj(dir.file("cut.obj"), cut);
+  const int n = whole.num_vertices(), c = static_cast<int>(copied.size());
+  const std::string app = std::string(GFM_APP_DIR) + "/gfm-match";
+  auto run = [&](const std::string& a, const std::string& b, const std::string& out, const std::string& opts = "") {
+    const std::string cmd = app + " " + dir.file(a) + " " + dir.file(b) + " " + dir.file(out) +
+                            " --k 20 --zoomout 20:40:4 --k-store 40 --cache-dir " + dir.file("cache") + opts + " 2> " +
+                            dir.file(out + ".err");
+    return WEXITSTATUS(std::system(cmd.c_str()));
+  };
+  ASSERT_EQ(run("whole.obj", "whole.obj", "ww.map"), 0) << read_file_bytes(dir.file("ww.map.err"));
+  ASSERT_EQ(run("whole.obj", "cut.obj", "wc.map"), 0) << read_file_bytes(dir.file("wc.map.err"));
+  EXPECT_EQ(read_file_bytes(dir.file("wc.map")), read_file_bytes(dir.file("ww.map")));
+  EXPECT_NE(
+      read_file_bytes(dir.file("wc.map.err")).find(dir.file("cut.obj") + ": " + std::to_string(c) + " seam vertex"),
+      std::string::npos)
+      << read_file_bytes(dir.file("wc.map.err"));
+  ASSERT_EQ(run("cut.obj", "whole.obj", "cw.map"), 0) << read_file_bytes(dir.file("cw.map.err"));
+  const Eigen::VectorXi ww = read_map(dir.file("ww.map"), n, n), cw = read_map(dir.file("cw.map"), n + c, n);
+  EXPECT_EQ(cw.head(n), ww);
+  for (int j = 0; j < c; ++j) EXPECT_EQ(cw(n + j), ww(copied[j])) << "copy " << j;
+  // Kept apart, the cut changes the Laplacian and so the map.
+  ASSERT_EQ(run("whole.obj", "cut.obj", "kept.map", " --no-weld"), 0) << read_file_bytes(dir.file("kept.map.err"));
+  EXPECT_NE(read_file_bytes(dir.file("kept.map")), read_file_bytes(dir.file("ww.map")));
+  EXPECT_NE(read_file_bytes(dir.file("kept.map.err")).find("lie at exactly the position of another"),
+            std::string::npos);
+  // gfm-eval: the identity onto the cut grid, its slit vertices sent to their copies, and the
+  // whole grid's identity vts on both sides: every error is zero.
+  Eigen::VectorXi to_copies = Eigen::VectorXi::LinSpaced(n, 0, n - 1);
+  for (int j = 0; j < c; ++j) to_copies(copied[j]) = n + j;
+  write_map(dir.file("copies.map"), to_copies);
+  std::string vts;
+  for (int i = 1; i <= n; ++i) vts += std::to_string(i) + "\n";
+  dir.write("id.vts", vts);
+  const std::string eval = std::string(GFM_APP_DIR) + "/gfm-eval pair --map " + dir.file("copies.map") + " --source " +
+                           dir.file("whole.obj") + " --target " + dir.file("cut.obj") + " --source-vts " +
+                           dir.file("id.vts") + " --target-vts " + dir.file("id.vts") +
+                           " --geodesic heat --no-cache -q > " + dir.file("eval.txt") + " 2>&1";
+  ASSERT_EQ(std::system(eval.c_str()), 0) << read_file_bytes(dir.file("eval.txt"));
+  EXPECT_NE(read_file_bytes(dir.file("eval.txt")).find("mean geodesic error x100: 0.000"), std::string::npos)
+      << read_file_bytes(dir.file("eval.txt"));
 }
 
 TEST(MatchApp, ZoomOutSamplesOption) {

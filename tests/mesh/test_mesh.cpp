@@ -7,6 +7,10 @@
 #include <system_error>
 
 #include <sys/stat.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
 
 #include "gfm/mesh/primitives.h"
 #include "gfm/util/error.h"
@@ -194,6 +198,83 @@ TEST(Mesh, SeveralComponents) {
   EXPECT_EQ(r.components, 2);
 }
 
+// A grid cut open along a line, as a UV seam leaves it, is welded back into the whole grid:
+// the same vertices in the same order and the same triangles.
+TEST(Mesh, SeamsAreWeldedBackIntoTheWholeSurface) {
+  Mesh whole;
+  std::vector<int> copied;
+  Mesh cut = test::slit_grid(12, 10, 6, 2, 8, &whole, &copied);
+  ASSERT_EQ(copied.size(), 5u);
+  const SeamWeld w = weld_seams(cut);
+  EXPECT_EQ(w.merged, 5);
+  EXPECT_EQ(cut.V, whole.V);
+  EXPECT_EQ(cut.F, whole.F);
+  ASSERT_EQ(w.input_to_vertex.size(), whole.num_vertices() + 5);
+  for (int i = 0; i < whole.num_vertices(); ++i) EXPECT_EQ(w.input_to_vertex(i), i);
+  for (int c = 0; c < 5; ++c) EXPECT_EQ(w.input_to_vertex(whole.num_vertices() + c), copied[c]);
+  Mesh again = whole;  // nothing to weld: untouched
+  EXPECT_EQ(weld_seams(again).merged, 0);
+  EXPECT_EQ(again.V, whole.V);
+}
+
+// read_mesh welds by default and says so, naming the file and the count; the report maps the
+// file's ids. policy.weld = false keeps the cut, with a warning.
+TEST(Mesh, ReadingWeldsSeamsOrWarnsAboutThem) {
+  TempDir dir;
+  Mesh whole;
+  const Mesh cut = test::slit_grid(12, 10, 6, 2, 8, &whole);
+  const std::string path = dir.file("cut.obj");
+  test::write_exact_obj(path, cut);
+  MeshReport r;
+  const Mesh m = read_mesh(path, {}, &r);
+  EXPECT_EQ(m.V, whole.V);
+  EXPECT_EQ(m.F, whole.F);
+  EXPECT_EQ(r.input_vertices, cut.num_vertices());
+  EXPECT_EQ(r.seam_vertices_welded, 5);
+  EXPECT_EQ(r.input_to_vertex.size(), cut.num_vertices());
+  ASSERT_EQ(r.warnings.size(), 1u);
+  EXPECT_NE(r.warnings[0].find(path + ": 5 seam vertex(es) welded"), std::string::npos) << r.warnings[0];
+  MeshCheckPolicy keep;
+  keep.weld = false;
+  const Mesh k = read_mesh(path, keep, &r);
+  EXPECT_EQ(k.num_vertices(), cut.num_vertices());
+  EXPECT_EQ(r.seam_vertices_welded, 0);
+  EXPECT_EQ(r.input_to_vertex.size(), 0);
+  ASSERT_EQ(r.warnings.size(), 1u);
+  EXPECT_NE(r.warnings[0].find(path + ": 5 boundary vertex(es) lie at exactly the position of another"),
+            std::string::npos)
+      << r.warnings[0];
+}
+
+// Coincident vertices inside the surface (each with its whole fan, as in some FAUST_r shapes)
+// are not a seam: a vertex of a closed sphere and a corner of a separate triangle at the same
+// place stay apart.
+TEST(Mesh, CoincidentVerticesInsideTheSurfaceAreNotWelded) {
+  Mesh m = icosphere(1);
+  const int n = m.num_vertices(), f = m.num_faces();
+  m.V.conservativeResize(n + 3, 3);
+  m.V.row(n) = m.V.row(0) + Eigen::RowVector3d(0.5, 0, 0);
+  m.V.row(n + 1) = m.V.row(0) + Eigen::RowVector3d(0, 0.5, 0);
+  m.V.row(n + 2) = m.V.row(0);
+  m.F.conservativeResize(f + 1, 3);
+  m.F.row(f) << n + 2, n, n + 1;  // a boundary corner at the place of the interior vertex 0
+  Mesh probe = m;
+  EXPECT_EQ(weld_seams(probe).merged, 0);
+  EXPECT_EQ(probe.V, m.V);
+}
+
+// File ids and mesh ids: a map between welded meshes lists every file vertex of the source,
+// and each target vertex by its lowest file id.
+TEST(Mesh, MapsBetweenWeldedMeshesUseTheFilesIds) {
+  const Eigen::VectorXi src = (Eigen::VectorXi(5) << 0, 1, 2, 1, 0).finished();  // file ids 3, 4 are copies
+  const Eigen::VectorXi tgt = (Eigen::VectorXi(4) << 0, 1, 0, 2).finished();     // file id 2 is a copy of 0
+  const Eigen::VectorXi T12 = (Eigen::VectorXi(3) << 2, 0, 1).finished();        // between the meshes
+  EXPECT_EQ(map_to_input_ids(T12, src, tgt), (Eigen::VectorXi(5) << 3, 0, 1, 0, 3).finished());
+  EXPECT_EQ(map_to_input_ids(T12, Eigen::VectorXi(), Eigen::VectorXi()), T12);
+  EXPECT_EQ(to_mesh_ids((Eigen::VectorXi(3) << 2, 3, 0).finished(), tgt), (Eigen::VectorXi(3) << 0, 2, 0).finished());
+  EXPECT_THROW(to_mesh_ids((Eigen::VectorXi(1) << 4).finished(), tgt), InputError);
+}
+
 TEST(Mesh, NormalizationGivesUnitAreaAndZeroMean) {
   Mesh m = icosphere(3, 2.5);
   m.V.rowwise() += Eigen::RowVector3d(10, -3, 7);
@@ -241,6 +322,31 @@ TEST(Mesh, AtomicWriteFollowsSymlinksAndRefusesSpecialFiles) {
   }
   EXPECT_THROW(atomic_write_string("/dev/null", "x"), InputError);
   EXPECT_THROW(atomic_write_string(dir.path.string(), "x"), InputError);
+}
+
+// A kill during a write leaves ".STEM.tmpPID-N.EXT". It is removed once its process is gone
+// and it is old enough; a running writer's file, a fresh one and every other file stay.
+TEST(Mesh, OrphanTemporariesOfDeadProcessesAreRemoved) {
+  TempDir dir;
+  const pid_t child = ::fork();
+  if (child == 0) ::_exit(0);
+  ASSERT_GT(child, 0);
+  ASSERT_EQ(::waitpid(child, nullptr, 0), child);  // its pid is now free
+  const std::string dead = std::to_string(child), live = std::to_string(::getpid());
+  const std::vector<std::string> names = {"." + std::string("a_b.tmp") + dead + "-0.map",  // removed
+                                          ".a_b.tmp" + live + "-3.map",                    // its writer runs
+                                          ".fresh.tmp" + dead + "-1.map",                  // too recent
+                                          "a_b.map",
+                                          ".hidden",
+                                          "x.tmp" + dead + "-0.map"};
+  for (const std::string& n : names) dir.write(n, "x");
+  const auto old = std::filesystem::file_time_type::clock::now() - std::chrono::hours(2);
+  for (std::size_t i = 0; i < names.size(); ++i)
+    if (i != 2) std::filesystem::last_write_time(dir.file(names[i]), old);
+  EXPECT_EQ(remove_orphan_temporaries(dir.path.string()), 1);
+  EXPECT_FALSE(std::filesystem::exists(dir.file(names[0])));
+  for (std::size_t i = 1; i < names.size(); ++i) EXPECT_TRUE(std::filesystem::exists(dir.file(names[i]))) << names[i];
+  EXPECT_EQ(remove_orphan_temporaries(dir.file("missing")), 0);
 }
 
 // Inputs that are not regular files are refused before they are opened: /dev/zero would be

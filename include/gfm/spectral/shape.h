@@ -33,10 +33,19 @@ struct Shape {
   Eigen::VectorXd mass;  // diagonal of M (#V), sums to 1
   Basis basis;           // W Phi = M Phi Lambda, Phi^T M Phi = I
   bool basis_from_cache = false;
+  // For a shape read from a file whose seams were welded (read_mesh): the vertex each of the
+  // file's vertices became. Empty when the ids are the file's.
+  Eigen::VectorXi input_to_vertex;
+
   // Problems met on the way, e.g. a damaged cache entry that was ignored and recomputed
   // (each is also printed to stderr as "warning: ...").
   std::vector<std::string> warnings;
   int num_vertices() const { return mesh.num_vertices(); }
+  // Vertices its file lists (num_vertices() unless seams were welded).
+  int input_vertices() const {
+    return input_to_vertex.size() ? static_cast<int>(input_to_vertex.size()) : num_vertices();
+  }
+
   // How error messages name the shape: its path, else its name.
   const std::string& label() const { return path.empty() ? name : path; }
 };
@@ -45,7 +54,8 @@ struct Shape {
 // from the cache). `name` is used in messages.
 Shape make_shape(const Mesh& mesh, const ShapeOptions& options, const std::string& name = "mesh");
 
-// read_mesh + make_shape.
+// read_mesh + make_shape; the mesh's warnings (a welded seam, an allowed check) are printed
+// to stderr and kept in Shape::warnings.
 Shape load_shape(const std::string& path, const ShapeOptions& options = {});
 
 // The rotation R (a signed permutation, det +1) that takes the direction `axis` ("x", "y",

@@ -62,6 +62,13 @@ class StagedOutputs {
 void atomic_write_string(const std::string& path, const std::string& contents,
                          Durability durability = Durability::durable);
 
+// Removes from `dir` the temporary files that atomic_write leaves when its process is killed
+// mid-write (".STEM.tmpPID-N.EXT"): those whose process no longer runs and which are older
+// than `min_age_seconds` (a writer on another machine sharing the folder has long renamed its
+// file by then). Nothing else is touched; a folder that cannot be listed is left alone.
+// Returns how many were removed.
+int remove_orphan_temporaries(const std::string& dir, double min_age_seconds = 600);
+
 // Lower-case extension with the dot (".off"), or "" when there is none.
 std::string file_extension(const std::string& path);
 
