@@ -112,6 +112,31 @@ inline void remove_orphans(const Log& log, std::initializer_list<std::string> di
   }
 }
 
+// Open surfaces. A shape with a boundary is described in the log; one whose area lies mostly
+// near its boundary, and a pair of an open shape (a boundary longer than kPartialLength, in
+// unit-area units: a cut across a body, not a few holes) with a closed one, get a warning:
+// matching part of a shape to a whole one is outside what the method assumes.
+constexpr double kMostlyBoundary = 0.5, kPartialLength = 0.25;
+inline void report_boundary(const Log& log, const char* role, const Shape& s) {
+  const BoundaryReport& b = s.boundary;
+  if (b.loops == 0) return;
+  log("%s: open surface, %d boundary loop(s) of length %.3g, %.0f%% of its area within %.2g of them", role, b.loops,
+      b.length, 100 * b.near_area, kNearBoundary);
+  if (b.near_area > kMostlyBoundary)
+    std::fprintf(stderr,
+                 "warning: %s: %.0f%% of its area lies within %.2g of its boundary; its spectrum, and so its "
+                 "map, describes the cut more than the shape\n",
+                 s.label().c_str(), 100 * b.near_area, kNearBoundary);
+}
+inline void warn_partial_pair(const Shape& s1, const Shape& s2) {
+  for (const auto& [open, closed] : {std::make_pair(&s1, &s2), std::make_pair(&s2, &s1)})
+    if (open->boundary.length > kPartialLength && closed->boundary.loops == 0)
+      std::fprintf(stderr,
+                   "warning: %s is open (a boundary of length %.3g) and %s is closed: matching part of a "
+                   "shape to a whole one is outside the method, expect large errors\n",
+                   open->label().c_str(), open->boundary.length, closed->label().c_str());
+}
+
 // Options for reading meshes and computing bases, bound into a ShapeOptions.
 struct ShapeCli {
   std::string cache_dir = default_cache_dir();

@@ -274,6 +274,7 @@ void MatchTool::match_batch() {
     if (it == shapes.end()) {
       it = shapes.emplace(name, load_shape(ds.mesh_path(name), shape_opt)).first;
       turn_up(it->second, up);
+      app::report_boundary(log, name.c_str(), it->second);
       if (model && adapt.steps == 0) coeffs[name] = per_shape(it->second);
     }
     return it->second;
@@ -308,6 +309,7 @@ void MatchTool::match_batch() {
     const auto& [a, b] = pairs[i];
     const Shape& s1 = get(a);
     const Shape& s2 = get(b);
+    app::warn_partial_pair(s1, s2);
     MatchResult r;
     if (model && adapt.steps > 0) {  // each pair its own weights
       r = learned_match(s1, s2, model->adapted(s1, s2, adapt), report);
@@ -336,6 +338,9 @@ void MatchTool::match_pair() {
   turn_up(s2, target_up);
   log("target: %d vertices, basis of %d %s", s2.num_vertices(), s2.basis.size(),
       s2.basis_from_cache ? "(cached)" : "computed");
+  app::report_boundary(log, "source", s1);
+  app::report_boundary(log, "target", s2);
+  app::warn_partial_pair(s1, s2);
   std::optional<LearnedModel> adapted;
   if (model && adapt.steps > 0) {
     log("adapting the model to the pair: %d steps", adapt.steps);

@@ -63,6 +63,14 @@ void bind_shape(py::module_& m) {
       .def_readonly("basis_from_cache", &Shape::basis_from_cache)
       .def_readonly("warnings", &Shape::warnings)
       .def_property_readonly(
+          "boundary",
+          [](const Shape& s) {
+            return py::dict(py::arg("loops") = s.boundary.loops, py::arg("length") = s.boundary.length,
+                            py::arg("near_area") = s.boundary.near_area);
+          },
+          "The normalized mesh's boundary: {'loops', 'length', 'near_area'} (the fraction of the area within 0.05 "
+          "of it along the edges); zeros for a closed surface.")
+      .def_property_readonly(
           "input_to_vertex", [](const Shape& s) -> const Eigen::VectorXi& { return s.input_to_vertex; },
           "For a shape read from a file whose seams were welded: the vertex each of the file's vertices became "
           "(empty: the file's ids are the mesh's).")

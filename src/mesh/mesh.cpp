@@ -15,7 +15,10 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <numeric>
+#include <queue>
+
 #include <sstream>
 #include <unordered_map>
 
@@ -167,6 +170,57 @@ SeamWeld weld_seams(Mesh& mesh) {
     for (int c = 0; c < 3; ++c) mesh.F(f, c) = w.input_to_vertex(mesh.F(f, c));
   mesh.V = std::move(V);
   return w;
+}
+
+BoundaryReport boundary_report(const Mesh& mesh, double radius) {
+  const int nv = mesh.num_vertices(), nf = mesh.num_faces();
+  std::unordered_map<long long, int> edge_count;
+  edge_count.reserve(static_cast<std::size_t>(nf) * 3);
+  std::vector<std::vector<std::pair<int, double>>> adjacent(static_cast<std::size_t>(nv));
+  for (int f = 0; f < nf; ++f)
+    for (int c = 0; c < 3; ++c) {
+      const int a = std::min(mesh.F(f, c), mesh.F(f, (c + 1) % 3)), b = std::max(mesh.F(f, c), mesh.F(f, (c + 1) % 3));
+      if (++edge_count[static_cast<long long>(a) * nv + b] == 1) {
+        const double len = (mesh.V.row(a) - mesh.V.row(b)).norm();
+        adjacent[static_cast<std::size_t>(a)].push_back({b, len});
+        adjacent[static_cast<std::size_t>(b)].push_back({a, len});
+      }
+    }
+  BoundaryReport r;
+  UnionFind curves(nv);
+  std::vector<char> on_boundary(static_cast<std::size_t>(nv), 0);
+  for (const auto& [key, count] : edge_count) {
+    if (count != 1) continue;
+    const int a = static_cast<int>(key / nv), b = static_cast<int>(key % nv);
+    r.length += (mesh.V.row(a) - mesh.V.row(b)).norm();
+    curves.unite(a, b);
+    on_boundary[static_cast<std::size_t>(a)] = on_boundary[static_cast<std::size_t>(b)] = 1;
+  }
+  if (r.length == 0) return r;
+  for (int i = 0; i < nv; ++i)
+    if (on_boundary[static_cast<std::size_t>(i)] && curves.find(i) == i) ++r.loops;
+  // Edge-path distance from the boundary (Dijkstra from every boundary vertex at once).
+  std::vector<double> dist(static_cast<std::size_t>(nv), std::numeric_limits<double>::infinity());
+  using Item = std::pair<double, int>;
+  std::priority_queue<Item, std::vector<Item>, std::greater<Item>> queue;
+  for (int i = 0; i < nv; ++i)
+    if (on_boundary[static_cast<std::size_t>(i)]) queue.push({dist[static_cast<std::size_t>(i)] = 0, i});
+  while (!queue.empty()) {
+    const auto [d, v] = queue.top();
+    queue.pop();
+    if (d > dist[static_cast<std::size_t>(v)] || d > radius) continue;
+    for (const auto& [w, len] : adjacent[static_cast<std::size_t>(v)])
+      if (d + len < dist[static_cast<std::size_t>(w)]) queue.push({dist[static_cast<std::size_t>(w)] = d + len, w});
+  }
+  const Eigen::VectorXd areas = face_areas(mesh);
+  double near = 0, total = 0;
+  for (int f = 0; f < nf; ++f)
+    for (int c = 0; c < 3; ++c) {
+      total += areas(f) / 3;
+      if (dist[static_cast<std::size_t>(mesh.F(f, c))] <= radius) near += areas(f) / 3;
+    }
+  r.near_area = total > 0 ? near / total : 0;
+  return r;
 }
 
 Eigen::VectorXi to_mesh_ids(const Eigen::VectorXi& input_ids, const Eigen::VectorXi& input_to_vertex,

@@ -2,6 +2,7 @@
 
 #include <Eigen/Geometry>
 #include <algorithm>
+#include <cmath>
 #include <unordered_map>
 #include <vector>
 
@@ -32,8 +33,10 @@ FaceOrientation orient_faces(const Mesh& mesh, const std::string& name) {
     int relation;
   };
   std::vector<std::vector<Link>> links(static_cast<size_t>(nf));
+  std::vector<char> on_boundary(static_cast<size_t>(nf), 0);  // a face with an edge of its own
   for (const auto& [key, uses] : edges) {
     (void)key;
+    if (uses.size() == 1) on_boundary[static_cast<size_t>(uses[0].face)] = 1;
     if (uses.size() != 2) continue;
     const int relation = -uses[0].dir * uses[1].dir;
     links[static_cast<size_t>(uses[0].face)].push_back({uses[1].face, relation});
@@ -64,18 +67,33 @@ FaceOrientation orient_faces(const Mesh& mesh, const std::string& name) {
         }
       }
     }
+    // An open piece (a partial scan, a patch) encloses no volume: the file's winding decides,
+    // by the majority of its faces.
+    if (std::any_of(piece.begin(), piece.end(), [&](int f) { return on_boundary[static_cast<size_t>(f)] != 0; })) {
+      ++out.pieces_open;
+      long kept = 0;
+      for (int f : piece) kept += out.sign(f);
+      if (kept < 0) {
+        ++out.pieces_inverted;
+        for (int f : piece) out.sign(f) = -out.sign(f);
+      }
+      continue;
+    }
     // Signed volume of the piece about the mean of its corners, with the winding found.
     Eigen::Vector3d centre = Eigen::Vector3d::Zero();
     for (int f : piece)
       for (int c = 0; c < 3; ++c) centre += mesh.V.row(mesh.F(f, c)).transpose();
     centre /= 3.0 * static_cast<double>(piece.size());
-    double volume = 0;
+    double volume = 0, area = 0;
     for (int f : piece) {
       const Eigen::Vector3d p0 = mesh.V.row(mesh.F(f, 0)).transpose() - centre;
       const Eigen::Vector3d p1 = mesh.V.row(mesh.F(f, 1)).transpose() - centre;
       const Eigen::Vector3d p2 = mesh.V.row(mesh.F(f, 2)).transpose() - centre;
       volume += out.sign(f) * p0.dot(p1.cross(p2));
+      area += 0.5 * (p1 - p0).cross(p2 - p0).norm();
     }
+    // 6 x the volume was summed; a sphere of this area has 6 V = area^1.5 / sqrt(pi).
+    if (std::abs(volume) < 1e-3 * std::pow(area, 1.5)) ++out.pieces_flat;
     if (volume < 0) {
       ++out.pieces_inverted;
       for (int f : piece) out.sign(f) = -out.sign(f);

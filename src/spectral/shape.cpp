@@ -93,6 +93,8 @@ Shape make_shape(const Mesh& mesh, const ShapeOptions& options, const std::strin
   s.original_area = surface_area(mesh);
   s.mesh = normalize_unit_area(mesh, &s.scale);
   s.mass = mass_diagonal(s.mesh, options.mass);
+  s.boundary = boundary_report(s.mesh, kNearBoundary);
+
   if (options.k >= s.mesh.num_vertices())
     throw InputError(name + ": k = " + std::to_string(options.k) + " eigenpairs requested but the mesh has only " +
                      std::to_string(s.mesh.num_vertices()) +

@@ -8,6 +8,7 @@
 
 #include <chrono>
 
+#include <algorithm>
 #include <cstdlib>
 #include <filesystem>
 #include <limits>
@@ -301,6 +302,43 @@ TEST(MatchApp, SeamsAreWeldedAndMapsKeepTheFilesVertexIds) {
   ASSERT_EQ(std::system(eval.c_str()), 0) << read_file_bytes(dir.file("eval.txt"));
   EXPECT_NE(read_file_bytes(dir.file("eval.txt")).find("mean geodesic error x100: 0.000"), std::string::npos)
       << read_file_bytes(dir.file("eval.txt"));
+}
+
+// Half a shape matched to the whole: the log describes the open half, and a warning says that
+// part-to-whole matching is outside the method. The map is still written.
+TEST(MatchApp, AnOpenShapeMatchedToAClosedOneIsWarnedAbout) {
+  TempDir dir;
+  const Mesh whole = test::bumpy_sphere(3);
+  Mesh half;
+  std::vector<int> id(static_cast<std::size_t>(whole.num_vertices()), -1);
+  std::vector<Eigen::RowVector3i> faces;
+  int next = 0;
+  for (int f = 0; f < whole.num_faces(); ++f) {
+    if (whole.V(whole.F(f, 0), 2) + whole.V(whole.F(f, 1), 2) + whole.V(whole.F(f, 2), 2) < 0) continue;
+    Eigen::RowVector3i t;
+    for (int c = 0; c < 3; ++c) {
+      int& v = id[static_cast<std::size_t>(whole.F(f, c))];
+      if (v < 0) v = next++;
+      t(c) = v;
+    }
+    faces.push_back(t);
+  }
+  half.V.resize(next, 3);
+  for (int i = 0; i < whole.num_vertices(); ++i)
+    if (id[static_cast<std::size_t>(i)] >= 0) half.V.row(id[static_cast<std::size_t>(i)]) = whole.V.row(i);
+  half.F.resize(static_cast<int>(faces.size()), 3);
+  for (std::size_t f = 0; f < faces.size(); ++f) half.F.row(static_cast<int>(f)) = faces[f];
+  write_mesh(dir.file("half.off"), half);
+  write_mesh(dir.file("whole.off"), whole);
+  const std::string cmd = std::string(GFM_APP_DIR) + "/gfm-match " + dir.file("half.off") + " " +
+                          dir.file("whole.off") + " " + dir.file("out.map") +
+                          " --k 20 --zoomout 20:40:4 --k-store 40 --no-cache 2> " + dir.file("err.txt");
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << read_file_bytes(dir.file("err.txt"));
+  const std::string err = read_file_bytes(dir.file("err.txt"));
+  EXPECT_NE(err.find("source: open surface, 1 boundary loop(s)"), std::string::npos) << err;
+  EXPECT_NE(err.find("warning: " + dir.file("half.off") + " is open"), std::string::npos) << err;
+  EXPECT_NE(err.find(dir.file("whole.off") + " is closed"), std::string::npos) << err;
+  EXPECT_EQ(read_map(dir.file("out.map"), half.num_vertices(), whole.num_vertices()).size(), half.num_vertices());
 }
 
 TEST(MatchApp, ZoomOutSamplesOption) {

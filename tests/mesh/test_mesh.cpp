@@ -275,6 +275,36 @@ TEST(Mesh, MapsBetweenWeldedMeshesUseTheFilesIds) {
   EXPECT_THROW(to_mesh_ids((Eigen::VectorXi(1) << 4).finished(), tgt), InputError);
 }
 
+// The unit square's grid: one loop of length 4; along the grid's edges every point is within
+// 0.5 of it, and only the boundary vertices' share of the area is within 0. A hole adds a
+// loop; a sphere has none.
+TEST(Mesh, BoundaryReportOfSquaresAndSpheres) {
+  const Mesh square = grid_rectangle(10, 10, 1, 1);
+  const BoundaryReport b = boundary_report(square, 0.5);
+  EXPECT_EQ(b.loops, 1);
+  EXPECT_NEAR(b.length, 4.0, 1e-12);
+  EXPECT_NEAR(b.near_area, 1.0, 1e-12);
+  const double rim = boundary_report(square, 0).near_area;
+  EXPECT_GT(rim, 0.05);
+  EXPECT_LT(rim, 0.2);
+  EXPECT_LT(rim, boundary_report(square, 0.15).near_area);
+  Mesh holed = square;  // without the four cells around the centre
+  int kept = 0;
+  for (int f = 0; f < square.num_faces(); ++f) {
+    const Eigen::RowVector3d c =
+        (square.V.row(square.F(f, 0)) + square.V.row(square.F(f, 1)) + square.V.row(square.F(f, 2))) / 3;
+    if ((c - Eigen::RowVector3d(0.5, 0.5, 0)).cwiseAbs().maxCoeff() > 0.1) holed.F.row(kept++) = square.F.row(f);
+  }
+  holed.F.conservativeResize(kept, 3);
+  const BoundaryReport h = boundary_report(holed, 0.05);
+  EXPECT_EQ(h.loops, 2);
+  EXPECT_NEAR(h.length, 4.8, 1e-12);
+  const BoundaryReport s = boundary_report(icosphere(2), 0.05);
+  EXPECT_EQ(s.loops, 0);
+  EXPECT_EQ(s.length, 0);
+  EXPECT_EQ(s.near_area, 0);
+}
+
 TEST(Mesh, NormalizationGivesUnitAreaAndZeroMean) {
   Mesh m = icosphere(3, 2.5);
   m.V.rowwise() += Eigen::RowVector3d(10, -3, 7);

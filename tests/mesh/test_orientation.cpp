@@ -85,6 +85,41 @@ TEST(OrientFaces, OrientsEachPieceOnItsOwn) {
   EXPECT_EQ(o.sign.tail(a.num_faces()).maxCoeff(), -1);
 }
 
+// An open surface (half a sphere, as a partial scan is half a body) encloses no volume: the
+// file's winding decides, by the majority of the faces, whichever way it turns. Scrambled
+// faces are put back to it.
+TEST(OrientFaces, AnOpenSurfaceKeepsTheFilesWinding) {
+  const Mesh sphere = icosphere(2);
+  Mesh cup = sphere;
+  int kept = 0;
+  for (int f = 0; f < sphere.num_faces(); ++f) {
+    const double z = (sphere.V(sphere.F(f, 0), 2) + sphere.V(sphere.F(f, 1), 2) + sphere.V(sphere.F(f, 2), 2)) / 3;
+    if (z > 0.2) cup.F.row(kept++) = sphere.F.row(f);
+  }
+  cup.F.conservativeResize(kept, 3);
+  for (const int way : {1, -1}) {  // wound outwards, then inwards
+    const Mesh file = with_signs(cup, Eigen::VectorXi::Constant(kept, way));
+    const FaceOrientation o = orient_faces(file);
+    EXPECT_EQ(o.pieces, 1);
+    EXPECT_EQ(o.pieces_open, 1);
+    EXPECT_EQ(o.faces_reversed, 0) << "way " << way;
+    std::mt19937 rng(3);
+    Eigen::VectorXi flip(kept);
+    for (int f = 0; f < kept; ++f) flip(f) = (rng() % 4 == 0) ? -1 : 1;
+    flip(0) = -1;  // the first face too
+    const FaceOrientation s = orient_faces(with_signs(file, flip));
+    EXPECT_EQ(s.faces_reversed, static_cast<int>((flip.array() < 0).count()));
+    EXPECT_EQ(with_signs(with_signs(file, flip), s.sign).F, file.F);
+  }
+  // A closed surface with next to no volume is counted: its inside is a guess.
+  EXPECT_EQ(orient_faces(sphere).pieces_flat, 0);
+  Mesh flat = sphere;
+  flat.V.col(2) *= 1e-4;
+  const FaceOrientation o = orient_faces(flat);
+  EXPECT_EQ(o.pieces_open, 0);
+  EXPECT_EQ(o.pieces_flat, 1);
+}
+
 TEST(OrientFaces, RefusesAMoebiusStrip) {
   // A strip of 8 quads (16 triangles) closed with a half twist.
   const int n = 8;

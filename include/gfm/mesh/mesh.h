@@ -76,6 +76,16 @@ Eigen::VectorXi to_mesh_ids(const Eigen::VectorXi& input_ids, const Eigen::Vecto
 Eigen::VectorXi map_to_input_ids(const Eigen::VectorXi& T12, const Eigen::VectorXi& source_input_to_vertex,
                                  const Eigen::VectorXi& target_input_to_vertex);
 
+// The boundary of an open surface (a partial scan, a hole): its closed curves, their total
+// length, and the fraction of the surface's area (each vertex a third of its triangles')
+// within `radius` of them along the edges. A closed surface has 0, 0, 0.
+struct BoundaryReport {
+  int loops = 0;
+  double length = 0;
+  double near_area = 0;
+};
+BoundaryReport boundary_report(const Mesh& mesh, double radius);
+
 // Writes OFF or PLY (by extension). colors: empty, or #V by 3 in [0,1] (per-vertex
 // colours). The file is written to a temporary name and renamed into place.
 void write_mesh(const std::string& path, const Mesh& mesh, const Eigen::MatrixXd& colors = Eigen::MatrixXd());

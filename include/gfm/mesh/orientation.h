@@ -18,15 +18,18 @@ struct FaceOrientation {
   Eigen::VectorXi sign;
   int faces_reversed = 0;   // faces marked -1
   int pieces = 0;           // pieces of faces connected through edges shared by exactly two faces
-  int pieces_inverted = 0;  // pieces whose whole winding was reversed to face outwards
+  int pieces_inverted = 0;  // pieces whose whole winding was reversed (outwards, or to the file's majority)
+  int pieces_open = 0;      // pieces with a boundary: oriented by the file's winding, not by a volume
+  int pieces_flat = 0;      // closed pieces whose volume is near zero (under 1e-3 area^1.5): a guess
 };
 
 // Orients the faces of a mesh. Faces are joined across edges that exactly two faces share
 // (an edge of more faces joins none); in each piece the face of lowest index keeps its
-// winding, the others follow it, and the piece is then reversed as a whole if its signed
-// volume (taken about the mean of its faces' corners) is negative. A piece whose signed volume is
-// zero, such as a flat patch,, keeps the winding of its first face. Throws InputError, with
-// `name` and the two faces, for a surface that cannot be oriented (a Moebius strip).
+// winding and the others follow it. A closed piece is then reversed as a whole if its signed
+// volume (taken about the mean of its faces' corners) is negative. An open piece (one with a
+// boundary edge: a partial scan, a patch) has no inside: it is reversed only if most of its
+// faces were listed the other way, so that the file's winding decides. Throws InputError,
+// with `name` and the two faces, for a surface that cannot be oriented (a Moebius strip).
 FaceOrientation orient_faces(const Mesh& mesh, const std::string& name = "mesh");
 
 }  // namespace gfm

@@ -14,6 +14,9 @@
 
 namespace gfm {
 
+// Shape::boundary's radius, in unit-area units (about 7 cm on an adult's body).
+constexpr double kNearBoundary = 0.05;
+
 struct ShapeOptions {
   int k = 100;                       // eigenpairs to compute and store (k_store of method.md)
   MassType mass = MassType::Lumped;  // mass matrix
@@ -36,6 +39,8 @@ struct Shape {
   // For a shape read from a file whose seams were welded (read_mesh): the vertex each of the
   // file's vertices became. Empty when the ids are the file's.
   Eigen::VectorXi input_to_vertex;
+  // The boundary of the normalized mesh, with the area within kNearBoundary of it.
+  BoundaryReport boundary;
 
   // Problems met on the way, e.g. a damaged cache entry that was ignored and recomputed
   // (each is also printed to stderr as "warning: ...").
