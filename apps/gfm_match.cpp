@@ -40,7 +40,7 @@ int parse_zoomout_samples(const std::string& text) {
 struct MatchTool {
   std::string source, target, output, fmap_out, colors_prefix, zoom = "20:80:1", model_path, zoom_samples = "auto";
   std::string dataset_root, split, pairs_file, out_dir, up = "y", source_up, target_up;
-  bool no_zoomout = false;
+  bool no_zoomout = false, resume = false;
   int threads = 0;
   BatchNormStatistics batch_norm = BatchNormStatistics::Shape;
   Extraction extract = Extraction::Fmap;
@@ -121,6 +121,9 @@ void MatchTool::add_options(CLI::App& cli) {
       ->check(CLI::ExistingFile);
   cli.add_option("--out-dir", out_dir, "Batch mode: folder for the maps SOURCE_TARGET.map")
       ->check(CLI::ExistingDirectory);
+  cli.add_flag("--resume", resume,
+               "Batch mode: skip the pairs whose map is complete and newer than both meshes (and the model), as a "
+               "run that was stopped leaves them");
   cli.add_option("--k", match.k, "Size of the descriptor functional map")
       ->capture_default_str()
       ->check(CLI::Range(2, 1000));
@@ -183,6 +186,8 @@ void MatchTool::check_options() const {
     if (!fmap_out.empty() || !colors_prefix.empty()) throw InputError("--fmap and --colors are for a single pair");
     if (!source_up.empty() || !target_up.empty())
       throw InputError("--source-up and --target-up are for a single pair; use --up");
+  } else if (resume) {
+    throw InputError("--resume is for batch mode (--dataset)");
   } else if (source.empty() || target.empty() || output.empty()) {
     throw InputError("SOURCE, TARGET and OUTPUT are required (or --dataset for batch mode); see --help");
   } else if (mpi::size() > 1) {
@@ -303,10 +308,40 @@ void MatchTool::match_batch() {
     }
     mpi::barrier();
   }
+  // --resume: a map is finished when it is newer than its inputs and reads back whole (a line
+  // for every vertex of the source's file, each a vertex of the target's).
+  std::map<std::string, int> file_vertices;
+  auto vertices_of = [&](const std::string& name) {
+    auto it = file_vertices.find(name);
+    if (it != file_vertices.end()) return it->second;
+    MeshReport mesh_report;
+    (void)read_mesh(ds.mesh_path(name), shape_opt.policy, &mesh_report);
+    return file_vertices[name] = mesh_report.input_vertices;
+  };
+  auto finished = [&](const std::string& a, const std::string& b, const std::string& map) {
+    namespace fs = std::filesystem;
+    std::error_code ec;
+    const fs::file_time_type map_time = fs::last_write_time(map, ec);
+    if (ec) return false;
+    for (const std::string& input : {ds.mesh_path(a), ds.mesh_path(b), model_path})
+      if (!input.empty() && !(fs::last_write_time(input, ec) < map_time && !ec)) return false;
+    try {
+      (void)read_map(map, vertices_of(a), vertices_of(b));
+      return true;
+    } catch (const InputError&) {
+      return false;
+    }
+  };
+  long skipped = 0;
   // Pair i is matched on rank i % R; each map is the one a single process writes.
   for (size_t i = 0; i < pairs.size(); ++i) {
     if (!mpi::owns(static_cast<long>(i))) continue;
     const auto& [a, b] = pairs[i];
+    const std::string map_path = (std::filesystem::path(out_dir) / (a + "_" + b + ".map")).string();
+    if (resume && finished(a, b, map_path)) {
+      ++skipped;
+      continue;
+    }
     const Shape& s1 = get(a);
     const Shape& s2 = get(b);
     app::warn_partial_pair(s1, s2);
@@ -318,12 +353,19 @@ void MatchTool::match_batch() {
     } else {
       r = match_shapes(s1, s2, match, report);
     }
-    write_map((std::filesystem::path(out_dir) / (a + "_" + b + ".map")).string(),
-              map_to_input_ids(r.T12, s1.input_to_vertex, s2.input_to_vertex));
+    write_map(map_path, map_to_input_ids(r.T12, s1.input_to_vertex, s2.input_to_vertex));
     log("%s%zu/%zu %s -> %s", rank.c_str(), i + 1, pairs.size(), a.c_str(), b.c_str());
   }
+  if (resume) {  // every rank's count (all take part)
+    std::vector<double> count{static_cast<double>(skipped)};
+    mpi::sum_in_place(count);
+    skipped = static_cast<long>(count[0]);
+  }
   mpi::barrier();
-  if (mpi::rank() == 0) log("wrote %zu maps to %s", pairs.size(), out_dir.c_str());
+  if (mpi::rank() == 0) {
+    if (resume) log("--resume: %ld of %zu maps were finished already and kept", skipped, pairs.size());
+    log("wrote %zu maps to %s", pairs.size() - static_cast<std::size_t>(skipped), out_dir.c_str());
+  }
 }
 
 void MatchTool::match_pair() {

@@ -12,6 +12,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <limits>
+#include <map>
 
 #include "gfm/data/correspondence.h"
 #include "gfm/util/error.h"
@@ -339,6 +340,43 @@ TEST(MatchApp, AnOpenShapeMatchedToAClosedOneIsWarnedAbout) {
   EXPECT_NE(err.find("warning: " + dir.file("half.off") + " is open"), std::string::npos) << err;
   EXPECT_NE(err.find(dir.file("whole.off") + " is closed"), std::string::npos) << err;
   EXPECT_EQ(read_map(dir.file("out.map"), half.num_vertices(), whole.num_vertices()).size(), half.num_vertices());
+}
+
+// --resume keeps the maps that a stopped run finished (complete, newer than the meshes) and
+// redoes the rest: one missing, one cut short, one older than its source mesh.
+TEST(MatchApp, BatchResumeSkipsFinishedMaps) {
+  TempDir dir;
+  std::filesystem::create_directories(dir.file("data/off"));
+  std::filesystem::create_directories(dir.file("maps"));
+  const Mesh m = test::bumpy_sphere(1);
+  for (const char* name : {"a", "b", "c", "d"})
+    write_mesh(dir.file(std::string("data/off/") + name + ".off"),
+               permute_vertices(m, test::random_permutation(m.num_vertices(), name[0])));
+  dir.write("pairs.txt", "a b\na c\nb c\nc d\n");
+  const std::string cmd = std::string(GFM_APP_DIR) + "/gfm-match --dataset " + dir.file("data") + " --pairs " +
+                          dir.file("pairs.txt") + " --out-dir " + dir.file("maps") +
+                          " --k 10 --zoomout 10:20:5 --k-store 20 --cache-dir " + dir.file("cache") + " 2> " +
+                          dir.file("err.txt");
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << read_file_bytes(dir.file("err.txt"));
+  std::map<std::string, std::string> first;
+  for (const char* p : {"a_b", "a_c", "b_c", "c_d"})
+    first[p] = read_file_bytes(dir.file(std::string("maps/") + p + ".map"));
+  std::string whole;  // a map of the right length, other than the run's
+  for (int i = 0; i < m.num_vertices(); ++i) whole += "1\n";
+  dir.write("maps/a_b.map", whole);  // whole and newer than its meshes: kept
+  dir.write("maps/a_c.map", "0\n");  // cut short: redone
+  dir.write("maps/b_c.map", whole);  // older than its meshes: redone
+  std::filesystem::last_write_time(dir.file("maps/b_c.map"),
+                                   std::filesystem::file_time_type::clock::now() - std::chrono::hours(1));
+  std::filesystem::remove(dir.file("maps/c_d.map"));  // never written: done
+  const std::string resume = cmd.substr(0, cmd.find(" 2> ")) + " --resume" + cmd.substr(cmd.find(" 2> "));
+  ASSERT_EQ(std::system(resume.c_str()), 0) << read_file_bytes(dir.file("err.txt"));
+  EXPECT_NE(read_file_bytes(dir.file("err.txt")).find("--resume: 1 of 4 maps were finished already and kept"),
+            std::string::npos)
+      << read_file_bytes(dir.file("err.txt"));
+  EXPECT_EQ(read_file_bytes(dir.file("maps/a_b.map")), whole);  // kept
+  for (const char* p : {"a_c", "b_c", "c_d"})
+    EXPECT_EQ(read_file_bytes(dir.file(std::string("maps/") + p + ".map")), first[p]) << p;
 }
 
 TEST(MatchApp, ZoomOutSamplesOption) {
