@@ -409,12 +409,18 @@ void MatchTool::match_pair() {
   StagedOutputs outputs;
   if (!fmap_out.empty()) outputs.stage(fmap_out, [&](const std::string& tmp) { write_matrix(tmp, r.C21); });
   if (!colors_prefix.empty()) {
-    const Mesh m2 = read_mesh(target, shape_opt.policy), m1 = read_mesh(source, shape_opt.policy);
+    // The files' meshes as they are (seams not welded), so that vertex i of each PLY is vertex
+    // i of its input file and of the map; a copy takes its welded vertex's colour.
+    MeshCheckPolicy as_read = shape_opt.policy;
+    as_read.weld = false;
+    const Mesh m2 = read_mesh(target, as_read), m1 = read_mesh(source, as_read);
+    auto welded = [](const Shape& s, int i) { return s.input_to_vertex.size() ? s.input_to_vertex(i) : i; };
     const Eigen::RowVector3d lo = s2.mesh.V.colwise().minCoeff(), hi = s2.mesh.V.colwise().maxCoeff();
-    Eigen::MatrixXd col2(s2.num_vertices(), 3), col1(s1.num_vertices(), 3);
     const Eigen::RowVector3d range = (hi - lo).cwiseMax(1e-12);  // a flat target has a zero extent
-    for (int i = 0; i < col2.rows(); ++i) col2.row(i) = (s2.mesh.V.row(i) - lo).cwiseQuotient(range);
-    for (int i = 0; i < col1.rows(); ++i) col1.row(i) = col2.row(r.T12(i));
+    auto colour = [&](int v) -> Eigen::RowVector3d { return (s2.mesh.V.row(v) - lo).cwiseQuotient(range); };
+    Eigen::MatrixXd col2(m2.num_vertices(), 3), col1(m1.num_vertices(), 3);
+    for (int i = 0; i < col2.rows(); ++i) col2.row(i) = colour(welded(s2, i));
+    for (int i = 0; i < col1.rows(); ++i) col1.row(i) = colour(r.T12(welded(s1, i)));
     outputs.stage(colors_prefix + ".source.ply", [&](const std::string& tmp) { write_mesh(tmp, m1, col1); });
     outputs.stage(colors_prefix + ".target.ply", [&](const std::string& tmp) { write_mesh(tmp, m2, col2); });
   }

@@ -14,16 +14,19 @@ namespace {
 // The unit-area target mesh: a Shape's own mesh, a Mesh normalized, or a file read (with
 // the default checks, as gfm-eval reads it) and normalized.
 struct TargetInput {
-  const Mesh* normalized = nullptr;  // a Shape's
-  const Mesh* mesh = nullptr;        // to normalize
+  const Mesh* normalized = nullptr;                  // a Shape's
+  const Eigen::VectorXi* input_to_vertex = nullptr;  // the Shape's file ids (a welded seam)
+
+  const Mesh* mesh = nullptr;  // to normalize
   std::string path;
 };
 
 TargetInput target_input(const py::handle& object) {
   TargetInput in;
-  if (py::isinstance<Shape>(object))
+  if (py::isinstance<Shape>(object)) {
     in.normalized = &object.cast<const Shape&>().mesh;
-  else if (py::isinstance<Mesh>(object))
+    in.input_to_vertex = &object.cast<const Shape&>().input_to_vertex;
+  } else if (py::isinstance<Mesh>(object))
     in.mesh = &object.cast<const Mesh&>();
   else if (py::isinstance<py::str>(object) || py::hasattr(object, "__fspath__"))
     in.path = object.cast<std::filesystem::path>().string();
@@ -72,14 +75,18 @@ void bind_eval(py::module_& m) {
         py::gil_scoped_release release;
         const ThreadCount use(threads);
         Mesh own;
-        if (!in.path.empty()) own = normalize_unit_area(read_mesh(in.path));
+        MeshReport report;  // T12 and target_vts hold the file's ids; the geodesics are the welded mesh's
+        if (!in.path.empty()) own = normalize_unit_area(read_mesh(in.path, MeshCheckPolicy(), &report));
         if (in.mesh) {
           check_mesh(*in.mesh, MeshCheckPolicy(), "target");
           own = normalize_unit_area(*in.mesh);
         }
         const Mesh& mesh = in.normalized ? *in.normalized : own;
-        if (vts2.size() > 0 && vts2.maxCoeff() >= mesh.num_vertices())
-          throw InputError("geodesic_error: target_vts: index " + std::to_string(vts2.maxCoeff()) +
+        const Eigen::VectorXi& weld = in.input_to_vertex ? *in.input_to_vertex : report.input_to_vertex;
+        const Eigen::VectorXi T_mesh = to_mesh_ids(T, weld, "geodesic_error: T12");
+        const Eigen::VectorXi vts2_mesh = to_mesh_ids(vts2, weld, "geodesic_error: target_vts");
+        if (vts2_mesh.size() > 0 && vts2_mesh.maxCoeff() >= mesh.num_vertices())
+          throw InputError("geodesic_error: target_vts: index " + std::to_string(vts2_mesh.maxCoeff()) +
                            " is out of range (the target has " + std::to_string(mesh.num_vertices()) + " vertices)");
         std::unique_ptr<GeodesicOracle> oracle;
         try {
@@ -87,7 +94,7 @@ void bind_eval(py::module_& m) {
         } catch (const InputError& e) {
           throw InputError((in.path.empty() ? std::string("target") : in.path) + ": " + e.what());
         }
-        return evaluate_map(T, vts1, vts2, *oracle, sym1);
+        return evaluate_map(T_mesh, vts1, vts2_mesh, *oracle, sym1);
       },
       py::arg("T12"), py::arg("target"), py::arg("source_vts"), py::arg("target_vts"), py::kw_only(),
       py::arg("source_sym_vts") = py::none(), py::arg("geodesic") = enum_name(GeodesicMethod::Exact),

@@ -10,6 +10,12 @@
 
 namespace gfm {
 
+namespace {
+// Boundary length, relative to sqrt(area), above which a piece counts as open (a cut across a
+// unit-area body is about 0.6; a hole of a scan, a few hundredths).
+constexpr double kOpenBoundary = 0.25;
+}  // namespace
+
 FaceOrientation orient_faces(const Mesh& mesh, const std::string& name) {
   const int nf = mesh.num_faces();
   const long long nv = mesh.num_vertices();
@@ -33,10 +39,11 @@ FaceOrientation orient_faces(const Mesh& mesh, const std::string& name) {
     int relation;
   };
   std::vector<std::vector<Link>> links(static_cast<size_t>(nf));
-  std::vector<char> on_boundary(static_cast<size_t>(nf), 0);  // a face with an edge of its own
+  std::vector<double> boundary(static_cast<size_t>(nf), 0.0);  // the length of a face's edges of its own
   for (const auto& [key, uses] : edges) {
-    (void)key;
-    if (uses.size() == 1) on_boundary[static_cast<size_t>(uses[0].face)] = 1;
+    if (uses.size() == 1)
+      boundary[static_cast<size_t>(uses[0].face)] +=
+          (mesh.V.row(static_cast<int>(key / nv)) - mesh.V.row(static_cast<int>(key % nv))).norm();
     if (uses.size() != 2) continue;
     const int relation = -uses[0].dir * uses[1].dir;
     links[static_cast<size_t>(uses[0].face)].push_back({uses[1].face, relation});
@@ -67,18 +74,6 @@ FaceOrientation orient_faces(const Mesh& mesh, const std::string& name) {
         }
       }
     }
-    // An open piece (a partial scan, a patch) encloses no volume: the file's winding decides,
-    // by the majority of its faces.
-    if (std::any_of(piece.begin(), piece.end(), [&](int f) { return on_boundary[static_cast<size_t>(f)] != 0; })) {
-      ++out.pieces_open;
-      long kept = 0;
-      for (int f : piece) kept += out.sign(f);
-      if (kept < 0) {
-        ++out.pieces_inverted;
-        for (int f : piece) out.sign(f) = -out.sign(f);
-      }
-      continue;
-    }
     // Signed volume of the piece about the mean of its corners, with the winding found.
     Eigen::Vector3d centre = Eigen::Vector3d::Zero();
     for (int f : piece)
@@ -92,7 +87,22 @@ FaceOrientation orient_faces(const Mesh& mesh, const std::string& name) {
       volume += out.sign(f) * p0.dot(p1.cross(p2));
       area += 0.5 * (p1 - p0).cross(p2 - p0).norm();
     }
-    // 6 x the volume was summed; a sphere of this area has 6 V = area^1.5 / sqrt(pi).
+    // A piece with a long boundary (a partial scan, a patch: longer than kOpenBoundary sqrt(area))
+    // encloses no volume: the file's winding decides, by the majority of its faces. A few
+    // holes leave the volume's sign meaningful. 6 x the volume was summed; a sphere of this
+    // area has 6 V = area^1.5 / sqrt(pi).
+    double rim = 0;
+    for (int f : piece) rim += boundary[static_cast<size_t>(f)];
+    if (rim > kOpenBoundary * std::sqrt(area)) {
+      ++out.pieces_open;
+      long kept = 0;
+      for (int f : piece) kept += out.sign(f);
+      if (kept < 0) {
+        ++out.pieces_inverted;
+        for (int f : piece) out.sign(f) = -out.sign(f);
+      }
+      continue;
+    }
     if (std::abs(volume) < 1e-3 * std::pow(area, 1.5)) ++out.pieces_flat;
     if (volume < 0) {
       ++out.pieces_inverted;

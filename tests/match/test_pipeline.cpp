@@ -283,6 +283,12 @@ TEST(MatchApp, SeamsAreWeldedAndMapsKeepTheFilesVertexIds) {
   const Eigen::VectorXi ww = read_map(dir.file("ww.map"), n, n), cw = read_map(dir.file("cw.map"), n + c, n);
   EXPECT_EQ(cw.head(n), ww);
   for (int j = 0; j < c; ++j) EXPECT_EQ(cw(n + j), ww(copied[j])) << "copy " << j;
+  // --colors: the cut target's PLY lists the file's vertices, a copy in its original's colour.
+  ASSERT_EQ(run("whole.obj", "cut.obj", "col.map", " --colors " + dir.file("col")), 0)
+      << read_file_bytes(dir.file("col.map.err"));
+  MeshCheckPolicy as_is;
+  as_is.weld = false;
+  EXPECT_EQ(read_mesh(dir.file("col.target.ply"), as_is).num_vertices(), n + c);
   // Kept apart, the cut changes the Laplacian and so the map.
   ASSERT_EQ(run("whole.obj", "cut.obj", "kept.map", " --no-weld"), 0) << read_file_bytes(dir.file("kept.map.err"));
   EXPECT_NE(read_file_bytes(dir.file("kept.map")), read_file_bytes(dir.file("ww.map")));

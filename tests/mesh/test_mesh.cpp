@@ -253,9 +253,9 @@ TEST(Mesh, CoincidentVerticesInsideTheSurfaceAreNotWelded) {
   Mesh m = icosphere(1);
   const int n = m.num_vertices(), f = m.num_faces();
   m.V.conservativeResize(n + 3, 3);
-  m.V.row(n) = m.V.row(0) + Eigen::RowVector3d(0.5, 0, 0);
-  m.V.row(n + 1) = m.V.row(0) + Eigen::RowVector3d(0, 0.5, 0);
-  m.V.row(n + 2) = m.V.row(0);
+  for (int v = n; v < n + 3; ++v) m.V.row(v) = m.V.row(0);
+  m.V(n, 0) += 0.5;
+  m.V(n + 1, 1) += 0.5;
   m.F.conservativeResize(f + 1, 3);
   m.F.row(f) << n + 2, n, n + 1;  // a boundary corner at the place of the interior vertex 0
   Mesh probe = m;
@@ -291,9 +291,9 @@ TEST(Mesh, BoundaryReportOfSquaresAndSpheres) {
   Mesh holed = square;  // without the four cells around the centre
   int kept = 0;
   for (int f = 0; f < square.num_faces(); ++f) {
-    const Eigen::RowVector3d c =
-        (square.V.row(square.F(f, 0)) + square.V.row(square.F(f, 1)) + square.V.row(square.F(f, 2))) / 3;
-    if ((c - Eigen::RowVector3d(0.5, 0.5, 0)).cwiseAbs().maxCoeff() > 0.1) holed.F.row(kept++) = square.F.row(f);
+    double cx = 0, cy = 0;
+    for (int c = 0; c < 3; ++c) cx += square.V(square.F(f, c), 0) / 3, cy += square.V(square.F(f, c), 1) / 3;
+    if (std::max(std::abs(cx - 0.5), std::abs(cy - 0.5)) > 0.1) holed.F.row(kept++) = square.F.row(f);
   }
   holed.F.conservativeResize(kept, 3);
   const BoundaryReport h = boundary_report(holed, 0.05);

@@ -111,6 +111,14 @@ TEST(OrientFaces, AnOpenSurfaceKeepsTheFilesWinding) {
     EXPECT_EQ(s.faces_reversed, static_cast<int>((flip.array() < 0).count()));
     EXPECT_EQ(with_signs(with_signs(file, flip), s.sign).F, file.F);
   }
+  // A sphere with a pinhole (one face missing) still has an inside: wound inwards, it is turned.
+  Mesh holed = sphere;
+  holed.F.row(0) = sphere.F.row(sphere.num_faces() - 1);
+  holed.F.conservativeResize(sphere.num_faces() - 1, 3);
+  const FaceOrientation p = orient_faces(with_signs(holed, -Eigen::VectorXi::Ones(holed.num_faces())));
+  EXPECT_EQ(p.pieces_open, 0);
+  EXPECT_EQ(p.pieces_inverted, 1);
+  EXPECT_EQ(p.faces_reversed, holed.num_faces());
   // A closed surface with next to no volume is counted: its inside is a guess.
   EXPECT_EQ(orient_faces(sphere).pieces_flat, 0);
   Mesh flat = sphere;

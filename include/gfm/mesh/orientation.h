@@ -19,16 +19,17 @@ struct FaceOrientation {
   int faces_reversed = 0;   // faces marked -1
   int pieces = 0;           // pieces of faces connected through edges shared by exactly two faces
   int pieces_inverted = 0;  // pieces whose whole winding was reversed (outwards, or to the file's majority)
-  int pieces_open = 0;      // pieces with a boundary: oriented by the file's winding, not by a volume
+  int pieces_open = 0;      // pieces with a long boundary: oriented by the file's winding, not by a volume
   int pieces_flat = 0;      // closed pieces whose volume is near zero (under 1e-3 area^1.5): a guess
 };
 
 // Orients the faces of a mesh. Faces are joined across edges that exactly two faces share
 // (an edge of more faces joins none); in each piece the face of lowest index keeps its
 // winding and the others follow it. A closed piece is then reversed as a whole if its signed
-// volume (taken about the mean of its faces' corners) is negative. An open piece (one with a
-// boundary edge: a partial scan, a patch) has no inside: it is reversed only if most of its
-// faces were listed the other way, so that the file's winding decides. Throws InputError,
+// volume (taken about the mean of its faces' corners) is negative, and so is a piece with a
+// few holes. An open piece (a boundary longer than 0.25 sqrt(area): a partial scan, a patch)
+// has no inside: it is reversed only if most of its faces were listed the other way, so that
+// the file's winding decides. Throws InputError,
 // with `name` and the two faces, for a surface that cannot be oriented (a Moebius strip).
 FaceOrientation orient_faces(const Mesh& mesh, const std::string& name = "mesh");
 
