@@ -161,7 +161,6 @@ struct ShapeCli {
     app.add_flag("--weld,!--no-weld", o.policy.weld,
                  "Weld seams: boundary vertices at exactly the position of another (maps keep the files' vertex ids)")
         ->capture_default_str();
-
     // Zero-area triangles and unreferenced vertices stay errors here: the first have no
     // cotangent weights, the second no mass, so no Laplacian basis exists for them.
   }
@@ -179,10 +178,9 @@ inline std::string folder_of(const std::string& path) {
 // any long computation, so that a typo does not cost the whole run).
 inline void require_output_folder(const std::string& path, const char* what) {
   if (path.empty()) return;
-  const std::filesystem::path p(path);
-  const std::filesystem::path dir = p.has_parent_path() ? p.parent_path() : std::filesystem::path(".");
+  const std::string dir = folder_of(path);
   if (!std::filesystem::is_directory(dir))
-    throw InputError(path + ": cannot write the " + what + ": folder '" + dir.string() + "' does not exist");
+    throw InputError(path + ": cannot write the " + what + ": folder '" + dir + "' does not exist");
 }
 
 // Refuses an output that would replace one of the inputs (the same file under another name

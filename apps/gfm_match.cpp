@@ -414,13 +414,18 @@ void MatchTool::match_pair() {
     MeshCheckPolicy as_read = shape_opt.policy;
     as_read.weld = false;
     const Mesh m2 = read_mesh(target, as_read), m1 = read_mesh(source, as_read);
-    auto welded = [](const Shape& s, int i) { return s.input_to_vertex.size() ? s.input_to_vertex(i) : i; };
+    auto welded = [](const Shape& s, const Mesh& file) {  // each file vertex's shape vertex
+      return to_mesh_ids(Eigen::VectorXi::LinSpaced(file.num_vertices(), 0, file.num_vertices() - 1),
+                         s.input_to_vertex);
+    };
+    const Eigen::VectorXi w1 = welded(s1, m1), w2 = welded(s2, m2);
+
     const Eigen::RowVector3d lo = s2.mesh.V.colwise().minCoeff(), hi = s2.mesh.V.colwise().maxCoeff();
     const Eigen::RowVector3d range = (hi - lo).cwiseMax(1e-12);  // a flat target has a zero extent
     auto colour = [&](int v) -> Eigen::RowVector3d { return (s2.mesh.V.row(v) - lo).cwiseQuotient(range); };
     Eigen::MatrixXd col2(m2.num_vertices(), 3), col1(m1.num_vertices(), 3);
-    for (int i = 0; i < col2.rows(); ++i) col2.row(i) = colour(welded(s2, i));
-    for (int i = 0; i < col1.rows(); ++i) col1.row(i) = colour(r.T12(welded(s1, i)));
+    for (int i = 0; i < col2.rows(); ++i) col2.row(i) = colour(w2(i));
+    for (int i = 0; i < col1.rows(); ++i) col1.row(i) = colour(r.T12(w1(i)));
     outputs.stage(colors_prefix + ".source.ply", [&](const std::string& tmp) { write_mesh(tmp, m1, col1); });
     outputs.stage(colors_prefix + ".target.ply", [&](const std::string& tmp) { write_mesh(tmp, m2, col2); });
   }

@@ -16,8 +16,7 @@ namespace {
 struct TargetInput {
   const Mesh* normalized = nullptr;                  // a Shape's
   const Eigen::VectorXi* input_to_vertex = nullptr;  // the Shape's file ids (a welded seam)
-
-  const Mesh* mesh = nullptr;  // to normalize
+  const Mesh* mesh = nullptr;                        // to normalize
   std::string path;
 };
 

@@ -74,7 +74,6 @@ void bind_shape(py::module_& m) {
           "input_to_vertex", [](const Shape& s) -> const Eigen::VectorXi& { return s.input_to_vertex; },
           "For a shape read from a file whose seams were welded: the vertex each of the file's vertices became "
           "(empty: the file's ids are the mesh's).")
-
       .def_property_readonly("num_vertices", &Shape::num_vertices)
       .def_property_readonly(
           "k", [](const Shape& s) { return s.basis.size(); }, "The number of eigenpairs.")

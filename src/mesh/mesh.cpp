@@ -94,22 +94,26 @@ void check_nonfinite_tokens(const std::string& path, const std::string& bytes, c
   }
 }
 
+// Each undirected edge, keyed lower vertex * #V + higher vertex, with the number of
+// triangles that use it.
+std::unordered_map<long long, int> edge_uses(const Mesh& mesh) {
+  const long long nv = mesh.num_vertices();
+  std::unordered_map<long long, int> uses;
+  uses.reserve(static_cast<std::size_t>(mesh.num_faces()) * 3);
+  for (int f = 0; f < mesh.num_faces(); ++f)
+    for (int c = 0; c < 3; ++c)
+      ++uses[std::min(mesh.F(f, c), mesh.F(f, (c + 1) % 3)) * nv + std::max(mesh.F(f, c), mesh.F(f, (c + 1) % 3))];
+  return uses;
+}
+
 // For each vertex, the vertex it is welded into (itself when none), as weld_seams describes;
 // returns how many are welded into another.
 int seam_roots(const Mesh& mesh, std::vector<int>& root) {
   const int nv = mesh.num_vertices(), nf = mesh.num_faces();
   root.resize(static_cast<std::size_t>(nv));
   std::iota(root.begin(), root.end(), 0);
-  std::unordered_map<long long, int> edge_count;
-  edge_count.reserve(static_cast<std::size_t>(nf) * 3);
-  for (int f = 0; f < nf; ++f)
-    for (int c = 0; c < 3; ++c) {
-      const long long a = std::min(mesh.F(f, c), mesh.F(f, (c + 1) % 3));
-      const long long b = std::max(mesh.F(f, c), mesh.F(f, (c + 1) % 3));
-      ++edge_count[a * nv + b];
-    }
   std::vector<char> boundary(static_cast<std::size_t>(nv), 0);
-  for (const auto& [key, count] : edge_count)
+  for (const auto& [key, count] : edge_uses(mesh))
     if (count == 1) boundary[static_cast<std::size_t>(key / nv)] = boundary[static_cast<std::size_t>(key % nv)] = 1;
   std::vector<int> b;
   for (int i = 0; i < nv; ++i)
@@ -174,29 +178,25 @@ SeamWeld weld_seams(Mesh& mesh) {
 
 BoundaryReport boundary_report(const Mesh& mesh, double radius) {
   const int nv = mesh.num_vertices(), nf = mesh.num_faces();
-  std::unordered_map<long long, int> edge_count;
-  edge_count.reserve(static_cast<std::size_t>(nf) * 3);
-  std::vector<std::vector<std::pair<int, double>>> adjacent(static_cast<std::size_t>(nv));
-  for (int f = 0; f < nf; ++f)
-    for (int c = 0; c < 3; ++c) {
-      const int a = std::min(mesh.F(f, c), mesh.F(f, (c + 1) % 3)), b = std::max(mesh.F(f, c), mesh.F(f, (c + 1) % 3));
-      if (++edge_count[static_cast<long long>(a) * nv + b] == 1) {
-        const double len = (mesh.V.row(a) - mesh.V.row(b)).norm();
-        adjacent[static_cast<std::size_t>(a)].push_back({b, len});
-        adjacent[static_cast<std::size_t>(b)].push_back({a, len});
-      }
-    }
   BoundaryReport r;
   UnionFind curves(nv);
   std::vector<char> on_boundary(static_cast<std::size_t>(nv), 0);
-  for (const auto& [key, count] : edge_count) {
+  const std::unordered_map<long long, int> uses = edge_uses(mesh);
+  for (const auto& [key, count] : uses) {
     if (count != 1) continue;
     const int a = static_cast<int>(key / nv), b = static_cast<int>(key % nv);
     r.length += (mesh.V.row(a) - mesh.V.row(b)).norm();
     curves.unite(a, b);
     on_boundary[static_cast<std::size_t>(a)] = on_boundary[static_cast<std::size_t>(b)] = 1;
   }
-  if (r.length == 0) return r;
+  if (r.length == 0) return r;  // closed: no distances needed
+  std::vector<std::vector<std::pair<int, double>>> adjacent(static_cast<std::size_t>(nv));
+  for (const auto& entry : uses) {
+    const int a = static_cast<int>(entry.first / nv), b = static_cast<int>(entry.first % nv);
+    const double len = (mesh.V.row(a) - mesh.V.row(b)).norm();
+    adjacent[static_cast<std::size_t>(a)].push_back({b, len});
+    adjacent[static_cast<std::size_t>(b)].push_back({a, len});
+  }
   for (int i = 0; i < nv; ++i)
     if (on_boundary[static_cast<std::size_t>(i)] && curves.find(i) == i) ++r.loops;
   // Edge-path distance from the boundary (Dijkstra from every boundary vertex at once).
